@@ -1,0 +1,61 @@
+"""Hand kinematics with Pinocchio: fingertip positions and Jacobians.
+
+Joint vectors are in HandSpec order (radians); positions are in metres in the
+hand's base frame (``HandSpec.base_frame``). Pinocchio orders joints its own
+way, so every call maps by name.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from reforce_core.hand import HandSpec
+
+
+class HandKinematics:
+    """Forward kinematics and fingertip Jacobians of one hand (from its URDF)."""
+
+    def __init__(self, spec: HandSpec):
+        if spec.urdf_path is None:
+            raise ValueError("HandSpec has no URDF path; load it with load_hand_spec()")
+        self.spec = spec
+        self.model = pin.buildModelFromUrdf(str(spec.urdf_path))
+        self.data = self.model.createData()
+        missing = [j for j in spec.joint_names if not self.model.existJointName(j)]
+        if missing:
+            raise ValueError(f"URDF {spec.urdf_path} lacks joints {missing}")
+        # Position of each HandSpec joint inside Pinocchio's configuration / velocity vectors.
+        self._q_index = np.array([self.model.joints[self.model.getJointId(j)].idx_q for j in spec.joint_names])
+        self._v_index = np.array([self.model.joints[self.model.getJointId(j)].idx_v for j in spec.joint_names])
+        self._tip_ids = [self.model.getFrameId(f) for f in spec.tip_frames]
+        if any(fid >= self.model.nframes for fid in self._tip_ids):
+            raise ValueError(f"URDF {spec.urdf_path} lacks one of the tip frames {spec.tip_frames}")
+
+    def _pin_q(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.spec.n_joints,):
+            raise ValueError(f"expected {self.spec.n_joints} joint angles, got shape {q.shape}")
+        pin_q = np.zeros(self.model.nq)
+        pin_q[self._q_index] = q
+        return pin_q
+
+    def fingertip_positions(self, q: np.ndarray) -> np.ndarray:
+        """Fingertip positions ``[n_fingers, 3]`` (m, base frame) for joints ``q`` (rad)."""
+        pin.framesForwardKinematics(self.model, self.data, self._pin_q(q))
+        return np.array([self.data.oMf[fid].translation for fid in self._tip_ids])
+
+    def fingertip_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """Linear fingertip Jacobians ``[n_fingers, 3, n_joints]`` (m/rad, base frame), HandSpec joint order."""
+        pin_q = self._pin_q(q)
+        pin.computeJointJacobians(self.model, self.data, pin_q)
+        pin.updateFramePlacements(self.model, self.data)
+        out = np.empty((self.spec.n_fingers, 3, self.spec.n_joints))
+        for finger, fid in enumerate(self._tip_ids):
+            jac = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            out[finger] = jac[:3, self._v_index]
+        return out
+
+    def finger_jacobian(self, q: np.ndarray, finger: int) -> np.ndarray:
+        """Jacobian ``[3, D_i]`` of finger ``finger``'s tip w.r.t. its own joints."""
+        joints = list(self.spec.finger_joint_indices[finger])
+        return self.fingertip_jacobians(q)[finger][:, joints]
