@@ -1,0 +1,60 @@
+"""The ``reforce`` command line: one entry point, a subcommand per job.
+
+Each area registers its own subcommands through ``register(subparsers)`` in
+its ``cli`` module; this file only assembles them.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+# Modules that contribute subcommands, in help order.
+SUBCOMMAND_MODULES = (
+    "reforce_core.hand.cli",
+    "reforce_core.data.cli",
+    "reforce_core.tracker.cli",
+    "reforce_core.evaluation.cli",
+    "reforce_core.demo",
+)
+
+
+class CommandError(Exception):
+    """An error the user can fix: printed as one line, exit status 2."""
+
+
+def _module_exists(dotted: str) -> bool:
+    parent, _, _ = dotted.rpartition(".")
+    if parent and not _module_exists(parent):
+        return False
+    return importlib.util.find_spec(dotted) is not None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="reforce", description="ReForce: force-aware retargeting for dexterous hands.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for module_name in SUBCOMMAND_MODULES:
+        if not _module_exists(module_name):
+            continue  # an area not built yet
+        importlib.import_module(module_name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (CommandError, ValueError, FileNotFoundError) as err:
+        print(f"reforce {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
