@@ -1,0 +1,1 @@
+"""Simulated hand–object interaction data: episode records, splits, storage, generation."""
