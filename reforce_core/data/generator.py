@@ -1,0 +1,386 @@
+"""Randomised grasp episodes in MuJoCo: the large-scale simulated interaction data.
+
+Each *family* is one object instance, placed in front of the palm, with a
+target grasp synthesised by closing every finger until its fingertip touches
+(or it reaches its closing pose). Each *episode* of a family replays that grasp
+with its own timing and force profile: staggered contact timing, a squeeze
+depth beyond contact per finger (an exponential draw, so forces concentrate
+near zero with a long positive tail), a hold with the object's support removed
+(gravity on, optionally lifting the palm), force modulation, an optional
+partial release, and a release that may leave a residual force. Some fingers
+are sent to a pose short of contact and never touch (missing contact).
+
+Everything is drawn from ``numpy.random.default_rng([base_seed, ...])``, so an
+episode is a pure function of (config, episode_index, base_seed).
+"""
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from reforce_core.data.episode import PHASES, EpisodeRecord
+from reforce_core.data.splits import DEFAULT_FRACTIONS, SPLITS, split_of_family
+from reforce_core.hand import HandSpec, load_hand_spec
+from reforce_core.sim.hand_sim import HandSim, SimConfig, SimulationUnstable
+from reforce_core.sim.objects import OBJECT_FAMILIES, ObjectParams, check_family, sample_object
+from reforce_core.sim.scene import DEFAULT_PALM_POSITION_M, ScenePlacement
+from reforce_core.sim.sensors import ForceSensorConfig
+
+CONTACT_THRESHOLD_N = 0.05
+LIFT_DURATION_S = 0.5
+HOLD_SLIP_LIMIT_M = 0.02
+PHASE_ID = {name: i for i, name in enumerate(PHASES)}
+
+
+def _positive(name: str, value) -> None:
+    if not value > 0:
+        raise ValueError(f"generator config field '{name}' must be positive, got {value!r}")
+
+
+def _range(name: str, pair, allow_zero: bool = False) -> None:
+    lo, hi = pair
+    if not (lo <= hi) or (lo < 0 if allow_zero else lo <= 0):
+        raise ValueError(f"generator config field '{name}' must be an increasing range of "
+                         f"{'non-negative' if allow_zero else 'positive'} values, got {pair!r}")
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """How episodes are drawn. Durations in s, angles in rad, lengths in m, rates in Hz."""
+
+    object_families: tuple[str, ...] = OBJECT_FAMILIES
+    episodes_per_family: int = 4
+    control_rate_hz: float = 100.0
+    physics_rate_hz: float = 500.0
+    split_seed: int = 0
+    split_fractions: dict = field(default_factory=lambda: dict(DEFAULT_FRACTIONS))
+    sensor: ForceSensorConfig = field(default_factory=ForceSensorConfig)
+    # Object placement relative to the hand base (see reforce_core.sim.scene).
+    palm_gap_m: tuple[float, float] = (0.002, 0.010)
+    object_height_offset_m: tuple[float, float] = (-0.020, 0.010)
+    object_along_finger_m: tuple[float, float] = (0.060, 0.080)
+    thumb_opposition_rad: tuple[float, float] = (1.25, 1.45)
+    # Grasp synthesis.
+    synthesis_close_s: float = 1.0
+    # Episode timing.
+    approach_s: tuple[float, float] = (0.10, 0.30)
+    close_s: tuple[float, float] = (0.30, 0.70)
+    contact_stagger_s: float = 0.12
+    squeeze_s: tuple[float, float] = (0.15, 0.40)
+    hold_s: tuple[float, float] = (0.50, 1.00)
+    partial_release_s: tuple[float, float] = (0.20, 0.40)
+    release_s: tuple[float, float] = (0.20, 0.40)
+    rest_s: tuple[float, float] = (0.10, 0.30)
+    # Force profile.
+    squeeze_depth_scale_rad: float = 0.04
+    compliant_squeeze_depth_scale_rad: float = 0.08
+    max_squeeze_depth_rad: float = 0.12
+    hold_modulation: tuple[float, float] = (0.0, 0.5)
+    missing_contact_prob: float = 0.08
+    missing_contact_margin_rad: tuple[float, float] = (0.05, 0.25)
+    partial_release_prob: float = 0.4
+    partial_release_fraction: tuple[float, float] = (0.2, 0.6)
+    residual_force_prob: float = 0.25
+    lift_height_m: tuple[float, float] = (0.0, 0.02)
+
+    def __post_init__(self):
+        if not self.object_families:
+            raise ValueError("generator config field 'object_families' must name at least one family")
+        for family in self.object_families:
+            try:
+                check_family(family)
+            except ValueError as err:
+                raise ValueError(f"generator config field 'object_families': {err}") from None
+        if int(self.episodes_per_family) != self.episodes_per_family:
+            raise ValueError("generator config field 'episodes_per_family' must be an integer")
+        _positive("episodes_per_family", self.episodes_per_family)
+        _positive("control_rate_hz", self.control_rate_hz)
+        _positive("physics_rate_hz", self.physics_rate_hz)
+        try:
+            SimConfig(self.control_rate_hz, self.physics_rate_hz, self.sensor)
+        except ValueError as err:
+            raise ValueError(f"generator config field 'physics_rate_hz': {err}") from None
+        if set(self.split_fractions) != set(SPLITS) or abs(sum(self.split_fractions.values()) - 1) > 1e-9 or \
+                any(v < 0 for v in self.split_fractions.values()):
+            raise ValueError(f"generator config field 'split_fractions' must give {SPLITS} fractions summing to 1")
+        for name in ("approach_s", "close_s", "squeeze_s", "hold_s", "partial_release_s", "release_s", "rest_s",
+                     "object_along_finger_m", "thumb_opposition_rad", "missing_contact_margin_rad",
+                     "partial_release_fraction"):
+            _range(name, getattr(self, name))
+        for name in ("palm_gap_m", "hold_modulation", "lift_height_m"):
+            _range(name, getattr(self, name), allow_zero=True)
+        for name in ("synthesis_close_s", "squeeze_depth_scale_rad", "compliant_squeeze_depth_scale_rad",
+                     "max_squeeze_depth_rad"):
+            _positive(name, getattr(self, name))
+        for name in ("missing_contact_prob", "partial_release_prob", "residual_force_prob"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"generator config field '{name}' must be a probability in [0, 1]")
+        if self.contact_stagger_s < 0:
+            raise ValueError("generator config field 'contact_stagger_s' must be non-negative")
+
+    @property
+    def sim_config(self) -> SimConfig:
+        return SimConfig(self.control_rate_hz, self.physics_rate_hz, self.sensor)
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        data["object_families"] = list(self.object_families)
+        return json.loads(json.dumps(data))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GeneratorConfig":
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown generator config field(s): {', '.join(sorted(unknown))}")
+        kwargs = dict(data)
+        if "sensor" in kwargs and isinstance(kwargs["sensor"], dict):
+            kwargs["sensor"] = ForceSensorConfig(**kwargs["sensor"])
+        for name, value in list(kwargs.items()):
+            if isinstance(value, list):
+                kwargs[name] = tuple(value)
+        return cls(**kwargs)
+
+
+# ------------------------------------------------------------------ families
+@dataclass(frozen=True)
+class GraspFamily:
+    """An object instance, its placement and the synthesised contact grasp."""
+
+    family_index: int
+    obj: ObjectParams
+    placement: ScenePlacement
+    q_open: np.ndarray
+    q_contact: np.ndarray
+    finger_touched: tuple[bool, ...]
+
+    def to_dict(self) -> dict:
+        return {
+            "family_index": self.family_index,
+            "object": self.obj.to_dict(),
+            "palm_position_m": list(self.placement.palm_position_m),
+            "object_in_base_m": list(self.placement.object_in_base_m),
+            "q_open": [float(v) for v in self.q_open],
+            "q_contact": [float(v) for v in self.q_contact],
+            "finger_touched": list(self.finger_touched),
+        }
+
+
+def family_of(episode_index: int, config: GeneratorConfig) -> int:
+    return episode_index // config.episodes_per_family
+
+
+def closing_pose(spec: HandSpec, q_open: np.ndarray) -> np.ndarray:
+    """Where each finger heads when closing: flexion joints near their upper limit, others as opened."""
+    q = q_open.copy()
+    flex = spec.flexion_mask
+    q[flex] = spec.lower[flex] + 0.9 * (spec.upper[flex] - spec.lower[flex])
+    return q
+
+
+def open_pose(spec: HandSpec, thumb_opposition: float) -> np.ndarray:
+    """Open hand with the thumb swung in front of the palm (thumb bend) and its flexion opened."""
+    q = spec.clip(np.zeros(spec.n_joints))
+    thumb = spec.finger_names.index("thumb")
+    for j in spec.finger_joint_indices[thumb]:
+        if spec.joint_roles[j] == "opposition":
+            q[j] = thumb_opposition
+        else:
+            q[j] = spec.lower[j] + 0.25 * (0 - spec.lower[j]) if spec.lower[j] < 0 else spec.lower[j]
+    return spec.clip(q)
+
+
+def synthesise_family(config: GeneratorConfig, family_index: int, base_seed: int,
+                      spec: HandSpec | None = None) -> GraspFamily:
+    """Draw an object and placement, then close the fingers onto it to find the contact grasp."""
+    spec = spec or _default_spec()
+    rng = np.random.default_rng([base_seed, family_index, 1])
+    family = config.object_families[int(rng.integers(len(config.object_families)))]
+    obj = sample_object(family, rng)
+    placement = ScenePlacement(
+        palm_position_m=DEFAULT_PALM_POSITION_M,
+        object_in_base_m=(0.009 + obj.radius_toward_palm + float(rng.uniform(*config.palm_gap_m)),
+                          float(rng.uniform(*config.object_height_offset_m)),
+                          float(rng.uniform(*config.object_along_finger_m))))
+    q_open = open_pose(spec, float(rng.uniform(*config.thumb_opposition_rad)))
+    q_closed = closing_pose(spec, q_open)
+    sim = HandSim(spec, obj, placement, config.sim_config, sensor_seed=0)
+    sim.reset(q_open)
+    n_steps = int(round(config.synthesis_close_s * config.control_rate_hz))
+    q_cmd = q_open.copy()
+    moving = np.ones(spec.n_fingers, dtype=bool)
+    touched = np.zeros(spec.n_fingers, dtype=bool)
+    increment = (q_closed - q_open) / n_steps
+    for _ in range(n_steps + 10):
+        for finger, joints in enumerate(spec.finger_joint_indices):
+            if moving[finger]:
+                idx = list(joints)
+                q_cmd[idx] = np.minimum(q_cmd[idx] + increment[idx], np.maximum(q_closed[idx], q_open[idx]))
+        sim.step(q_cmd)
+        force = sim.force_true()
+        newly = moving & (force > CONTACT_THRESHOLD_N)
+        # The set-point runs ahead of the lagging finger: the contact pose is where the finger *is*.
+        q_obs = sim.q_obs()
+        for finger in np.flatnonzero(newly):
+            idx = list(spec.finger_joint_indices[finger])
+            q_cmd[idx] = q_obs[idx]
+        touched |= newly
+        moving &= ~newly
+    return GraspFamily(family_index, obj, placement, q_open, spec.clip(q_cmd), tuple(bool(t) for t in touched))
+
+
+@functools.lru_cache(maxsize=1)
+def _default_spec() -> HandSpec:
+    return load_hand_spec()
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_family(config_json: str, family_index: int, base_seed: int) -> GraspFamily:
+    return synthesise_family(GeneratorConfig.from_dict(json.loads(config_json)), family_index, base_seed)
+
+
+# ------------------------------------------------------------------ episodes
+def _min_jerk(alpha: np.ndarray) -> np.ndarray:
+    a = np.clip(alpha, 0.0, 1.0)
+    return a**3 * (10 - 15 * a + 6 * a**2)
+
+
+def _piecewise(times: np.ndarray, knots: list[tuple[float, float]]) -> np.ndarray:
+    """Minimum-jerk interpolation through (time, value) knots; flat outside."""
+    out = np.full_like(times, knots[0][1], dtype=float)
+    for (t0, v0), (t1, v1) in zip(knots[:-1], knots[1:]):
+        if t1 <= t0:
+            out[times >= t1] = v1
+            continue
+        inside = times >= t0
+        out[inside] = v0 + (v1 - v0) * _min_jerk((times[inside] - t0) / (t1 - t0))
+    return out
+
+
+def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Generator,
+                 spec: HandSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Commanded joints [T, J] (rad), phase ids [T], palm lift [T] (m) and the drawn parameters."""
+    u = lambda pair: float(rng.uniform(*pair))  # noqa: E731
+    t_approach, t_close, t_squeeze = u(config.approach_s), u(config.close_s), u(config.squeeze_s)
+    t_hold, t_release, t_rest = u(config.hold_s), u(config.release_s), u(config.rest_s)
+    partial = bool(rng.random() < config.partial_release_prob)
+    t_partial = u(config.partial_release_s) if partial else 0.0
+    close_start = t_approach
+    contact_time = close_start + t_close
+    squeeze_end = contact_time + config.contact_stagger_s + t_squeeze
+    hold_end = squeeze_end + t_hold
+    partial_end = hold_end + t_partial
+    release_end = partial_end + t_release
+    duration = release_end + t_rest
+    dt = 1.0 / config.control_rate_hz
+    times = np.arange(int(np.ceil(duration / dt))) * dt
+
+    depth_scale = config.compliant_squeeze_depth_scale_rad if family.obj.compliant else config.squeeze_depth_scale_rad
+    q_cmd = np.empty((times.size, spec.n_joints))
+    finger_params = []
+    for finger, joints in enumerate(spec.finger_joint_indices):
+        idx = list(joints)
+        direction = spec.flexion_mask[idx].astype(float)
+        stagger = float(rng.uniform(-config.contact_stagger_s, config.contact_stagger_s))
+        missing = bool(rng.random() < config.missing_contact_prob) or not family.finger_touched[finger]
+        depth = min(float(rng.exponential(depth_scale)), config.max_squeeze_depth_rad)
+        modulation = u(config.hold_modulation)
+        mod_freq = float(rng.uniform(0.5, 2.0))
+        partial_fraction = u(config.partial_release_fraction)
+        residual = bool(rng.random() < config.residual_force_prob)
+        release_to = float(rng.uniform(0.0, 0.3)) * depth if residual else -float(rng.uniform(0.05, 0.3))
+        q_target = family.q_contact[idx].copy()
+        if missing:
+            q_target = q_target - u(config.missing_contact_margin_rad) * direction
+            depth = 0.0
+            release_to = min(release_to, 0.0)
+        t_contact = contact_time + stagger
+        # Approach: open -> contact pose.
+        alpha = _min_jerk((times - close_start) / max(t_contact - close_start, dt))
+        q_finger = family.q_open[idx][None, :] + alpha[:, None] * (q_target - family.q_open[idx])[None, :]
+        # Beyond contact: a scalar squeeze coordinate along the flexion joints.
+        knots = [(t_contact, 0.0), (squeeze_end, depth), (hold_end, depth)]
+        if partial:
+            knots += [(partial_end, depth * partial_fraction)]
+        knots += [(release_end, release_to), (duration, release_to)]
+        squeeze = _piecewise(times, knots)
+        hold = (times >= squeeze_end) & (times < hold_end)
+        squeeze[hold] *= 1.0 + modulation * np.sin(2 * np.pi * mod_freq * (times[hold] - squeeze_end))
+        after_contact = times >= t_contact
+        q_finger[after_contact] = q_target[None, :] + squeeze[after_contact, None] * direction[None, :]
+        q_cmd[:, idx] = q_finger
+        finger_params.append(dict(stagger_s=stagger, missing=missing, squeeze_depth_rad=depth,
+                                  hold_modulation=modulation, modulation_hz=mod_freq,
+                                  partial_fraction=partial_fraction if partial else None,
+                                  release_to_rad=release_to, residual=residual))
+    q_cmd = spec.clip(q_cmd)
+    phase = np.full(times.size, PHASE_ID["approach"], dtype=np.int8)
+    for name, start in (("close", close_start), ("squeeze", contact_time), ("hold", squeeze_end),
+                        ("partial_release", hold_end if partial else np.inf), ("release", partial_end),
+                        ("rest", release_end)):
+        phase[times >= start] = PHASE_ID[name]
+    lift_height = u(config.lift_height_m)
+    lift = _piecewise(times, [(squeeze_end, 0.0), (squeeze_end + LIFT_DURATION_S, lift_height)])
+    params = dict(timeline_s=dict(close_start=close_start, contact=contact_time, squeeze_end=squeeze_end,
+                                  hold_end=hold_end, partial_end=partial_end, release_end=release_end,
+                                  duration=duration),
+                  partial_release=partial, lift_height_m=lift_height, fingers=finger_params)
+    return q_cmd, phase, lift, params
+
+
+def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
+                     spec: HandSpec | None = None) -> EpisodeRecord:
+    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed)."""
+    spec = spec or _default_spec()
+    family_index = family_of(episode_index, config)
+    family = _cached_family(json.dumps(config.to_dict(), sort_keys=True), family_index, base_seed)
+    rng = np.random.default_rng([base_seed, episode_index, 2])
+    sensor_seed = int(rng.integers(2**31))
+    q_plan, phase, lift, plan_params = plan_episode(config, family, rng, spec)
+    sim = HandSim(spec, family.obj, family.placement, config.sim_config, sensor_seed=sensor_seed)
+    sim.reset(q_plan[0])
+    n = q_plan.shape[0]
+    rec = {k: np.zeros((n, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
+                                            ("force", spec.n_fingers), ("force_true", spec.n_fingers),
+                                            ("palm_pose", 7), ("object_pose", 7))}
+    hold_start = plan_params["timeline_s"]["squeeze_end"]
+    palm_home = np.asarray(family.placement.palm_position_m, dtype=float)
+    failed, reason, recorded = False, "", n
+    for t in range(n):
+        rec["q_obs"][t] = sim.q_obs()
+        rec["force"][t] = sim.force()
+        rec["force_true"][t] = sim.force_true()
+        rec["palm_pose"][t] = sim.palm_pose()
+        rec["object_pose"][t] = sim.object_pose()
+        rec["q_cmd"][t] = q_plan[t]
+        if t * sim.config.control_dt_s >= hold_start:
+            sim.set_object_supported(False)
+        sim.set_palm_pose(palm_home + np.array([0.0, 0.0, lift[t]]))
+        try:
+            sim.step(q_plan[t])
+        except SimulationUnstable as err:
+            failed, reason, recorded = True, str(err), t + 1
+            break
+    arrays = {k: v[:recorded].astype(np.float32) for k, v in rec.items()}
+    params = dict(family=family.to_dict(), plan=plan_params, sensor_seed=sensor_seed,
+                  hold_result=None if failed else hold_result(arrays["object_pose"], arrays["palm_pose"],
+                                                               plan_params["timeline_s"], config.control_rate_hz))
+    return EpisodeRecord(
+        episode_index=episode_index, family_index=family_index, seed=base_seed,
+        split=split_of_family(family_index, config.split_seed, config.split_fractions),
+        control_rate_hz=config.control_rate_hz, phase=phase[:recorded], params=params,
+        failed=failed, failure_reason=reason, **arrays)
+
+
+def hold_result(object_pose: np.ndarray, palm_pose: np.ndarray, timeline_s: dict, control_rate_hz: float,
+                slip_limit_m: float = HOLD_SLIP_LIMIT_M) -> dict:
+    """Did the object stay in the hand through the hold? Its displacement relative to the palm (m)
+    from the moment its support is removed (hold start) to the end of the hold."""
+    rel = object_pose[:, :3] - palm_pose[:, :3]
+    start = min(int(round(timeline_s["squeeze_end"] * control_rate_hz)), len(rel) - 1)
+    end = min(int(round(timeline_s["hold_end"] * control_rate_hz)), len(rel) - 1)
+    slip = float(np.linalg.norm(rel[end] - rel[start]))
+    return {"object_slip_m": slip, "slip_limit_m": slip_limit_m, "held": slip < slip_limit_m}

@@ -1,0 +1,73 @@
+"""The simulation scene: the XHand MJCF from models/, a mocap-driven palm and one free object.
+
+World frame: z up. The hand's base frame is placed so that the finger
+flexion axes are vertical, the fingers point along world +x and the palm
+faces world +y; objects stand upright in front of the palm.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+from reforce_core.hand import HandSpec
+from reforce_core.hand.authoring import matrix_to_quat_wxyz
+from reforce_core.sim.objects import ObjectParams
+
+# Columns: the hand base frame's x, y, z axes expressed in the world.
+BASE_AXES_IN_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+DEFAULT_PALM_POSITION_M = (0.0, 0.0, 0.3)
+OBJECT_BODY = "object"
+OBJECT_GEOM = "object_geom"
+OBJECT_SUPPORT = "object_support"
+
+
+@dataclass(frozen=True)
+class ScenePlacement:
+    """Where the palm is in the world and where the object is relative to the hand base (m)."""
+
+    palm_position_m: tuple[float, float, float]
+    object_in_base_m: tuple[float, float, float]
+
+    def palm_quat_wxyz(self) -> np.ndarray:
+        return matrix_to_quat_wxyz(BASE_AXES_IN_WORLD)
+
+    def object_world_position(self) -> np.ndarray:
+        return np.asarray(self.palm_position_m) + BASE_AXES_IN_WORLD @ np.asarray(self.object_in_base_m)
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.9g}" for v in values)
+
+
+def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement, physics_dt_s: float) -> str:
+    """MJCF text of the hand (from ``spec.mjcf_path``) with a mocap palm and ``obj`` in front of it."""
+    root = ET.parse(spec.mjcf_path).getroot()
+    option = root.find("option")
+    if option is None:
+        option = ET.SubElement(root, "option")
+    option.set("timestep", f"{physics_dt_s:.9g}")
+    worldbody = root.find("worldbody")
+    base = worldbody.find(f"body[@name='{spec.base_frame}']")
+    if base is None:
+        raise ValueError(f"{spec.mjcf_path} has no body '{spec.base_frame}'")
+    base.set("mocap", "true")
+    base.set("pos", _fmt(placement.palm_position_m))
+    base.set("quat", _fmt(placement.palm_quat_wxyz()))
+    ET.SubElement(worldbody, "light", name="top", pos="0 0 1.5", dir="0 0 -1", directional="true")
+    body = ET.SubElement(worldbody, "body", name=OBJECT_BODY, pos=_fmt(placement.object_world_position()))
+    ET.SubElement(body, "freejoint", name="object_free")
+    ET.SubElement(body, "geom", name=OBJECT_GEOM, type=obj.geom_type, size=_fmt(obj.size), mass=_fmt([obj.mass_kg]),
+                  friction=_fmt([obj.friction, 0.005, 0.0001]), condim="4", contype="1", conaffinity="1",
+                  solref=_fmt([obj.contact_timeconst_s, obj.contact_dampratio]),
+                  solimp="0.9 0.95 0.001 0.5 2" if not obj.compliant else "0.5 0.95 0.008 0.5 2",
+                  rgba="0.9 0.8 0.6 1" if obj.compliant else "0.4 0.6 0.9 1")
+    ET.SubElement(body, "site", name="object_center", size="0.003")
+    # The support (a table, a holder) until the object is lifted: a soft weld to the world
+    # that yields a little when pushed and is switched off by HandSim.set_object_supported(False).
+    equality = root.find("equality")
+    if equality is None:
+        equality = ET.SubElement(root, "equality")
+    ET.SubElement(equality, "weld", name=OBJECT_SUPPORT, body1=OBJECT_BODY, solref="0.004 1", solimp="0.95 0.99 0.001", active="true")
+    return ET.tostring(root, encoding="unicode")
