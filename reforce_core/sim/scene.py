@@ -41,6 +41,12 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.9g}" for v in values)
 
 
+def contact_attributes(obj: ObjectParams) -> dict[str, str]:
+    """MJCF solref/solimp of the object's contacts: a compliant object has a soft, wide impedance."""
+    solimp = "0.3 0.95 0.015 0.5 2" if obj.compliant else "0.9 0.95 0.001 0.5 2"
+    return {"solref": _fmt([obj.contact_timeconst_s, obj.contact_dampratio]), "solimp": solimp}
+
+
 def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement, physics_dt_s: float) -> str:
     """MJCF text of the hand (from ``spec.mjcf_path``) with a mocap palm and ``obj`` in front of it."""
     root = ET.parse(spec.mjcf_path).getroot()
@@ -60,9 +66,7 @@ def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement
     ET.SubElement(body, "freejoint", name="object_free")
     ET.SubElement(body, "geom", name=OBJECT_GEOM, type=obj.geom_type, size=_fmt(obj.size), mass=_fmt([obj.mass_kg]),
                   friction=_fmt([obj.friction, 0.005, 0.0001]), condim="4", contype="1", conaffinity="1",
-                  solref=_fmt([obj.contact_timeconst_s, obj.contact_dampratio]),
-                  solimp="0.9 0.95 0.001 0.5 2" if not obj.compliant else "0.5 0.95 0.008 0.5 2",
-                  rgba="0.9 0.8 0.6 1" if obj.compliant else "0.4 0.6 0.9 1")
+                  rgba="0.9 0.8 0.6 1" if obj.compliant else "0.4 0.6 0.9 1", **contact_attributes(obj))
     ET.SubElement(body, "site", name="object_center", size="0.003")
     # The support (a table, a holder) until the object is lifted: a soft weld to the world
     # that yields a little when pushed and is switched off by HandSim.set_object_supported(False).

@@ -1,0 +1,91 @@
+"""HandSim behaviour: commands are clipped, support release, sensor model, config validation."""
+from xml.etree import ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+
+from reforce_core.sim import HandSim, SimConfig
+from reforce_core.sim.objects import ObjectParams, sample_object
+from reforce_core.sim.scene import ScenePlacement, contact_attributes
+from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
+
+CUP = ObjectParams("paper_cup", (0.035, 0.05), 0.012, 0.8, 0.04, 1.0)
+
+
+def _sim(hand_spec, obj=CUP, **config):
+    placement = ScenePlacement((0.0, 0.0, 0.3), (0.009 + obj.radius_toward_palm + 0.004, -0.005, 0.07))
+    return HandSim(hand_spec, obj, placement, SimConfig(**config))
+
+
+def test_physics_step_must_divide_control_period():
+    with pytest.raises(ValueError, match="physics_rate_hz"):
+        SimConfig(control_rate_hz=100.0, physics_rate_hz=450.0)
+
+
+def test_object_validation_names_the_field():
+    with pytest.raises(ValueError, match="unknown object family 'teapot'"):
+        ObjectParams("teapot", (0.1,), 0.1, 1.0, 0.01, 1.0)
+    with pytest.raises(ValueError, match="size"):
+        ObjectParams("sphere", (-0.01,), 0.1, 1.0, 0.01, 1.0)
+
+
+def test_commands_are_clipped_to_joint_limits(hand_spec):
+    sim = _sim(hand_spec)
+    sim.step(hand_spec.upper + 1.0)
+    np.testing.assert_allclose(sim.q_cmd(), hand_spec.upper)
+    with pytest.raises(ValueError):
+        sim.step(np.full(hand_spec.n_joints, np.nan))
+
+
+def test_free_fingers_read_zero_force(hand_spec):
+    sim = _sim(hand_spec)
+    for _ in range(20):
+        sim.step(np.zeros(hand_spec.n_joints))
+    assert np.all(sim.force_true() == 0.0)
+
+
+def _press_until(hand_spec, obj, target_force_n=1.0):
+    """Press the index fingertip into a wall made of ``obj``'s contact material until ~target_force_n."""
+    root = ET.parse(hand_spec.mjcf_path).getroot()
+    root.find("option").set("gravity", "0 0 0")
+    ET.SubElement(root.find("worldbody"), "geom", name="wall", type="box", pos="0.03 0.0265 0.19",
+                  size="0.01 0.02 0.03", contype="1", conaffinity="1", condim="3", **contact_attributes(obj))
+    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    data = mujoco.MjData(model)
+    actuator = model.actuator("right_hand_index_joint2").id
+    sensor = model.sensor("index_touch").adr[0]
+    force, depth = 0.0, 0.0
+    while force < target_force_n and data.ctrl[actuator] < 1.5:
+        data.ctrl[actuator] += 0.002
+        mujoco.mj_step(model, data, nstep=10)
+        force = float(data.sensordata[sensor])
+        depth = max([-c.dist for c in data.contact[:data.ncon]], default=0.0)
+    return force, depth
+
+
+def test_compliant_cup_yields_visibly_under_one_newton(hand_spec):
+    """Pressed with about 1 N, the paper cup yields by millimetres; a rigid box by far less."""
+    cup_force, cup_depth = _press_until(hand_spec, CUP)
+    box_force, box_depth = _press_until(hand_spec, ObjectParams("box", (0.03, 0.03, 0.05), 0.1, 0.8, 0.005, 1.0))
+    assert 1.0 <= cup_force < 1.5 and 1.0 <= box_force < 1.5
+    assert cup_depth > 0.002
+    assert box_depth < 0.25 * cup_depth
+
+
+def test_force_sensor_latency_and_bias():
+    rng = np.random.default_rng(0)
+    sensor = ForceSensor(ForceSensorConfig(noise_std_n=0.0, bias_std_n=0.0, latency_steps=2), 5, rng)
+    readings = [sensor.measure(np.full(5, float(k))) for k in range(5)]
+    assert [r[0] for r in readings] == [0.0, 0.0, 0.0, 1.0, 2.0]
+    biased = ForceSensor(ForceSensorConfig(noise_std_n=0.0, bias_std_n=0.5, latency_steps=0), 5, rng)
+    offset = biased.measure(np.zeros(5))
+    assert np.all(offset != 0) and np.allclose(biased.measure(np.zeros(5)), offset)
+
+
+def test_every_family_can_be_built(hand_spec):
+    rng = np.random.default_rng(3)
+    for family in ("cylinder", "box", "sphere", "capsule", "paper_cup"):
+        sim = _sim(hand_spec, obj=sample_object(family, rng))
+        sim.step(np.zeros(hand_spec.n_joints))
+        assert np.all(np.isfinite(sim.object_pose()))
