@@ -1,0 +1,260 @@
+"""rosbag2 helpers for reference tracks (q*, F*), pure Python via ``rosbags``.
+
+No ROS install is needed: messages are built and read with the
+``Stores.ROS2_JAZZY`` typestore and checked by ``reforce_msgs_py.validation``,
+so joint states are mapped by name exactly as on a live topic.
+
+Time: Float32MultiArray has no header, so both topics are timed by their
+record timestamps (ns). ``write_reference_bag`` uses ``round(t * 1e9)`` for
+the record time and also for the JointState header stamp.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator, NamedTuple
+
+import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from reforce_core.hand.spec import HandSpec
+from reforce_msgs_py.errors import BagError, MessageRejected
+from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
+from reforce_msgs_py.validation import (
+    FORCE_ARRAY_TYPE,
+    JOINT_STATE_TYPE,
+    NS_PER_S,
+    check_force_vector,
+    check_joint_vector,
+    force_layout,
+    force_msg_to_array,
+    joint_state_to_array,
+    ns_to_sec_nanosec,
+)
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+"""The message definitions bags are written and read with (ROS 2 Jazzy)."""
+
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+"""Storage names accepted by ``write_reference_bag`` (mcap is Jazzy's default)."""
+
+BAG_VERSION = 9
+"""rosbag2 metadata version written (Jazzy's)."""
+
+_ZERO = QosTime(sec=0, nsec=0)
+# Mirrors qos.sensor_qos() (depth qos.SENSOR_DEPTH) without importing rclpy; a test checks they agree.
+SENSOR_OFFERED_QOS = Qos(
+    history=QosHistory.KEEP_LAST, depth=5, reliability=QosReliability.BEST_EFFORT,
+    durability=QosDurability.VOLATILE, deadline=_ZERO, lifespan=_ZERO,
+    liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_ZERO,
+    avoid_ros_namespace_conventions=False,
+)
+"""QoS recorded for reference topics, so ``ros2 bag play`` replays them as ``qos.sensor_qos()`` publishes."""
+
+
+class BagMessage(NamedTuple):
+    """One deserialized bag message (a rosbags message object, not an rclpy one)."""
+
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    msg: object
+
+
+@dataclass(frozen=True)
+class ReferenceTrack:
+    """A reference sampled at the joint-state times.
+
+    ``times_s`` [T] s (record time), ``q_ref`` [T, J] rad in HandSpec joint
+    order, ``force_ref`` [T, F] N in finger order.
+    """
+
+    times_s: np.ndarray
+    q_ref: np.ndarray
+    force_ref: np.ndarray
+
+    def __post_init__(self):
+        t = self.times_s
+        if t.ndim != 1 or len(t) == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+            raise ValueError("times_s must be a non-empty, finite, non-decreasing 1-D array (s)")
+        for label in ("q_ref", "force_ref"):
+            arr = getattr(self, label)
+            if arr.ndim != 2 or arr.shape[0] != len(t):
+                raise ValueError(f"{label} must be [T, n] with T = {len(t)}, got shape {arr.shape}")
+
+    @property
+    def times_ns(self) -> np.ndarray:
+        """Record times as int64 nanoseconds (exact for bags read by ``read_reference_bag``)."""
+        return np.round(self.times_s * NS_PER_S).astype(np.int64)
+
+
+# ---------------------------------------------------------------- writing
+def _joint_state(q: np.ndarray, spec: HandSpec, ns: int):
+    types = TYPESTORE.types
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id="")
+    empty = np.zeros(0, dtype=np.float64)
+    return types[JOINT_STATE_TYPE](header=header, name=list(spec.joint_names), position=q, velocity=empty, effort=empty)
+
+
+def _force_array(f: np.ndarray, spec: HandSpec):
+    types = TYPESTORE.types
+    label, size, stride = force_layout(spec)
+    layout = types["std_msgs/msg/MultiArrayLayout"](
+        dim=[types["std_msgs/msg/MultiArrayDimension"](label=label, size=size, stride=stride)], data_offset=0)
+    return types[FORCE_ARRAY_TYPE](layout=layout, data=f.astype(np.float32))
+
+
+def seconds_to_ns(times_s) -> np.ndarray:
+    """Times in s as int64 ns, rounded to the nearest nanosecond."""
+    return np.round(np.asarray(times_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
+
+
+def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, storage: str = "mcap",
+                        topics: Topics = DEFAULT_TOPICS) -> Path:
+    """Write a reference track as a new rosbag2 directory at ``path``; return the path.
+
+    ``times_s`` [T] s, >= 0 and strictly increasing at ns resolution;
+    ``q_ref`` [T, J] rad in ``spec.joint_names`` order; ``force_ref`` [T, F] N
+    in finger order. Writes a JointState on ``topics.reference_joint_states``
+    and a Float32MultiArray on ``topics.reference_fingertip_force`` per sample,
+    both recorded at ``round(t * 1e9)`` ns. ``storage``: "mcap" or "sqlite3".
+    Raises ``FileExistsError`` if ``path`` exists, ``MessageRejected`` for a
+    non-finite or wrongly sized sample, ``ValueError`` for bad times. Nothing
+    is written unless every sample is valid.
+    """
+    path = Path(path)
+    if storage not in STORAGES:
+        raise ValueError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+    if path.exists():
+        raise FileExistsError(f"{path} exists; rosbag2 bags are written to a new directory")
+    if topics.reference_joint_states == topics.reference_fingertip_force:
+        raise ValueError("reference joint and force topics must differ")
+    times = np.asarray(times_s, dtype=np.float64)
+    if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
+        raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
+    stamps_ns = seconds_to_ns(times)
+    if np.any(np.diff(stamps_ns) <= 0):
+        raise ValueError("times_s must be strictly increasing (at nanosecond resolution)")
+    q_ref = np.asarray(q_ref, dtype=np.float64)
+    force_ref = np.asarray(force_ref, dtype=np.float64)
+    for label, arr in (("q_ref", q_ref), ("force_ref", force_ref)):
+        if arr.ndim != 2 or arr.shape[0] != len(times):
+            raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
+
+    records = []
+    for k, ns in enumerate(stamps_ns.tolist()):
+        q = check_joint_vector(q_ref[k], spec, f"q_ref[{k}]")
+        f = check_force_vector(force_ref[k], spec)
+        records.append((ns, _joint_state(q, spec, ns), _force_array(f, spec)))
+
+    with Writer(path, version=BAG_VERSION, storage_plugin=STORAGES[storage]) as writer:
+        joints = writer.add_connection(topics.reference_joint_states, JOINT_STATE_TYPE, typestore=TYPESTORE,
+                                       offered_qos_profiles=[SENSOR_OFFERED_QOS])
+        forces = writer.add_connection(topics.reference_fingertip_force, FORCE_ARRAY_TYPE, typestore=TYPESTORE,
+                                       offered_qos_profiles=[SENSOR_OFFERED_QOS])
+        for ns, joint_msg, force_msg in records:
+            writer.write(joints, ns, TYPESTORE.serialize_cdr(joint_msg, JOINT_STATE_TYPE))
+            writer.write(forces, ns, TYPESTORE.serialize_cdr(force_msg, FORCE_ARRAY_TYPE))
+    return path
+
+
+# ---------------------------------------------------------------- reading
+def _check_path(path: Path) -> None:
+    if not path.exists():
+        raise BagError(f"no bag at {path}")
+    if not path.is_dir():
+        raise BagError(f"{path} is not a rosbag2 directory (expected a folder with metadata.yaml)")
+
+
+def bag_topics(path) -> dict[str, str]:
+    """Topic name -> message type of every connection in the bag at ``path``."""
+    path = Path(path)
+    _check_path(path)
+    try:
+        with Reader(path) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except Exception as err:  # rosbags raises several types for unreadable bags
+        raise BagError(f"cannot open bag {path}: {type(err).__name__}: {err}") from err
+
+
+def iter_bag_messages(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    """Deserialized messages on ``topics`` (None: all) in record order.
+
+    Raises ``BagError`` for a missing or unreadable bag, a requested topic the
+    bag lacks, or data that fails to decode.
+    """
+    path = Path(path)
+    _check_path(path)
+    if isinstance(topics, str):
+        topics = [topics]
+    wanted = None if topics is None else set(topics)
+    try:
+        with Reader(path) as reader:
+            available = {c.topic for c in reader.connections}
+            if wanted is not None and not wanted <= available:
+                missing = ", ".join(sorted(wanted - available))
+                raise BagError(f"bag {path} lacks topics {missing}; it has: {', '.join(sorted(available)) or 'none'}")
+            connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            for connection, timestamp, raw in reader.messages(connections=connections):
+                msg = TYPESTORE.deserialize_cdr(raw, connection.msgtype)
+                yield BagMessage(connection.topic, connection.msgtype, int(timestamp), msg)
+    except BagError:
+        raise
+    except Exception as err:  # corrupt storage surfaces as ReaderError, sqlite3, struct or decode errors
+        raise BagError(f"cannot read bag {path}: {type(err).__name__}: {err}") from err
+
+
+def _rejected(path: Path, topic: str, index: int, ns: int, err: MessageRejected) -> BagError:
+    return BagError(f"bag {path}: message {index} on {topic} at {ns} ns rejected: {err}", reason=err.reason)
+
+
+def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) -> ReferenceTrack:
+    """Read the reference track written by ``write_reference_bag`` (or recorded live).
+
+    Joint states (mapped by name) define the time base. Each sample's force is
+    the latest force message recorded at or before it (zero-order hold, as a
+    live subscriber would have it); joint states recorded before the first
+    force message are left out. Raises ``BagError`` (with ``reason`` set for a
+    rejected message) for a missing path, a corrupt bag, a missing topic or
+    wrong message type, an empty topic, wrong sizes or unknown joint names.
+    """
+    path = Path(path)
+    joint_topic, force_topic = topics.reference_joint_states, topics.reference_fingertip_force
+    found = bag_topics(path)
+    for topic, msgtype in ((joint_topic, JOINT_STATE_TYPE), (force_topic, FORCE_ARRAY_TYPE)):
+        if topic not in found:
+            raise BagError(f"bag {path} lacks topic {topic}; it has: {', '.join(sorted(found)) or 'none'}")
+        if found[topic] != msgtype:
+            raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
+
+    q_times, q_rows, f_times, f_rows = [], [], [], []
+    for item in iter_bag_messages(path, (joint_topic, force_topic)):
+        try:
+            if item.topic == joint_topic:
+                q_rows.append(joint_state_to_array(item.msg, spec))
+                q_times.append(item.timestamp_ns)
+            else:
+                f_rows.append(force_msg_to_array(item.msg, spec))
+                f_times.append(item.timestamp_ns)
+        except MessageRejected as err:
+            index = len(q_rows) if item.topic == joint_topic else len(f_rows)
+            raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
+    for topic, rows in ((joint_topic, q_rows), (force_topic, f_rows)):
+        if not rows:
+            raise BagError(f"bag {path} has no messages on {topic}")
+
+    q_order = np.argsort(np.array(q_times, dtype=np.int64), kind="stable")
+    f_order = np.argsort(np.array(f_times, dtype=np.int64), kind="stable")
+    q_ns = np.array(q_times, dtype=np.int64)[q_order]
+    f_ns = np.array(f_times, dtype=np.int64)[f_order]
+    q = np.stack(q_rows)[q_order]
+    f = np.stack(f_rows)[f_order]
+
+    held = np.searchsorted(f_ns, q_ns, side="right") - 1  # latest force at or before each joint state
+    keep = held >= 0
+    if not np.any(keep):
+        raise BagError(f"bag {path}: every joint state on {joint_topic} precedes the first force on {force_topic}")
+    return ReferenceTrack(times_s=q_ns[keep] / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]])
