@@ -1,0 +1,147 @@
+"""The live control loop behind the tracker and admittance nodes, with no ROS in it.
+
+``LiveLoop`` keeps the latest inputs with their arrival times, and on each
+``tick(now)`` either steps the controller or holds the last command:
+
+* stale or missing input (no joint states, forces or reference for longer than
+  ``staleness_timeout_s``): hold the last published command, report the change
+  once, resume when every input is fresh again;
+* an optional per-finger force cap: while a finger's measured force exceeds
+  its cap, that finger's flexion joints back off by ``cap_backoff_rad`` per tick
+  and its force reference is clamped to the cap;
+* every command is clipped to the joint limits and to ``max_step_rad`` from the
+  previous command.
+
+Times are seconds on any monotonic clock the caller uses (ROS time in nodes).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reforce_core.controllers.base import Controller, Observation, Reference
+from reforce_core.hand import HandSpec
+
+DEFAULT_MAX_STEP_RAD = 0.088
+
+
+@dataclass(frozen=True)
+class LiveLoopConfig:
+    """staleness_timeout_s (s); max_step_rad (rad per tick); force_cap_n: None, one cap for every
+    finger or one per finger (N); cap_backoff_rad: flexion back-off per tick while over the cap."""
+
+    staleness_timeout_s: float = 0.25
+    max_step_rad: float = DEFAULT_MAX_STEP_RAD
+    force_cap_n: tuple[float, ...] | float | None = None
+    cap_backoff_rad: float = 0.01
+
+    def __post_init__(self):
+        if not self.staleness_timeout_s > 0:
+            raise ValueError(f"staleness_timeout_s must be positive, got {self.staleness_timeout_s}")
+        if not self.max_step_rad > 0:
+            raise ValueError(f"max_step_rad must be positive, got {self.max_step_rad}")
+        if self.cap_backoff_rad < 0:
+            raise ValueError("cap_backoff_rad must be non-negative")
+        caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
+        if np.any(~np.isfinite(caps)) or np.any(caps <= 0):
+            raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
+
+    def caps(self, n_fingers: int) -> np.ndarray | None:
+        if self.force_cap_n is None:
+            return None
+        caps = np.atleast_1d(np.asarray(self.force_cap_n, dtype=float))
+        if caps.size == 1:
+            return np.full(n_fingers, float(caps[0]))
+        if caps.size != n_fingers:
+            raise ValueError(f"force_cap_n needs 1 or {n_fingers} values, got {caps.size}")
+        return caps
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """q_cmd: the command to publish (None before the first observation); holding: True when the
+    loop holds its last command; reason: why it holds (empty when running); changed: the state
+    changed on this tick (say so once); capped: fingers backed off by the force cap."""
+
+    q_cmd: np.ndarray | None
+    holding: bool
+    reason: str
+    changed: bool
+    capped: tuple[str, ...] = ()
+
+
+class LiveLoop:
+    """A controller behind input freshness, a force cap and command bounds."""
+
+    INPUTS = ("joint_states", "fingertip_force", "reference_joints", "reference_force")
+
+    def __init__(self, controller: Controller, spec: HandSpec, config: LiveLoopConfig = LiveLoopConfig()):
+        self.controller = controller
+        self.spec = spec
+        self.config = config
+        self._caps = config.caps(spec.n_fingers)
+        self._values: dict[str, np.ndarray] = {}
+        self._arrival: dict[str, float] = {}
+        self._last_cmd: np.ndarray | None = None
+        self._holding = True
+        self._reason = "waiting for inputs"
+        self._started = False
+
+    # ---------------------------------------------------------------- inputs
+    def update(self, which: str, value: np.ndarray, arrival_s: float) -> None:
+        """Store a validated input (``which`` in INPUTS) that arrived at ``arrival_s``."""
+        if which not in self.INPUTS:
+            raise KeyError(f"unknown input '{which}'; inputs: {', '.join(self.INPUTS)}")
+        self._values[which] = np.asarray(value, dtype=float).copy()
+        self._arrival[which] = float(arrival_s)
+
+    def _stale_inputs(self, now_s: float) -> list[str]:
+        return [name for name in self.INPUTS
+                if name not in self._arrival or now_s - self._arrival[name] > self.config.staleness_timeout_s]
+
+    # ------------------------------------------------------------------ tick
+    def tick(self, now_s: float) -> TickResult:
+        stale = self._stale_inputs(now_s)
+        if stale:
+            missing = [n for n in stale if n not in self._arrival]
+            reason = ("no " + ", ".join(missing) + " received yet") if missing else \
+                ("stale " + ", ".join(stale) + f" (older than {self.config.staleness_timeout_s:.3g} s)")
+            changed = not self._holding
+            self._holding, self._reason = True, reason
+            return TickResult(None if self._last_cmd is None else self._last_cmd.copy(), True, reason, changed)
+
+        q_obs = self._values["joint_states"]
+        force = self._values["fingertip_force"]
+        q_ref = self._values["reference_joints"]
+        force_ref = self._values["reference_force"].copy()
+        over = np.zeros(self.spec.n_fingers, dtype=bool)
+        if self._caps is not None:
+            over = force > self._caps
+            force_ref = np.minimum(force_ref, self._caps)
+        if not self._started:
+            self.controller.reset(q_obs)
+            self._last_cmd = self.spec.clip(q_obs.copy())
+            self._started = True
+        q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
+                           dtype=float)
+        if over.any():
+            flex = self.spec.flexion_mask
+            for finger in np.flatnonzero(over):
+                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+                q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints] - self.config.cap_backoff_rad)
+        step = self.config.max_step_rad
+        q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
+        changed = self._holding
+        self._holding, self._reason = False, ""
+        self._last_cmd = q_cmd
+        capped = tuple(self.spec.finger_names[i] for i in np.flatnonzero(over))
+        return TickResult(q_cmd.copy(), False, "", changed, capped)
+
+    @property
+    def holding(self) -> bool:
+        return self._holding
+
+    @property
+    def last_command(self) -> np.ndarray | None:
+        return None if self._last_cmd is None else self._last_cmd.copy()

@@ -1,0 +1,101 @@
+"""LiveLoop: hold on stale inputs, resume, force cap, bounded commands."""
+import numpy as np
+import pytest
+
+from reforce_core.controllers.base import Controller
+from reforce_core.live_loop import LiveLoop, LiveLoopConfig
+
+
+class JumpingController(Controller):
+    """Asks for a huge jump every step: the loop must bound it."""
+
+    name = "jumping"
+
+    def reset(self, q_initial):
+        self.steps = 0
+
+    def step(self, observation, reference):
+        self.steps += 1
+        return reference.q + 10.0
+
+
+def _feed(loop, spec, now, q=None, force=None, ref_q=None, ref_f=None, skip=()):
+    values = {"joint_states": q if q is not None else np.zeros(spec.n_joints),
+              "fingertip_force": force if force is not None else np.zeros(spec.n_fingers),
+              "reference_joints": ref_q if ref_q is not None else np.zeros(spec.n_joints),
+              "reference_force": ref_f if ref_f is not None else np.ones(spec.n_fingers)}
+    for name, value in values.items():
+        if name not in skip:
+            loop.update(name, value, now)
+
+
+def test_waits_for_every_input_before_commanding(hand_spec):
+    loop = LiveLoop(JumpingController(hand_spec), hand_spec)
+    _feed(loop, hand_spec, 0.0, skip=("reference_force",))
+    result = loop.tick(0.01)
+    assert result.q_cmd is None and result.holding and "reference_force" in result.reason
+
+
+def test_commands_are_bounded_and_inside_limits(hand_spec):
+    loop = LiveLoop(JumpingController(hand_spec), hand_spec, LiveLoopConfig(max_step_rad=0.05))
+    previous = np.zeros(hand_spec.n_joints)
+    for k in range(100):
+        _feed(loop, hand_spec, k * 0.01)
+        q_cmd = loop.tick(k * 0.01).q_cmd
+        assert np.all(q_cmd <= hand_spec.upper) and np.all(q_cmd >= hand_spec.lower)
+        assert np.max(np.abs(q_cmd - previous)) <= 0.05 + 1e-12
+        previous = q_cmd
+    np.testing.assert_allclose(previous, hand_spec.upper)
+
+
+def test_holds_once_on_stale_forces_and_resumes(hand_spec):
+    controller = JumpingController(hand_spec)
+    loop = LiveLoop(controller, hand_spec, LiveLoopConfig(staleness_timeout_s=0.1))
+    _feed(loop, hand_spec, 0.0)
+    first = loop.tick(0.0)
+    assert first.changed and not first.holding
+    # Forces stop; the others keep coming.
+    results = []
+    for k in range(1, 40):
+        _feed(loop, hand_spec, k * 0.01, skip=("fingertip_force",))
+        results.append(loop.tick(k * 0.01))
+    holding = [r for r in results if r.holding]
+    assert holding, "the loop must hold once forces are stale"
+    assert sum(r.changed for r in results) == 1, "say so once"
+    assert all(np.array_equal(r.q_cmd, holding[0].q_cmd) for r in holding)
+    assert "fingertip_force" in holding[0].reason
+    steps_while_holding = controller.steps
+    _feed(loop, hand_spec, 0.5)
+    resumed = loop.tick(0.5)
+    assert not resumed.holding and resumed.changed and controller.steps == steps_while_holding + 1
+
+
+def test_force_cap_backs_the_finger_off(hand_spec):
+    class Hold(Controller):
+        def reset(self, q_initial):
+            pass
+
+        def step(self, observation, reference):
+            return reference.q
+
+    q_ref = np.clip(np.full(hand_spec.n_joints, 1.0), hand_spec.lower, hand_spec.upper)
+    loop = LiveLoop(Hold(hand_spec), hand_spec, LiveLoopConfig(force_cap_n=2.0, cap_backoff_rad=0.02))
+    _feed(loop, hand_spec, 0.0, q=q_ref, ref_q=q_ref)
+    start = loop.tick(0.0).q_cmd
+    force = np.zeros(hand_spec.n_fingers)
+    index = hand_spec.finger_names.index("index")
+    force[index] = 3.0
+    _feed(loop, hand_spec, 0.01, q=q_ref, ref_q=q_ref, force=force)
+    result = loop.tick(0.01)
+    assert result.capped == ("index",)
+    for finger, joints in enumerate(hand_spec.finger_joint_indices):
+        for j in joints:
+            expected = start[j] - 0.02 if finger == index and hand_spec.flexion_mask[j] else start[j]
+            assert result.q_cmd[j] == pytest.approx(expected)
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="staleness_timeout_s"):
+        LiveLoopConfig(staleness_timeout_s=0)
+    with pytest.raises(ValueError, match="force_cap_n"):
+        LiveLoopConfig(force_cap_n=-1.0)
