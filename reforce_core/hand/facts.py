@@ -96,3 +96,30 @@ LINK_MASS = {
 # The vendor URDF declares damping 1 and friction 1 on every joint.
 URDF_JOINT_DAMPING = 1.0
 URDF_JOINT_FRICTION = 1.0
+
+
+# ---------------------------------------------------------------- xArm7
+@dataclass(frozen=True)
+class ArmJointFact:
+    name: str
+    body: str
+    pos: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]  # as given; normalised by the author
+    lower: float
+    upper: float
+    mass: float
+
+
+XARM_BASE_BODY = "link_base"
+XARM_BASE_POS = (0.0, 0.0, 0.12)
+XARM_BASE_MASS = 0.886
+XARM_JOINTS: tuple[ArmJointFact, ...] = (
+    ArmJointFact("joint1", "link1", (0, 0, 0.267), (1, 0, 0, 0), -6.28319, 6.28319, 2.382),
+    ArmJointFact("joint2", "link2", (0, 0, 0), (1, -1, 0, 0), -2.059, 2.0944, 1.869),
+    ArmJointFact("joint3", "link3", (0, -0.293, 0), (1, 1, 0, 0), -6.28319, 6.28319, 1.638),
+    ArmJointFact("joint4", "link4", (0.0525, 0, 0), (1, 1, 0, 0), -0.19198, 3.927, 1.727),
+    ArmJointFact("joint5", "link5", (0.0775, -0.3425, 0), (1, 1, 0, 0), -6.28319, 6.28319, 1.320),
+    ArmJointFact("joint6", "link6", (0, 0, 0), (1, 1, 0, 0), -1.69297, 3.14159, 1.325),
+    ArmJointFact("joint7", "link7", (0.076, 0.097, 0), (1, -1, 0, 0), -6.28319, 6.28319, 0.170),
+)
+XARM_HOME = (0.0, -0.247, 0.0, 0.909, 0.0, 1.15644, 0.0)

@@ -63,12 +63,16 @@ class HandSim:
     """The hand and one object in MuJoCo, driven by joint position commands."""
 
     def __init__(self, spec: HandSpec, obj: ObjectParams, placement: ScenePlacement,
-                 config: SimConfig = SimConfig(), sensor_seed: int = 0):
+                 config: SimConfig = SimConfig(), sensor_seed: int = 0, with_arm: bool = False):
+        """``with_arm``: mount the hand on the xArm7 (palm moved by inverse kinematics) instead of a
+        mocap palm (moved directly)."""
         self.spec = spec
         self.obj = obj
         self.placement = placement
         self.config = config
-        self.model = mujoco.MjModel.from_xml_string(build_scene_xml(spec, obj, placement, config.physics_dt_s))
+        self.with_arm = with_arm
+        self.model = mujoco.MjModel.from_xml_string(
+            build_scene_xml(spec, obj, placement, config.physics_dt_s, with_arm=with_arm))
         self.data = mujoco.MjData(self.model)
         self._qpos_adr = np.array([self.model.joint(j).qposadr[0] for j in spec.joint_names])
         self._qvel_adr = np.array([self.model.joint(j).dofadr[0] for j in spec.joint_names])
@@ -76,7 +80,9 @@ class HandSim:
         self._touch_adr = np.array([self.model.sensor(s).adr[0] for s in spec.touch_sensors])
         self._object_body = self.model.body(OBJECT_BODY).id
         self._object_qpos_adr = self.model.joint("object_free").qposadr[0]
+        self._base_body = self.model.body(spec.base_frame).id
         self._mocap_id = self.model.body(spec.base_frame).mocapid[0]
+        self.arm = ArmIK(self.model) if with_arm else None
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
@@ -89,6 +95,8 @@ class HandSim:
         q = self.spec.clip(np.zeros(self.spec.n_joints) if q_initial is None else np.asarray(q_initial, float))
         self.data.qpos[self._qpos_adr] = q
         self.data.ctrl[self._ctrl_id] = q
+        if self.arm is not None:
+            self.arm.go_home(self.data)
         self.set_object_supported(True)
         mujoco.mj_forward(self.model, self.data)
         self.sensor.reset()
@@ -108,7 +116,12 @@ class HandSim:
         self._last_reading = self.sensor.measure(self.force_true())
 
     def set_palm_pose(self, position_m: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
-        """Move the mocap-driven palm (hand base) to a world pose."""
+        """Send the palm (hand base) to a world pose: directly for a mocap palm; through inverse
+        kinematics and the arm's position actuators when mounted on the xArm7."""
+        if self.arm is not None:
+            self.arm.track(self.data, self._base_body, np.asarray(position_m, dtype=float),
+                           None if quat_wxyz is None else np.asarray(quat_wxyz, dtype=float))
+            return
         self.data.mocap_pos[self._mocap_id] = position_m
         if quat_wxyz is not None:
             self.data.mocap_quat[self._mocap_id] = quat_wxyz
@@ -139,6 +152,9 @@ class HandSim:
         return self._last_reading.copy()
 
     def palm_pose(self) -> np.ndarray:
+        """Hand base pose in the world: position (m) and quaternion (w, x, y, z)."""
+        if self.arm is not None:
+            return np.concatenate([self.data.xpos[self._base_body], self.data.xquat[self._base_body]])
         return np.concatenate([self.data.mocap_pos[self._mocap_id], self.data.mocap_quat[self._mocap_id]])
 
     def object_pose(self) -> np.ndarray:
@@ -147,3 +163,57 @@ class HandSim:
     @property
     def time_s(self) -> float:
         return float(self.data.time)
+
+
+class ArmIK:
+    """Damped least-squares inverse kinematics for the xArm7 joints carrying the hand."""
+
+    def __init__(self, model: mujoco.MjModel, damping: float = 1e-3, iterations: int = 30):
+        from reforce_core.hand import facts
+
+        self.model = model
+        self.joint_names = tuple(j.name for j in facts.XARM_JOINTS)
+        self.home = np.array(facts.XARM_HOME, dtype=float)
+        self._qpos_adr = np.array([model.joint(j).qposadr[0] for j in self.joint_names])
+        self._dof_adr = np.array([model.joint(j).dofadr[0] for j in self.joint_names])
+        self._ctrl_id = np.array([model.actuator(j).id for j in self.joint_names])
+        self._lower = model.jnt_range[[model.joint(j).id for j in self.joint_names], 0]
+        self._upper = model.jnt_range[[model.joint(j).id for j in self.joint_names], 1]
+        self.damping = damping
+        self.iterations = iterations
+        self._scratch = mujoco.MjData(model)
+
+    def go_home(self, data: mujoco.MjData) -> None:
+        data.qpos[self._qpos_adr] = self.home
+        data.ctrl[self._ctrl_id] = self.home
+
+    def solve(self, data: mujoco.MjData, body: int, position: np.ndarray, quat: np.ndarray | None) -> np.ndarray:
+        """Arm joint angles (rad) that put ``body`` at the target, starting from the current pose."""
+        scratch = self._scratch
+        scratch.qpos[:] = data.qpos
+        target_rot = None
+        if quat is not None:
+            target_rot = np.empty(9)
+            mujoco.mju_quat2Mat(target_rot, quat)
+            target_rot = target_rot.reshape(3, 3)
+        jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        for _ in range(self.iterations):
+            mujoco.mj_kinematics(self.model, scratch)
+            mujoco.mj_comPos(self.model, scratch)
+            error = [position - scratch.xpos[body]]
+            if target_rot is not None:
+                current = scratch.xmat[body].reshape(3, 3)
+                rot_err = target_rot @ current.T
+                error.append(0.5 * np.array([rot_err[2, 1] - rot_err[1, 2], rot_err[0, 2] - rot_err[2, 0],
+                                             rot_err[1, 0] - rot_err[0, 1]]))
+            err = np.concatenate(error)
+            if np.linalg.norm(err) < 1e-6:
+                break
+            mujoco.mj_jacBody(self.model, scratch, jacp, jacr, body)
+            jac = np.vstack([jacp, jacr] if target_rot is not None else [jacp])[:, self._dof_adr]
+            step = jac.T @ np.linalg.solve(jac @ jac.T + self.damping * np.eye(jac.shape[0]), err)
+            scratch.qpos[self._qpos_adr] = np.clip(scratch.qpos[self._qpos_adr] + step, self._lower, self._upper)
+        return scratch.qpos[self._qpos_adr].copy()
+
+    def track(self, data: mujoco.MjData, body: int, position: np.ndarray, quat: np.ndarray | None) -> None:
+        data.ctrl[self._ctrl_id] = self.solve(data, body, position, quat)

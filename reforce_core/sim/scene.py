@@ -9,10 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
+import mujoco
 import numpy as np
 
 from reforce_core.hand import HandSpec
-from reforce_core.hand.authoring import matrix_to_quat_wxyz
+from reforce_core.hand.authoring import ARM_FILE, ARM_FLANGE_BODY, matrix_to_quat_wxyz
+from reforce_core.paths import models_dir
 from reforce_core.sim.objects import ObjectParams
 
 # Columns: the hand base frame's x, y, z axes expressed in the world.
@@ -21,6 +23,8 @@ DEFAULT_PALM_POSITION_M = (0.0, 0.0, 0.3)
 OBJECT_BODY = "object"
 OBJECT_GEOM = "object_geom"
 OBJECT_SUPPORT = "object_support"
+ARM_MOUNT_BODY = "xarm_mount"
+ARM_HOME_KEY = "home"
 
 
 @dataclass(frozen=True)
@@ -47,8 +51,47 @@ def contact_attributes(obj: ObjectParams) -> dict[str, str]:
     return {"solref": _fmt([obj.contact_timeconst_s, obj.contact_dampratio]), "solimp": solimp}
 
 
-def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement, physics_dt_s: float) -> str:
-    """MJCF text of the hand (from ``spec.mjcf_path``) with a mocap palm and ``obj`` in front of it."""
+def _arm_mount_pose(arm_root: ET.Element, hand_position: np.ndarray, hand_axes: np.ndarray) -> tuple:
+    """World pose of the arm's mount so that, at the home keyframe, the flange (where the hand base
+    sits) is at (hand_position, hand_axes)."""
+    model = mujoco.MjModel.from_xml_string(ET.tostring(arm_root, encoding="unicode"))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(ARM_HOME_KEY).id)
+    mujoco.mj_kinematics(model, data)
+    flange_rot = data.body(ARM_FLANGE_BODY).xmat.reshape(3, 3)
+    flange_pos = data.body(ARM_FLANGE_BODY).xpos
+    mount_rot = hand_axes @ flange_rot.T
+    mount_pos = hand_position - mount_rot @ flange_pos
+    return mount_pos, matrix_to_quat_wxyz(mount_rot)
+
+
+def _insert_arm(root: ET.Element, hand_base: ET.Element, placement: "ScenePlacement") -> None:
+    """Mount the hand base on the xArm7 flange; place the arm so the home pose puts the palm where
+    ``placement`` says."""
+    arm_root = ET.parse(models_dir() / ARM_FILE).getroot()
+    mount_pos, mount_quat = _arm_mount_pose(arm_root, np.asarray(placement.palm_position_m, dtype=float),
+                                            BASE_AXES_IN_WORLD)
+    root.find("default").extend(list(arm_root.find("default")))
+    worldbody = root.find("worldbody")
+    mount = ET.SubElement(worldbody, "body", name=ARM_MOUNT_BODY, pos=_fmt(mount_pos), quat=_fmt(mount_quat))
+    arm_base = arm_root.find("worldbody").find("body")
+    mount.append(arm_base)
+    flange = arm_base.find(f".//body[@name='{ARM_FLANGE_BODY}']")
+    worldbody.remove(hand_base)
+    for attr in ("mocap", "pos", "quat"):
+        hand_base.attrib.pop(attr, None)
+    flange.append(hand_base)
+    actuator = root.find("actuator")
+    actuator.extend(list(arm_root.find("actuator")))
+
+
+def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement, physics_dt_s: float,
+                    with_arm: bool = False) -> str:
+    """MJCF text of the hand (from ``spec.mjcf_path``) with ``obj`` in front of it.
+
+    The palm is a mocap body by default; ``with_arm`` mounts it on the xArm7 flange instead
+    (models/xarm7.xml), the arm placed so that its home configuration puts the palm at
+    ``placement.palm_position_m``."""
     root = ET.parse(spec.mjcf_path).getroot()
     option = root.find("option")
     if option is None:
@@ -73,5 +116,8 @@ def build_scene_xml(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement
     equality = root.find("equality")
     if equality is None:
         equality = ET.SubElement(root, "equality")
-    ET.SubElement(equality, "weld", name=OBJECT_SUPPORT, body1=OBJECT_BODY, solref="0.004 1", solimp="0.95 0.99 0.001", active="true")
+    ET.SubElement(equality, "weld", name=OBJECT_SUPPORT, body1=OBJECT_BODY, solref="0.004 1",
+                  solimp="0.95 0.99 0.001", active="true")
+    if with_arm:
+        _insert_arm(root, base, placement)
     return ET.tostring(root, encoding="unicode")
