@@ -28,8 +28,9 @@ class EpisodeRecord:
     """A simulated grasp episode.
 
     ``params`` holds everything needed to re-create it (object family and
-    parameters, pose, trajectory parameters, sensor model); ``seed`` alone
-    reproduces it with the generator config it was made with.
+    parameters, pose, trajectory parameters, sensor model); ``seed`` is the
+    dataset's base seed, and (seed, episode_index) with the generator config
+    it was made with reproduce it exactly.
     """
 
     episode_index: int
