@@ -1,0 +1,65 @@
+"""``reforce train``: train the ReForce tracker on a dataset folder."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def parse_mixture(text: str) -> tuple[float, float, float]:
+    """"0.7,0.2,0.1" -> fractions of (Base, reference-stall, pose-drift) samples."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--mixture must be three numbers base,stall,drift (e.g. 0.7,0.2,0.1), got {text!r}") from None
+    if len(values) != 3:
+        raise ValueError(f"--mixture must be three numbers base,stall,drift (e.g. 0.7,0.2,0.1), got {text!r}")
+    return values
+
+
+def _train(args) -> int:
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrainConfig
+    from reforce_core.tracker.train import train_tracker
+
+    defaults = TrainConfig()
+    samples = SampleConfig(mixture=parse_mixture(args.mixture) if args.mixture else SampleConfig().mixture,
+                           label_joints=args.label_joints)
+    config = TrainConfig(
+        epochs=args.epochs if args.epochs is not None else defaults.epochs,
+        steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
+        batch_size=args.batch_size if args.batch_size is not None else defaults.batch_size,
+        seed=args.seed,
+        shuffle_buffer_samples=args.shuffle_buffer or defaults.shuffle_buffer_samples,
+        samples=samples,
+        policy=PolicyConfig(input_variant=args.input_variant),
+    )
+    reader = DatasetReader(args.data)
+    result = train_tracker(reader, Path(args.out), config, resume=args.resume, progress=not args.quiet)
+    history = result.history
+    last = f"val loss {history['val_loss'][-1]:.4e}" if history["val_loss"] else "no epochs run"
+    print(f"wrote {result.final_checkpoint} ({last}; initial {history['initial_val_loss']:.4e})")
+    return 0
+
+
+def register(sub) -> None:
+    from reforce_core.tracker.config import DEFAULT_INPUT_VARIANT, INPUT_VARIANTS, LABEL_JOINT_SOURCES
+
+    p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
+                       description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
+                                   "lr 1e-3, wd 1e-5, batch 1024, 20 epochs x 500 steps, mixture 70/20/10). "
+                                   "Writes RUN/checkpoints/epoch_NNN.pt each epoch, RUN/history.json, "
+                                   "RUN/loss.png and the final RUN/tracker.pt.")
+    p.add_argument("--data", required=True, help="dataset folder (reforce gen-data output)")
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (default 20)")
+    p.add_argument("--steps-per-epoch", type=int, default=None, help="optimizer steps per epoch (default 500)")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per step (default 1024)")
+    p.add_argument("--seed", type=int, default=0, help="seed of weights, sampling and augmentation (default 0)")
+    p.add_argument("--mixture", default=None, help="fractions base,stall,drift (default 0.7,0.2,0.1)")
+    p.add_argument("--input-variant", default=DEFAULT_INPUT_VARIANT, choices=list(INPUT_VARIANTS),
+                   help=f"policy inputs (default {DEFAULT_INPUT_VARIANT})")
+    p.add_argument("--label-joints", default="commanded", choices=list(LABEL_JOINT_SOURCES),
+                   help="joint array of targets and action labels (default commanded = q_cmd)")
+    p.add_argument("--shuffle-buffer", type=int, default=None, help="shuffle buffer capacity in samples (default 65536)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)

@@ -1,0 +1,90 @@
+"""Training: it learns, it is reproducible, it resumes exactly, and `reforce train` reads a dataset folder."""
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from reforce_core.cli import main as reforce_main
+from reforce_core.data.storage import DatasetReader, write_dataset
+from reforce_core.tracker.checkpoint import load_checkpoint
+from reforce_core.tracker.cli import parse_mixture
+from reforce_core.tracker.config import PolicyConfig
+from reforce_core.tracker.runtime import ReForceTracker
+from reforce_core.tracker.train import train_tracker
+from tracker_synthetic import synthetic_records, tiny_config
+
+torch.set_num_threads(1)
+
+
+def same_weights(a, b) -> bool:
+    sa, sb = load_checkpoint(a)["state_dict"], load_checkpoint(b)["state_dict"]
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_short_training_lowers_the_validation_loss(tiny_source, tmp_path):
+    result = train_tracker(tiny_source, tmp_path / "run", tiny_config(epochs=3, steps_per_epoch=25, batch_size=128),
+                           progress=False)
+    history = result.history
+    assert history["val_loss"][-1] < 0.5 * history["initial_val_loss"], history
+    assert (tmp_path / "run" / "loss.png").stat().st_size > 1000
+    assert sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir()) == [
+        "epoch_001.pt", "epoch_002.pt", "epoch_003.pt"]
+    assert json.loads((tmp_path / "run" / "history.json").read_text())["val_loss"] == history["val_loss"]
+
+
+def test_same_seed_same_weights_and_resume_matches_an_uninterrupted_run(tiny_source, tiny_run, tmp_path):
+    again = train_tracker(tiny_source, tmp_path / "again", tiny_config(), progress=False)
+    assert same_weights(again.final_checkpoint, tiny_run.final_checkpoint)
+    other_seed = train_tracker(tiny_source, tmp_path / "seed1", tiny_config(seed=1), progress=False)
+    assert not same_weights(other_seed.final_checkpoint, tiny_run.final_checkpoint)
+    # Interrupted after epoch 1, then resumed to 2 epochs.
+    train_tracker(tiny_source, tmp_path / "split", tiny_config(epochs=1), progress=False)
+    with pytest.raises(ValueError, match="--resume"):
+        train_tracker(tiny_source, tmp_path / "split", tiny_config(), progress=False)
+    with pytest.raises(ValueError, match="batch_size"):
+        train_tracker(tiny_source, tmp_path / "split", tiny_config(batch_size=32), resume=True, progress=False)
+    resumed = train_tracker(tiny_source, tmp_path / "split", tiny_config(), resume=True, progress=False)
+    assert same_weights(resumed.final_checkpoint, tiny_run.final_checkpoint)
+    assert resumed.history["val_loss"] == pytest.approx(tiny_run.history["val_loss"], rel=1e-12)
+    with pytest.raises(ValueError, match="no epoch checkpoint"):
+        train_tracker(tiny_source, tmp_path / "fresh", tiny_config(), resume=True, progress=False)
+
+
+def test_input_variant_changes_the_model_input(tiny_source, tmp_path, hand_spec):
+    config = tiny_config(epochs=1, steps_per_epoch=2, policy=PolicyConfig(input_variant="state_force_target"))
+    result = train_tracker(tiny_source, tmp_path / "variant", config, progress=False)
+    tracker = ReForceTracker.from_checkpoint(result.final_checkpoint, hand_spec)
+    assert tracker.input_variant == "state_force_target"
+    assert tracker.policy.input_dim == hand_spec.n_joints + 2 * hand_spec.n_fingers
+
+
+def test_reforce_train_reads_a_dataset_folder(hand_spec, tmp_path, capsys):
+    records = synthetic_records(hand_spec, 20, n_steps=25)
+    records[3].failed = True
+    write_dataset(tmp_path / "data", records, shard_size=8, hand_spec=hand_spec)
+    assert len(DatasetReader(tmp_path / "data")) == 20
+    argv = ["train", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"), "--epochs", "1",
+            "--steps-per-epoch", "3", "--batch-size", "32", "--seed", "2", "--mixture", "0.5,0.3,0.2",
+            "--input-variant", "pose_reference", "--shuffle-buffer", "300", "--quiet"]
+    assert reforce_main(argv) == 0
+    assert "tracker.pt" in capsys.readouterr().out
+    payload = load_checkpoint(tmp_path / "run" / "tracker.pt")
+    assert payload["training_config"]["samples"]["mixture"] == [0.5, 0.3, 0.2]
+    assert payload["training_config"]["seed"] == 2 and payload["input_variant"] == "pose_reference"
+    assert payload["dataset_summary"]["episodes"] == 20 and payload["dataset_summary"]["failed"] == 1
+    # Resume to a second epoch through the CLI.
+    argv[argv.index("--epochs") + 1] = "2"
+    assert reforce_main(argv + ["--resume"]) == 0
+    assert load_checkpoint(tmp_path / "run" / "tracker.pt")["epoch"] == 2
+    # A user error is one line and exit status 2.
+    assert reforce_main(["train", "--data", str(tmp_path / "absent"), "--out", str(tmp_path / "x")]) == 2
+    assert reforce_main(argv[:-1] + ["--quiet", "--mixture", "0.5,0.5"]) == 2
+    assert "base,stall,drift" in capsys.readouterr().err
+
+
+def test_parse_mixture():
+    assert parse_mixture("0.7,0.2,0.1") == (0.7, 0.2, 0.1)
+    with pytest.raises(ValueError):
+        parse_mixture("a,b,c")
