@@ -3,11 +3,22 @@
 One distribution holds the three layers (reforce_core, reforce_msgs_py,
 reforce_ros): colcon builds it on a ROS 2 Jazzy install, pip installs it here.
 """
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "reforce_ros"
+
+
+def share_tree(folder: str) -> list[tuple[str, list[str]]]:
+    """data_files entries installing every file under ``folder`` to share/PACKAGE/<same path>."""
+    entries = []
+    for directory, _, files in os.walk(folder):
+        paths = [os.path.join(directory, f) for f in sorted(files) if not f.startswith(".")]
+        if paths:
+            entries.append((os.path.join("share", PACKAGE, directory), paths))
+    return entries
 
 NODES = [
     "sim_driver_node",
@@ -27,8 +38,7 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/models", glob("models/*.*")),
-        (f"share/{PACKAGE}/bags", glob("bags/**/*", recursive=True)),
-    ],
+    ] + share_tree("bags"),
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="ReForce maintainers",
