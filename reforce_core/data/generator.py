@@ -33,6 +33,10 @@ CONTACT_THRESHOLD_N = 0.05
 LIFT_DURATION_S = 0.5
 HOLD_SLIP_LIMIT_M = 0.02
 PHASE_ID = {name: i for i, name in enumerate(PHASES)}
+MOTION_MODES = ("force_regulated", "squeeze_depth")
+EARLY_CONTACT_N = 0.2          # measured force that stops a finger's approach before its planned contact time
+MAX_REGULATION_STEP_RAD = 0.02  # largest change of a finger's force-regulation coordinate per control step
+REGULATION_RANGE_RAD = (-0.4, 0.6)
 
 
 def _positive(name: str, value) -> None:
@@ -85,6 +89,18 @@ class GeneratorConfig:
     partial_release_fraction: tuple[float, float] = (0.2, 0.6)
     residual_force_prob: float = 0.25
     lift_height_m: tuple[float, float] = (0.0, 0.02)
+    # How fingers move beyond contact: "force_regulated" (default) drives each finger by an
+    # integral law on its measured fingertip force toward a per-finger target-force profile;
+    # "squeeze_depth" replays a planned squeeze depth open-loop.
+    motion_mode: str = "force_regulated"
+    force_level_mean_n: float = 1.0
+    compliant_force_level_mean_n: float = 0.35
+    force_level_range_n: tuple[float, float] = (0.15, 5.0)
+    compliant_force_level_range_n: tuple[float, float] = (0.1, 1.5)
+    force_gain_rad_per_ns: tuple[float, float] = (0.1, 0.6)
+    residual_force_range_n: tuple[float, float] = (0.05, 0.3)
+    retreat_rad: tuple[float, float] = (0.05, 0.3)
+    object_jitter_m: tuple[float, float] = (0.0, 0.006)
 
     def __post_init__(self):
         if not self.object_families:
@@ -110,7 +126,15 @@ class GeneratorConfig:
                      "object_along_finger_m", "thumb_opposition_rad", "missing_contact_margin_rad",
                      "partial_release_fraction"):
             _range(name, getattr(self, name))
-        for name in ("palm_gap_m", "hold_modulation", "lift_height_m"):
+        if self.motion_mode not in MOTION_MODES:
+            raise ValueError(f"generator config field 'motion_mode' must be one of {', '.join(MOTION_MODES)}, "
+                             f"got {self.motion_mode!r}")
+        for name in ("force_level_range_n", "compliant_force_level_range_n", "force_gain_rad_per_ns",
+                     "residual_force_range_n", "retreat_rad"):
+            _range(name, getattr(self, name))
+        for name in ("force_level_mean_n", "compliant_force_level_mean_n"):
+            _positive(name, getattr(self, name))
+        for name in ("palm_gap_m", "hold_modulation", "lift_height_m", "object_jitter_m"):
             _range(name, getattr(self, name), allow_zero=True)
         for name in ("synthesis_close_s", "squeeze_depth_scale_rad", "compliant_squeeze_depth_scale_rad",
                      "max_squeeze_depth_rad"):
@@ -260,9 +284,69 @@ def _piecewise(times: np.ndarray, knots: list[tuple[float, float]]) -> np.ndarra
     return out
 
 
+@dataclass
+class ForceRegulatedPlan:
+    """What the force-regulated demonstrator needs, per control step t and finger i.
+
+    q_approach [T, J] (rad): the planned open -> contact path (held at the contact pose after it);
+    force_target [T, F] (N): the intended fingertip force; retreat [T, F] (rad): how far the finger
+    opens after the release; gain [F] (rad/(N·s)): the integral gain of each finger's force law;
+    contact_time_s [F]: when each finger switches from its approach to force regulation.
+    """
+
+    times: np.ndarray
+    q_approach: np.ndarray
+    force_target: np.ndarray
+    retreat: np.ndarray
+    gain: np.ndarray
+    contact_time_s: np.ndarray
+
+
+class ForceRegulatedDemonstrator:
+    """Turns a ForceRegulatedPlan into joint commands from the measured forces, step by step.
+
+    Each finger follows its approach path until its planned contact time, or stops advancing
+    earlier if its measured force exceeds EARLY_CONTACT_N. From then on a scalar coordinate s_i
+    along the finger's flexion joints integrates the force error:
+    s_i <- s_i + dt * gain_i * (F_target_i - F_measured_i), bounded per step; the command is
+    the approach pose + (s_i - retreat_i) along the flexion joints. A finger whose object is
+    farther than planned keeps closing until it feels the target force; one that touches early
+    stops, so the demonstrations contain force-driven corrections, not only a replayed path.
+    """
+
+    def __init__(self, plan: ForceRegulatedPlan, spec: HandSpec, control_dt_s: float):
+        self.plan = plan
+        self.spec = spec
+        self.dt = control_dt_s
+        self.regulation = np.zeros(spec.n_fingers)
+        self.engaged = np.zeros(spec.n_fingers, dtype=bool)
+        self.frozen_pose = plan.q_approach[0].copy()
+        self._directions = [spec.flexion_mask[list(j)].astype(float) for j in spec.finger_joint_indices]
+
+    def command(self, t: int, measured_force: np.ndarray) -> np.ndarray:
+        plan, spec = self.plan, self.spec
+        time_s = plan.times[t]
+        q = np.empty(spec.n_joints)
+        for finger, joints in enumerate(spec.finger_joint_indices):
+            idx = list(joints)
+            if not self.engaged[finger]:
+                if time_s >= plan.contact_time_s[finger] or measured_force[finger] > EARLY_CONTACT_N:
+                    self.engaged[finger] = True
+                else:
+                    self.frozen_pose[idx] = plan.q_approach[t, idx]
+            if self.engaged[finger]:
+                error = plan.force_target[t, finger] - measured_force[finger]
+                step = np.clip(self.dt * plan.gain[finger] * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+                self.regulation[finger] = np.clip(self.regulation[finger] + step, *REGULATION_RANGE_RAD)
+            offset = self.regulation[finger] - plan.retreat[t, finger]
+            q[idx] = self.frozen_pose[idx] + offset * self._directions[finger]
+        return spec.clip(q)
+
+
 def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Generator,
-                 spec: HandSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-    """Commanded joints [T, J] (rad), phase ids [T], palm lift [T] (m) and the drawn parameters."""
+                 spec: HandSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, ForceRegulatedPlan]:
+    """Open-loop commanded joints [T, J] (rad), phase ids [T], palm lift [T] (m), the drawn
+    parameters, and the force-regulated plan (used when ``motion_mode`` is "force_regulated")."""
     u = lambda pair: float(rng.uniform(*pair))  # noqa: E731
     t_approach, t_close, t_squeeze = u(config.approach_s), u(config.close_s), u(config.squeeze_s)
     t_hold, t_release, t_rest = u(config.hold_s), u(config.release_s), u(config.rest_s)
@@ -280,6 +364,14 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
 
     depth_scale = config.compliant_squeeze_depth_scale_rad if family.obj.compliant else config.squeeze_depth_scale_rad
     q_cmd = np.empty((times.size, spec.n_joints))
+    q_approach = np.empty((times.size, spec.n_joints))
+    force_target = np.zeros((times.size, spec.n_fingers))
+    retreat = np.zeros((times.size, spec.n_fingers))
+    gains = np.zeros(spec.n_fingers)
+    contact_times = np.zeros(spec.n_fingers)
+    compliant = family.obj.compliant
+    level_mean = config.compliant_force_level_mean_n if compliant else config.force_level_mean_n
+    level_range = config.compliant_force_level_range_n if compliant else config.force_level_range_n
     finger_params = []
     for finger, joints in enumerate(spec.finger_joint_indices):
         idx = list(joints)
@@ -301,6 +393,24 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
         # Approach: open -> contact pose.
         alpha = _min_jerk((times - close_start) / max(t_contact - close_start, dt))
         q_finger = family.q_open[idx][None, :] + alpha[:, None] * (q_target - family.q_open[idx])[None, :]
+        q_approach[:, idx] = q_finger
+        # Force-regulated mode: a target-force profile and a retreat after the release.
+        level = 0.0 if missing else float(np.clip(rng.exponential(level_mean), *level_range))
+        residual_level = u(config.residual_force_range_n) if (residual and not missing) else 0.0
+        force_knots = [(t_contact, 0.0), (squeeze_end, level), (hold_end, level)]
+        if partial:
+            force_knots += [(partial_end, level * partial_fraction)]
+        force_knots += [(release_end, residual_level), (duration, residual_level)]
+        target = _piecewise(times, force_knots)
+        target[times < t_contact] = 0.0
+        hold_mask = (times >= squeeze_end) & (times < hold_end)
+        target[hold_mask] *= 1.0 + modulation * np.sin(2 * np.pi * mod_freq * (times[hold_mask] - squeeze_end))
+        force_target[:, finger] = target
+        retreat_to = 0.0 if residual_level > 0 else u(config.retreat_rad)
+        retreat[:, finger] = _piecewise(times, [(partial_end, 0.0), (release_end, retreat_to)])
+        lo, hi = np.log(config.force_gain_rad_per_ns)
+        gains[finger] = float(np.exp(rng.uniform(lo, hi)))
+        contact_times[finger] = t_contact
         # Beyond contact: a scalar squeeze coordinate along the flexion joints.
         knots = [(t_contact, 0.0), (squeeze_end, depth), (hold_end, depth)]
         if partial:
@@ -315,7 +425,9 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
         finger_params.append(dict(stagger_s=stagger, missing=missing, squeeze_depth_rad=depth,
                                   hold_modulation=modulation, modulation_hz=mod_freq,
                                   partial_fraction=partial_fraction if partial else None,
-                                  release_to_rad=release_to, residual=residual))
+                                  release_to_rad=release_to, residual=residual, force_level_n=level,
+                                  residual_force_n=residual_level, retreat_rad=retreat_to,
+                                  force_gain_rad_per_ns=float(gains[finger]), contact_time_s=t_contact))
     q_cmd = spec.clip(q_cmd)
     phase = np.full(times.size, PHASE_ID["approach"], dtype=np.int8)
     for name, start in (("close", close_start), ("squeeze", contact_time), ("hold", squeeze_end),
@@ -327,8 +439,10 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
     params = dict(timeline_s=dict(close_start=close_start, contact=contact_time, squeeze_end=squeeze_end,
                                   hold_end=hold_end, partial_end=partial_end, release_end=release_end,
                                   duration=duration),
-                  partial_release=partial, lift_height_m=lift_height, fingers=finger_params)
-    return q_cmd, phase, lift, params
+                  partial_release=partial, lift_height_m=lift_height, motion_mode=config.motion_mode,
+                  fingers=finger_params)
+    regulated = ForceRegulatedPlan(times, q_approach, force_target, retreat, gains, contact_times)
+    return q_cmd, phase, lift, params, regulated
 
 
 def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
@@ -339,9 +453,19 @@ def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int
     family = _cached_family(json.dumps(config.to_dict(), sort_keys=True), family_index, base_seed)
     rng = np.random.default_rng([base_seed, episode_index, 2])
     sensor_seed = int(rng.integers(2**31))
-    q_plan, phase, lift, plan_params = plan_episode(config, family, rng, spec)
-    sim = HandSim(spec, family.obj, family.placement, config.sim_config, sensor_seed=sensor_seed)
+    q_plan, phase, lift, plan_params, regulated = plan_episode(config, family, rng, spec)
+    # The object sits a little off where the grasp was synthesised, so contact comes earlier or
+    # later than planned.
+    jitter = rng.normal(size=3)
+    jitter *= float(rng.uniform(*config.object_jitter_m)) / max(np.linalg.norm(jitter), 1e-12)
+    nominal = np.asarray(family.placement.object_in_base_m, dtype=float)
+    jittered = nominal + jitter
+    jittered[0] = max(jittered[0], nominal[0] - float(config.palm_gap_m[0]) + 0.001)  # never inside the palm
+    placement = ScenePlacement(family.placement.palm_position_m, tuple(float(v) for v in jittered))
+    sim = HandSim(spec, family.obj, placement, config.sim_config, sensor_seed=sensor_seed)
     sim.reset(q_plan[0])
+    demonstrator = ForceRegulatedDemonstrator(regulated, spec, sim.config.control_dt_s) \
+        if config.motion_mode == "force_regulated" else None
     n = q_plan.shape[0]
     rec = {k: np.zeros((n, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
                                             ("force", spec.n_fingers), ("force_true", spec.n_fingers),
@@ -355,17 +479,21 @@ def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int
         rec["force_true"][t] = sim.force_true()
         rec["palm_pose"][t] = sim.palm_pose()
         rec["object_pose"][t] = sim.object_pose()
-        rec["q_cmd"][t] = q_plan[t]
+        q_command = q_plan[t] if demonstrator is None else demonstrator.command(t, rec["force"][t])
+        rec["q_cmd"][t] = q_command
         if t * sim.config.control_dt_s >= hold_start:
             sim.set_object_supported(False)
         sim.set_palm_pose(palm_home + np.array([0.0, 0.0, lift[t]]))
         try:
-            sim.step(q_plan[t])
+            sim.step(q_command)
         except SimulationUnstable as err:
             failed, reason, recorded = True, str(err), t + 1
             break
     arrays = {k: v[:recorded].astype(np.float32) for k, v in rec.items()}
-    params = dict(family=family.to_dict(), plan=plan_params, sensor_seed=sensor_seed,
+    family_params = family.to_dict()
+    family_params["synthesis_object_in_base_m"] = family_params["object_in_base_m"]
+    family_params["object_in_base_m"] = list(placement.object_in_base_m)
+    params = dict(family=family_params, plan=plan_params, sensor_seed=sensor_seed,
                   hold_result=None if failed else hold_result(arrays["object_pose"], arrays["palm_pose"],
                                                                plan_params["timeline_s"], config.control_rate_hz))
     return EpisodeRecord(

@@ -28,7 +28,10 @@ def test_episodes_of_a_family_share_object_and_grasp():
     config = GeneratorConfig(episodes_per_family=3)
     first, second = generate_episode(config, 3, 0), generate_episode(config, 5, 0)
     assert first.family_index == second.family_index == 1
-    assert first.params["family"] == second.params["family"]
+    shared = {k: v for k, v in first.params["family"].items() if k != "object_in_base_m"}
+    assert shared == {k: v for k, v in second.params["family"].items() if k != "object_in_base_m"}
+    # Each episode jitters the object a little off the synthesised placement.
+    assert first.params["family"]["object_in_base_m"] != second.params["family"]["object_in_base_m"]
     assert first.split == second.split == split_of_family(1, config.split_seed)
 
 
@@ -82,6 +85,18 @@ def test_data_holds_missing_contacts_and_releases(episodes):
         if hold.any() and rest.any() and ep.force_true[hold].sum() > 0:
             ratios.append(ep.force_true[rest].sum(axis=1).mean() / ep.force_true[hold].sum(axis=1).mean())
     assert np.median(ratios) < 0.5
+
+
+def test_force_regulated_demonstrations_track_their_target(episodes):
+    """Fingers that should press reach a force near their target level during the hold."""
+    reached = []
+    for ep in episodes:
+        hold = np.flatnonzero(ep.phase == PHASES.index("hold"))
+        for finger, p in enumerate(ep.params["plan"]["fingers"]):
+            if p["force_level_n"] > 0.3 and hold.size > 20:
+                achieved = np.median(ep.force_true[hold[len(hold) // 2:], finger])
+                reached.append(0.4 * p["force_level_n"] < achieved < 2.5 * p["force_level_n"])
+    assert len(reached) > 10 and np.mean(reached) > 0.6
 
 
 def test_most_grasps_hold_the_object(episodes):
