@@ -1,0 +1,1 @@
+"""Closed-loop force-tracking evaluation in simulation: scenarios, rollouts, metrics, reports."""

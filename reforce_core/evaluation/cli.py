@@ -1,0 +1,134 @@
+"""``reforce eval``, ``reforce tune-admittance`` and ``reforce ablation``."""
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+from pathlib import Path
+
+
+def _eval(args) -> int:
+    from reforce_core.evaluation.evaluate import EvalConfig, evaluate, format_table, write_json
+
+    config = EvalConfig(data=args.data, controllers=args.controllers, split=args.split, episodes=args.episodes,
+                        suite=args.suite, seed=args.seed, checkpoint=args.checkpoint,
+                        admittance_gains=args.admittance_gains, workers=args.workers, backend=args.backend,
+                        chunk_size=args.chunk_size, horizon_frames=args.horizon,
+                        reference_mode=args.reference_mode, metric_force=args.metric_force,
+                        ray_address=args.ray_address)
+    results = evaluate(config, progress=not args.quiet)
+    results["command"] = "reforce " + shlex.join(sys.argv[1:])
+    n = len(results["dataset"]["evaluated_episodes"])
+    print(f"suite {config.suite}, split {config.split}, {n} episodes, seed {config.seed}, data {config.data}")
+    print(format_table(results))
+    if args.json:
+        print(f"wrote {write_json(results, args.json)}")
+    if args.plots:
+        from reforce_core.data.storage import DatasetReader
+        from reforce_core.evaluation.plots import write_eval_plots
+
+        for path in write_eval_plots(results, DatasetReader(config.data).hand_spec.finger_names, args.plots):
+            print(f"wrote {path}")
+    return 0
+
+
+def _tune(args) -> int:
+    from reforce_core.evaluation.tuning import TuningConfig, tune_admittance, write_tuning_result
+
+    config = TuningConfig(data=args.data, split=args.split, episodes=args.episodes, suite=args.suite,
+                          trials=args.trials, seed=args.seed, workers=args.workers, backend=args.backend,
+                          over_force_penalty_n=args.over_force_penalty)
+    result = tune_admittance(config, progress=not args.quiet)
+    best = result["best"]
+    print(f"best of {len(result['trials'])} trials (objective {best['objective']:.4f}, E_F {best['e_f_n']:.4f} N, "
+          f"over-force rate {best['over_force_rate']:.3f}) on {result['episodes']} '{config.split}' episodes:")
+    print(json.dumps(result["gains"], indent=1))
+    print(f"wrote {write_tuning_result(result, args.out)}")
+    return 0
+
+
+def _ablation(args) -> int:
+    from reforce_core.evaluation.ablation import AblationConfig, run_ablation
+
+    config = AblationConfig(data=args.data, out_dir=args.out, mixtures=args.mixtures, variants=args.variants,
+                            seeds=args.seeds, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
+                            batch_size=args.batch_size, episodes=args.episodes, split=args.split, suite=args.suite,
+                            eval_seed=args.eval_seed, workers=args.workers, backend=args.backend)
+    result = run_ablation(config, progress=not args.quiet)
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}")
+    return 0
+
+
+def register(sub) -> None:
+    from reforce_core.controllers.admittance import default_gains_path
+    from reforce_core.controllers.registry import CONTROLLER_NAMES
+    from reforce_core.evaluation.ablation import MIXTURES
+    from reforce_core.evaluation.evaluate import BACKENDS
+    from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, REFERENCE_MODES, SUITES
+    from reforce_core.tracker.config import INPUT_VARIANTS
+
+    p = sub.add_parser("eval", help="closed-loop force-tracking evaluation in simulation",
+                       description="Re-simulate held-out episodes under a perturbation suite and compare "
+                                   "controllers with the paper's metrics (E_F, force-safe success, over-force, "
+                                   "severe missing contact, active fingers).")
+    p.add_argument("--data", required=True, help="dataset folder")
+    p.add_argument("--controllers", default=",".join(CONTROLLER_NAMES),
+                   help=f"comma-separated, from {', '.join(CONTROLLER_NAMES)} (default all)")
+    p.add_argument("--split", default="test", help="split to evaluate on (default test)")
+    p.add_argument("--episodes", type=int, default=20, help="episodes (a seeded draw from the split; default 20)")
+    p.add_argument("--suite", default="default", help=f"perturbation suite: {', '.join(SUITES)} (default default)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode draw and perturbations (default 0)")
+    p.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
+    p.add_argument("--admittance-gains", default=None, help=f"admittance gains JSON (default {default_gains_path()})")
+    p.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+    p.add_argument("--backend", default="process", help=f"{' | '.join(BACKENDS)} (default process)")
+    p.add_argument("--ray-address", default=None, help="connect to this Ray cluster instead of a local one")
+    p.add_argument("--chunk-size", type=int, default=8, help="episodes stepped in lockstep per worker task (default 8)")
+    p.add_argument("--horizon", type=int, default=DEFAULT_HORIZON_FRAMES,
+                   help=f"future-window frames of the reference (default {DEFAULT_HORIZON_FRAMES}, as in training)")
+    p.add_argument("--reference-mode", default="future_mean", choices=list(REFERENCE_MODES),
+                   help="future_mean (as trained) or instant (q*_t = demo q_cmd_t)")
+    p.add_argument("--metric-force", default="true", choices=["true", "measured"],
+                   help="forces of E_F: contact solver (default) or sensor readings")
+    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--plots", default=None, help="write figures into this folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_eval)
+
+    t = sub.add_parser("tune-admittance", help="random search of the admittance baseline's gains (val split)",
+                       description="Random search over k_p, k_d, M, B, K, lambda on validation episodes "
+                                   "(never test); writes the best gains as JSON.")
+    t.add_argument("--data", required=True, help="dataset folder")
+    t.add_argument("--split", default="val", help="val (default) or train; test is refused")
+    t.add_argument("--episodes", type=int, default=12, help="validation episodes per trial (default 12)")
+    t.add_argument("--suite", default="default", help=f"perturbation suite (default default): {', '.join(SUITES)}")
+    t.add_argument("--trials", type=int, default=24, help="random trials besides the defaults (default 24)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the search and the scenarios (default 0)")
+    t.add_argument("--over-force-penalty", type=float, default=0.5,
+                   help="objective = E_F + this (N) x over-force rate (default 0.5)")
+    t.add_argument("--workers", type=int, default=1)
+    t.add_argument("--backend", default="process", help=f"{' | '.join(BACKENDS)}")
+    t.add_argument("--out", default=str(default_gains_path()), help=f"gains JSON (default {default_gains_path()})")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=_tune)
+
+    a = sub.add_parser("ablation", help="training mixture x input variant x seed ablation (paper Table 3)",
+                       description="Train the tracker for each mixture, input variant and seed, evaluate each on "
+                                   "one held-out set and write a markdown table of mean ± sample std.")
+    a.add_argument("--data", required=True, help="dataset folder (train/val for training, --split for evaluation)")
+    a.add_argument("--out", required=True, help="folder for the runs, ablation.md and ablation.json")
+    a.add_argument("--mixtures", default=",".join(MIXTURES), help=f"comma-separated from {', '.join(MIXTURES)}")
+    a.add_argument("--variants", default=",".join(INPUT_VARIANTS), help=f"comma-separated from {', '.join(INPUT_VARIANTS)}")
+    a.add_argument("--seeds", default="0,1,2", help="training seeds (default 0,1,2)")
+    a.add_argument("--epochs", type=int, default=20)
+    a.add_argument("--steps-per-epoch", type=int, default=500)
+    a.add_argument("--batch-size", type=int, default=1024)
+    a.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
+    a.add_argument("--split", default="test", help="evaluation split (default test)")
+    a.add_argument("--suite", default="nominal", help="evaluation suite (default nominal, as the paper's ablation)")
+    a.add_argument("--eval-seed", type=int, default=0)
+    a.add_argument("--workers", type=int, default=1)
+    a.add_argument("--backend", default="process")
+    a.add_argument("--quiet", action="store_true")
+    a.set_defaults(func=_ablation)

@@ -1,0 +1,349 @@
+"""Closed-loop evaluation of controllers on held-out episodes: selection, parallel rollouts, results.
+
+``evaluate(EvalConfig(...))`` picks N valid episodes of one split (a seeded
+draw), builds one scenario per episode from the suite (``scenarios``), runs
+every controller on every scenario and returns a JSON-ready results dict.
+
+Parallelism. Work is cut into chunks of ``chunk_size`` scenarios of one
+controller. A chunk is run by one worker in lockstep (``rollout_batch``): all
+its simulations advance together and the controller's ``step_batch`` is called
+once per control step, so ReForce's policy runs one batched forward pass per
+step for the whole chunk. Chunks go to a process pool (``backend="process"``)
+or to Ray tasks (``backend="ray"``); results are put back in chunk order, so
+the outcome is the same whatever the backend or the number of workers.
+Nothing in a rollout depends on wall-clock time or on process identity: the
+results are a function of (dataset, controllers, suite, seed, options).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, default_checkpoint_path
+from reforce_core.data.splits import check_split_name
+from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_over_force, \
+    is_severe_missing_contact, summarize
+from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, ScenarioRef, build_scenario, \
+    check_reference_mode, check_suite, suite_perturbation
+
+BACKENDS = ("process", "ray")
+PLOT_TRAJECTORIES = 1          # episodes whose force curves come back for plotting
+
+
+@dataclass
+class EvalConfig:
+    """One evaluation run. ``episodes``: how many episodes of ``split`` (all when more are asked than exist)."""
+
+    data: str
+    controllers: tuple[str, ...] = CONTROLLER_NAMES
+    split: str = "test"
+    episodes: int = 20
+    suite: str = "default"
+    seed: int = 0
+    checkpoint: str | None = None
+    admittance_gains: str | dict | None = None   # a gains JSON path, a gains dict, or None (shipped default)
+    workers: int = 1
+    backend: str = "process"
+    chunk_size: int = 8
+    horizon_frames: int = DEFAULT_HORIZON_FRAMES
+    reference_mode: str = "future_mean"
+    metric_force: str = "true"
+    ray_address: str | None = None
+
+    def __post_init__(self):
+        if isinstance(self.controllers, str):
+            self.controllers = tuple(c.strip() for c in self.controllers.split(",") if c.strip())
+        self.controllers = tuple(self.controllers)
+        if not self.controllers:
+            raise ValueError(f"name at least one controller; valid controllers: {', '.join(CONTROLLER_NAMES)}")
+        for name in self.controllers:
+            check_controller_name(name)
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers are named twice: {', '.join(self.controllers)}")
+        check_split_name(self.split)
+        check_suite(self.suite)
+        check_reference_mode(self.reference_mode)
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend '{self.backend}'; valid backends: {', '.join(BACKENDS)}")
+        if self.metric_force not in ("true", "measured"):
+            raise ValueError(f"metric_force must be 'true' or 'measured', got {self.metric_force!r}")
+        for name in ("episodes", "workers", "chunk_size", "horizon_frames"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        data["controllers"] = list(self.controllers)
+        return data
+
+
+# ------------------------------------------------------------------ preparation
+def select_episodes(reader, split: str, count: int, seed: int) -> tuple[list[int], int]:
+    """A seeded draw of ``count`` non-failed episodes of ``split``, sorted; also how many failed ones were skipped."""
+    indices = reader.episode_indices(split)
+    valid = [i for i in indices if not reader.episode_info(i)["failed"]]
+    if not valid:
+        raise ValueError(f"dataset {reader.path} has no usable '{split}' episodes")
+    order = np.random.default_rng([seed, 7]).permutation(len(valid))
+    return sorted(valid[i] for i in order[:count]), len(indices) - len(valid)
+
+
+def sim_config_of(meta: dict):
+    """The dataset's simulation settings (rates, sensor model) from its meta.json."""
+    from reforce_core.sim.hand_sim import SimConfig
+    from reforce_core.sim.sensors import ForceSensorConfig
+
+    generator = meta.get("generator_config") or {}
+    sensor = ForceSensorConfig(**generator["sensor"]) if "sensor" in generator else ForceSensorConfig()
+    physics = meta.get("physics_rate_hz") or generator.get("physics_rate_hz") or 500.0
+    return SimConfig(float(meta["control_rate_hz"]), float(physics), sensor)
+
+
+def hand_spec_for(reader):
+    """The shipped HandSpec (with its URDF / MJCF paths) of the dataset's hand; refuses a mismatch."""
+    from reforce_core.hand import load_hand_spec
+
+    spec = load_hand_spec(reader.hand_spec.name)
+    spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
+    return spec
+
+
+def check_checkpoint(path: str | Path, hand_spec) -> dict:
+    """Refuse (HandSpecMismatch, a ValueError) a checkpoint made for another hand; return its summary."""
+    from reforce_core.tracker.checkpoint import load_checkpoint
+
+    payload = load_checkpoint(path)
+    hand_spec.check_same_hand(payload["hand_spec"], what=f"checkpoint {path}")
+    return {"path": str(path), "input_variant": payload.get("input_variant"), "epoch": payload.get("epoch"),
+            "hand_spec_hash": payload["hand_spec_hash"]}
+
+
+def controller_options(name: str, config: EvalConfig, control_rate_hz: float) -> dict:
+    """Keyword arguments of ``make_controller`` for ``name`` (plain types: they travel to workers)."""
+    if name == "admittance":
+        from reforce_core.controllers.admittance import load_default_gains
+        from reforce_core.controllers.admittance_rule import AdmittanceGains
+
+        if isinstance(config.admittance_gains, dict):
+            gains = AdmittanceGains.from_dict(config.admittance_gains)
+        elif config.admittance_gains:
+            gains = AdmittanceGains.load(config.admittance_gains)
+        else:
+            gains = load_default_gains()
+        return {"gains": gains.to_dict(), "control_rate_hz": control_rate_hz}
+    if name == "reforce":
+        return {"checkpoint": str(config.checkpoint or default_checkpoint_path())}
+    return {}
+
+
+# ---------------------------------------------------------------------- workers
+_WORKER_CACHE: dict = {}
+
+
+def _cached(key, build):
+    if key not in _WORKER_CACHE:
+        _WORKER_CACHE[key] = build()
+    return _WORKER_CACHE[key]
+
+
+def run_chunk(task: dict) -> dict:
+    """Run one chunk (one controller, several scenarios) in lockstep; JSON-ready outcomes (+ kept curves).
+
+    ``task``: data, controller, options, scenarios (ScenarioRef dicts), horizon_frames, reference_mode,
+    metric_force, keep (episode indices whose curves to return).
+    """
+    from reforce_core.controllers.registry import make_controller
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.evaluation.rollout import rollout_batch, score_rollout
+    from reforce_core.evaluation.scenarios import Perturbation
+
+    reader = _cached(("reader", task["data"]), lambda: DatasetReader(task["data"]))
+    spec = _cached(("spec", task["data"]), lambda: hand_spec_for(reader))
+    sim_config = sim_config_of(reader.meta)
+    controller = _cached(("controller", task["controller"], json.dumps(task["options"], sort_keys=True)),
+                         lambda: make_controller(task["controller"], spec, **task["options"]))
+    scenarios = []
+    for ref in task["scenarios"]:
+        perturbation = Perturbation(**{**ref["perturbation"],
+                                       "finger_offset_rad": tuple(ref["perturbation"]["finger_offset_rad"]),
+                                       "shift_m": tuple(ref["perturbation"]["shift_m"])})
+        record = reader.read_episode(ref["episode_index"])
+        scenarios.append(build_scenario(record, perturbation, sim_config, spec, task["horizon_frames"],
+                                        task["reference_mode"], task["metric_force"], seed=ref["seed"]))
+    trajectories = rollout_batch(controller, scenarios, spec)
+    outcomes, curves = [], {}
+    for scenario, trajectory in zip(scenarios, trajectories):
+        outcomes.append(score_rollout(task["controller"], scenario, trajectory, task["metric_force"]).to_dict())
+        if scenario.episode_index in task["keep"]:
+            curves[str(scenario.episode_index)] = {
+                "force_true": trajectory.force_true.tolist(), "force": trajectory.force.tolist(),
+                "force_metric_ref": scenario.force_metric_ref.tolist(), "force_ref": scenario.force_ref.tolist(),
+                "perturbation": scenario.perturbation.family, "object_family": scenario.object_family,
+                "control_rate_hz": scenario.control_rate_hz}
+    return {"outcomes": outcomes, "curves": curves}
+
+
+def _single_thread_env() -> None:
+    # Workers share few cores: one BLAS / OpenMP / torch thread each.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def run_tasks(tasks: list[dict], workers: int, backend: str, progress: bool = True,
+              ray_address: str | None = None) -> list[dict]:
+    """Run chunks inline (workers = 1, process backend), in a process pool or as Ray tasks; results in task order."""
+    from tqdm import tqdm
+
+    total = sum(len(t["scenarios"]) for t in tasks)
+    bar = tqdm(total=total, unit="episode", desc="eval", disable=not progress, file=sys.stderr)
+    results: list[dict | None] = [None] * len(tasks)
+    try:
+        if backend == "ray":
+            import ray
+
+            if not ray.is_initialized():
+                if ray_address:
+                    ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            remote = ray.remote(num_cpus=1)(run_chunk)
+            pending = {remote.remote(task): i for i, task in enumerate(tasks)}
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    i = pending.pop(ref)
+                    results[i] = ray.get(ref)
+                    bar.update(len(tasks[i]["scenarios"]))
+        elif workers == 1:
+            for i, task in enumerate(tasks):
+                results[i] = run_chunk(task)
+                bar.update(len(task["scenarios"]))
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            _single_thread_env()
+            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                futures = {pool.submit(run_chunk, task): i for i, task in enumerate(tasks)}
+                for future in as_completed(futures):
+                    i = futures[future]
+                    results[i] = future.result()
+                    bar.update(len(tasks[i]["scenarios"]))
+    finally:
+        bar.close()
+    return results  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------- results
+def demonstration_summary(reader, episode_indices: list[int]) -> dict:
+    """The same safety metrics on the demonstrations themselves (their own force_true; E_F is 0 by definition)."""
+    from reforce_core.sim.objects import ObjectParams
+
+    rows = []
+    for i in episode_indices:
+        record = reader.read_episode(i)
+        threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
+        active = contact_fingers(record.force_true)
+        over = is_over_force(record.force_true, threshold)
+        severe = is_severe_missing_contact(active)
+        held = bool((record.params.get("hold_result") or {}).get("held", False))
+        rows.append((held and not over and not severe, over, severe, int(active.sum())))
+    n = len(rows)
+    return {"episodes": n, "force_safe_success": sum(r[0] for r in rows),
+            "force_safe_success_rate": sum(r[0] for r in rows) / n if n else float("nan"),
+            "over_force": sum(r[1] for r in rows), "severe_missing_contact": sum(r[2] for r in rows),
+            "mean_active_fingers": float(np.mean([r[3] for r in rows])) if rows else float("nan")}
+
+
+def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> float | None:
+    """E_F(numerator) / E_F(denominator) over the episodes both completed (equal weights)."""
+    by = {}
+    for o in outcomes:
+        if not o.failed:
+            by.setdefault(o.controller, {})[o.episode_index] = o.e_f
+    if numerator not in by or denominator not in by:
+        return None
+    common = sorted(set(by[numerator]) & set(by[denominator]))
+    if not common:
+        return None
+    den = float(np.mean([by[denominator][i] for i in common]))
+    return float(np.mean([by[numerator][i] for i in common])) / den if den > 0 else None
+
+
+def evaluate(config: EvalConfig, progress: bool = True) -> dict:
+    """Run the evaluation; return the results dict (see module docstring)."""
+    from reforce_core.data.storage import DatasetReader
+
+    reader = DatasetReader(config.data)
+    spec = hand_spec_for(reader)
+    checkpoint_info = None
+    if "reforce" in config.controllers:
+        checkpoint_info = check_checkpoint(config.checkpoint or default_checkpoint_path(), spec)
+    control_rate_hz = float(reader.meta["control_rate_hz"])
+    options = {name: controller_options(name, config, control_rate_hz) for name in config.controllers}
+    episodes, skipped_failed = select_episodes(reader, config.split, config.episodes, config.seed)
+    refs = [ScenarioRef(i, suite_perturbation(config.suite, i, config.seed, spec.n_fingers), config.seed)
+            for i in episodes]
+    keep = set(episodes[:PLOT_TRAJECTORIES])
+    tasks = []
+    for name in config.controllers:
+        for start in range(0, len(refs), config.chunk_size):
+            chunk = refs[start:start + config.chunk_size]
+            tasks.append({"data": str(config.data), "controller": name, "options": options[name],
+                          "scenarios": [{"episode_index": r.episode_index, "perturbation": r.perturbation.to_dict(),
+                                         "seed": r.seed} for r in chunk],
+                          "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
+                          "metric_force": config.metric_force, "keep": sorted(keep)})
+    chunk_results = run_tasks(tasks, config.workers, config.backend, progress, config.ray_address)
+    outcomes = [EpisodeOutcome.from_dict(o) for r in chunk_results for o in r["outcomes"]]
+    curves: dict = {}
+    for task, result in zip(tasks, chunk_results):
+        for episode, curve in result["curves"].items():
+            curves.setdefault(episode, {})[task["controller"]] = curve
+    summaries = {name: summarize([o for o in outcomes if o.controller == name], spec.finger_names)
+                 for name in config.controllers}
+    return {
+        "config": config.to_dict(),
+        "dataset": {"path": str(config.data), "episodes_on_disk": len(reader), "hand": spec.name,
+                    "hand_spec_hash": spec.hash, "split": config.split,
+                    "split_episodes": len(reader.episode_indices(config.split)),
+                    "skipped_failed_demonstrations": skipped_failed, "evaluated_episodes": episodes},
+        "checkpoint": checkpoint_info,
+        "admittance_gains": options.get("admittance", {}).get("gains"),
+        "reforce_over_replay": paired_ratio(outcomes, "reforce", "replay"),
+        "reforce_over_admittance": paired_ratio(outcomes, "reforce", "admittance"),
+        "controllers": summaries,
+        "demonstration": demonstration_summary(reader, episodes),
+        "outcomes": [o.to_dict() for o in outcomes],
+        "curves": curves,
+    }
+
+
+def format_table(results: dict) -> str:
+    """One plain-text table: a row per controller (and the demonstrations' own safety figures)."""
+    header = (f"{'controller':<12} {'E_F (N)':>16} {'success':>9} {'over-F':>7} {'sev.miss':>8} "
+              f"{'act.fing':>8} {'sim fail':>8}")
+    lines = [header, "-" * len(header)]
+    for name, s in results["controllers"].items():
+        e_f = f"{s['e_f_n']:.4f} ± {s['e_f_std_n']:.4f}" if s["completed"] > 1 else f"{s['e_f_n']:.4f}"
+        lines.append(f"{name:<12} {e_f:>16} {s['force_safe_success']:>4}/{s['episodes']:<4} {s['over_force']:>7} "
+                     f"{s['severe_missing_contact']:>8} {s['mean_active_fingers']:>8.2f} {s['sim_failed']:>8}")
+    d = results["demonstration"]
+    lines.append(f"{'(demo)':<12} {'—':>16} {d['force_safe_success']:>4}/{d['episodes']:<4} {d['over_force']:>7} "
+                 f"{d['severe_missing_contact']:>8} {d['mean_active_fingers']:>8.2f} {'':>8}")
+    for key in ("reforce_over_replay", "reforce_over_admittance"):
+        if results.get(key) is not None:
+            lines.append(f"{key} = {results[key]:.3f}")
+    return "\n".join(lines)
+
+
+def write_json(results: dict, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=1, allow_nan=True))
+    return path

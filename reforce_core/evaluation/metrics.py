@@ -1,0 +1,160 @@
+"""Force-tracking metrics as the paper defines them (§ "Metrics", eq. force_tracking_error).
+
+Per episode e with T_e steps and D_F fingertips::
+
+    E_F^(e) = 1/(D_F T_e) Σ_t Σ_i |F_{e,t,i} − F^ref_{e,t,i}|        (N)
+
+then averaged *equally* over episodes (not over steps), so long episodes do
+not weigh more. Which forces: F is the rollout's fingertip normal force and
+F_ref the demonstration's instantaneous force at the same step; both are the
+contact solver's force (``force_true``) by default, so that a noisier sensor
+(the "sensor" perturbation) changes what the controller sees but not the
+yardstick. ``metric_force="measured"`` uses the sensor readings on both sides.
+
+Force-safe success (per episode) requires all of:
+
+- task completion: the object stays in the hand through the hold
+  (``data.generator.hold_result`` on the rollout's object and palm poses);
+- max_t,i F_{t,i} below the object's threshold (1.0 N paper cup, 3.0 N rigid);
+- no severe missing contact: fewer than 3 fingers that never touch
+  (contact: force_true > 0.05 N at some step).
+
+An episode whose simulation diverged is a failure of its own kind: it is
+counted (with its seed) and is neither a success nor part of E_F.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+CONTACT_THRESHOLD_N = 0.05
+SEVERE_MISSING_FINGERS = 3
+
+
+def force_tracking_error(force: np.ndarray, force_ref: np.ndarray) -> float:
+    """E_F of one episode: mean |F − F_ref| over steps and fingertips (N). Arrays [T, F]."""
+    force, force_ref = np.asarray(force, dtype=float), np.asarray(force_ref, dtype=float)
+    if force.shape != force_ref.shape or force.ndim != 2 or force.shape[0] == 0:
+        raise ValueError(f"force and force_ref must be equal non-empty [T, F] arrays, got {force.shape} and {force_ref.shape}")
+    return float(np.mean(np.abs(force - force_ref)))
+
+
+def per_finger_error(force: np.ndarray, force_ref: np.ndarray) -> np.ndarray:
+    """Mean |F − F_ref| over steps, per fingertip [F] (N)."""
+    return np.mean(np.abs(np.asarray(force, dtype=float) - np.asarray(force_ref, dtype=float)), axis=0)
+
+
+def episode_mean(values) -> float:
+    """Equal-weight mean over episodes (each value is one episode's figure); NaN when empty."""
+    values = [float(v) for v in values]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def contact_fingers(force_true: np.ndarray, threshold_n: float = CONTACT_THRESHOLD_N) -> np.ndarray:
+    """[F] bool: the finger touched at some step (force_true [T, F] > threshold)."""
+    return np.any(np.asarray(force_true) > threshold_n, axis=0)
+
+
+def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
+    """≥ ``min_missing`` fingers never in contact."""
+    active = np.asarray(active, dtype=bool)
+    return int(np.sum(~active)) >= min_missing
+
+
+def is_over_force(force_true: np.ndarray, threshold_n: float) -> bool:
+    """The maximum fingertip force reached the object's threshold (N): not force-safe."""
+    return float(np.max(force_true)) >= threshold_n
+
+
+@dataclass
+class EpisodeOutcome:
+    """One controller on one scenario. Forces N, slip m."""
+
+    controller: str
+    episode_index: int
+    object_family: str
+    perturbation: str
+    seed: int
+    n_steps: int
+    failed: bool = False
+    failure_reason: str = ""
+    failed_at_step: int | None = None
+    e_f: float | None = None
+    per_finger_e_f: list[float] = field(default_factory=list)
+    max_force_n: float | None = None
+    threshold_n: float | None = None
+    over_force: bool = False
+    active_fingers: list[bool] = field(default_factory=list)
+    severe_missing: bool = False
+    held: bool = False
+    object_slip_m: float | None = None
+    success: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "EpisodeOutcome":
+        return cls(**data)
+
+
+def score_episode(controller: str, episode_index: int, object_family: str, perturbation: str, seed: int,
+                  force: np.ndarray, force_ref: np.ndarray, force_true: np.ndarray, threshold_n: float,
+                  hold: dict) -> EpisodeOutcome:
+    """Metrics of one finished rollout. force, force_ref, force_true: [T, F] N; hold: ``hold_result``'s dict."""
+    active = contact_fingers(force_true)
+    severe = is_severe_missing_contact(active)
+    over = is_over_force(force_true, threshold_n)
+    held = bool(hold["held"])
+    return EpisodeOutcome(
+        controller=controller, episode_index=int(episode_index), object_family=object_family,
+        perturbation=perturbation, seed=int(seed), n_steps=int(np.asarray(force).shape[0]),
+        e_f=force_tracking_error(force, force_ref),
+        per_finger_e_f=[float(v) for v in per_finger_error(force, force_ref)],
+        max_force_n=float(np.max(force_true)), threshold_n=float(threshold_n), over_force=over,
+        active_fingers=[bool(a) for a in active], severe_missing=severe, held=held,
+        object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
+
+
+def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | list[str]) -> dict:
+    """Aggregate one controller's outcomes.
+
+    E_F: equal-weight mean (and sample std) over completed episodes; the rates'
+    denominators are all episodes (a diverged simulation counts as not
+    successful). Breakdowns per finger, per object family and per perturbation.
+    """
+    done = [o for o in outcomes if not o.failed]
+    failed = [o for o in outcomes if o.failed]
+    e_f = [o.e_f for o in done]
+
+    def group(key) -> dict:
+        out = {}
+        for name in sorted({getattr(o, key) for o in outcomes}):
+            members = [o for o in outcomes if getattr(o, key) == name]
+            ok = [o for o in members if not o.failed]
+            out[name] = {"episodes": len(members), "e_f_n": episode_mean(o.e_f for o in ok),
+                         "success_rate": sum(o.success for o in members) / len(members),
+                         "over_force": sum(o.over_force for o in ok), "sim_failed": len(members) - len(ok)}
+        return out
+
+    per_finger = (np.mean([o.per_finger_e_f for o in done], axis=0) if done
+                  else np.full(len(finger_names), np.nan))
+    return {
+        "episodes": len(outcomes),
+        "completed": len(done),
+        "sim_failed": len(failed),
+        "sim_failed_episodes": [{"episode_index": o.episode_index, "seed": o.seed, "perturbation": o.perturbation,
+                                 "failed_at_step": o.failed_at_step, "reason": o.failure_reason} for o in failed],
+        "e_f_n": episode_mean(e_f),
+        "e_f_std_n": float(np.std(e_f, ddof=1)) if len(e_f) > 1 else float("nan"),
+        "force_safe_success": sum(o.success for o in outcomes),
+        "force_safe_success_rate": (sum(o.success for o in outcomes) / len(outcomes)) if outcomes else float("nan"),
+        "held": sum(o.held for o in done),
+        "over_force": sum(o.over_force for o in done),
+        "severe_missing_contact": sum(o.severe_missing for o in done),
+        "mean_active_fingers": episode_mean(sum(o.active_fingers) for o in done),
+        "per_finger_e_f_n": {name: float(v) for name, v in zip(finger_names, per_finger)},
+        "per_object_family": group("object_family"),
+        "per_perturbation": group("perturbation"),
+    }

@@ -1,0 +1,84 @@
+"""The paper's metrics on hand-made trajectories, with hand-computed values."""
+import numpy as np
+import pytest
+
+from reforce_core.evaluation.metrics import (EpisodeOutcome, contact_fingers, force_tracking_error,
+                                             is_over_force, is_severe_missing_contact, per_finger_error,
+                                             score_episode, summarize)
+
+FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+
+
+def test_force_tracking_error_is_the_mean_over_time_and_fingertips():
+    force = np.array([[1.0, 0.0], [0.0, 0.5]])
+    ref = np.array([[0.0, 0.0], [1.0, 0.0]])
+    # |1| + |0| + |−1| + |0.5| = 2.5 over 2 steps × 2 fingertips
+    assert force_tracking_error(force, ref) == pytest.approx(0.625)
+    assert np.allclose(per_finger_error(force, ref), [1.0, 0.25])
+    with pytest.raises(ValueError):
+        force_tracking_error(force, ref[:1])
+
+
+def _outcome(e_f, n_steps, family="cylinder", **kw):
+    base = dict(controller="c", episode_index=kw.pop("episode_index", 0), object_family=family,
+                perturbation="nominal", seed=0, n_steps=n_steps, e_f=e_f, per_finger_e_f=[e_f] * 5,
+                max_force_n=1.0, threshold_n=3.0, active_fingers=[True] * 5, held=True, success=True)
+    base.update(kw)
+    return EpisodeOutcome(**base)
+
+
+def test_episodes_of_different_lengths_weigh_equally():
+    # Episode A: 2 steps with |error| 0.25 everywhere; episode B: 6 steps with |error| 1.0.
+    a = score_episode("c", 0, "cylinder", "nominal", 0, np.full((2, 5), 0.25), np.zeros((2, 5)),
+                      np.full((2, 5), 0.3), 3.0, {"held": True, "object_slip_m": 0.0})
+    b = score_episode("c", 1, "box", "nominal", 0, np.full((6, 5), 1.0), np.zeros((6, 5)),
+                      np.full((6, 5), 1.0), 3.0, {"held": True, "object_slip_m": 0.0})
+    summary = summarize([a, b], FINGERS)
+    assert summary["e_f_n"] == pytest.approx(0.625)          # (0.25 + 1.0) / 2, not (2·0.25 + 6·1.0) / 8 = 0.8125
+    assert summary["e_f_std_n"] == pytest.approx(np.std([0.25, 1.0], ddof=1))
+    assert summary["per_object_family"]["box"]["e_f_n"] == pytest.approx(1.0)
+    assert summary["per_finger_e_f_n"]["index"] == pytest.approx(0.625)
+
+
+def test_contact_missing_contact_and_over_force_thresholds():
+    force_true = np.zeros((4, 5))
+    force_true[2, 0] = 0.051                                  # touches
+    force_true[1, 1] = 0.05                                   # exactly the threshold: no contact
+    force_true[3, 2] = 0.9
+    active = contact_fingers(force_true)
+    assert active.tolist() == [True, False, True, False, False]
+    assert is_severe_missing_contact(active)                  # 3 fingers never touched
+    active[1] = True
+    assert not is_severe_missing_contact(active)              # 2 fingers never touched
+    assert is_over_force(force_true, 0.9) and not is_over_force(force_true, 1.0)
+
+
+def test_force_safe_success_needs_held_safe_and_contact():
+    ok = np.zeros((3, 5))
+    ok[1] = 0.5
+    hold = {"held": True, "object_slip_m": 0.001}
+    assert score_episode("c", 0, "paper_cup", "nominal", 0, ok, ok, ok, 1.0, hold).success
+    over = ok.copy()
+    over[2, 3] = 1.2
+    result = score_episode("c", 0, "paper_cup", "nominal", 0, over, ok, over, 1.0, hold)
+    assert result.over_force and not result.success
+    dropped = score_episode("c", 0, "paper_cup", "nominal", 0, ok, ok, ok, 1.0, {"held": False, "object_slip_m": 0.05})
+    assert not dropped.success
+    sparse = np.zeros((3, 5))
+    sparse[1, :2] = 0.5
+    missing = score_episode("c", 0, "paper_cup", "nominal", 0, sparse, sparse, sparse, 1.0, hold)
+    assert missing.severe_missing and not missing.success and sum(missing.active_fingers) == 2
+
+
+def test_summary_counts_failed_simulations_without_averaging_them():
+    done = [_outcome(0.1, 10, episode_index=0), _outcome(0.3, 20, episode_index=1, success=False, over_force=True)]
+    failed = EpisodeOutcome(controller="c", episode_index=2, object_family="cylinder", perturbation="stiffness",
+                            seed=5, n_steps=7, failed=True, failure_reason="diverged", failed_at_step=6)
+    summary = summarize(done + [failed], FINGERS)
+    assert summary["episodes"] == 3 and summary["completed"] == 2 and summary["sim_failed"] == 1
+    assert summary["e_f_n"] == pytest.approx(0.2)
+    assert summary["force_safe_success_rate"] == pytest.approx(1 / 3)
+    assert summary["over_force"] == 1
+    assert summary["sim_failed_episodes"] == [{"episode_index": 2, "seed": 5, "perturbation": "stiffness",
+                                               "failed_at_step": 6, "reason": "diverged"}]
+    assert summary["mean_active_fingers"] == pytest.approx(5.0)

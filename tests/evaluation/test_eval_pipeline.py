@@ -1,0 +1,133 @@
+"""The evaluation pipeline end to end: reproducibility, backends, ReForce, refusals, CLI, tuning, ablation."""
+import json
+
+import numpy as np
+import pytest
+
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+
+
+def _strip(results):
+    return json.dumps({k: results[k] for k in ("controllers", "outcomes", "reforce_over_replay",
+                                               "reforce_over_admittance", "demonstration")}, sort_keys=True)
+
+
+@pytest.fixture(scope="module")
+def inline_results(eval_dataset, tiny_checkpoint):
+    config = EvalConfig(data=str(eval_dataset), controllers=("replay", "admittance", "reforce"), episodes=3,
+                        suite="default", seed=2, checkpoint=str(tiny_checkpoint), chunk_size=2)
+    return evaluate(config, progress=False)
+
+
+def test_results_hold_the_paper_metrics_and_ratios(inline_results, hand_spec):
+    r = inline_results
+    assert len(r["dataset"]["evaluated_episodes"]) == 3
+    assert len(r["outcomes"]) == 9
+    for name in ("replay", "admittance", "reforce"):
+        s = r["controllers"][name]
+        assert s["episodes"] == 3 and set(s["per_finger_e_f_n"]) == set(hand_spec.finger_names)
+        done = [o for o in r["outcomes"] if o["controller"] == name and not o["failed"]]
+        assert s["e_f_n"] == pytest.approx(np.mean([o["e_f"] for o in done]))
+    replay, reforce = r["controllers"]["replay"]["e_f_n"], r["controllers"]["reforce"]["e_f_n"]
+    if r["controllers"]["replay"]["sim_failed"] == r["controllers"]["reforce"]["sim_failed"] == 0:
+        assert r["reforce_over_replay"] == pytest.approx(reforce / replay)
+    assert r["reforce_over_admittance"] is not None
+    # one episode's curves for all three controllers, for the plots
+    (curves,) = r["curves"].values()
+    assert set(curves) == {"replay", "admittance", "reforce"}
+
+
+def test_evaluation_is_reproducible_and_the_same_on_process_pool_and_ray(inline_results, eval_dataset, tiny_checkpoint):
+    import ray
+
+    common = dict(data=str(eval_dataset), controllers=("replay", "admittance", "reforce"), episodes=3,
+                  suite="default", seed=2, checkpoint=str(tiny_checkpoint), chunk_size=2)
+    pool = evaluate(EvalConfig(**common, workers=2, backend="process"), progress=False)
+    assert _strip(pool) == _strip(inline_results)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = evaluate(EvalConfig(**common, workers=2, backend="ray"), progress=False)
+    finally:
+        ray.shutdown()
+    assert _strip(on_ray) == _strip(inline_results)
+    other_seed = evaluate(EvalConfig(**{**common, "seed": 3, "controllers": ("replay",)}), progress=False)
+    assert [o["perturbation"] for o in other_seed["outcomes"]] != \
+        [o["perturbation"] for o in inline_results["outcomes"] if o["controller"] == "replay"] or \
+        other_seed["dataset"]["evaluated_episodes"] != inline_results["dataset"]["evaluated_episodes"]
+
+
+def test_a_checkpoint_for_another_hand_is_refused_before_any_rollout(eval_dataset, tmp_path, hand_spec, monkeypatch):
+    import torch
+
+    from reforce_core.evaluation import evaluate as evaluate_module
+    from reforce_core.hand.spec import HandSpec, HandSpecMismatch
+    from reforce_core.tracker.checkpoint import checkpoint_payload, save_checkpoint
+
+    other = HandSpec.from_dict({**hand_spec.to_dict(), "name": "other_hand"})
+    payload = checkpoint_payload(state_dict={"w": torch.zeros(1)}, hand_spec=other,
+                                 model_config={"input_variant": "error_features"}, training_config={},
+                                 normalization={}, dataset_summary={}, history={}, epoch=0)
+    path = save_checkpoint(tmp_path / "other.pt", payload)
+
+    def no_rollouts(*args, **kwargs):
+        raise AssertionError("a rollout started")
+
+    monkeypatch.setattr(evaluate_module, "run_tasks", no_rollouts)
+    with pytest.raises(HandSpecMismatch, match="other_hand"):
+        evaluate(EvalConfig(data=str(eval_dataset), controllers=("replay", "reforce"), episodes=2,
+                            checkpoint=str(path)), progress=False)
+
+
+def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path, capsys, monkeypatch):
+    from reforce_core import cli
+
+    # Only this area's subcommands: the test must not depend on other areas' modules.
+    monkeypatch.setattr(cli, "SUBCOMMAND_MODULES", ("reforce_core.evaluation.cli",))
+    main = cli.main
+
+    assert main(["eval", "--data", str(eval_dataset), "--controllers", "replay,pid"]) == 2
+    assert "valid controllers: replay, admittance, reforce" in capsys.readouterr().err
+    assert main(["eval", "--data", str(eval_dataset), "--suite", "hard"]) == 2
+    assert "valid suites: nominal, joint_offset, object_shift, stiffness, sensor, default" in capsys.readouterr().err
+    assert main(["eval", "--data", str(eval_dataset), "--split", "holdout"]) == 2
+    assert "valid splits: train, val, test" in capsys.readouterr().err
+    out = tmp_path / "r.json"
+    assert main(["eval", "--data", str(eval_dataset), "--controllers", "replay,admittance", "--episodes", "2",
+                 "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "replay" in printed and "admittance" in printed and "E_F (N)" in printed
+    data = json.loads(out.read_text())
+    assert "reforce_over_replay" in data and data["reforce_over_replay"] is None   # no reforce in this run
+    assert (tmp_path / "plots" / "summary.png").stat().st_size > 1000
+    assert len(list((tmp_path / "plots").glob("force_curves_episode_*.png"))) == 1
+
+
+def test_tuning_uses_validation_only_and_writes_loadable_gains(eval_dataset, tmp_path):
+    from reforce_core.controllers.admittance_rule import AdmittanceGains
+    from reforce_core.evaluation.tuning import TuningConfig, tune_admittance, write_tuning_result
+
+    with pytest.raises(ValueError, match="never on 'test'"):
+        TuningConfig(data=str(eval_dataset), split="test")
+    result = tune_admittance(TuningConfig(data=str(eval_dataset), episodes=2, trials=2, suite="joint_offset"),
+                             progress=False)
+    assert len(result["trials"]) == 3 and result["best"]["objective"] == min(t["objective"] for t in result["trials"])
+    from reforce_core.data.storage import DatasetReader
+
+    reader = DatasetReader(eval_dataset)
+    assert all(reader.episode_info(i)["split"] == "val" for i in result["episode_indices"])
+    path = write_tuning_result(result, tmp_path / "gains.json")
+    assert AdmittanceGains.load(path) == AdmittanceGains.from_dict(result["gains"])
+
+
+def test_small_ablation_writes_the_table(eval_dataset, tmp_path):
+    from reforce_core.evaluation.ablation import AblationConfig, run_ablation
+
+    config = AblationConfig(data=str(eval_dataset), out_dir=str(tmp_path / "abl"), mixtures="base,both",
+                            variants="error_features", seeds="0,1", epochs=1, steps_per_epoch=2, batch_size=32,
+                            episodes=2)
+    result = run_ablation(config, progress=False)
+    md = (tmp_path / "abl" / "ablation.md").read_text()
+    assert "| Training distribution | + error features |" in md
+    assert "| Base |" in md and "| Base + Both aug. |" in md and "±" in md
+    cell = result["cells"]["both/error_features"]
+    assert len(cell["values"]) == 2 and cell["std"] == pytest.approx(np.std(cell["values"], ddof=1))
