@@ -1,0 +1,207 @@
+"""Plumbing every ReForce node shares: parameters, input validation with drop counting, clean shutdown.
+
+Nothing here holds an algorithm: nodes parse messages with ``reforce_msgs_py``,
+hand arrays to ``reforce_core`` and publish what comes back.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable, Iterable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from reforce_core.hand.spec import DEFAULT_HAND, HandSpec, load_hand_spec
+from reforce_msgs_py.drops import DropCounter
+from reforce_msgs_py.errors import MessageRejected
+
+DROP_WARN_PERIOD_S = 5.0
+"""At most one warning per drop reason and topic in this many seconds."""
+
+
+# ------------------------------------------------------------------ parameters
+def declare(node: Node, name: str, default, description: str, *, dynamic_typing: bool = False,
+            read_only: bool = False):
+    """Declare parameter ``name`` with a description and return its value (YAML / --ros-args override it)."""
+    descriptor = ParameterDescriptor(description=description, dynamic_typing=dynamic_typing, read_only=read_only)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def declare_hand(node: Node) -> HandSpec:
+    """The ``hand`` parameter (a hand description in models/) as a HandSpec."""
+    name = declare(node, "hand", DEFAULT_HAND, "hand description to load from models/ (HandSpec name)",
+                   read_only=True)
+    return load_hand_spec(name)
+
+
+def force_caps(value, spec: HandSpec) -> tuple[float, ...] | float | None:
+    """A ``force_cap_n`` parameter value (unset, one number or one per finger, N) for ``LiveLoopConfig``."""
+    if value is None:
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    caps = tuple(float(v) for v in value)
+    if not caps:
+        return None
+    if len(caps) == 1:
+        return caps[0]
+    if len(caps) != spec.n_fingers:
+        raise ValueError(f"force_cap_n needs 1 or {spec.n_fingers} values (fingers {', '.join(spec.finger_names)}), "
+                         f"got {len(caps)}")
+    return caps
+
+
+def report_logger(node: Node):
+    """A logger for shutdown reports: not bound to /rosout, whose publisher is gone after Ctrl-C."""
+    return rclpy.logging.get_logger(f"reforce_ros.{node.get_name()}")
+
+
+def now_s(node: Node) -> float:
+    """The node's clock (ROS time, or /clock with use_sim_time) in seconds."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+# ------------------------------------------------------------------ inputs
+class InputGate:
+    """Parses messages of one input topic; a rejected message is dropped, counted and warned about (throttled).
+
+    ``parse(msg)`` returns the converter's array or None when the message was dropped.
+    """
+
+    def __init__(self, node: Node, topic: str, converter: Callable, spec: HandSpec,
+                 warn_period_s: float = DROP_WARN_PERIOD_S):
+        self.node = node
+        self.topic = topic
+        self.converter = converter
+        self.spec = spec
+        self.drops = DropCounter(warn_period_s)
+        self.accepted = 0
+
+    def parse(self, msg):
+        try:
+            value = self.converter(msg, self.spec)
+        except MessageRejected as err:
+            self.reject(err)
+            return None
+        self.accepted += 1
+        return value
+
+    def reject(self, reason: MessageRejected | str, detail: str = "") -> None:
+        """Count a drop (a contract rejection or a node reason such as "wrong_frame") and warn if due."""
+        warning = self.drops.record(reason, detail)
+        if warning:
+            self.node.get_logger().warning(f"{self.topic}: {warning}")
+
+
+def resolved(node: Node, topic: str) -> str:
+    """The topic name after remapping (for log lines)."""
+    try:
+        return node.resolve_topic_name(topic)
+    except Exception:  # older rclpy without resolve_topic_name
+        return topic
+
+
+def drop_summary(gates: Iterable[InputGate]) -> str:
+    """One line per input, e.g. "/xhand/joint_states: 3 dropped (non_finite=3)"."""
+    return "; ".join(f"{g.topic}: {g.accepted} accepted, {g.drops.summary()}" for g in gates)
+
+
+# ------------------------------------------------------------------ lifecycle
+def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None = None,
+              executor_factory: Callable = SingleThreadedExecutor,
+              should_stop: Callable[[], bool] | None = None, spin_period_s: float = 0.1) -> int:
+    """Init rclpy, build the nodes, spin them on one executor until Ctrl-C (or ``should_stop()``), clean up.
+
+    SIGINT / SIGTERM and an external ``rclpy.shutdown`` end the spin without a
+    traceback; nodes are destroyed and the context shut down. Returns the exit
+    status: 0 on a clean stop, 1 when building a node failed (the error is
+    printed as one line).
+    """
+    args = sys.argv if args is None else args
+    try:
+        rclpy.init(args=args)
+    except KeyboardInterrupt:
+        return 0
+    nodes: list[Node] = []
+    executor = None
+    status = 0
+    try:
+        nodes = list(make_nodes())
+        executor = executor_factory()
+        for node in nodes:
+            executor.add_node(node)
+        if should_stop is None:
+            executor.spin()
+        else:
+            while rclpy.ok() and not should_stop():
+                executor.spin_once(timeout_sec=spin_period_s)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError, OSError) as err:
+        print(f"error: {err} (node parameters: --ros-args -p NAME:=VALUE or --params-file FILE)", file=sys.stderr)
+        status = 1
+    finally:
+        for node in nodes:
+            try:
+                closing = getattr(node, "on_shutdown", None)
+                if closing is not None:
+                    closing()
+            except Exception as err:  # a report must not turn a clean stop into a traceback
+                print(f"{node.get_name()}: shutdown report failed: {err}", file=sys.stderr)
+        if executor is not None:
+            try:
+                executor.shutdown(timeout_sec=1.0)
+            except Exception:
+                pass
+        for node in nodes:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()
+    return status
+
+
+def main_guard(main: Callable[[], int]) -> Callable[[], int]:
+    """Wrap a node's ``main`` so a Ctrl-C that lands outside the spin (during start-up) exits quietly."""
+    def wrapped(args: list[str] | None = None) -> int:
+        try:
+            return main(args)
+        except KeyboardInterrupt:
+            return 0
+    wrapped.__doc__ = main.__doc__
+    wrapped.__name__ = main.__name__
+    return wrapped
+
+
+class TickStats:
+    """Timing of a periodic callback: a control deadline is missed when a period passes without a tick.
+
+    ``tick(t)`` with a monotonic time in s at the start of each callback. An
+    interval longer than 1.5 periods counts round(interval / period) − 1
+    missed deadlines.
+    """
+
+    def __init__(self, period_s: float):
+        self.period_s = float(period_s)
+        self.ticks = 0
+        self.missed = 0
+        self.max_interval_s = 0.0
+        self._last: float | None = None
+
+    def tick(self, t_s: float) -> None:
+        self.ticks += 1
+        if self._last is not None:
+            interval = t_s - self._last
+            self.max_interval_s = max(self.max_interval_s, interval)
+            if interval > 1.5 * self.period_s:
+                self.missed += int(round(interval / self.period_s)) - 1
+        self._last = t_s
+
+    def summary(self) -> dict:
+        deadlines = self.ticks + self.missed
+        return {"period_s": self.period_s, "ticks": self.ticks, "missed_deadlines": self.missed,
+                "missed_deadline_fraction": self.missed / deadlines if deadlines else 0.0,
+                "max_interval_s": self.max_interval_s}

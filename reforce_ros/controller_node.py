@@ -1,0 +1,163 @@
+"""ControllerNode: one node class for every controller of the registry (reforce, admittance, replay).
+
+Subscribes (sensor QoS)
+  /xhand/joint_states                 sensor_msgs/JointState, observed q (rad), any name order
+  /xhand/fingertip_force              std_msgs/Float32MultiArray, measured F (N), finger order
+  /reforce/reference/joint_states     sensor_msgs/JointState, reference q* (rad)
+  /reforce/reference/fingertip_force  std_msgs/Float32MultiArray, reference F* (N)
+Publishes (command QoS), once per period of a ``rate_hz`` timer on the node clock
+  /xhand/joint_command                sensor_msgs/JointState, q_cmd (rad)
+
+Each tick goes through ``reforce_core.live_loop.LiveLoop``: with an input older than
+``staleness_timeout_s`` (or never received) it holds the last command (logged once when it
+starts holding and once when it resumes); ``force_cap_n`` backs off fingers above their cap;
+every command is inside the joint limits and within ``max_step_rad`` of the previous one.
+Malformed messages (non-finite, wrong size, unknown / missing / duplicate joint names) are
+dropped, counted per reason and warned about at most every few seconds per reason.
+Arrival times come from the node clock, so ``use_sim_time:=true`` runs the loop on /clock.
+With ``tick_on_force:=true`` the node also steps as soon as a force message arrives (the
+driver's rate then paces the loop, with the least force-to-command latency).
+"""
+from __future__ import annotations
+
+import json
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+
+from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, make_controller
+from reforce_core.live_loop import DEFAULT_MAX_STEP_RAD, LiveLoop, LiveLoopConfig
+from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array, joint_state_to_array
+from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.common import (InputGate, TickStats, declare, declare_hand, drop_summary, force_caps, now_s,
+                                report_logger, resolved)
+
+NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
+"""Default node name per controller (the key of its section in a parameter YAML)."""
+
+
+class ControllerNode(Node):
+    """Closes the loop for the controller ``controller`` ("reforce", "admittance" or "replay")."""
+
+    def __init__(self, controller: str, **kwargs):
+        check_controller_name(controller)
+        super().__init__(kwargs.pop("node_name", NODE_NAMES[controller]), **kwargs)
+        self.controller_name = controller
+        self.spec = declare_hand(self)
+        rate_hz = declare(self, "rate_hz", 100.0, "control rate (Hz): one joint command per period", read_only=True)
+        staleness = declare(self, "staleness_timeout_s", 0.25, "hold the last command when any input is older "
+                            "than this (s)", read_only=True)
+        max_step = declare(self, "max_step_rad", DEFAULT_MAX_STEP_RAD, "largest change of any joint command "
+                           "between two ticks (rad)", read_only=True)
+        caps = declare(self, "force_cap_n", None, "fingertip force cap (N): unset for none, one value for every "
+                       "finger or one per finger in finger order", dynamic_typing=True, read_only=True)
+        backoff = declare(self, "cap_backoff_rad", 0.01, "flexion back-off per tick of a finger above its cap (rad)",
+                          read_only=True)
+        self.tick_on_force = bool(declare(self, "tick_on_force", False, "also step on each fingertip-force message "
+                                          "(lowest force-to-command latency); the rate_hz timer then only ticks "
+                                          "when no force message came for a period (hold logic keeps working)",
+                                          read_only=True))
+        options = self._controller_options(controller, float(rate_hz), float(max_step))
+        self.controller = make_controller(controller, self.spec, **options)
+        self.loop = LiveLoop(self.controller, self.spec, LiveLoopConfig(
+            staleness_timeout_s=float(staleness), max_step_rad=float(max_step),
+            force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff)))
+
+        topics = DEFAULT_TOPICS
+        inputs = (("joint_states", JointState, topics.xhand_joint_states, joint_state_to_array),
+                  ("fingertip_force", Float32MultiArray, topics.xhand_fingertip_force, force_msg_to_array),
+                  ("reference_joints", JointState, topics.reference_joint_states, joint_state_to_array),
+                  ("reference_force", Float32MultiArray, topics.reference_fingertip_force, force_msg_to_array))
+        self.gates: dict[str, InputGate] = {}
+        for which, msg_type, topic, converter in inputs:
+            self.gates[which] = InputGate(self, resolved(self, topic), converter, self.spec)
+            self.create_subscription(msg_type, topic, lambda msg, w=which: self._on_input(w, msg), sensor_qos())
+        self.command_pub = self.create_publisher(JointState, topics.xhand_joint_command, command_publisher_qos())
+        self.published = 0
+        self._capped: tuple[str, ...] = ()
+        self._step_errors = 0
+        self._started = False
+        self._last_step_s = -1.0
+        self.stats = TickStats(1.0 / float(rate_hz))
+        self.timer = self.create_timer(1.0 / float(rate_hz), self._tick)
+        cap = self.loop.config.force_cap_n
+        self.get_logger().info(f"{controller} controller at {rate_hz:g} Hz ({self._describe(options)}; "
+                               f"max step {float(max_step):g} rad, staleness {float(staleness):g} s, "
+                               f"force cap {'none' if cap is None else cap} N); "
+                               f"waiting for joint states, forces and the reference")
+
+    # ------------------------------------------------------------- set-up
+    def _controller_options(self, controller: str, rate_hz: float, max_step_rad: float) -> dict:
+        if controller == "reforce":
+            checkpoint = declare(self, "checkpoint", "", "ReForce checkpoint (.pt); empty: the shipped "
+                                 "models/reforce_default.pt", read_only=True)
+            return {"checkpoint": checkpoint} if checkpoint else {}
+        if controller == "admittance":
+            gains = declare(self, "gains_file", "", "admittance gains JSON; empty: the shipped "
+                            "models/admittance_gains.json (or the built-in defaults)", read_only=True)
+            options = {"control_rate_hz": rate_hz, "max_step_rad": max_step_rad}
+            if gains:
+                options["gains_path"] = gains
+            return options
+        return {}
+
+    @staticmethod
+    def _describe(options: dict) -> str:
+        return ", ".join(f"{k}={v}" for k, v in options.items()) or "defaults"
+
+    # ------------------------------------------------------------- callbacks
+    def _on_input(self, which: str, msg) -> None:
+        value = self.gates[which].parse(msg)
+        if value is not None:
+            self.loop.update(which, value, now_s(self))
+            if self.tick_on_force and which == "fingertip_force":
+                self._step()
+
+    def _tick(self) -> None:
+        if self.tick_on_force and time.monotonic() - self._last_step_s < 1.5 * self.stats.period_s:
+            return
+        self._step()
+
+    def _step(self) -> None:
+        self._last_step_s = time.monotonic()
+        self.stats.tick(self._last_step_s)
+        now = now_s(self)
+        try:
+            result = self.loop.tick(now)
+        except ValueError as err:  # a controller refusing its input; hold the last command
+            self._step_errors += 1
+            if self._step_errors == 1 or self._step_errors % 500 == 0:
+                self.get_logger().error(f"{self.controller_name} step failed ({self._step_errors} so far): {err}")
+            result = None
+        if result is not None and result.changed:
+            if result.holding:
+                self.get_logger().warning(f"holding the last command: {result.reason}")
+            elif self._started:
+                self.get_logger().info("inputs fresh again: resumed control")
+            else:
+                self.get_logger().info("all inputs received: control started")
+            self._started = self._started or not result.holding
+        if result is not None and result.capped != self._capped:
+            self._capped = result.capped
+            if result.capped:
+                self.get_logger().warning(f"force cap: backing off {', '.join(result.capped)}")
+            else:
+                self.get_logger().info("force cap: every finger below its cap")
+        q_cmd = self.loop.last_command if result is None else result.q_cmd
+        if q_cmd is None:
+            return
+        self.command_pub.publish(array_to_joint_state(q_cmd, self.spec, stamp=self.get_clock().now()))
+        self.published += 1
+
+    def on_shutdown(self) -> None:
+        log = report_logger(self)
+        report = {"node": self.get_name(), "controller": self.controller_name, "commands": self.published,
+                  **self.stats.summary(), "drops": {g.topic: g.drops.counts for g in self.gates.values()}}
+        log.info(f"inputs: {drop_summary(self.gates.values())}")
+        log.info(f"tick stats: {json.dumps(report)}")
+
+
+__all__ = ["CONTROLLER_NAMES", "ControllerNode", "NODE_NAMES"]

@@ -1,0 +1,162 @@
+"""graph_runner: the ReForce graph in one process with one executor (no launch system needed).
+
+    graph_runner --bag bags/cylinder_grasp --controller reforce --duration 5
+
+starts sim_driver (the scene from the bag's scene.json), reference_player (the bag) and the
+controller node (tracker / admittance / replay_controller) in this process on one
+SingleThreadedExecutor. ``--record FILE.npz`` also records what a user would plot: measured
+forces and joints, commands and reference arrivals, with node-clock times (s; simulation time
+with ``--sim-time``), and
+``reference_start_s`` (arrival of the first reference message, i.e. bag time 0).
+``--no-driver`` / ``--no-player`` leave those nodes out (e.g. for a real hand or a live
+reference). Standard ``--ros-args`` (``--params-file``, remaps, ``-p``) apply to every node;
+command-line options here win over them for the parameters they set.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+
+from reforce_core.controllers.registry import CONTROLLER_NAMES
+from reforce_msgs_py.conversions import force_msg_to_array, joint_state_to_array
+from reforce_msgs_py.errors import MessageRejected
+from reforce_msgs_py.qos import command_subscription_qos, sensor_qos
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.common import declare_hand, main_guard, now_s, run_nodes
+from reforce_ros.reference_player_node import ReferencePlayerNode
+
+RECORDER_NAME = "graph_recorder"
+
+
+class GraphRecorder(Node):
+    """Records measured forces and joints, commands and reference arrivals with node-clock times (s)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(kwargs.pop("node_name", RECORDER_NAME), **kwargs)
+        self.spec = declare_hand(self)
+        self.rows: dict[str, list] = {"force": [], "joints": [], "command": [], "reference": []}
+        topics = DEFAULT_TOPICS
+        for key, msg_type, topic, reader, qos in (
+                ("force", Float32MultiArray, topics.xhand_fingertip_force, force_msg_to_array, sensor_qos()),
+                ("joints", JointState, topics.xhand_joint_states, joint_state_to_array, sensor_qos()),
+                ("command", JointState, topics.xhand_joint_command, joint_state_to_array, command_subscription_qos()),
+                ("reference", JointState, topics.reference_joint_states, joint_state_to_array, sensor_qos())):
+            self.create_subscription(msg_type, topic, lambda msg, k=key, r=reader: self._on(k, r, msg), qos)
+
+    def _on(self, key: str, reader, msg) -> None:
+        try:
+            value = reader(msg, self.spec)
+        except MessageRejected:
+            return
+        self.rows[key].append((now_s(self), value))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        widths = {"force": self.spec.n_fingers, "joints": self.spec.n_joints, "command": self.spec.n_joints,
+                  "reference": self.spec.n_joints}
+        names = {"force": "force_n", "joints": "q_rad", "command": "command_rad", "reference": "reference_rad"}
+        for key, rows in self.rows.items():
+            out[f"{key}_t_s"] = np.array([t for t, _ in rows], dtype=float)
+            out[names[key]] = np.array([v for _, v in rows], dtype=float).reshape(len(rows), widths[key])
+        reference_t = out["reference_t_s"]
+        out["reference_start_s"] = np.array(reference_t[0] if reference_t.size else np.nan)
+        out["finger_names"] = np.array(self.spec.finger_names)
+        out["joint_names"] = np.array(self.spec.joint_names)
+        return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="graph_runner", description=__doc__.split("\n\n")[0],
+                                epilog="ROS arguments go after --ros-args, as for any node.")
+    p.add_argument("--bag", default="", help="reference bag (with scene.json for the driver); default: shipped bag")
+    p.add_argument("--scene", default="", help="scene file for the driver (default: the bag's scene.json)")
+    p.add_argument("--controller", default="reforce", choices=CONTROLLER_NAMES, help="controller node to run")
+    p.add_argument("--checkpoint", default="", help="ReForce checkpoint (default: models/reforce_default.pt)")
+    p.add_argument("--gains-file", default="", help="admittance gains JSON")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: until Ctrl-C)")
+    p.add_argument("--start-delay", type=float, default=None, help="reference player start delay (s)")
+    p.add_argument("--loop", action="store_true", help="loop the bag")
+    p.add_argument("--until-bag-end", type=float, default=None, metavar="TAIL_S",
+                   help="stop TAIL_S seconds (node clock) after the bag has been played once")
+    p.add_argument("--record", default="", help="write a recording (.npz) of forces, joints and commands")
+    p.add_argument("--sim-time", action="store_true",
+                   help="run on simulation time: the driver publishes /clock and every other node sets "
+                        "use_sim_time, so a CPU-starved machine slows the whole graph down instead of "
+                        "desynchronising it (the driver still paces itself to real time)")
+    p.add_argument("--no-driver", action="store_true", help="leave out sim_driver (a real hand drives the topics)")
+    p.add_argument("--no-player", action="store_true", help="leave out reference_player (a live reference)")
+    return p
+
+
+def make_graph(opts) -> list[Node]:
+    """The nodes for ``opts`` (parsed ``build_parser`` options), with their parameter overrides."""
+    from reforce_core.demo import SCENE_FILE, default_bag
+    from reforce_ros.controller_node import ControllerNode
+    from reforce_ros.sim_driver_node import SimDriverNode
+
+    bag = Path(opts.bag) if opts.bag else default_bag()
+    nodes: list[Node] = []
+    sim_time = [Parameter("use_sim_time", value=True)] if opts.sim_time else []
+    if not opts.no_driver:
+        scene = opts.scene or str(bag / SCENE_FILE)
+        nodes.append(SimDriverNode(parameter_overrides=[Parameter("scene_file", value=scene),
+                                                        Parameter("publish_clock", value=bool(opts.sim_time))]))
+    controller_params = list(sim_time)
+    if opts.controller == "reforce" and opts.checkpoint:
+        controller_params.append(Parameter("checkpoint", value=opts.checkpoint))
+    if opts.controller == "admittance" and opts.gains_file:
+        controller_params.append(Parameter("gains_file", value=opts.gains_file))
+    nodes.append(ControllerNode(opts.controller, parameter_overrides=controller_params))
+    if not opts.no_player:
+        player_params = [Parameter("bag", value=str(bag)), *sim_time]
+        if opts.start_delay is not None:
+            player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
+        if opts.loop:
+            player_params.append(Parameter("loop", value=True))
+        nodes.append(ReferencePlayerNode(parameter_overrides=player_params))
+    if opts.record:
+        nodes.append(GraphRecorder(parameter_overrides=sim_time))
+    return nodes
+
+
+@main_guard
+def main(args: list[str] | None = None) -> int:
+    """Run the graph; returns 0 on a clean stop (duration over or Ctrl-C)."""
+    argv = sys.argv if args is None else args
+    ros_args = rclpy.utilities.remove_ros_args(argv)
+    opts = build_parser().parse_args(ros_args[1:])
+    nodes: list[Node] = []
+    deadline = [None]
+
+    def build():
+        nodes.extend(make_graph(opts))
+        if opts.duration > 0:
+            deadline[0] = time.monotonic() + opts.duration
+        return nodes
+
+    def should_stop() -> bool:
+        if deadline[0] is not None and time.monotonic() >= deadline[0]:
+            return True
+        player = next((n for n in nodes if isinstance(n, ReferencePlayerNode)), None)
+        return (opts.until_bag_end is not None and player is not None and player.finished_at_s is not None
+                and now_s(player) - player.finished_at_s >= opts.until_bag_end)
+
+    status = run_nodes(build, argv, should_stop=should_stop, spin_period_s=0.05)
+    recorder = next((n for n in nodes if isinstance(n, GraphRecorder)), None)
+    if recorder is not None and opts.record and status == 0:
+        np.savez_compressed(opts.record, **recorder.arrays())
+        print(f"graph_runner: wrote {opts.record}", file=sys.stderr)
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,82 @@
+"""The reference player reproduces a bag's timing and order (sqlite3 storage, irregular intervals),
+and starts and stops on its std_srvs/Trigger services."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import NodeProcess, Probe, wait_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+from std_srvs.srv import Trigger
+
+from reforce_core.hand import load_hand_spec
+from reforce_msgs_py.bags import write_reference_bag
+from reforce_msgs_py.conversions import force_msg_to_array, joint_state_to_array
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+
+DOMAIN = 105
+INTERVALS_S = [0.02, 0.05, 0.01, 0.1, 0.03, 0.2, 0.015, 0.04]
+TOLERANCE_S = 0.04   # generous: a loaded 2-core machine
+
+
+def test_player_reproduces_recorded_timing_and_order(log_dir, tmp_path):
+    spec = load_hand_spec()
+    times = np.concatenate([[0.0], np.cumsum(INTERVALS_S * 4)])
+    index = np.arange(times.size)
+    # Message k carries k in every joint (scaled into the limits) and in every force: order is visible.
+    q_ref = spec.lower + (spec.upper - spec.lower) * (index[:, None] + 1) / (times.size + 1)
+    f_ref = np.repeat(index[:, None].astype(float), spec.n_fingers, axis=1)
+    bag = write_reference_bag(tmp_path / "timing_bag", times, q_ref, f_ref, spec, storage="sqlite3")
+
+    probe = Probe(DOMAIN)
+    got_q, got_f = [], []
+    deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    probe.node.create_subscription(JointState, DEFAULT_TOPICS.reference_joint_states,
+                                   lambda m: got_q.append((time.monotonic(), joint_state_to_array(m, spec))), deep)
+    probe.node.create_subscription(Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force,
+                                   lambda m: got_f.append((time.monotonic(), force_msg_to_array(m, spec))), deep)
+    start = probe.node.create_client(Trigger, "/reference_player/start")
+    stop = probe.node.create_client(Trigger, "/reference_player/stop")
+    node = NodeProcess("reference_player_node", DOMAIN, log_dir, {"bag": str(bag), "autostart": False})
+    try:
+        node.wait_for_log("loaded")
+        wait_until(lambda: start.service_is_ready() and stop.service_is_ready(), 60, "the player's services")
+        time.sleep(1.0)   # discovery of the topics too
+        assert not got_q, "autostart is off: nothing may be published before ~/start"
+        future = start.call_async(Trigger.Request())
+        wait_until(future.done, 30, "~/start")
+        assert future.result().success
+        node.wait_for_log("finished:", timeout_s=60)
+        time.sleep(0.3)
+        # Start again, then stop half way: the stream ends early.
+        n_first, n_first_f = len(got_q), len(got_f)
+        future = start.call_async(Trigger.Request())
+        wait_until(future.done, 30, "~/start again")
+        time.sleep(0.5 * times[-1])
+        future = stop.call_async(Trigger.Request())
+        wait_until(future.done, 30, "~/stop")
+        assert future.result().success and "stopped at message" in future.result().message
+        n_stopped = len(got_q)
+        time.sleep(times[-1])
+        assert len(got_q) == n_stopped, "the player kept publishing after ~/stop"
+        assert node.interrupt() == 0
+    finally:
+        node.kill()
+        probe.close()
+
+    first = got_q[:n_first]
+    k = np.array([int(round((v[0] - spec.lower[0]) / (spec.upper[0] - spec.lower[0]) * (times.size + 1) - 1))
+                  for _, v in first])
+    assert len(k) >= 0.9 * times.size, f"received {len(k)} of {times.size} joint states"
+    assert np.all(np.diff(k) > 0), "order not preserved"
+    arrival = np.array([t for t, _ in first])
+    # Times relative to the first received message match the recorded ones.
+    assert np.max(np.abs((arrival - arrival[0]) - (times[k] - times[k[0]]))) < TOLERANCE_S
+    # Inter-message intervals match the recorded ones.
+    assert np.max(np.abs(np.diff(arrival) - np.diff(times[k]))) < TOLERANCE_S
+    forces = np.array([v[0] for _, v in got_f[:n_first_f]])
+    assert len(forces) >= 0.9 * times.size and np.all(np.diff(forces) > 0), "force messages lost or reordered"
+    assert 0 < n_stopped - n_first < times.size, "~/stop should cut the second playback short"
+    assert "Traceback" not in node.stderr()
