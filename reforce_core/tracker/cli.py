@@ -22,7 +22,7 @@ def _train(args) -> int:
 
     defaults = TrainConfig()
     samples = SampleConfig(mixture=parse_mixture(args.mixture) if args.mixture else SampleConfig().mixture,
-                           label_joints=args.label_joints)
+                           label_joints=args.label_joints, stall_offset_max_rad=args.stall_offset)
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
@@ -60,6 +60,9 @@ def register(sub) -> None:
     p.add_argument("--label-joints", default="commanded", choices=list(LABEL_JOINT_SOURCES),
                    help="joint array of targets and action labels (default commanded = q_cmd)")
     p.add_argument("--shuffle-buffer", type=int, default=None, help="shuffle buffer capacity in samples (default 65536)")
+    p.add_argument("--stall-offset", type=float, default=0.0,
+                   help="rad: stalled references are also shifted per finger by up to this (default 0, the paper's "
+                        "pure stall)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

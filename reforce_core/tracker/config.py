@@ -68,6 +68,10 @@ class SampleConfig:
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
       before, k uniform in [1, this] (not in the paper).
+    - ``stall_offset_max_rad``: a stalled finger's flexion components of q*
+      are also shifted by one offset per finger, uniform in ± this (rad), a
+      stand-in for the constant error kinematic retargeting makes (not in the
+      paper; 0 = the paper's pure stall).
     - ``drift_max_fraction``: pose drift moves a finger's observed joints
       toward a joint-limit configuration by a fraction uniform in
       [0, this] (not in the paper).
@@ -84,6 +88,7 @@ class SampleConfig:
     force_dropout_prob: float = 0.3
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
+    stall_offset_max_rad: float = 0.0
     drift_max_fraction: float = 0.5
     drift_label_clip_rad: float = FIVE_DEGREES_RAD
     mixture: tuple[float, float, float] = (0.7, 0.2, 0.1)
@@ -94,7 +99,7 @@ class SampleConfig:
                  "future_horizon_frames", f"must be an integer ≥ 1, got {self.future_horizon_frames!r}")
         _require(self.label_joints in LABEL_JOINT_SOURCES, "label_joints",
                  f"must be one of {', '.join(LABEL_JOINT_SOURCES)}, got {self.label_joints!r}")
-        for name in ("joint_noise_std_rad", "force_noise_std_n", "force_active_threshold_n"):
+        for name in ("joint_noise_std_rad", "force_noise_std_n", "force_active_threshold_n", "stall_offset_max_rad"):
             value = getattr(self, name)
             _require(math.isfinite(value) and value >= 0, name, f"must be finite and ≥ 0, got {value!r}")
         _require(0.0 <= self.force_dropout_prob <= 1.0, "force_dropout_prob",

@@ -24,7 +24,8 @@ Sample kinds (``SampleConfig.mixture``, default 70 / 20 / 10 %)
 - Base: the demonstrated state, targets and label.
 - Reference stall: for each force-active finger (F*_{t,i} ≥ 0.1 N) the
   flexion components (``HandSpec.flexion_mask``; other roles are exempt) of
-  q*_t are replaced by q*_{max(t−k, 0)}, k uniform in [1, stall_max_lag_frames];
+  q*_t are replaced by q*_{max(t−k, 0)}, k uniform in [1, stall_max_lag_frames]
+  (plus an optional per-finger offset, ``stall_offset_max_rad``);
   everything else, the label included, is the demonstration's.
 - Pose drift: for each low-force finger (F*_{t,i} < 0.1 N), that finger's
   observed joints move toward its lower or upper joint limits (50/50 per
@@ -193,7 +194,8 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     """In place: rows ``rows`` of ``batch`` (built from states ``states``) get a stalled joint reference.
 
     For each force-active finger (F*_i ≥ threshold) of the state, its flexion
-    components of q* take the value q*_{max(t−k, 0)}, k ~ U{1 … stall_max_lag_frames}.
+    components of q* take the value q*_{max(t−k, 0)}, k ~ U{1 … stall_max_lag_frames},
+    plus, when ``stall_offset_max_rad`` > 0, one offset per finger uniform in ± that value.
     """
     if len(rows) == 0:
         return
@@ -201,7 +203,12 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     source = np.maximum(states - lag, 0)
     active_finger = targets.force_star[states] >= config.force_active_threshold_n   # [n, F]
     stalled = active_finger[:, hand_spec.joint_finger] & hand_spec.flexion_mask      # [n, J]
-    batch.q_star[rows] = np.where(stalled, targets.q_star[source], targets.q_star[states])
+    stalled_q_star = targets.q_star[source]
+    if config.stall_offset_max_rad > 0:
+        finger_offset = rng.uniform(-config.stall_offset_max_rad, config.stall_offset_max_rad,
+                                    size=(len(rows), hand_spec.n_fingers))
+        stalled_q_star = stalled_q_star + finger_offset[:, hand_spec.joint_finger]
+    batch.q_star[rows] = np.where(stalled, stalled_q_star, targets.q_star[states])
 
 
 def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarray, states: np.ndarray,

@@ -98,6 +98,29 @@ def test_reference_stall_changes_only_flexion_references_of_force_active_fingers
         np.testing.assert_array_equal(batch.q_star[row, ~cols], targets.q_star[t, ~cols])
 
 
+def test_stall_offset_shifts_each_stalled_finger_by_one_bounded_offset(hand_spec):
+    record = synthetic_episode(hand_spec, 3, n_steps=60)
+    config = SampleConfig(**QUIET, stall_offset_max_rad=0.2)
+    pure = SampleConfig(**QUIET)
+    targets = episode_targets(record, hand_spec, config)
+    states = np.arange(1, len(targets))
+    rows = np.arange(len(states))
+    shifted, stalled = base_batch(targets, states), base_batch(targets, states)
+    apply_reference_stall(shifted, targets, rows, states, hand_spec, config, np.random.default_rng(1))
+    apply_reference_stall(stalled, targets, rows, states, hand_spec, pure, np.random.default_rng(1))
+    for name in ("q_obs", "force", "force_star", "delta_q"):
+        np.testing.assert_array_equal(getattr(shifted, name), getattr(targets, name)[states], err_msg=name)
+    offset = shifted.q_star - stalled.q_star   # same lags (same generator draws first), plus the offsets
+    active = targets.force_star[states] >= 0.1
+    may_change = active[:, hand_spec.joint_finger] & hand_spec.flexion_mask
+    assert np.all(offset[~may_change] == 0.0)
+    assert np.all(np.abs(offset) <= 0.2 + 1e-12) and np.abs(offset[may_change]).max() > 0.05
+    for finger, joints in enumerate(hand_spec.finger_joint_indices):
+        flex = [j for j in joints if hand_spec.flexion_mask[j]]
+        finger_offsets = offset[:, flex]
+        np.testing.assert_allclose(finger_offsets, finger_offsets[:, :1].repeat(len(flex), axis=1), atol=1e-12)
+
+
 def test_pose_drift_changes_only_low_force_fingers_observation_and_label(hand_spec):
     record = synthetic_episode(hand_spec, 3, n_steps=60)
     config = SampleConfig(**QUIET)
