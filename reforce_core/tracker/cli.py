@@ -22,7 +22,9 @@ def _train(args) -> int:
 
     defaults = TrainConfig()
     samples = SampleConfig(mixture=parse_mixture(args.mixture) if args.mixture else SampleConfig().mixture,
-                           label_joints=args.label_joints, stall_offset_max_rad=args.stall_offset)
+                           label_joints=args.label_joints, stall_offset_max_rad=args.stall_offset,
+                           force_dropout_prob=(args.force_dropout if args.force_dropout is not None
+                                               else SampleConfig().force_dropout_prob))
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
@@ -63,6 +65,9 @@ def register(sub) -> None:
     p.add_argument("--stall-offset", type=float, default=0.0,
                    help="rad: stalled references are also shifted per finger by up to this (default 0, the paper's "
                         "pure stall)")
+    p.add_argument("--force-dropout", type=float, default=None,
+                   help="per-finger probability that a training sample's measured force reads 0 N (default 0.3, "
+                        "the paper's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
