@@ -46,7 +46,7 @@ setup(
     description="Force-aware retargeting for dexterous hands: ROS 2 nodes and ROS-free core.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["reforce = reforce_core.cli:main"]
+        "console_scripts": ["reforce = reforce_ros.cli:main"]
         + [f"{node} = reforce_ros.{node}:main" for node in NODES],
     },
 )

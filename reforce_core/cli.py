@@ -1,7 +1,9 @@
 """The ``reforce`` command line: one entry point, a subcommand per job.
 
 Each area registers its own subcommands through ``register(subparsers)`` in
-its ``cli`` module; this file only assembles them.
+its ``cli`` module; this file only assembles them. The installed ``reforce``
+script is ``reforce_ros.cli:main``, which adds the ROS-level subcommands
+(make-bag, demo); ``python -m reforce_core.cli`` is the ROS-free subset.
 """
 from __future__ import annotations
 
@@ -16,7 +18,6 @@ SUBCOMMAND_MODULES = (
     "reforce_core.data.cli",
     "reforce_core.tracker.cli",
     "reforce_core.evaluation.cli",
-    "reforce_core.demo",
 )
 
 
@@ -31,19 +32,20 @@ def _module_exists(dotted: str) -> bool:
     return importlib.util.find_spec(dotted) is not None
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(extra_modules: tuple[str, ...] = ()) -> argparse.ArgumentParser:
+    """The parser of the core subcommands plus those of ``extra_modules`` (layers above may add theirs)."""
     parser = argparse.ArgumentParser(prog="reforce", description="ReForce: force-aware retargeting for dexterous hands.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module_name in SUBCOMMAND_MODULES:
+    for module_name in SUBCOMMAND_MODULES + tuple(extra_modules):
         if not _module_exists(module_name):
             continue  # an area not built yet
         importlib.import_module(module_name).register(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, extra_modules: tuple[str, ...] = ()) -> int:
+    parser = build_parser(extra_modules)
     args = parser.parse_args(argv)
     try:
         result = args.func(args)

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 from std_srvs.srv import Trigger
 
-from reforce_core.demo import default_bag
+from reforce_ros.demo import default_bag
 from reforce_msgs_py.bags import iter_bag_messages
 from reforce_msgs_py.conversions import (array_to_joint_state, force_array_to_msg, force_msg_to_array,
                                          joint_state_to_array)

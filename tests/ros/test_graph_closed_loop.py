@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 
-from reforce_core.demo import default_bag, load_scene, score_recording
+from reforce_core.sim.scene_file import load_scene
+from reforce_ros.demo import default_bag, score_recording
 from reforce_core.hand import load_hand_spec
 
 DOMAIN_REFORCE = 101

@@ -12,7 +12,8 @@ from rosgraph_msgs.msg import Clock
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 from sensor_msgs.msg import JointState
 
-from reforce_core.demo import default_bag, load_scene
+from reforce_core.sim.scene_file import load_scene
+from reforce_ros.demo import default_bag
 from reforce_core.hand import load_hand_spec
 from reforce_msgs_py.conversions import array_to_joint_state
 from reforce_msgs_py.qos import command_publisher_qos

@@ -1,0 +1,16 @@
+"""The installed ``reforce`` command: the core subcommands plus the ROS-level ones (make-bag, demo)."""
+from __future__ import annotations
+
+import sys
+
+from reforce_core.cli import main as core_main
+
+ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo",)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return core_main(argv, extra_modules=ROS_SUBCOMMAND_MODULES)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
