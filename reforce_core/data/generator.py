@@ -321,26 +321,21 @@ class ForceRegulatedDemonstrator:
         self.regulation = np.zeros(spec.n_fingers)
         self.engaged = np.zeros(spec.n_fingers, dtype=bool)
         self.frozen_pose = plan.q_approach[0].copy()
-        self._directions = [spec.flexion_mask[list(j)].astype(float) for j in spec.finger_joint_indices]
+        self._joint_finger = spec.joint_finger
+        self._flexion = spec.flexion_mask.astype(float)
 
     def command(self, t: int, measured_force: np.ndarray) -> np.ndarray:
-        plan, spec = self.plan, self.spec
-        time_s = plan.times[t]
-        q = np.empty(spec.n_joints)
-        for finger, joints in enumerate(spec.finger_joint_indices):
-            idx = list(joints)
-            if not self.engaged[finger]:
-                if time_s >= plan.contact_time_s[finger] or measured_force[finger] > EARLY_CONTACT_N:
-                    self.engaged[finger] = True
-                else:
-                    self.frozen_pose[idx] = plan.q_approach[t, idx]
-            if self.engaged[finger]:
-                error = plan.force_target[t, finger] - measured_force[finger]
-                step = np.clip(self.dt * plan.gain[finger] * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
-                self.regulation[finger] = np.clip(self.regulation[finger] + step, *REGULATION_RANGE_RAD)
-            offset = self.regulation[finger] - plan.retreat[t, finger]
-            q[idx] = self.frozen_pose[idx] + offset * self._directions[finger]
-        return spec.clip(q)
+        """Joint command (rad) for control step ``t`` given this step's measured forces (N)."""
+        plan = self.plan
+        self.engaged |= (plan.times[t] >= plan.contact_time_s) | (measured_force > EARLY_CONTACT_N)
+        approaching = ~self.engaged[self._joint_finger]
+        self.frozen_pose[approaching] = plan.q_approach[t, approaching]
+        error = plan.force_target[t] - measured_force
+        step = np.clip(self.dt * plan.gain * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+        regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
+        self.regulation = np.where(self.engaged, regulated, self.regulation)
+        offset = (self.regulation - plan.retreat[t])[self._joint_finger]
+        return self.spec.clip(self.frozen_pose + offset * self._flexion)
 
 
 def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Generator,
