@@ -28,6 +28,7 @@ from reforce_core.sim.hand_sim import HandSim, SimConfig, SimulationUnstable
 from reforce_core.sim.objects import OBJECT_FAMILIES, ObjectParams, check_family, sample_object
 from reforce_core.sim.scene import DEFAULT_PALM_POSITION_M, ScenePlacement
 from reforce_core.sim.sensors import ForceSensorConfig
+from reforce_core.trajectory import min_jerk
 
 CONTACT_THRESHOLD_N = 0.05
 LIFT_DURATION_S = 0.5
@@ -267,11 +268,6 @@ def _cached_family(config_json: str, family_index: int, base_seed: int) -> Grasp
 
 
 # ------------------------------------------------------------------ episodes
-def _min_jerk(alpha: np.ndarray) -> np.ndarray:
-    a = np.clip(alpha, 0.0, 1.0)
-    return a**3 * (10 - 15 * a + 6 * a**2)
-
-
 def _piecewise(times: np.ndarray, knots: list[tuple[float, float]]) -> np.ndarray:
     """Minimum-jerk interpolation through (time, value) knots; flat outside."""
     out = np.full_like(times, knots[0][1], dtype=float)
@@ -280,7 +276,7 @@ def _piecewise(times: np.ndarray, knots: list[tuple[float, float]]) -> np.ndarra
             out[times >= t1] = v1
             continue
         inside = times >= t0
-        out[inside] = v0 + (v1 - v0) * _min_jerk((times[inside] - t0) / (t1 - t0))
+        out[inside] = v0 + (v1 - v0) * min_jerk((times[inside] - t0) / (t1 - t0))
     return out
 
 
@@ -386,7 +382,7 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
             release_to = min(release_to, 0.0)
         t_contact = contact_time + stagger
         # Approach: open -> contact pose.
-        alpha = _min_jerk((times - close_start) / max(t_contact - close_start, dt))
+        alpha = min_jerk((times - close_start) / max(t_contact - close_start, dt))
         q_finger = family.q_open[idx][None, :] + alpha[:, None] * (q_target - family.q_open[idx])[None, :]
         q_approach[:, idx] = q_finger
         # Force-regulated mode: a target-force profile and a retreat after the release.

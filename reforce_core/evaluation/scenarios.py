@@ -43,6 +43,7 @@ from reforce_core.sim.hand_sim import SimConfig
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import ScenePlacement
 from reforce_core.sim.sensors import ForceSensorConfig
+from reforce_core.trajectory import min_jerk
 
 FAMILIES = ("nominal", "joint_offset", "object_shift", "stiffness", "sensor")
 SUITES = FAMILIES + ("default",)
@@ -178,11 +179,6 @@ def future_mean_reference(values: np.ndarray, horizon: int) -> np.ndarray:
         return values.copy()
     mean, _ = future_window_mean(values, horizon)
     return np.concatenate([mean, values[-1:]], axis=0)
-
-
-def min_jerk(alpha: np.ndarray) -> np.ndarray:
-    a = np.clip(alpha, 0.0, 1.0)
-    return a**3 * (10 - 15 * a + 6 * a**2)
 
 
 def palm_lift_profile(n_steps: int, control_rate_hz: float, hold_start_s: float, lift_height_m: float) -> np.ndarray:

@@ -83,7 +83,7 @@ class SceneDescription:
 
     def palm_lift_m(self, seconds_after_first_command: float) -> float:
         """Palm height above its home (m): minimum-jerk rise from the support release over the lift duration."""
-        from reforce_core.evaluation.scenarios import min_jerk
+        from reforce_core.trajectory import min_jerk
 
         if self.release_support_after_s is None or self.palm_lift_height_m == 0.0:
             return 0.0
