@@ -33,7 +33,7 @@ from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array
 from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (InputGate, TickStats, declare, declare_hand, drop_summary, force_caps, now_s,
-                                report_logger, resolved)
+                                report_logger, resolved, main_guard, run_nodes)
 
 NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
 """Default node name per controller (the key of its section in a parameter YAML)."""
@@ -161,3 +161,15 @@ class ControllerNode(Node):
 
 
 __all__ = ["CONTROLLER_NAMES", "ControllerNode", "NODE_NAMES"]
+
+
+def controller_main(controller: str):
+    """The console-script ``main`` of a node running ``ControllerNode(controller)`` until Ctrl-C."""
+    check_controller_name(controller)
+
+    @main_guard
+    def main(args: list[str] | None = None) -> int:
+        return run_nodes(lambda: [ControllerNode(controller)], args)
+
+    main.__doc__ = f"Run the {controller} controller node until Ctrl-C."
+    return main
