@@ -139,6 +139,11 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
                 executor.spin_once(timeout_sec=spin_period_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down from rclpy's signal handler; a message take already in
+        # flight then fails with a RuntimeError. That is the stop we were asked for, not a fault.
+        if rclpy.ok():
+            raise
     except (ValueError, FileNotFoundError, OSError) as err:
         print(f"error: {err} (node parameters: --ros-args -p NAME:=VALUE or --params-file FILE)", file=sys.stderr)
         status = 1
