@@ -24,7 +24,13 @@ def _train(args) -> int:
     samples = SampleConfig(mixture=parse_mixture(args.mixture) if args.mixture else SampleConfig().mixture,
                            label_joints=args.label_joints, stall_offset_max_rad=args.stall_offset,
                            force_dropout_prob=(args.force_dropout if args.force_dropout is not None
-                                               else SampleConfig().force_dropout_prob))
+                                               else SampleConfig().force_dropout_prob),
+                           force_noise_std_n=(args.force_noise if args.force_noise is not None
+                                              else SampleConfig().force_noise_std_n),
+                           force_response_labels=args.force_response_labels,
+                           force_offset_prob=args.force_offset_prob, force_offset_max_n=args.force_offset_max,
+                           joint_noise_std_rad=(args.joint_noise if args.joint_noise is not None
+                                                else SampleConfig().joint_noise_std_rad))
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
@@ -68,6 +74,19 @@ def register(sub) -> None:
     p.add_argument("--force-dropout", type=float, default=None,
                    help="per-finger probability that a training sample's measured force reads 0 N (default 0.3, "
                         "the paper's)")
+    p.add_argument("--force-noise", type=float, default=None,
+                   help="N: std of the Gaussian noise added to training samples' measured forces (default 0.1, "
+                        "the paper's)")
+    p.add_argument("--joint-noise", type=float, default=None,
+                   help="rad: std of the Gaussian noise added to training samples' observed joints (default 0.01)")
+    p.add_argument("--force-response-labels", action="store_true",
+                   help="force-noise augmentation also moves the labels the way the force-regulated "
+                        "demonstrator would have answered the noisy reading (not in the paper)")
+    p.add_argument("--force-offset-prob", type=float, default=0.0,
+                   help="per-finger probability of a force-offset sample: the reading is shifted and the label "
+                        "gets the demonstrator's answer (default 0; not in the paper)")
+    p.add_argument("--force-offset-max", type=float, default=3.0,
+                   help="N: largest force excess of a force-offset sample (default 3)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

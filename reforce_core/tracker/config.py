@@ -64,6 +64,22 @@ class SampleConfig:
     - ``force_noise_std_n``: Gaussian noise on measured forces (paper: 0.1 N).
     - ``force_dropout_prob``: per-finger probability that a measured force
       reads 0 N (paper: 0.30).
+    - ``force_response_labels``: when True, the Gaussian force noise also
+      moves the label the way the force-regulated demonstrator would have
+      answered that reading: a finger in force regulation with integral gain
+      g (rad/(N·s)) whose reading is off by δ (N) gets −g·dt·δ on each of
+      its flexion joints' Δq. Unchanged labels (False, the paper's recipe)
+      teach the policy to discount force errors, and its force gain comes out
+      weaker than the demonstrator's. Needs force-regulated demonstrations
+      (``EpisodeRecord.params["plan"]``); dropout labels stay unchanged.
+    - ``force_offset_prob``, ``force_offset_max_n``: force-offset samples (not
+      in the paper). Each finger in force regulation reads, with this
+      probability, F + δ with δ ~ U(−F, force_offset_max_n) (N), and its
+      flexion labels get the demonstrator's answer, clip(−g·dt·δ, ±0.02 rad)
+      (the demonstrator's per-step bound). The demonstrations track their
+      target closely, so without these the policy never sees a force error of
+      more than a few tenths of a newton and has to guess how hard to back off
+      from a large excess. Needs force-regulated demonstrations.
     - ``force_active_threshold_n``: a finger with F*_i ≥ this is force-active
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
@@ -86,6 +102,9 @@ class SampleConfig:
     joint_noise_std_rad: float = 0.01
     force_noise_std_n: float = 0.1
     force_dropout_prob: float = 0.3
+    force_response_labels: bool = False
+    force_offset_prob: float = 0.0
+    force_offset_max_n: float = 3.0
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
     stall_offset_max_rad: float = 0.0
@@ -102,6 +121,10 @@ class SampleConfig:
         for name in ("joint_noise_std_rad", "force_noise_std_n", "force_active_threshold_n", "stall_offset_max_rad"):
             value = getattr(self, name)
             _require(math.isfinite(value) and value >= 0, name, f"must be finite and ≥ 0, got {value!r}")
+        _require(0.0 <= self.force_offset_prob <= 1.0, "force_offset_prob",
+                 f"must lie in [0, 1], got {self.force_offset_prob!r}")
+        _require(math.isfinite(self.force_offset_max_n) and self.force_offset_max_n > 0, "force_offset_max_n",
+                 f"must be finite and > 0, got {self.force_offset_max_n!r}")
         _require(0.0 <= self.force_dropout_prob <= 1.0, "force_dropout_prob",
                  f"must lie in [0, 1], got {self.force_dropout_prob!r}")
         _require(isinstance(self.stall_max_lag_frames, int) and self.stall_max_lag_frames >= 1,
@@ -119,6 +142,11 @@ class SampleConfig:
     @property
     def augments_observations(self) -> bool:
         return self.joint_noise_std_rad > 0 or self.force_noise_std_n > 0 or self.force_dropout_prob > 0
+
+    @property
+    def needs_demonstrator_gains(self) -> bool:
+        """Whether samples need the demonstrator's force-law gains (force-response augmentations)."""
+        return self.force_response_labels or self.force_offset_prob > 0
 
 
 @dataclass

@@ -144,6 +144,7 @@ class EpisodeTargets:
     delta_q: np.ndarray      # [N, J] rad
     q_demo_next: np.ndarray  # [N, J] rad, q^demo_{t+1}
     window: np.ndarray       # [N] K_t, frames averaged
+    force_gain_step: np.ndarray | None = None  # [N, F] rad/N per control step of the demonstrator's force law
 
     def __len__(self) -> int:
         return int(self.q_obs.shape[0])
@@ -184,8 +185,37 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
         return None
     q_star, window = future_window_mean(q_demo, config.future_horizon_frames)
     force_star, _ = future_window_mean(force, config.future_horizon_frames)
+    gain_step = demonstrator_force_gain_step(record, hand_spec)[:-1] if config.needs_demonstrator_gains else None
     return EpisodeTargets(q_obs=q_obs[:-1], force=force[:-1], q_star=q_star, force_star=force_star,
-                          delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], window=window)
+                          delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], window=window,
+                          force_gain_step=gain_step)
+
+
+def demonstrator_force_gain_step(record: EpisodeRecord, hand_spec: HandSpec) -> np.ndarray:
+    """[T, F] rad per N per control step: how much the force-regulated demonstrator moved a
+    finger's flexion joints per newton of force error at frame t (0 before the finger engaged).
+
+    A finger engages at its planned contact time or when its measured force first exceeds
+    the generator's EARLY_CONTACT_N, whichever comes first (``ForceRegulatedDemonstrator``).
+    Raises ValueError for episodes that were not made by that demonstrator.
+    """
+    from reforce_core.data.generator import EARLY_CONTACT_N
+
+    plan = (record.params or {}).get("plan", {})
+    fingers = plan.get("fingers", [])
+    if plan.get("motion_mode") != "force_regulated" or len(fingers) != hand_spec.n_fingers \
+            or any("force_gain_rad_per_ns" not in f or "contact_time_s" not in f for f in fingers):
+        raise ValueError(f"episode {record.episode_index}: force-response labels and force-offset samples "
+                         "need force-regulated demonstrations (params.plan.motion_mode 'force_regulated' with "
+                         "each finger's force_gain_rad_per_ns and contact_time_s); generate the data with "
+                         "motion_mode force_regulated or train without them")
+    dt = 1.0 / float(record.control_rate_hz)
+    force = np.asarray(record.force, dtype=np.float64)
+    times = np.arange(force.shape[0]) * dt
+    contact_time = np.array([float(f["contact_time_s"]) for f in fingers])
+    gain = np.array([float(f["force_gain_rad_per_ns"]) for f in fingers])
+    engaged = np.logical_or.accumulate((times[:, None] >= contact_time[None, :]) | (force > EARLY_CONTACT_N), axis=0)
+    return np.where(engaged, gain[None, :] * dt, 0.0)
 
 
 # ----------------------------------------------------------------- augmentation
@@ -235,13 +265,42 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
     batch.delta_q[rows] = np.where(drifting, recovery, targets.delta_q[states])
 
 
-def apply_observation_noise(batch: SampleBatch, config: SampleConfig, rng: np.random.Generator) -> None:
-    """In place: Gaussian joint noise, Gaussian force noise, then per-finger force dropout (reads 0 N)."""
+def apply_force_offsets(batch: SampleBatch, config: SampleConfig, rng: np.random.Generator,
+                        hand_spec: HandSpec, force_gain_step: np.ndarray) -> None:
+    """In place: force-offset samples (``SampleConfig.force_offset_prob``).
+
+    Each finger with a nonzero demonstrator gain (``force_gain_step`` [n, F], rad/N per step) reads,
+    with probability ``force_offset_prob``, F + δ, δ ~ U(−F, force_offset_max_n) N; its flexion
+    labels move by clip(−gain·δ, ±MAX_REGULATION_STEP_RAD), the force law's answer to that reading.
+    """
+    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+
+    n, n_fingers = batch.force.shape
+    chosen = (rng.random((n, n_fingers)) < config.force_offset_prob) & (force_gain_step > 0)
+    reading = batch.force
+    offset = rng.uniform(-np.maximum(reading, 0.0), config.force_offset_max_n)
+    offset = np.where(chosen, offset, 0.0)
+    batch.force += offset
+    response = np.clip(-force_gain_step * offset, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+    batch.delta_q += np.where(hand_spec.flexion_mask, response[:, hand_spec.joint_finger], 0.0)
+
+
+def apply_observation_noise(batch: SampleBatch, config: SampleConfig, rng: np.random.Generator,
+                            hand_spec: HandSpec | None = None, force_gain_step: np.ndarray | None = None) -> None:
+    """In place: Gaussian joint noise, Gaussian force noise, then per-finger force dropout (reads 0 N).
+
+    With ``force_gain_step`` ([n, F] rad/N per step, rows of ``batch``; needs ``hand_spec``) the force
+    noise δ also moves each finger's flexion labels by −gain·δ (``SampleConfig.force_response_labels``).
+    """
     n = len(batch)
     if config.joint_noise_std_rad > 0:
         batch.q_obs += rng.normal(0.0, config.joint_noise_std_rad, size=batch.q_obs.shape)
     if config.force_noise_std_n > 0:
-        batch.force += rng.normal(0.0, config.force_noise_std_n, size=batch.force.shape)
+        force_noise = rng.normal(0.0, config.force_noise_std_n, size=batch.force.shape)
+        batch.force += force_noise
+        if force_gain_step is not None:
+            response = -(force_gain_step * force_noise)[:, hand_spec.joint_finger]
+            batch.delta_q += np.where(hand_spec.flexion_mask, response, 0.0)
     if config.force_dropout_prob > 0:
         dropped = rng.random((n, batch.force.shape[1])) < config.force_dropout_prob
         batch.force[dropped] = 0.0
@@ -304,7 +363,11 @@ class SampleBuilder:
             for kind_id, apply in ((KIND_STALL, apply_reference_stall), (KIND_DRIFT, apply_pose_drift)):
                 rows = np.flatnonzero(kind == kind_id)
                 apply(batch, targets, rows, states[rows], self.hand_spec, self.config, rng)
-            apply_observation_noise(batch, self.config, rng)
+            gain_step = None if targets.force_gain_step is None else targets.force_gain_step[states]
+            if self.config.force_offset_prob > 0:
+                apply_force_offsets(batch, self.config, rng, self.hand_spec, gain_step)
+            apply_observation_noise(batch, self.config, rng, self.hand_spec,
+                                    gain_step if self.config.force_response_labels else None)
         return batch
 
 

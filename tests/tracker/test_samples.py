@@ -170,6 +170,76 @@ def test_observation_noise_touches_only_measurements_and_dropout_reads_zero(hand
     assert 0.09 < force_noise.std() < 0.11
 
 
+def _force_regulated(record, hand, contact_time_s, gain_rad_per_ns):
+    record.params = {"plan": {"motion_mode": "force_regulated", "fingers": [
+        {"contact_time_s": contact_time_s[f], "force_gain_rad_per_ns": gain_rad_per_ns[f]}
+        for f in range(hand.n_fingers)]}}
+    return record
+
+
+def test_force_response_labels_move_flexion_labels_against_the_force_noise(hand_spec):
+    record = synthetic_episode(hand_spec, 5, n_steps=60)
+    record.force[:] = 0.0                        # no early contact: engagement is the planned time alone
+    dt = 1.0 / record.control_rate_hz
+    contact_time = [0.2 + 0.1 * f for f in range(hand_spec.n_fingers)]
+    gain = [0.1 * (f + 1) for f in range(hand_spec.n_fingers)]
+    _force_regulated(record, hand_spec, contact_time, gain)
+    config = SampleConfig(force_noise_std_n=0.1, joint_noise_std_rad=0.0, force_dropout_prob=0.0,
+                          force_response_labels=True)
+    targets = episode_targets(record, hand_spec, config)
+    times = np.arange(len(targets)) * dt
+    for f in range(hand_spec.n_fingers):
+        expected = np.where(times >= contact_time[f], gain[f] * dt, 0.0)
+        np.testing.assert_allclose(targets.force_gain_step[:, f], expected)
+    batch = base_batch(targets)
+    apply_observation_noise(batch, config, np.random.default_rng(0), hand_spec, targets.force_gain_step)
+    noise = batch.force - targets.force
+    shift = batch.delta_q - targets.delta_q
+    for j in range(hand_spec.n_joints):
+        f = hand_spec.joint_finger[j]
+        expected = -targets.force_gain_step[:, f] * noise[:, f] if hand_spec.flexion_mask[j] else 0.0
+        np.testing.assert_allclose(shift[:, j], expected, atol=1e-15)
+    assert np.abs(shift).max() > 0
+
+
+def test_force_response_labels_engage_early_on_measured_contact_and_refuse_other_demos(hand_spec):
+    record = synthetic_episode(hand_spec, 6, n_steps=30)
+    record.force[:] = 0.0
+    record.force[10, 0] = 0.5                    # thumb touches before its planned time
+    _force_regulated(record, hand_spec, [10.0] * hand_spec.n_fingers, [0.3] * hand_spec.n_fingers)
+    config = SampleConfig(force_response_labels=True)
+    gain_step = episode_targets(record, hand_spec, config).force_gain_step
+    assert np.all(gain_step[:10, 0] == 0) and np.all(gain_step[10:, 0] > 0)
+    assert np.all(gain_step[:, 1:] == 0)
+    record.params = {"plan": {"motion_mode": "squeeze_depth"}}
+    with pytest.raises(ValueError, match="force-regulated"):
+        episode_targets(record, hand_spec, config)
+
+
+def test_force_offsets_give_the_force_laws_bounded_answer_on_engaged_fingers_only(hand_spec):
+    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.tracker.samples import apply_force_offsets
+
+    record = synthetic_episode(hand_spec, 7, n_steps=400)
+    gain = [0.2, 0.4, 0.6, 2.0, 0.3][:hand_spec.n_fingers]
+    _force_regulated(record, hand_spec, [2.0] * hand_spec.n_fingers, gain)
+    config = SampleConfig(force_offset_prob=0.5, force_offset_max_n=5.0)
+    targets = episode_targets(record, hand_spec, config)
+    batch = base_batch(targets)
+    apply_force_offsets(batch, config, np.random.default_rng(1), hand_spec, targets.force_gain_step)
+    offset = batch.force - targets.force
+    engaged = targets.force_gain_step > 0
+    assert np.all(offset[~engaged] == 0)
+    assert 0.4 < (offset[engaged] != 0).mean() < 0.6
+    assert np.all(batch.force >= -1e-12) and offset.max() > 4.0      # never a negative reading
+    expected = np.clip(-targets.force_gain_step * offset, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+    shift = batch.delta_q - targets.delta_q
+    for j in range(hand_spec.n_joints):
+        want = expected[:, hand_spec.joint_finger[j]] if hand_spec.flexion_mask[j] else 0.0
+        np.testing.assert_allclose(shift[:, j], want, atol=1e-15)
+    assert np.isclose(np.abs(shift).max(), MAX_REGULATION_STEP_RAD)   # the large-gain finger hits the bound
+
+
 def test_builder_mixture_and_fallback_to_base(hand_spec):
     record = synthetic_episode(hand_spec, 7, n_steps=2000)
     builder = SampleBuilder(hand_spec, SampleConfig(mixture=(0.7, 0.2, 0.1)))
@@ -248,6 +318,8 @@ def test_stream_refuses_a_source_without_samples(hand_spec):
     (dict(label_joints="measured"), "label_joints"),
     (dict(force_dropout_prob=1.5), "force_dropout_prob"),
     (dict(future_horizon_frames=0), "future_horizon_frames"),
+    (dict(force_offset_prob=-0.1), "force_offset_prob"),
+    (dict(force_offset_max_n=float("nan")), "force_offset_max_n"),
 ])
 def test_sample_config_errors_name_the_field(kwargs, field):
     with pytest.raises(TrackerConfigError, match=field):
