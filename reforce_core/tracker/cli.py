@@ -28,7 +28,7 @@ def _train(args) -> int:
                            force_noise_std_n=(args.force_noise if args.force_noise is not None
                                               else SampleConfig().force_noise_std_n),
                            force_response_labels=args.force_response_labels,
-                           force_offset_prob=args.force_offset_prob, force_offset_max_n=args.force_offset_max,
+                           held_demos_only=args.held_demos_only, force_offset_prob=args.force_offset_prob, force_offset_max_n=args.force_offset_max,
                            joint_noise_std_rad=(args.joint_noise if args.joint_noise is not None
                                                 else SampleConfig().joint_noise_std_rad))
     config = TrainConfig(
@@ -87,6 +87,8 @@ def register(sub) -> None:
                         "gets the demonstrator's answer (default 0; not in the paper)")
     p.add_argument("--force-offset-max", type=float, default=3.0,
                    help="N: largest force excess of a force-offset sample (default 3)")
+    p.add_argument("--held-demos-only", action="store_true",
+                   help="train only on demonstrations that kept their object through the hold (not in the paper)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

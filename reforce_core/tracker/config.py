@@ -80,6 +80,11 @@ class SampleConfig:
       target closely, so without these the policy never sees a force error of
       more than a few tenths of a newton and has to guess how hard to back off
       from a large excess. Needs force-regulated demonstrations.
+    - ``held_demos_only``: skip demonstrations that dropped their object
+      (``params["hold_result"]["held"]`` false; about 20 % of data/sim_v2).
+      After a drop the demonstrator's force law keeps closing the fingers on
+      air, and a policy cloned from that squeezes hard when it has not
+      dropped the object. Not in the paper.
     - ``force_active_threshold_n``: a finger with F*_i ≥ this is force-active
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
@@ -104,6 +109,7 @@ class SampleConfig:
     force_dropout_prob: float = 0.3
     force_response_labels: bool = False
     force_offset_prob: float = 0.0
+    held_demos_only: bool = False
     force_offset_max_n: float = 3.0
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16

@@ -191,6 +191,13 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
                           force_gain_step=gain_step)
 
 
+def demonstration_held(record: EpisodeRecord) -> bool:
+    """Whether the demonstration kept its object through the hold (``params["hold_result"]["held"]``);
+    True for records without a hold result (recorded human demonstrations)."""
+    hold = (record.params or {}).get("hold_result")
+    return True if hold is None else bool(hold.get("held", True))
+
+
 def demonstrator_force_gain_step(record: EpisodeRecord, hand_spec: HandSpec) -> np.ndarray:
     """[T, F] rad per N per control step: how much the force-regulated demonstrator moved a
     finger's flexion joints per newton of force error at frame t (0 before the finger engaged).
@@ -332,7 +339,10 @@ class SampleBuilder:
         return episode_targets(record, self.hand_spec, self.config)
 
     def build(self, record: EpisodeRecord, rng: np.random.Generator | None, augment: bool = True) -> SampleBatch | None:
-        """One sample per state t = 0 … T−2 (kinds by the mixture when ``augment``); None if none."""
+        """One sample per state t = 0 … T−2 (kinds by the mixture when ``augment``); None if none
+        (also for a demonstration that dropped its object when ``held_demos_only``)."""
+        if self.config.held_demos_only and not demonstration_held(record):
+            return None
         targets = self.targets(record)
         if targets is None:
             return None
@@ -376,7 +386,8 @@ class SampleStream:
     """An endless stream of shuffled training batches with bounded memory.
 
     Episodes come from ``episode_iterator_factory(pass_index)`` (called again
-    when a pass ends, so the stream cycles); ``failed`` records are skipped.
+    when a pass ends, so the stream cycles); ``failed`` records, and records the builder gives no
+    samples for, are skipped.
     The buffer fills to ``capacity`` samples (or one pass's worth if the split
     is smaller); each batch draws rows uniformly from it and refills those
     slots with the next samples. Memory: capacity rows plus one episode.
@@ -414,8 +425,8 @@ class SampleStream:
             if not allow_new_pass:
                 return None
             if not self._pass_had_samples:
-                raise ValueError("the episode source gave no usable samples "
-                                 "(every episode failed or has fewer than 2 frames)")
+                raise ValueError("the episode source gave no usable samples (every episode failed, has "
+                                 "fewer than 2 frames, or dropped its object with held_demos_only)")
             self._pass_index += 1
             self._episodes = self._factory(self._pass_index)
             self._pass_had_samples = False

@@ -240,6 +240,17 @@ def test_force_offsets_give_the_force_laws_bounded_answer_on_engaged_fingers_onl
     assert np.isclose(np.abs(shift).max(), MAX_REGULATION_STEP_RAD)   # the large-gain finger hits the bound
 
 
+def test_held_demos_only_skips_demonstrations_that_dropped_the_object(hand_spec):
+    held, dropped, unknown = (synthetic_episode(hand_spec, i, n_steps=20) for i in range(3))
+    held.params = {"hold_result": {"held": True}}
+    dropped.params = {"hold_result": {"held": False}}
+    strict = SampleBuilder(hand_spec, SampleConfig(held_demos_only=True, **QUIET))
+    assert strict.build(dropped, np.random.default_rng(0)) is None
+    assert len(strict.build(held, np.random.default_rng(0))) == 19
+    assert len(strict.build(unknown, np.random.default_rng(0))) == 19      # no hold result: kept
+    assert len(SampleBuilder(hand_spec, SampleConfig(**QUIET)).build(dropped, np.random.default_rng(0))) == 19
+
+
 def test_builder_mixture_and_fallback_to_base(hand_spec):
     record = synthetic_episode(hand_spec, 7, n_steps=2000)
     builder = SampleBuilder(hand_spec, SampleConfig(mixture=(0.7, 0.2, 0.1)))
