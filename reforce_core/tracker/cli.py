@@ -36,6 +36,7 @@ def _train(args) -> int:
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
         batch_size=args.batch_size if args.batch_size is not None else defaults.batch_size,
         seed=args.seed,
+        lr_schedule=args.lr_schedule,
         shuffle_buffer_samples=args.shuffle_buffer or defaults.shuffle_buffer_samples,
         samples=samples,
         policy=PolicyConfig(input_variant=args.input_variant),
@@ -49,7 +50,7 @@ def _train(args) -> int:
 
 
 def register(sub) -> None:
-    from reforce_core.tracker.config import DEFAULT_INPUT_VARIANT, INPUT_VARIANTS, LABEL_JOINT_SOURCES
+    from reforce_core.tracker.config import DEFAULT_INPUT_VARIANT, INPUT_VARIANTS, LABEL_JOINT_SOURCES, LR_SCHEDULES
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
                        description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
@@ -89,6 +90,8 @@ def register(sub) -> None:
                    help="N: largest force excess of a force-offset sample (default 3)")
     p.add_argument("--held-demos-only", action="store_true",
                    help="train only on demonstrations that kept their object through the hold (not in the paper)")
+    p.add_argument("--lr-schedule", default="constant", choices=list(LR_SCHEDULES),
+                   help="constant (the paper's) or cosine decay to 0 over the run (default constant)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

@@ -29,6 +29,7 @@ INPUT_VARIANTS: dict[str, tuple[str, ...]] = {
 DEFAULT_INPUT_VARIANT = "error_features"
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")
+LR_SCHEDULES = ("constant", "cosine")
 
 # 5 degrees in rad: the recovery-label clip of pose-drift augmentation.
 FIVE_DEGREES_RAD = math.radians(5.0)
@@ -214,6 +215,12 @@ class TrainConfig:
     - ``val_max_samples``: validation uses at most this many samples (the
       first ones of the val split, in stored order).
     - ``val_batch_size``: samples per validation forward pass.
+    - ``lr_schedule``: ``"constant"`` (the paper's: lr stays ``learning_rate``)
+      or ``"cosine"`` (not in the paper): lr falls from ``learning_rate`` to
+      0 along half a cosine over all ``epochs × steps_per_epoch`` steps, so
+      the last weights are not a noisy iterate. It is a function of the step
+      index, so a resumed run continues it exactly; resuming with more
+      epochs stretches the rest of it.
     """
 
     epochs: int = 20
@@ -221,6 +228,7 @@ class TrainConfig:
     batch_size: int = 1024
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
+    lr_schedule: str = "constant"
     seed: int = 0
     shuffle_buffer_samples: int = 65536
     val_max_samples: int = 65536
@@ -245,6 +253,8 @@ class TrainConfig:
                  f"must be finite and > 0, got {self.learning_rate!r}")
         _require(math.isfinite(self.weight_decay) and self.weight_decay >= 0, "weight_decay",
                  f"must be finite and ≥ 0, got {self.weight_decay!r}")
+        _require(self.lr_schedule in LR_SCHEDULES, "lr_schedule",
+                 f"must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
 
     def to_dict(self) -> dict:
         """Plain types only (lists for tuples), so a checkpoint can hold it."""
@@ -262,6 +272,13 @@ class TrainConfig:
         unknown = set(data) - known
         _require(not unknown, "TrainConfig", f"unknown fields {sorted(unknown)}")
         return cls(**data)
+
+    def learning_rate_at(self, step: int) -> float:
+        """The learning rate of optimizer step ``step`` (0-based, counted over all epochs)."""
+        if self.lr_schedule == "constant":
+            return self.learning_rate
+        total = max(self.epochs * self.steps_per_epoch, 1)
+        return 0.5 * self.learning_rate * (1.0 + math.cos(math.pi * min(step, total) / total))
 
     def resume_compatible_dict(self) -> dict:
         """The fields that must not change when a run resumes (all but ``epochs``)."""

@@ -207,7 +207,9 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
         started = time.perf_counter()
         bar = tqdm(range(config.steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
                    leave=False, dynamic_ncols=True)
-        for _ in bar:
+        for step_in_epoch in bar:
+            for group in optimizer.param_groups:
+                group["lr"] = config.learning_rate_at(epoch * config.steps_per_epoch + step_in_epoch)
             x, y = _to_tensors(normalizer, variant, stream.next_batch(config.batch_size))
             loss = finger_balanced_mse(policy(x), y, joint_weights)
             optimizer.zero_grad(set_to_none=True)

@@ -52,6 +52,30 @@ def test_same_seed_same_weights_and_resume_matches_an_uninterrupted_run(tiny_sou
         train_tracker(tiny_source, tmp_path / "fresh", tiny_config(), resume=True, progress=False)
 
 
+def test_cosine_schedule_decays_to_zero_and_resumes_exactly(tiny_source, tmp_path):
+    import shutil
+
+    from reforce_core.tracker.config import TrackerConfigError, TrainConfig
+
+    config = TrainConfig(epochs=2, steps_per_epoch=50, learning_rate=1e-3, lr_schedule="cosine")
+    assert config.learning_rate_at(0) == pytest.approx(1e-3)
+    assert config.learning_rate_at(50) == pytest.approx(0.5e-3)
+    assert config.learning_rate_at(100) == pytest.approx(0.0, abs=1e-12)
+    assert TrainConfig(lr_schedule="constant").learning_rate_at(9999) == pytest.approx(1e-3)
+    with pytest.raises(TrackerConfigError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+    cosine = tiny_config(lr_schedule="cosine")
+    full = train_tracker(tiny_source, tmp_path / "full", cosine, progress=False)
+    constant = train_tracker(tiny_source, tmp_path / "constant", tiny_config(), progress=False)
+    assert not same_weights(full.final_checkpoint, constant.final_checkpoint)
+    # Killed during epoch 2: only epoch 1's checkpoint is left; --resume finishes the same schedule.
+    shutil.copytree(tmp_path / "full", tmp_path / "killed")
+    (tmp_path / "killed" / "checkpoints" / "epoch_002.pt").unlink()
+    (tmp_path / "killed" / "tracker.pt").unlink()
+    resumed = train_tracker(tiny_source, tmp_path / "killed", cosine, resume=True, progress=False)
+    assert same_weights(resumed.final_checkpoint, full.final_checkpoint)
+
+
 def test_input_variant_changes_the_model_input(tiny_source, tmp_path, hand_spec):
     config = tiny_config(epochs=1, steps_per_epoch=2, policy=PolicyConfig(input_variant="state_force_target"))
     result = train_tracker(tiny_source, tmp_path / "variant", config, progress=False)
