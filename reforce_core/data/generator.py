@@ -436,9 +436,25 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
     return q_cmd, phase, lift, params, regulated
 
 
-def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
-                     spec: HandSpec | None = None) -> EpisodeRecord:
-    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed)."""
+@dataclass
+class EpisodePlan:
+    """Everything drawn for one episode before it is simulated (``plan_episode`` plus the world)."""
+
+    family_index: int
+    family: GraspFamily
+    sensor_seed: int
+    q_plan: np.ndarray          # [T, J] rad, open-loop commands (the squeeze_depth mode's)
+    phase: np.ndarray           # [T] phase ids
+    lift: np.ndarray            # [T] m, palm lift
+    plan_params: dict
+    regulated: ForceRegulatedPlan
+    placement: ScenePlacement   # the jittered object placement that is simulated
+
+
+def episode_plan(config: GeneratorConfig, episode_index: int, base_seed: int,
+                 spec: HandSpec | None = None) -> EpisodePlan:
+    """The draws of episode ``episode_index`` (a pure function of its arguments). ``generate_episode``
+    simulates them; closed-loop relabelling (``tracker.closed_loop``) re-creates the demonstrator."""
     spec = spec or _default_spec()
     family_index = family_of(episode_index, config)
     family = _cached_family(json.dumps(config.to_dict(), sort_keys=True), family_index, base_seed)
@@ -453,6 +469,18 @@ def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int
     jittered = nominal + jitter
     jittered[0] = max(jittered[0], nominal[0] - float(config.palm_gap_m[0]) + 0.001)  # never inside the palm
     placement = ScenePlacement(family.placement.palm_position_m, tuple(float(v) for v in jittered))
+    return EpisodePlan(family_index, family, sensor_seed, q_plan, phase, lift, plan_params, regulated, placement)
+
+
+def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
+                     spec: HandSpec | None = None) -> EpisodeRecord:
+    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed)."""
+    spec = spec or _default_spec()
+    drawn = episode_plan(config, episode_index, base_seed, spec)
+    family_index, family, sensor_seed = drawn.family_index, drawn.family, drawn.sensor_seed
+    q_plan, phase, lift, plan_params, regulated = drawn.q_plan, drawn.phase, drawn.lift, drawn.plan_params, \
+        drawn.regulated
+    placement = drawn.placement
     sim = HandSim(spec, family.obj, placement, config.sim_config, sensor_seed=sensor_seed)
     sim.reset(q_plan[0])
     demonstrator = ForceRegulatedDemonstrator(regulated, spec, sim.config.control_dt_s) \

@@ -37,6 +37,8 @@ def _train(args) -> int:
         batch_size=args.batch_size if args.batch_size is not None else defaults.batch_size,
         seed=args.seed,
         lr_schedule=args.lr_schedule,
+        closed_loop_samples=args.closed_loop_samples,
+        closed_loop_fraction=args.closed_loop_fraction,
         shuffle_buffer_samples=args.shuffle_buffer or defaults.shuffle_buffer_samples,
         samples=samples,
         policy=PolicyConfig(input_variant=args.input_variant),
@@ -92,6 +94,37 @@ def register(sub) -> None:
                    help="train only on demonstrations that kept their object through the hold (not in the paper)")
     p.add_argument("--lr-schedule", default="constant", choices=list(LR_SCHEDULES),
                    help="constant (the paper's) or cosine decay to 0 over the run (default constant)")
+    p.add_argument("--closed-loop-samples", default=None,
+                   help="an .npz of reforce closed-loop-samples (DAgger) to mix into every batch (not in the paper)")
+    p.add_argument("--closed-loop-fraction", type=float, default=0.3,
+                   help="fraction of each batch drawn from --closed-loop-samples (default 0.3)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
+
+    c = sub.add_parser("closed-loop-samples", help="DAgger: roll a tracker out on training episodes and label "
+                                                   "its states with the demonstrator",
+                       description="Roll the checkpoint out in closed loop on training-split episodes under a "
+                                   "perturbation suite, re-create each episode's force-regulated demonstrator "
+                                   "and label every visited state with its command increment. Writes an .npz "
+                                   "for reforce train --closed-loop-samples. Never reads val or test.")
+    c.add_argument("--data", required=True, help="dataset folder (force-regulated demonstrations)")
+    c.add_argument("--checkpoint", required=True, help="tracker checkpoint to roll out")
+    c.add_argument("--out", required=True, help="output .npz")
+    c.add_argument("--episodes", type=int, default=1000, help="training episodes to roll out (default 1000)")
+    c.add_argument("--suite", default="default", help="perturbation suite (default: default)")
+    c.add_argument("--seed", type=int, default=1, help="seed of the episode choice and perturbations (default 1)")
+    c.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=_closed_loop_samples)
+
+
+def _closed_loop_samples(args) -> int:
+    from reforce_core.tracker.closed_loop import ClosedLoopConfig, generate_closed_loop_samples
+
+    summary = generate_closed_loop_samples(
+        ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
+                         seed=args.seed, workers=args.workers), args.out, progress=not args.quiet)
+    print(f"wrote {args.out}: {summary['samples']} samples from {summary['episodes_kept']} of "
+          f"{summary['episodes_requested']} rollouts")
+    return 0

@@ -221,6 +221,10 @@ class TrainConfig:
       the last weights are not a noisy iterate. It is a function of the step
       index, so a resumed run continues it exactly; resuming with more
       epochs stretches the rest of it.
+    - ``closed_loop_samples``: an ``.npz`` of ``reforce closed-loop-samples``
+      (the tracker's own rollouts labelled by the demonstrator, DAgger; see
+      ``tracker.closed_loop``); a ``closed_loop_fraction`` of every batch is
+      drawn from it, the rest from the demonstrations. Not in the paper.
     """
 
     epochs: int = 20
@@ -229,6 +233,8 @@ class TrainConfig:
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
     lr_schedule: str = "constant"
+    closed_loop_samples: str | None = None
+    closed_loop_fraction: float = 0.3
     seed: int = 0
     shuffle_buffer_samples: int = 65536
     val_max_samples: int = 65536
@@ -255,6 +261,8 @@ class TrainConfig:
                  f"must be finite and ≥ 0, got {self.weight_decay!r}")
         _require(self.lr_schedule in LR_SCHEDULES, "lr_schedule",
                  f"must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        _require(math.isfinite(self.closed_loop_fraction) and 0.0 <= self.closed_loop_fraction < 1.0,
+                 "closed_loop_fraction", f"must lie in [0, 1), got {self.closed_loop_fraction!r}")
 
     def to_dict(self) -> dict:
         """Plain types only (lists for tuples), so a checkpoint can hold it."""

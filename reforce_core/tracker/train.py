@@ -179,6 +179,12 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
         normalizer, _ = compute_normalizer(source.iter_episodes("train"), builder.targets, config.normalization,
                                            hand_spec.n_joints, hand_spec.n_fingers)
 
+    closed_loop = None
+    if config.closed_loop_samples:
+        from reforce_core.tracker.closed_loop import load_closed_loop_samples
+
+        closed_loop, closed_loop_summary = load_closed_loop_samples(config.closed_loop_samples, hand_spec)
+        dataset_summary = {**dataset_summary, "closed_loop_samples": closed_loop_summary}
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)
     if val is None:
         raise ValueError("the dataset has no usable 'val' episodes to validate on")
@@ -203,6 +209,8 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
             return source.iter_episodes("train", shuffle_seed=order_seed)
 
         stream = SampleStream(episodes_for_pass, builder, config.shuffle_buffer_samples, rng, augment=True)
+        closed_loop_rng = np.random.default_rng(_stream_seed(config.seed, epoch, 1 << 20))
+        n_closed_loop = int(round(config.closed_loop_fraction * config.batch_size)) if closed_loop is not None else 0
         losses = []
         started = time.perf_counter()
         bar = tqdm(range(config.steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
@@ -210,7 +218,11 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
         for step_in_epoch in bar:
             for group in optimizer.param_groups:
                 group["lr"] = config.learning_rate_at(epoch * config.steps_per_epoch + step_in_epoch)
-            x, y = _to_tensors(normalizer, variant, stream.next_batch(config.batch_size))
+            batch = stream.next_batch(config.batch_size - n_closed_loop)
+            if n_closed_loop:
+                rows = closed_loop_rng.integers(0, closed_loop["q_obs"].shape[0], size=n_closed_loop)
+                batch = {name: np.concatenate([batch[name], closed_loop[name][rows]]) for name in batch}
+            x, y = _to_tensors(normalizer, variant, batch)
             loss = finger_balanced_mse(policy(x), y, joint_weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -1,0 +1,207 @@
+"""Closed-loop training samples: the tracker's own rollouts, labelled by the demonstrator (DAgger).
+
+Behaviour cloning only shows the policy the demonstrator's states. In closed
+loop its small errors take it to states no demonstration visits (a finger a
+little deeper, a contact a little later) and it has to guess there. One round
+of DAgger (Ross, Gordon and Bagnell, 2011) closes that gap with the simulator:
+
+1. roll a trained tracker out on *training-split* episodes under the
+   evaluation's perturbation families (``evaluation.scenarios``; the default
+   suite mixes nominal, joint-reference offsets, object shifts, stiffness and
+   sensor changes), with the episode's reference (q*, F*) exactly as in
+   evaluation;
+2. re-create the episode's force-regulated demonstrator
+   (``data.generator.episode_plan``; the generator is a pure function of its
+   seed) and run it on the forces the rollout measured. Its command
+   increments c_{t+1} − c_t are the label: before a finger engages, the
+   planned path's increment; after, dt·g·(F_target − F) on its flexion joints;
+3. keep (q_obs_t, F_t, q*_t, F*_t) of the rollout with that label.
+
+The label is the demonstrator's *increment*, not "go to the demonstrator's
+pose": the demonstrator never drove the rollout, so its absolute command
+carries an integrator state built from forces it did not cause.
+
+``reforce closed-loop-samples`` writes them to an ``.npz``; ``reforce train
+--closed-loop-samples PATH`` mixes them into every batch. The validation
+and test splits are never touched.
+"""
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch
+
+FORMAT = "reforce-closed-loop-samples"
+FORMAT_VERSION = 1
+
+
+def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray) -> np.ndarray:
+    """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N)."""
+    from reforce_core.data.generator import ForceRegulatedDemonstrator
+
+    demonstrator = ForceRegulatedDemonstrator(plan, spec, control_dt_s)
+    steps = min(len(measured_force), len(plan.times))
+    return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
+
+
+def relabel_rollout(scenario, trajectory, plan, spec) -> SampleBatch | None:
+    """Samples t = 0 … T−2 of one rollout: its inputs and the demonstrator's increments as labels."""
+    force = np.asarray(trajectory.force, dtype=np.float64)
+    if force.shape[0] < 2:
+        return None
+    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force)
+    n = commands.shape[0] - 1
+    if n < 1:
+        return None
+    return SampleBatch(q_obs=np.asarray(trajectory.q_obs[:n], dtype=np.float64), force=force[:n].copy(),
+                       q_star=np.asarray(scenario.q_ref[:n], dtype=np.float64),
+                       force_star=np.asarray(scenario.force_ref[:n], dtype=np.float64),
+                       delta_q=commands[1:n + 1] - commands[:n],
+                       kind=np.full(n, -1, dtype=np.int8), frame=np.arange(n, dtype=np.int32))
+
+
+def check_plan_matches(record, drawn) -> None:
+    """Refuse to relabel an episode whose re-created plan differs from the one stored with it."""
+    from reforce_core.data.storage import normalise_json
+
+    if normalise_json(drawn.plan_params) != record.params.get("plan"):
+        raise ValueError(f"episode {record.episode_index}: the generator no longer re-creates its plan "
+                         "(the dataset was made by another generator version); regenerate the dataset")
+
+
+def closed_loop_chunk(task: dict) -> dict:
+    """Roll one chunk of episodes out with the checkpoint and relabel them; arrays (float32) by field."""
+    from reforce_core.controllers.registry import make_controller
+    from reforce_core.data.generator import GeneratorConfig, episode_plan
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.evaluation.evaluate import hand_spec_for, sim_config_of
+    from reforce_core.evaluation.rollout import rollout_batch
+    from reforce_core.evaluation.scenarios import build_scenario, suite_perturbation
+
+    reader = DatasetReader(task["data"])
+    spec = hand_spec_for(reader)
+    sim_config = sim_config_of(reader.meta)
+    generator_config = GeneratorConfig.from_dict(reader.meta["generator_config"])
+    if generator_config.motion_mode != "force_regulated":
+        raise ValueError(f"{task['data']}: closed-loop samples need force-regulated demonstrations "
+                         f"(this dataset's motion_mode is {generator_config.motion_mode!r})")
+    controller = make_controller("reforce", spec, checkpoint=task["checkpoint"])
+    scenarios, plans = [], []
+    for episode_index in task["episodes"]:
+        record = reader.read_episode(episode_index)
+        drawn = episode_plan(generator_config, episode_index, int(reader.meta["base_seed"]), spec)
+        check_plan_matches(record, drawn)
+        perturbation = suite_perturbation(task["suite"], episode_index, task["seed"], spec.n_fingers)
+        scenarios.append(build_scenario(record, perturbation, sim_config, spec, seed=task["seed"]))
+        plans.append(drawn.regulated)
+    batches = []
+    for scenario, trajectory, plan in zip(scenarios, rollout_batch(controller, scenarios, spec), plans):
+        if trajectory.failed:
+            continue
+        samples = relabel_rollout(scenario, trajectory, plan, spec)
+        if samples is not None:
+            batches.append(samples)
+    if not batches:
+        return {name: np.zeros((0, 1), np.float32) for name in SAMPLE_FIELDS} | {"episodes": 0}
+    merged = SampleBatch.concatenate(batches)
+    return {name: getattr(merged, name).astype(np.float32) for name in SAMPLE_FIELDS} | {"episodes": len(batches)}
+
+
+@dataclass
+class ClosedLoopConfig:
+    """Which rollouts make the samples: ``episodes`` training-split episodes (the first ones of a
+    seeded shuffle), perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size``."""
+
+    data: str
+    checkpoint: str
+    episodes: int = 1000
+    suite: str = "default"
+    seed: int = 1
+    chunk_size: int = 8
+    workers: int = 1
+
+
+def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
+    """Write the samples to ``out`` (.npz, atomically); returns the summary stored beside them."""
+    from tqdm import tqdm
+
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.evaluation.evaluate import check_checkpoint, hand_spec_for
+    from reforce_core.evaluation.scenarios import check_suite
+
+    check_suite(config.suite)
+    if config.episodes < 1 or config.chunk_size < 1 or config.workers < 1:
+        raise ValueError("episodes, chunk_size and workers must be at least 1")
+    reader = DatasetReader(config.data)
+    hand_spec = hand_spec_for(reader)
+    check_checkpoint(config.checkpoint, hand_spec)
+    train = reader.episode_indices("train")
+    if not train:
+        raise ValueError(f"{config.data} has no training-split episodes")
+    order = np.random.default_rng(config.seed).permutation(len(train))
+    chosen = sorted(int(train[i]) for i in order[:config.episodes])
+    tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
+                  episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
+    parts = []
+    bar = tqdm(total=len(chosen), desc="closed-loop rollouts", unit="episode", disable=not progress)
+    if config.workers == 1:
+        for task in tasks:
+            parts.append(closed_loop_chunk(task))
+            bar.update(len(task["episodes"]))
+    else:
+        import multiprocessing
+
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
+            for part, task in zip(pool.imap(closed_loop_chunk, tasks), tasks):
+                parts.append(part)
+                bar.update(len(task["episodes"]))
+    bar.close()
+    kept = [p for p in parts if p["episodes"]]
+    if not kept:
+        raise ValueError("no rollout gave samples (every simulation failed)")
+    arrays = {name: np.concatenate([p[name] for p in kept]) for name in SAMPLE_FIELDS}
+    summary = dict(format=FORMAT, format_version=FORMAT_VERSION, data=str(config.data),
+                   checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
+                   episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
+                   samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp.npz")
+    np.savez(tmp, summary=np.array(json.dumps(summary)), **arrays)
+    os.replace(tmp, out)
+    return summary
+
+
+def load_closed_loop_samples(path: Path | str, hand_spec) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays by field, summary) of a closed-loop samples file; clear errors for foreign or bad files."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"closed-loop samples {path} do not exist (make them with reforce closed-loop-samples)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            summary = json.loads(str(data["summary"]))
+            arrays = {name: np.asarray(data[name], dtype=np.float32) for name in SAMPLE_FIELDS}
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise ValueError(f"{path} is not a closed-loop samples file: {err}") from None
+    if summary.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a closed-loop samples file (format {summary.get('format')!r})")
+    if summary.get("hand_spec_hash") != hand_spec.hash:
+        raise ValueError(f"{path} was made for another hand (HandSpec hash {summary['hand_spec_hash']})")
+    width = {"J": hand_spec.n_joints, "F": hand_spec.n_fingers}
+    rows = arrays["q_obs"].shape[0]
+    for name, w in SAMPLE_FIELDS.items():
+        if arrays[name].shape != (rows, width[w]):
+            raise ValueError(f"{path}: '{name}' has shape {arrays[name].shape}, expected ({rows}, {width[w]})")
+        if not np.all(np.isfinite(arrays[name])):
+            raise ValueError(f"{path}: '{name}' holds non-finite values")
+    if rows == 0:
+        raise ValueError(f"{path} holds no samples")
+    return arrays, summary

@@ -1,0 +1,92 @@
+"""Closed-loop (DAgger) samples: the re-created demonstrator, its labels, the file and training on it."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from reforce_core.data.generator import episode_plan
+from reforce_core.evaluation.rollout import Trajectory
+from reforce_core.evaluation.scenarios import Perturbation, build_scenario
+from reforce_core.sim.hand_sim import SimConfig
+from reforce_core.tracker.closed_loop import (ClosedLoopConfig, check_plan_matches, demonstrator_commands,
+                                              generate_closed_loop_samples, load_closed_loop_samples,
+                                              relabel_rollout)
+
+BASE_SEED = 3   # the eval_dataset fixture's
+
+
+def test_the_recreated_demonstrator_replays_its_own_commands(eval_records, short_config, hand_spec):
+    record = eval_records[0]
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    check_plan_matches(record, drawn)
+    commands = demonstrator_commands(drawn.regulated, hand_spec, 1.0 / record.control_rate_hz,
+                                     np.asarray(record.force, dtype=np.float64))
+    np.testing.assert_allclose(commands, record.q_cmd, atol=1e-5)   # the record stores float32
+
+
+def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels(eval_records, short_config,
+                                                                                  hand_spec):
+    record = eval_records[1]
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    scenario = build_scenario(record, Perturbation(), SimConfig(), hand_spec)
+    as_rollout = Trajectory(q_obs=record.q_obs, q_cmd=record.q_cmd, force=record.force, force_true=record.force_true,
+                            palm_pose=record.palm_pose, object_pose=record.object_pose)
+    samples = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec)
+    assert len(samples) == record.n_steps - 1
+    np.testing.assert_allclose(samples.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0), atol=2e-5)
+    np.testing.assert_array_equal(samples.q_star, scenario.q_ref[:-1])
+    np.testing.assert_array_equal(samples.force, record.force[:-1])
+    # A rollout that reads 0.2 N more during the hold (every finger engaged): each finger's flexion
+    # label is the demonstration's minus the force law's answer, gain · dt · 0.2 N.
+    start = int(np.ceil(scenario.timeline_s["squeeze_end"] * record.control_rate_hz))
+    end = int(scenario.timeline_s["hold_end"] * record.control_rate_hz)
+    pressed = as_rollout.force.astype(np.float64)
+    pressed[start:end] += 0.2
+    harder = relabel_rollout(scenario, Trajectory(**{**as_rollout.__dict__, "force": pressed}), drawn.regulated,
+                             hand_spec)
+    dt = 1.0 / record.control_rate_hz
+    for j in np.flatnonzero(hand_spec.flexion_mask):
+        answer = drawn.regulated.gain[hand_spec.joint_finger[j]] * dt * 0.2
+        np.testing.assert_allclose(harder.delta_q[start:end - 1, j], samples.delta_q[start:end - 1, j] - answer,
+                                   atol=1e-9)
+
+
+def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
+    record = copy.deepcopy(eval_records[0])
+    record.params["plan"]["fingers"][0]["force_gain_rad_per_ns"] += 0.1
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    with pytest.raises(ValueError, match="re-creates its plan"):
+        check_plan_matches(record, drawn)
+
+
+def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records, tiny_checkpoint, hand_spec,
+                                                     tmp_path):
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.tracker.checkpoint import load_checkpoint
+    from reforce_core.tracker.config import TrainConfig
+    from reforce_core.tracker.train import train_tracker
+
+    out = tmp_path / "cl.npz"
+    summary = generate_closed_loop_samples(ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(tiny_checkpoint),
+                                                            episodes=2, seed=0), out, progress=False)
+    train_steps = {r.episode_index: r.n_steps for r in eval_records if r.split == "train"}
+    assert summary["episodes_requested"] == 2 and summary["episodes_kept"] == 2
+    arrays, loaded = load_closed_loop_samples(out, hand_spec)
+    assert loaded == summary
+    assert arrays["q_obs"].shape[0] in {a + b - 2 for a in train_steps.values() for b in train_steps.values()}
+    assert np.abs(arrays["delta_q"]).max() > 0
+
+    config = TrainConfig(epochs=1, steps_per_epoch=3, batch_size=64, shuffle_buffer_samples=400, val_max_samples=200,
+                         val_batch_size=200, closed_loop_samples=str(out), closed_loop_fraction=0.5)
+    result = train_tracker(DatasetReader(eval_dataset), tmp_path / "run", config, progress=False)
+    assert load_checkpoint(result.final_checkpoint)["dataset_summary"]["closed_loop_samples"]["samples"] == \
+        summary["samples"]
+
+    broken = tmp_path / "broken.npz"
+    broken.write_bytes(out.read_bytes()[:200])
+    with pytest.raises(ValueError, match="not a closed-loop samples file"):
+        load_closed_loop_samples(broken, hand_spec)
+    with pytest.raises(FileNotFoundError, match="closed-loop-samples"):
+        load_closed_loop_samples(tmp_path / "missing.npz", hand_spec)
