@@ -37,7 +37,7 @@ def _train(args) -> int:
         batch_size=args.batch_size if args.batch_size is not None else defaults.batch_size,
         seed=args.seed,
         lr_schedule=args.lr_schedule,
-        closed_loop_samples=args.closed_loop_samples,
+        closed_loop_samples=tuple(args.closed_loop_samples or ()),
         closed_loop_fraction=args.closed_loop_fraction,
         shuffle_buffer_samples=args.shuffle_buffer or defaults.shuffle_buffer_samples,
         samples=samples,
@@ -94,8 +94,9 @@ def register(sub) -> None:
                    help="train only on demonstrations that kept their object through the hold (not in the paper)")
     p.add_argument("--lr-schedule", default="constant", choices=list(LR_SCHEDULES),
                    help="constant (the paper's) or cosine decay to 0 over the run (default constant)")
-    p.add_argument("--closed-loop-samples", default=None,
-                   help="an .npz of reforce closed-loop-samples (DAgger) to mix into every batch (not in the paper)")
+    p.add_argument("--closed-loop-samples", nargs="+", default=None, metavar="NPZ",
+                   help="files of reforce closed-loop-samples (DAgger rounds) to mix into every batch (not in the "
+                        "paper)")
     p.add_argument("--closed-loop-fraction", type=float, default=0.3,
                    help="fraction of each batch drawn from --closed-loop-samples (default 0.3)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
 
 # Policy input layouts, by name (paper, "Simulation Ablation", policy inputs).
 # Each names the blocks it concatenates, in order:
@@ -221,10 +222,11 @@ class TrainConfig:
       the last weights are not a noisy iterate. It is a function of the step
       index, so a resumed run continues it exactly; resuming with more
       epochs stretches the rest of it.
-    - ``closed_loop_samples``: an ``.npz`` of ``reforce closed-loop-samples``
+    - ``closed_loop_samples``: ``.npz`` files of ``reforce closed-loop-samples``
       (the tracker's own rollouts labelled by the demonstrator, DAgger; see
-      ``tracker.closed_loop``); a ``closed_loop_fraction`` of every batch is
-      drawn from it, the rest from the demonstrations. Not in the paper.
+      ``tracker.closed_loop``; one per DAgger round, aggregated); a
+      ``closed_loop_fraction`` of every batch is drawn from their union, the
+      rest from the demonstrations. Not in the paper.
     """
 
     epochs: int = 20
@@ -233,7 +235,7 @@ class TrainConfig:
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
     lr_schedule: str = "constant"
-    closed_loop_samples: str | None = None
+    closed_loop_samples: tuple[str, ...] = ()
     closed_loop_fraction: float = 0.3
     seed: int = 0
     shuffle_buffer_samples: int = 65536
@@ -250,6 +252,12 @@ class TrainConfig:
             self.policy = PolicyConfig(**self.policy)
         if isinstance(self.normalization, dict):
             self.normalization = NormalizationConfig(**self.normalization)
+        if self.closed_loop_samples is None:
+            self.closed_loop_samples = ()
+        elif isinstance(self.closed_loop_samples, (str, Path)):
+            self.closed_loop_samples = (str(self.closed_loop_samples),)
+        else:
+            self.closed_loop_samples = tuple(str(p) for p in self.closed_loop_samples)
         for name in ("epochs", "steps_per_epoch", "batch_size", "shuffle_buffer_samples",
                      "val_max_samples", "val_batch_size"):
             value = getattr(self, name)

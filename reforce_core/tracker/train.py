@@ -183,8 +183,9 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
     if config.closed_loop_samples:
         from reforce_core.tracker.closed_loop import load_closed_loop_samples
 
-        closed_loop, closed_loop_summary = load_closed_loop_samples(config.closed_loop_samples, hand_spec)
-        dataset_summary = {**dataset_summary, "closed_loop_samples": closed_loop_summary}
+        loaded = [load_closed_loop_samples(path, hand_spec) for path in config.closed_loop_samples]
+        closed_loop = {name: np.concatenate([arrays[name] for arrays, _ in loaded]) for name in loaded[0][0]}
+        dataset_summary = {**dataset_summary, "closed_loop_samples": [summary for _, summary in loaded]}
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)
     if val is None:
         raise ValueError("the dataset has no usable 'val' episodes to validate on")

@@ -81,8 +81,7 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     config = TrainConfig(epochs=1, steps_per_epoch=3, batch_size=64, shuffle_buffer_samples=400, val_max_samples=200,
                          val_batch_size=200, closed_loop_samples=str(out), closed_loop_fraction=0.5)
     result = train_tracker(DatasetReader(eval_dataset), tmp_path / "run", config, progress=False)
-    assert load_checkpoint(result.final_checkpoint)["dataset_summary"]["closed_loop_samples"]["samples"] == \
-        summary["samples"]
+    assert load_checkpoint(result.final_checkpoint)["dataset_summary"]["closed_loop_samples"] == [summary]
 
     broken = tmp_path / "broken.npz"
     broken.write_bytes(out.read_bytes()[:200])
