@@ -119,6 +119,35 @@ def register(sub) -> None:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_closed_loop_samples)
 
+    g = sub.add_parser("tracker-gain", help="the tracker's implied force gain next to the demonstrator's",
+                       description="Raise one finger's measured force by 0.1 N on clean samples where that finger "
+                                   "is in force regulation and report how much the policy's flexion update "
+                                   "drops per newton, beside the force-regulated demonstrator's gain.")
+    g.add_argument("--data", required=True, help="dataset folder (force-regulated demonstrations)")
+    g.add_argument("--checkpoint", required=True, help="tracker checkpoint")
+    g.add_argument("--split", default="val", choices=["train", "val", "test"], help="split (default val)")
+    g.add_argument("--episodes", type=int, default=60, help="episodes of the split, in stored order (default 60)")
+    g.add_argument("--json", default=None, help="also write the report as JSON")
+    g.set_defaults(func=_tracker_gain)
+
+
+def _tracker_gain(args) -> int:
+    import json
+
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.evaluation.evaluate import hand_spec_for
+    from reforce_core.tracker.diagnostics import force_gain_report, format_gain_report
+    from reforce_core.tracker.runtime import ReForceTracker
+
+    reader = DatasetReader(args.data)
+    tracker = ReForceTracker.from_checkpoint(args.checkpoint, hand_spec=hand_spec_for(reader))
+    report = force_gain_report(reader, tracker, split=args.split, episodes=args.episodes)
+    print(format_gain_report(report))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=2)
+    return 0
+
 
 def _closed_loop_samples(args) -> int:
     from reforce_core.tracker.closed_loop import ClosedLoopConfig, generate_closed_loop_samples

@@ -89,3 +89,30 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
         load_closed_loop_samples(broken, hand_spec)
     with pytest.raises(FileNotFoundError, match="closed-loop-samples"):
         load_closed_loop_samples(tmp_path / "missing.npz", hand_spec)
+
+
+class _LinearForceLaw:
+    """A stand-in policy with a known force gain: Δq = −k · F on each finger's flexion joints."""
+
+    def __init__(self, hand_spec, gain_rad_per_n_step):
+        self.hand_spec = hand_spec
+        self.gain = gain_rad_per_n_step
+
+    def predict_update(self, q_obs, force, q_ref, force_ref):
+        per_joint = np.asarray(force)[:, self.hand_spec.joint_finger]
+        return np.where(self.hand_spec.flexion_mask, -self.gain * per_joint, 0.0)
+
+
+def test_force_gain_report_measures_a_known_gain_and_the_demonstrators(eval_dataset, hand_spec):
+    from reforce_core.data.storage import DatasetReader
+    from reforce_core.tracker.diagnostics import force_gain_report, format_gain_report
+
+    reader = DatasetReader(eval_dataset)
+    report = force_gain_report(reader, _LinearForceLaw(hand_spec, 0.004), split="train", min_force_n=0.0)
+    measured = [row for row in report["fingers"].values() if "policy_mean_rad_per_n_step" in row]
+    assert measured
+    dt = 1.0 / reader.meta["control_rate_hz"]
+    for row in measured:
+        assert row["policy_mean_rad_per_n_step"] == pytest.approx(0.004)
+        assert 0.1 * dt <= row["demonstrator_mean_rad_per_n_step"] <= 0.6 * dt   # the generator's gain range
+    assert "ratio" in format_gain_report(report)

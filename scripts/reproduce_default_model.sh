@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then three
+# DAgger rounds (docs/RESULTS.md, "How the shipped model was made"). About 1.5 hours on 2 cores.
+# Each step is skipped when its output exists, so a killed run continues where it stopped.
+# Usage: scripts/reproduce_default_model.sh [DATA_DIR] [RUNS_DIR] [CLOSED_LOOP_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+make setup
+REFORCE=.venv/bin/reforce
+DATA=${1:-data/sim_v2}
+RUNS=${2:-runs}
+LOOPS=${3:-data/closed_loop}
+mkdir -p "$RUNS" "$LOOPS"
+
+# Sample augmentations and training flags shared by every stage (all chosen on the val split).
+FLAGS=(--stall-offset 0.2 --mixture 0.5,0.4,0.1 --force-dropout 0 --force-response-labels
+       --force-offset-prob 0.2 --force-offset-max 10 --held-demos-only)
+
+train() {  # train OUT [extra flags...]: one training run, skipped when OUT/tracker.pt exists
+  local out=$1; shift
+  [ -f "$out/tracker.pt" ] || $REFORCE train --data "$DATA" --out "$out" "${FLAGS[@]}" "$@" \
+    $([ -d "$out/checkpoints" ] && echo --resume)
+}
+
+rollouts() {  # rollouts CHECKPOINT OUT EPISODES SEED: one DAgger round's closed-loop samples
+  [ -f "$2" ] || $REFORCE closed-loop-samples --data "$DATA" --checkpoint "$1" --out "$2" \
+    --episodes "$3" --seed "$4" --workers 2
+}
+
+# gen-data keeps complete shards, so on an existing dataset this only checks it.
+$REFORCE gen-data --episodes 6000 --out "$DATA" --workers 2 --seed 0
+
+train "$RUNS/v8_held"                                              # behaviour cloning
+rollouts "$RUNS/v8_held/tracker.pt" "$LOOPS/v8_train1500.npz" 1500 1
+train "$RUNS/v9_dagger" --lr-schedule cosine --closed-loop-samples "$LOOPS/v8_train1500.npz"
+rollouts "$RUNS/v9_dagger/tracker.pt" "$LOOPS/v9_train1500_seed2.npz" 1500 2
+train "$RUNS/v10_dagger2" --lr-schedule cosine --closed-loop-fraction 0.4 \
+  --closed-loop-samples "$LOOPS/v8_train1500.npz" "$LOOPS/v9_train1500_seed2.npz"
+rollouts "$RUNS/v10_dagger2/tracker.pt" "$LOOPS/v10_train2000_seed3.npz" 2000 3
+train "$RUNS/v11_dagger3" --lr-schedule cosine --closed-loop-fraction 0.5 \
+  --closed-loop-samples "$LOOPS/v8_train1500.npz" "$LOOPS/v9_train1500_seed2.npz" "$LOOPS/v10_train2000_seed3.npz"
+
+echo "done: $RUNS/v11_dagger3/tracker.pt (copy it to models/reforce_default.pt to ship it)"
