@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then three
-# DAgger rounds (docs/RESULTS.md, "How the shipped model was made"). About 1.5 hours on 2 cores.
+# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then two
+# DAgger rounds (docs/RESULTS.md, "How the shipped model was made and chosen"). About 45 minutes
+# on 2 cores once the dataset exists (gen-data adds about 15).
 # Each step is skipped when its output exists, so a killed run continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh [DATA_DIR] [RUNS_DIR] [CLOSED_LOOP_DIR]
 set -euo pipefail
@@ -36,8 +37,4 @@ train "$RUNS/v9_dagger" --lr-schedule cosine --closed-loop-samples "$LOOPS/v8_tr
 rollouts "$RUNS/v9_dagger/tracker.pt" "$LOOPS/v9_train1500_seed2.npz" 1500 2
 train "$RUNS/v10_dagger2" --lr-schedule cosine --closed-loop-fraction 0.4 \
   --closed-loop-samples "$LOOPS/v8_train1500.npz" "$LOOPS/v9_train1500_seed2.npz"
-rollouts "$RUNS/v10_dagger2/tracker.pt" "$LOOPS/v10_train2000_seed3.npz" 2000 3
-train "$RUNS/v11_dagger3" --lr-schedule cosine --closed-loop-fraction 0.5 \
-  --closed-loop-samples "$LOOPS/v8_train1500.npz" "$LOOPS/v9_train1500_seed2.npz" "$LOOPS/v10_train2000_seed3.npz"
-
-echo "done: $RUNS/v11_dagger3/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+echo "done: $RUNS/v10_dagger2/tracker.pt (copy it to models/reforce_default.pt to ship it)"
