@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then two
-# DAgger rounds (docs/RESULTS.md, "How the shipped model was made and chosen"). About 45 minutes
+# DAgger rounds (docs/RESULTS.md, "How the shipped model was made and chosen"). About 25 minutes
 # on 2 cores once the dataset exists (gen-data adds about 15).
 # Each step is skipped when its output exists, so a killed run continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh [DATA_DIR] [RUNS_DIR] [CLOSED_LOOP_DIR]
