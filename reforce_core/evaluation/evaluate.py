@@ -195,12 +195,18 @@ def _single_thread_env() -> None:
 
 
 def run_tasks(tasks: list[dict], workers: int, backend: str, progress: bool = True,
-              ray_address: str | None = None) -> list[dict]:
-    """Run chunks inline (workers = 1, process backend), in a process pool or as Ray tasks; results in task order."""
+              ray_address: str | None = None, worker=None, episodes_key: str = "scenarios",
+              desc: str = "eval") -> list[dict]:
+    """Run chunks inline (workers = 1, process backend), in a process pool or as Ray tasks; results in task order.
+
+    ``worker`` (a module-level function of one task dict, default ``run_chunk``) runs one chunk;
+    ``task[episodes_key]`` lists its episodes, for the progress bar.
+    """
     from tqdm import tqdm
 
-    total = sum(len(t["scenarios"]) for t in tasks)
-    bar = tqdm(total=total, unit="episode", desc="eval", disable=not progress, file=sys.stderr)
+    worker = worker or run_chunk
+    total = sum(len(t[episodes_key]) for t in tasks)
+    bar = tqdm(total=total, unit="episode", desc=desc, disable=not progress, file=sys.stderr)
     results: list[dict | None] = [None] * len(tasks)
     try:
         if backend == "ray":
@@ -211,29 +217,29 @@ def run_tasks(tasks: list[dict], workers: int, backend: str, progress: bool = Tr
                     ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
                 else:
                     ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            remote = ray.remote(num_cpus=1)(run_chunk)
+            remote = ray.remote(num_cpus=1)(worker)
             pending = {remote.remote(task): i for i, task in enumerate(tasks)}
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
                     i = pending.pop(ref)
                     results[i] = ray.get(ref)
-                    bar.update(len(tasks[i]["scenarios"]))
+                    bar.update(len(tasks[i][episodes_key]))
         elif workers == 1:
             for i, task in enumerate(tasks):
-                results[i] = run_chunk(task)
-                bar.update(len(task["scenarios"]))
+                results[i] = worker(task)
+                bar.update(len(task[episodes_key]))
         else:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
             _single_thread_env()
             with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = {pool.submit(run_chunk, task): i for i, task in enumerate(tasks)}
+                futures = {pool.submit(worker, task): i for i, task in enumerate(tasks)}
                 for future in as_completed(futures):
                     i = futures[future]
                     results[i] = future.result()
-                    bar.update(len(tasks[i]["scenarios"]))
+                    bar.update(len(tasks[i][episodes_key]))
     finally:
         bar.close()
     return results  # type: ignore[return-value]

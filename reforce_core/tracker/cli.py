@@ -115,7 +115,10 @@ def register(sub) -> None:
     c.add_argument("--episodes", type=int, default=1000, help="training episodes to roll out (default 1000)")
     c.add_argument("--suite", default="default", help="perturbation suite (default: default)")
     c.add_argument("--seed", type=int, default=1, help="seed of the episode choice and perturbations (default 1)")
-    c.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    c.add_argument("--workers", type=int, default=1, help="parallel processes or Ray tasks (default 1)")
+    c.add_argument("--backend", choices=["process", "ray"], default="process",
+                   help="process pool (default) or ray, as in reforce eval")
+    c.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_closed_loop_samples)
 
@@ -154,7 +157,8 @@ def _closed_loop_samples(args) -> int:
 
     summary = generate_closed_loop_samples(
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
-                         seed=args.seed, workers=args.workers), args.out, progress=not args.quiet)
+                         seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address),
+        args.out, progress=not args.quiet)
     print(f"wrote {args.out}: {summary['samples']} samples from {summary['episodes_kept']} of "
           f"{summary['episodes_requested']} rollouts")
     return 0

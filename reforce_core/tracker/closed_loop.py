@@ -116,7 +116,8 @@ def closed_loop_chunk(task: dict) -> dict:
 @dataclass
 class ClosedLoopConfig:
     """Which rollouts make the samples: ``episodes`` training-split episodes (the first ones of a
-    seeded shuffle), perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size``."""
+    seeded shuffle), perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size`` on
+    ``workers`` processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``)."""
 
     data: str
     checkpoint: str
@@ -125,19 +126,21 @@ class ClosedLoopConfig:
     seed: int = 1
     chunk_size: int = 8
     workers: int = 1
+    backend: str = "process"
+    ray_address: str | None = None
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
     """Write the samples to ``out`` (.npz, atomically); returns the summary stored beside them."""
-    from tqdm import tqdm
-
     from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import check_checkpoint, hand_spec_for
+    from reforce_core.evaluation.evaluate import check_checkpoint, hand_spec_for, run_tasks
     from reforce_core.evaluation.scenarios import check_suite
 
     check_suite(config.suite)
     if config.episodes < 1 or config.chunk_size < 1 or config.workers < 1:
         raise ValueError("episodes, chunk_size and workers must be at least 1")
+    if config.backend not in ("process", "ray"):
+        raise ValueError(f"unknown backend '{config.backend}'; valid backends: process, ray")
     reader = DatasetReader(config.data)
     hand_spec = hand_spec_for(reader)
     check_checkpoint(config.checkpoint, hand_spec)
@@ -148,22 +151,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
-    parts = []
-    bar = tqdm(total=len(chosen), desc="closed-loop rollouts", unit="episode", disable=not progress)
-    if config.workers == 1:
-        for task in tasks:
-            parts.append(closed_loop_chunk(task))
-            bar.update(len(task["episodes"]))
-    else:
-        import multiprocessing
-
-        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
-            for part, task in zip(pool.imap(closed_loop_chunk, tasks), tasks):
-                parts.append(part)
-                bar.update(len(task["episodes"]))
-    bar.close()
+    parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
+                      worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
     kept = [p for p in parts if p["episodes"]]
     if not kept:
         raise ValueError("no rollout gave samples (every simulation failed)")
