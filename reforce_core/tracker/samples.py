@@ -272,6 +272,12 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
     batch.delta_q[rows] = np.where(drifting, recovery, targets.delta_q[states])
 
 
+def flexion_label_shift(hand_spec: HandSpec, per_finger_rad: np.ndarray) -> np.ndarray:
+    """[n, F] per-finger label changes (rad) → [n, J]: each finger's value on its flexion joints, 0 elsewhere
+    (the demonstrator's force law moves a finger along its flexion joints only)."""
+    return np.where(hand_spec.flexion_mask, per_finger_rad[:, hand_spec.joint_finger], 0.0)
+
+
 def apply_force_offsets(batch: SampleBatch, config: SampleConfig, rng: np.random.Generator,
                         hand_spec: HandSpec, force_gain_step: np.ndarray) -> None:
     """In place: force-offset samples (``SampleConfig.force_offset_prob``).
@@ -289,7 +295,7 @@ def apply_force_offsets(batch: SampleBatch, config: SampleConfig, rng: np.random
     offset = np.where(chosen, offset, 0.0)
     batch.force += offset
     response = np.clip(-force_gain_step * offset, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
-    batch.delta_q += np.where(hand_spec.flexion_mask, response[:, hand_spec.joint_finger], 0.0)
+    batch.delta_q += flexion_label_shift(hand_spec, response)
 
 
 def apply_observation_noise(batch: SampleBatch, config: SampleConfig, rng: np.random.Generator,
@@ -306,8 +312,7 @@ def apply_observation_noise(batch: SampleBatch, config: SampleConfig, rng: np.ra
         force_noise = rng.normal(0.0, config.force_noise_std_n, size=batch.force.shape)
         batch.force += force_noise
         if force_gain_step is not None:
-            response = -(force_gain_step * force_noise)[:, hand_spec.joint_finger]
-            batch.delta_q += np.where(hand_spec.flexion_mask, response, 0.0)
+            batch.delta_q += flexion_label_shift(hand_spec, -force_gain_step * force_noise)
     if config.force_dropout_prob > 0:
         dropped = rng.random((n, batch.force.shape[1])) < config.force_dropout_prob
         batch.force[dropped] = 0.0
