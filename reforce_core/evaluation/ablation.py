@@ -58,10 +58,10 @@ class AblationConfig:
     backend: str = "process"
 
     def __post_init__(self):
-        from reforce_core.tracker.config import INPUT_VARIANTS
+        from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
 
         self.mixtures = _names(self.mixtures, tuple(MIXTURES), "mixture")
-        self.variants = _names(self.variants, tuple(INPUT_VARIANTS), "input variant")
+        self.variants = _names(self.variants, PAPER_INPUT_VARIANTS, "input variant")
         if isinstance(self.seeds, str):
             self.seeds = tuple(int(s) for s in self.seeds.split(",") if s.strip())
         self.seeds = tuple(int(s) for s in self.seeds)

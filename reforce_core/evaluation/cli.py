@@ -66,7 +66,7 @@ def register(sub) -> None:
     from reforce_core.evaluation.ablation import MIXTURES
     from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, REFERENCE_MODES, SUITES
-    from reforce_core.tracker.config import INPUT_VARIANTS
+    from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
 
     p = sub.add_parser("eval", help="closed-loop force-tracking evaluation in simulation",
                        description="Re-simulate held-out episodes under a perturbation suite and compare "
@@ -119,7 +119,8 @@ def register(sub) -> None:
     a.add_argument("--data", required=True, help="dataset folder (train/val for training, --split for evaluation)")
     a.add_argument("--out", required=True, help="folder for the runs, ablation.md and ablation.json")
     a.add_argument("--mixtures", default=",".join(MIXTURES), help=f"comma-separated from {', '.join(MIXTURES)}")
-    a.add_argument("--variants", default=",".join(INPUT_VARIANTS), help=f"comma-separated from {', '.join(INPUT_VARIANTS)}")
+    a.add_argument("--variants", default=",".join(PAPER_INPUT_VARIANTS),
+                   help=f"comma-separated from {', '.join(PAPER_INPUT_VARIANTS)}")
     a.add_argument("--seeds", default="0,1,2", help="training seeds (default 0,1,2)")
     a.add_argument("--epochs", type=int, default=20)
     a.add_argument("--steps-per-epoch", type=int, default=500)

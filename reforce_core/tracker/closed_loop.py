@@ -38,7 +38,7 @@ import numpy as np
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch
 
 FORMAT = "reforce-closed-loop-samples"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: with q_cmd, the command in force at each state
 
 
 def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray) -> np.ndarray:
@@ -59,10 +59,13 @@ def relabel_rollout(scenario, trajectory, plan, spec) -> SampleBatch | None:
     n = commands.shape[0] - 1
     if n < 1:
         return None
-    return SampleBatch(q_obs=np.asarray(trajectory.q_obs[:n], dtype=np.float64), force=force[:n].copy(),
+    q_obs = np.asarray(trajectory.q_obs[:n], dtype=np.float64)
+    # The command in force at step t: the rollout's command of t−1 (the controller starts from q_obs[0]).
+    in_force = np.concatenate([q_obs[:1], np.asarray(trajectory.q_cmd[:n - 1], dtype=np.float64)])
+    return SampleBatch(q_obs=q_obs, force=force[:n].copy(),
                        q_star=np.asarray(scenario.q_ref[:n], dtype=np.float64),
                        force_star=np.asarray(scenario.force_ref[:n], dtype=np.float64),
-                       delta_q=commands[1:n + 1] - commands[:n],
+                       delta_q=commands[1:n + 1] - commands[:n], q_cmd=in_force,
                        kind=np.full(n, -1, dtype=np.int8), frame=np.arange(n, dtype=np.int32))
 
 
@@ -177,11 +180,14 @@ def load_closed_loop_samples(path: Path | str, hand_spec) -> tuple[dict[str, np.
     try:
         with np.load(path, allow_pickle=False) as data:
             summary = json.loads(str(data["summary"]))
+            if summary.get("format") != FORMAT:
+                raise ValueError(f"{path} is not a closed-loop samples file (format {summary.get('format')!r})")
+            if summary.get("format_version") != FORMAT_VERSION:
+                raise ValueError(f"{path} is closed-loop samples format {summary.get('format_version')}, this "
+                                 f"version reads {FORMAT_VERSION}; make it again with reforce closed-loop-samples")
             arrays = {name: np.asarray(data[name], dtype=np.float32) for name in SAMPLE_FIELDS}
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as err:
+    except (OSError, KeyError, zipfile.BadZipFile, EOFError, json.JSONDecodeError) as err:
         raise ValueError(f"{path} is not a closed-loop samples file: {err}") from None
-    if summary.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a closed-loop samples file (format {summary.get('format')!r})")
     if summary.get("hand_spec_hash") != hand_spec.hash:
         raise ValueError(f"{path} was made for another hand (HandSpec hash {summary['hand_spec_hash']})")
     width = {"J": hand_spec.n_joints, "F": hand_spec.n_fingers}

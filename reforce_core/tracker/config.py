@@ -22,11 +22,16 @@ from pathlib import Path
 #   F_ref  force reference F_t^*                        (N, F)
 #   q_err  joint error q_t^* - q_t^obs                  (rad, J)
 #   F_err  force error F_t^* - F_t                      (N, F)
+#   q_lead the tracker's command in force minus the observed joints,
+#          q_{t-1}^cmd - q_t^obs                        (rad, J; not in the paper)
 INPUT_VARIANTS: dict[str, tuple[str, ...]] = {
     "state_force_target": ("q", "F", "F_ref"),
     "pose_reference": ("q", "F", "q_ref", "F_ref"),
     "error_features": ("q", "F", "q_ref", "F_ref", "q_err", "F_err"),
+    "error_features_command": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "q_lead"),
 }
+# The paper's three (its ablation's columns).
+PAPER_INPUT_VARIANTS = ("state_force_target", "pose_reference", "error_features")
 DEFAULT_INPUT_VARIANT = "error_features"
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")

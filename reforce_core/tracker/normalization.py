@@ -9,7 +9,8 @@ Errors:  each error block has its own statistics, from the Base (unperturbed)
          training samples: q* − q (rad) is standardised directly; the force
          error F* − F (N), long-tailed and signed, first goes through the signed
          log sign(e)·log(1 + |e|/s_F). Own statistics keep the errors at unit
-         scale; divided by σ_q they would be about a hundredth of it.
+         scale; divided by σ_q they would be about a hundredth of it. The
+         command lead q^cmd − q (variant ``error_features_command``) likewise.
 
 Statistics are computed streaming (Chan's parallel moments, float64) in one
 pass over the training split, and travel in the checkpoint (``to_dict``).
@@ -25,8 +26,9 @@ from reforce_core.data.episode import EpisodeRecord
 from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, check_input_variant
 
 # Which statistic standardises each input block, and whether it is a force (log) block.
-BLOCK_STAT = {"q": "q", "q_ref": "q", "q_err": "q_err", "F": "F", "F_ref": "F", "F_err": "F_err"}
-STAT_NAMES = ("q", "F", "q_err", "F_err")
+BLOCK_STAT = {"q": "q", "q_ref": "q", "q_err": "q_err", "F": "F", "F_ref": "F", "F_err": "F_err",
+              "q_lead": "q_lead"}
+STAT_NAMES = ("q", "F", "q_err", "F_err")   # always present; "q_lead" only in checkpoints made with it
 
 
 def log_force(force: np.ndarray, scale_n: float) -> np.ndarray:
@@ -100,27 +102,40 @@ class InputNormalizer:
         mean, std = self.stats["F"]
         return self.force_log_scale_n * np.expm1(force_bar * std + mean)
 
-    def raw_blocks(self, q_obs, force, q_ref, force_ref) -> dict[str, np.ndarray]:
-        """The six input blocks before standardisation (force blocks log-transformed)."""
+    def raw_blocks(self, q_obs, force, q_ref, force_ref, q_cmd=None) -> dict[str, np.ndarray]:
+        """The input blocks before standardisation (force blocks log-transformed); ``q_lead`` only
+        with ``q_cmd``, the command in force (rad)."""
         s = self.force_log_scale_n
-        return {"q": q_obs, "F": log_force(force, s), "q_ref": q_ref, "F_ref": log_force(force_ref, s),
-                "q_err": q_ref - q_obs, "F_err": signed_log_force(force_ref - force, s)}
+        blocks = {"q": q_obs, "F": log_force(force, s), "q_ref": q_ref, "F_ref": log_force(force_ref, s),
+                  "q_err": q_ref - q_obs, "F_err": signed_log_force(force_ref - force, s)}
+        if q_cmd is not None:
+            blocks["q_lead"] = q_cmd - q_obs
+        return blocks
 
     def feature_affine(self, variant: str) -> tuple[np.ndarray, np.ndarray]:
         """(mean, std) vectors of the concatenated raw features of ``variant``."""
         blocks = INPUT_VARIANTS[check_input_variant(variant)]
+        missing = sorted({BLOCK_STAT[b] for b in blocks} - set(self.stats))
+        if missing:
+            raise ValueError(f"input variant '{variant}' needs normalisation statistics {', '.join(missing)}, "
+                             "which these statistics lack")
         return (np.concatenate([self.stats[BLOCK_STAT[b]][0] for b in blocks]),
                 np.concatenate([self.stats[BLOCK_STAT[b]][1] for b in blocks]))
 
-    def raw_features(self, variant: str, q_obs, force, q_ref, force_ref) -> np.ndarray:
+    def raw_features(self, variant: str, q_obs, force, q_ref, force_ref, q_cmd=None) -> np.ndarray:
+        blocks = INPUT_VARIANTS[check_input_variant(variant)]
+        if "q_lead" in blocks and q_cmd is None:
+            raise ValueError(f"input variant '{variant}' needs the command in force (q_cmd)")
         raw = self.raw_blocks(np.asarray(q_obs, dtype=np.float64), np.asarray(force, dtype=np.float64),
-                              np.asarray(q_ref, dtype=np.float64), np.asarray(force_ref, dtype=np.float64))
-        return np.concatenate([raw[b] for b in INPUT_VARIANTS[check_input_variant(variant)]], axis=-1)
+                              np.asarray(q_ref, dtype=np.float64), np.asarray(force_ref, dtype=np.float64),
+                              None if q_cmd is None else np.asarray(q_cmd, dtype=np.float64))
+        return np.concatenate([raw[b] for b in blocks], axis=-1)
 
-    def features(self, variant: str, q_obs, force, q_ref, force_ref) -> np.ndarray:
-        """Standardised policy input [..., D_in] for joints (rad) and forces (N)."""
+    def features(self, variant: str, q_obs, force, q_ref, force_ref, q_cmd=None) -> np.ndarray:
+        """Standardised policy input [..., D_in] for joints (rad) and forces (N); ``q_cmd`` (rad, the
+        command in force) for variants with ``q_lead``."""
         mean, std = self.feature_affine(variant)
-        return (self.raw_features(variant, q_obs, force, q_ref, force_ref) - mean) / std
+        return (self.raw_features(variant, q_obs, force, q_ref, force_ref, q_cmd) - mean) / std
 
     # --------------------------------------------------------------- storage
     def to_dict(self) -> dict:
@@ -146,7 +161,8 @@ def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: No
     Failed records are skipped.
     """
     moments = {"q": RunningMoments(n_joints), "F": RunningMoments(n_fingers),
-               "q_err": RunningMoments(n_joints), "F_err": RunningMoments(n_fingers)}
+               "q_err": RunningMoments(n_joints), "F_err": RunningMoments(n_fingers),
+               "q_lead": RunningMoments(n_joints)}
     s = config.force_log_scale_n
     for record in episodes:
         if getattr(record, "failed", False):
@@ -158,6 +174,7 @@ def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: No
         moments["F"].update(log_force(np.asarray(record.force, dtype=np.float64), s))
         moments["q_err"].update(targets.q_star - targets.q_obs)
         moments["F_err"].update(signed_log_force(targets.force_star - targets.force, s))
+        moments["q_lead"].update(targets.q_cmd - targets.q_obs)
     if moments["q"].count == 0:
         raise ValueError("no usable training episodes to compute normalisation statistics from")
     stats = {}

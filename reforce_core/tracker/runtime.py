@@ -36,8 +36,9 @@ from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.numpy_policy import NumpyPolicy
 
 # Layout of the runtime's full feature vector; a variant's unused blocks get zero weights.
-# Raw inputs first (q, q_ref, F, F_ref), then F_err right after the forces so one log1p covers all three.
-_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "q_err")
+# Raw inputs first (q, q_ref, F, F_ref), then F_err right after the forces so one log1p covers all three;
+# q_lead (the accumulated command minus q_obs) last.
+_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "q_err", "q_lead")
 
 
 class InvalidInput(ValueError):
@@ -63,7 +64,7 @@ class ReForceTracker:
         self.upper = np.asarray(hand_spec.upper, dtype=np.float64)
         n_j, n_f = hand_spec.n_joints, hand_spec.n_fingers
         self._n_joints, self._n_fingers = n_j, n_f
-        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f}
+        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f, "q_lead": n_j}
         offsets = np.cumsum([0] + [widths[b] for b in _FULL_BLOCKS])
         self._slices = {b: slice(int(offsets[i]), int(offsets[i + 1])) for i, b in enumerate(_FULL_BLOCKS)}
         self._n_raw = 2 * n_j + 2 * n_f                      # q, q_ref, F, F_ref: what the caller gives
@@ -76,6 +77,8 @@ class ReForceTracker:
         self._v_raw = x[:self._n_raw]
         self._v_q, self._v_q_ref, self._v_q_err = x[sl["q"]], x[sl["q_ref"]], x[sl["q_err"]]
         self._v_f, self._v_f_ref, self._v_f_err = x[sl["F"]], x[sl["F_ref"]], x[sl["F_err"]]
+        self._v_q_lead = x[sl["q_lead"]]
+        self._uses_q_lead = "q_lead" in INPUT_VARIANTS[input_variant]
         self._v_f_pos = x[sl["F"].start:sl["F_ref"].stop]           # F, F_ref: max(·, 0)
         self._v_f_log = x[sl["F"].start:sl["F_err"].stop]           # F, F_ref, |F_err|: log1p
         self._force_error = np.zeros(n_f, dtype=dtype)
@@ -194,6 +197,8 @@ class ReForceTracker:
         np.log1p(self._v_f_log, out=self._v_f_log)
         np.copysign(self._v_f_err, error, out=self._v_f_err)      # signed log of F* − F
         np.subtract(self._v_q_ref, self._v_q, out=self._v_q_err)
+        if self._uses_q_lead:
+            np.subtract(self._q_cmd, self._v_q, out=self._v_q_lead)
         q_next = self._fast_policy(self._features)
         q_next += self._q_cmd
         np.maximum(q_next, self.lower, out=q_next)
@@ -225,11 +230,18 @@ class ReForceTracker:
                                    "nothing was updated")
         return q_obs, force, q_ref, force_ref
 
-    def predict_update(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
-        """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``."""
+    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None) -> np.ndarray:
+        """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``.
+        ``q_cmd`` [..., J] (rad): the command in force, needed by variants with ``q_lead``."""
         q_obs, force, q_ref, force_ref = self._batch_inputs(q_obs, force, q_ref, force_ref)
         sl = self._slices
         x = np.empty(q_obs.shape[:-1] + self._features.shape, dtype=self._features.dtype)
+        if self._uses_q_lead:
+            if q_cmd is None:
+                raise InvalidInput(f"input variant '{self.input_variant}' needs q_cmd, the command in force")
+            x[..., sl["q_lead"]] = np.asarray(q_cmd, dtype=np.float64) - q_obs
+        else:
+            x[..., sl["q_lead"]] = 0.0
         x[..., sl["q"]] = q_obs
         x[..., sl["q_ref"]] = q_ref
         x[..., sl["q_err"]] = q_ref - q_obs
@@ -248,7 +260,7 @@ class ReForceTracker:
         q_cmd = np.asarray(q_cmd, dtype=np.float64)
         if q_cmd.shape != np.shape(q_obs) or not np.all(np.isfinite(q_cmd)):
             raise InvalidInput(f"q_cmd must be finite with the shape of q_obs {np.shape(q_obs)}, got {q_cmd.shape}")
-        return np.clip(q_cmd + self.predict_update(q_obs, force, q_ref, force_ref), self.lower, self.upper)
+        return np.clip(q_cmd + self.predict_update(q_obs, force, q_ref, force_ref, q_cmd), self.lower, self.upper)
 
     # -------------------------------------------------------------- messages
     def _shape_message(self, q_obs, force, q_ref, force_ref) -> str:

@@ -70,6 +70,7 @@ SAMPLE_FIELDS: dict[str, str] = {
     "q_star": "J",      # post-hoc joint target (rad)
     "force_star": "F",  # post-hoc force target (N)
     "delta_q": "J",     # action label (rad)
+    "q_cmd": "J",       # the command in force at the state (rad): q^demo_t, or a rollout's last command
 }
 
 
@@ -118,6 +119,7 @@ class SampleBatch:
     q_star: np.ndarray
     force_star: np.ndarray
     delta_q: np.ndarray
+    q_cmd: np.ndarray
     kind: np.ndarray
     frame: np.ndarray
 
@@ -143,6 +145,7 @@ class EpisodeTargets:
     force_star: np.ndarray   # [N, F] N
     delta_q: np.ndarray      # [N, J] rad
     q_demo_next: np.ndarray  # [N, J] rad, q^demo_{t+1}
+    q_cmd: np.ndarray        # [N, J] rad, q^demo_t: the command in force (the runtime's accumulated command)
     window: np.ndarray       # [N] K_t, frames averaged
     force_gain_step: np.ndarray | None = None  # [N, F] rad/N per control step of the demonstrator's force law
 
@@ -187,7 +190,8 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
     force_star, _ = future_window_mean(force, config.future_horizon_frames)
     gain_step = demonstrator_force_gain_step(record, hand_spec)[:-1] if config.needs_demonstrator_gains else None
     return EpisodeTargets(q_obs=q_obs[:-1], force=force[:-1], q_star=q_star, force_star=force_star,
-                          delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], window=window,
+                          delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], q_cmd=q_demo[:-1],
+                          window=window,
                           force_gain_step=gain_step)
 
 
@@ -254,7 +258,8 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
 
     q̃ = q + α (limit − q) on each low-force finger's joints (limit = all lower
     or all upper limits of that finger, α ~ U(0, drift_max_fraction)); their
-    labels become clip(q^demo_{t+1} − q̃, ±drift_label_clip_rad).
+    labels become clip(q^demo_{t+1} − q̃, ±drift_label_clip_rad), and their command in force moves
+    with them (q^cmd + q̃ − q).
     """
     if len(rows) == 0:
         return
@@ -270,6 +275,8 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
     recovery = np.clip(targets.q_demo_next[states] - q_drift, -config.drift_label_clip_rad, config.drift_label_clip_rad)
     batch.q_obs[rows] = np.where(drifting, q_drift, q)
     batch.delta_q[rows] = np.where(drifting, recovery, targets.delta_q[states])
+    # The command drifted with the pose (its lead over the joints is kept).
+    batch.q_cmd[rows] = np.where(drifting, targets.q_cmd[states] + (q_drift - q), targets.q_cmd[states])
 
 
 def flexion_label_shift(hand_spec: HandSpec, per_finger_rad: np.ndarray) -> np.ndarray:
@@ -373,7 +380,8 @@ class SampleBuilder:
                     states[chosen] = eligible[rng.integers(0, len(eligible), size=len(chosen))]
         batch = SampleBatch(q_obs=targets.q_obs[states].copy(), force=targets.force[states].copy(),
                             q_star=targets.q_star[states].copy(), force_star=targets.force_star[states].copy(),
-                            delta_q=targets.delta_q[states].copy(), kind=kind, frame=states.astype(np.int32))
+                            delta_q=targets.delta_q[states].copy(), q_cmd=targets.q_cmd[states].copy(), kind=kind,
+                            frame=states.astype(np.int32))
         if augment:
             for kind_id, apply in ((KIND_STALL, apply_reference_stall), (KIND_DRIFT, apply_pose_drift)):
                 rows = np.flatnonzero(kind == kind_id)

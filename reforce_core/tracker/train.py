@@ -75,7 +75,8 @@ def _stream_seed(seed: int, epoch: int, *more: int) -> np.random.SeedSequence:
 def _to_tensors(normalizer: InputNormalizer, variant: str, batch) -> tuple[torch.Tensor, torch.Tensor]:
     """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict."""
     field = batch.__getitem__ if isinstance(batch, dict) else (lambda name: getattr(batch, name))
-    features = normalizer.features(variant, field("q_obs"), field("force"), field("q_star"), field("force_star"))
+    features = normalizer.features(variant, field("q_obs"), field("force"), field("q_star"), field("force_star"),
+                                   field("q_cmd"))
     return (torch.from_numpy(features.astype(np.float32)),
             torch.from_numpy(np.asarray(field("delta_q"), dtype=np.float32)))
 

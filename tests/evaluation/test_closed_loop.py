@@ -98,7 +98,7 @@ class _LinearForceLaw:
         self.hand_spec = hand_spec
         self.gain = gain_rad_per_n_step
 
-    def predict_update(self, q_obs, force, q_ref, force_ref):
+    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None):
         per_joint = np.asarray(force)[:, self.hand_spec.joint_finger]
         return np.where(self.hand_spec.flexion_mask, -self.gain * per_joint, 0.0)
 

@@ -87,11 +87,24 @@ def test_standardised_features_of_the_training_data_are_unit_scale(hand_spec):
 def test_input_variants_have_the_documented_width(hand_spec, variant):
     normalizer, records, _ = normalizer_of(hand_spec, n=2)
     r = records[0]
-    x = normalizer.features(variant, r.q_obs, r.force, r.q_cmd, r.force)
+    x = normalizer.features(variant, r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd)
     j, f = hand_spec.n_joints, hand_spec.n_fingers
     expected = {"state_force_target": j + 2 * f, "pose_reference": 2 * j + 2 * f,
-                "error_features": 3 * j + 3 * f}[variant]
+                "error_features": 3 * j + 3 * f, "error_features_command": 4 * j + 3 * f}[variant]
     assert x.shape == (r.n_steps, expected) == (r.n_steps, input_dim(variant, hand_spec))
+
+
+def test_the_command_lead_variant_needs_the_command_and_its_statistics(hand_spec):
+    normalizer, records, _ = normalizer_of(hand_spec, n=2)
+    r = records[0]
+    with pytest.raises(ValueError, match="q_cmd"):
+        normalizer.features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force)
+    x = normalizer.raw_features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd + 0.1)
+    np.testing.assert_allclose(x[:, -hand_spec.n_joints:], r.q_cmd + 0.1 - r.q_obs)
+    del normalizer.stats["q_lead"]               # a checkpoint from before the variant existed
+    normalizer.features("error_features", r.q_obs, r.force, r.q_cmd, r.force)
+    with pytest.raises(ValueError, match="q_lead"):
+        normalizer.features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd)
 
 
 def test_output_is_bounded_for_extreme_inputs(hand_spec):

@@ -28,7 +28,7 @@ def inputs(hand, n, seed=0):
     return q, force, q_ref, force_ref
 
 
-def torch_reference(payload, hand, q, force, q_ref, force_ref):
+def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None):
     """Δq from the torch model rebuilt from the checkpoint, on the training-time feature path."""
     model_config = payload["model_config"]
     layout = FingerLayout(tuple(model_config["finger_names"]),
@@ -37,7 +37,7 @@ def torch_reference(payload, hand, q, force, q_ref, force_ref):
     policy = build_policy(model_config, layout)
     policy.load_state_dict(payload["state_dict"])
     normalizer = InputNormalizer.from_dict(payload["normalization"])
-    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref)
+    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref, q_cmd)
     with torch.no_grad():
         return policy(torch.tensor(x, dtype=torch.float32)).numpy()
 
@@ -50,7 +50,7 @@ def test_checkpoint_is_self_describing_and_loads_weights_only(tiny_run, tiny_sou
     assert payload["input_variant"] == "error_features"
     assert payload["training_config"]["samples"]["mixture"] == [0.7, 0.2, 0.1]
     assert payload["dataset_summary"]["episodes"] == len(tiny_source.records)
-    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err"}
+    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err", "q_lead"}
     assert payload["model_config"]["finger_names"] == list(hand_spec.finger_names)
     assert len(payload["history"]["val_loss"]) == 2
 
@@ -69,6 +69,28 @@ def test_runtime_equals_torch_and_single_step_equals_batch(tiny_run, hand_spec):
         single = tracker.step(q[b], force[b], q_ref[b], force_ref[b])
         np.testing.assert_allclose(single, batched[b], atol=1e-6)
         np.testing.assert_array_equal(tracker.q_cmd, single)
+
+
+def test_command_lead_variant_runtime_equals_torch_in_both_paths(tiny_source, hand_spec, tmp_path):
+    from reforce_core.tracker.config import PolicyConfig
+    from reforce_core.tracker.train import train_tracker
+    from tracker_synthetic import tiny_config
+
+    run = train_tracker(tiny_source, tmp_path / "lead", tiny_config(policy=PolicyConfig(
+        input_variant="error_features_command")), progress=False)
+    payload = load_checkpoint(run.final_checkpoint)
+    tracker = ReForceTracker.from_checkpoint(run.final_checkpoint, hand_spec)
+    q, force, q_ref, force_ref = inputs(hand_spec, 30, seed=5)
+    q_cmd = np.clip(q + 0.05, hand_spec.lower, hand_spec.upper)
+    expected = torch_reference(payload, hand_spec, q, force, q_ref, force_ref, q_cmd)
+    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_cmd), expected, atol=1e-5)
+    assert not np.allclose(tracker.predict_update(q, force, q_ref, force_ref, q), expected, atol=1e-5)
+    with pytest.raises(InvalidInput, match="q_cmd"):
+        tracker.predict_update(q, force, q_ref, force_ref)
+    batched = tracker.step_batch(q, force, q_ref, force_ref, q_cmd)
+    for b in range(len(q)):
+        tracker.reset(q_cmd[b])                   # the single-step path uses its own accumulated command
+        np.testing.assert_allclose(tracker.step(q[b], force[b], q_ref[b], force_ref[b]), batched[b], atol=1e-6)
 
 
 def test_save_load_gives_identical_outputs(tiny_run, hand_spec, tmp_path):

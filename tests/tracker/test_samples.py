@@ -29,7 +29,8 @@ def base_batch(targets, rows=None):
     rows = np.arange(len(targets)) if rows is None else rows
     return SampleBatch(q_obs=targets.q_obs[rows].copy(), force=targets.force[rows].copy(),
                        q_star=targets.q_star[rows].copy(), force_star=targets.force_star[rows].copy(),
-                       delta_q=targets.delta_q[rows].copy(), kind=np.zeros(len(rows), np.int8),
+                       delta_q=targets.delta_q[rows].copy(), q_cmd=targets.q_cmd[rows].copy(),
+                       kind=np.zeros(len(rows), np.int8),
                        frame=rows.astype(np.int32))
 
 
@@ -152,6 +153,9 @@ def test_pose_drift_changes_only_low_force_fingers_observation_and_label(hand_sp
     recovery = np.clip(targets.q_demo_next - q_drift, -FIVE_DEGREES_RAD, FIVE_DEGREES_RAD)
     np.testing.assert_allclose(batch.delta_q[low], recovery[low], rtol=0, atol=1e-15)
     assert np.all(np.abs(batch.delta_q[low]) <= FIVE_DEGREES_RAD + 1e-15)
+    # The command in force drifts with the pose: its lead over the joints is unchanged.
+    np.testing.assert_allclose(batch.q_cmd - batch.q_obs, targets.q_cmd - targets.q_obs, atol=1e-12)
+    np.testing.assert_array_equal(batch.q_cmd[~low], targets.q_cmd[~low])
 
 
 def test_observation_noise_touches_only_measurements_and_dropout_reads_zero(hand_spec):
