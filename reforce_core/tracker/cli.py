@@ -52,6 +52,7 @@ def _train(args) -> int:
 
 
 def register(sub) -> None:
+    from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.tracker.config import DEFAULT_INPUT_VARIANT, INPUT_VARIANTS, LABEL_JOINT_SOURCES, LR_SCHEDULES
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
@@ -116,7 +117,7 @@ def register(sub) -> None:
     c.add_argument("--suite", default="default", help="perturbation suite (default: default)")
     c.add_argument("--seed", type=int, default=1, help="seed of the episode choice and perturbations (default 1)")
     c.add_argument("--workers", type=int, default=1, help="parallel processes or Ray tasks (default 1)")
-    c.add_argument("--backend", choices=["process", "ray"], default="process",
+    c.add_argument("--backend", choices=list(BACKENDS), default="process",
                    help="process pool (default) or ray, as in reforce eval")
     c.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")

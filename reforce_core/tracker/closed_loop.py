@@ -83,18 +83,20 @@ def closed_loop_chunk(task: dict) -> dict:
     from reforce_core.controllers.registry import make_controller
     from reforce_core.data.generator import GeneratorConfig, episode_plan
     from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import hand_spec_for, sim_config_of
+    from reforce_core.evaluation.evaluate import _cached, hand_spec_for, sim_config_of
     from reforce_core.evaluation.rollout import rollout_batch
     from reforce_core.evaluation.scenarios import build_scenario, suite_perturbation
 
-    reader = DatasetReader(task["data"])
-    spec = hand_spec_for(reader)
+    # One reader, hand and controller per worker process, as evaluation.run_chunk keeps them.
+    reader = _cached(("reader", task["data"]), lambda: DatasetReader(task["data"]))
+    spec = _cached(("spec", task["data"]), lambda: hand_spec_for(reader))
     sim_config = sim_config_of(reader.meta)
     generator_config = GeneratorConfig.from_dict(reader.meta["generator_config"])
     if generator_config.motion_mode != "force_regulated":
         raise ValueError(f"{task['data']}: closed-loop samples need force-regulated demonstrations "
                          f"(this dataset's motion_mode is {generator_config.motion_mode!r})")
-    controller = make_controller("reforce", spec, checkpoint=task["checkpoint"])
+    controller = _cached(("controller", "reforce", task["checkpoint"]),
+                         lambda: make_controller("reforce", spec, checkpoint=task["checkpoint"]))
     scenarios, plans = [], []
     for episode_index in task["episodes"]:
         record = reader.read_episode(episode_index)
@@ -136,14 +138,14 @@ class ClosedLoopConfig:
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
     """Write the samples to ``out`` (.npz, atomically); returns the summary stored beside them."""
     from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import check_checkpoint, hand_spec_for, run_tasks
+    from reforce_core.evaluation.evaluate import BACKENDS, check_checkpoint, hand_spec_for, run_tasks
     from reforce_core.evaluation.scenarios import check_suite
 
     check_suite(config.suite)
     if config.episodes < 1 or config.chunk_size < 1 or config.workers < 1:
         raise ValueError("episodes, chunk_size and workers must be at least 1")
-    if config.backend not in ("process", "ray"):
-        raise ValueError(f"unknown backend '{config.backend}'; valid backends: process, ray")
+    if config.backend not in BACKENDS:
+        raise ValueError(f"unknown backend '{config.backend}'; valid backends: {', '.join(BACKENDS)}")
     reader = DatasetReader(config.data)
     hand_spec = hand_spec_for(reader)
     check_checkpoint(config.checkpoint, hand_spec)

@@ -116,8 +116,8 @@ class SampleConfig:
     force_dropout_prob: float = 0.3
     force_response_labels: bool = False
     force_offset_prob: float = 0.0
-    held_demos_only: bool = False
     force_offset_max_n: float = 3.0
+    held_demos_only: bool = False
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
     stall_offset_max_rad: float = 0.0
