@@ -114,7 +114,10 @@ def bench_latency(checkpoint: str, n_steps: int) -> dict:
     q_ref = np.clip(q + rng.normal(0, 0.05, q.shape), hand.lower, hand.upper)
     force = np.maximum(rng.normal(0.3, 0.4, (n_inputs, hand.n_fingers)), 0)
     force_ref = np.maximum(rng.normal(0.5, 0.4, (n_inputs, hand.n_fingers)), 0)
-    standardised = tracker.normalizer.features(tracker.input_variant, q, force, q_ref, force_ref)
+    # The command and the past reference too, for variants that take them (others ignore them).
+    q_ref_past = np.clip(q_ref - 0.02, hand.lower, hand.upper)
+    standardised = tracker.normalizer.features(tracker.input_variant, q, force, q_ref, force_ref, q_cmd=q,
+                                               q_ref_past=q_ref_past, force_ref_past=force_ref)
     bare_forward = tracker.policy  # the same weights, taking standardised features
     tracker.reset(q[0])
     wall = {"step": np.empty(n_steps, dtype=np.int64), "bare": np.empty(n_steps, dtype=np.int64)}
@@ -138,7 +141,7 @@ def bench_latency(checkpoint: str, n_steps: int) -> dict:
     throughput = {}
     for batch in (1, 1024):
         rows = rng.integers(0, n_inputs, size=batch)
-        args = (q[rows], force[rows], q_ref[rows], force_ref[rows], q[rows])
+        args = (q[rows], force[rows], q_ref[rows], force_ref[rows], q[rows], q_ref_past[rows], force_ref[rows])
         repeats = 2000 if batch == 1 else 50
         tracker.step_batch(*args)
         t0 = time.perf_counter()

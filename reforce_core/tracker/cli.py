@@ -30,7 +30,8 @@ def _train(args) -> int:
                            force_response_labels=args.force_response_labels,
                            held_demos_only=args.held_demos_only, force_offset_prob=args.force_offset_prob, force_offset_max_n=args.force_offset_max,
                            joint_noise_std_rad=(args.joint_noise if args.joint_noise is not None
-                                                else SampleConfig().joint_noise_std_rad))
+                                                else SampleConfig().joint_noise_std_rad),
+                           reference_history_frames=args.reference_history_frames)
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
@@ -53,7 +54,8 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     from reforce_core.evaluation.evaluate import BACKENDS
-    from reforce_core.tracker.config import DEFAULT_INPUT_VARIANT, INPUT_VARIANTS, LABEL_JOINT_SOURCES, LR_SCHEDULES
+    from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
+                                             LABEL_JOINT_SOURCES, LR_SCHEDULES)
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
                        description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
@@ -69,6 +71,9 @@ def register(sub) -> None:
     p.add_argument("--mixture", default=None, help="fractions base,stall,drift (default 0.7,0.2,0.1)")
     p.add_argument("--input-variant", default=DEFAULT_INPUT_VARIANT, choices=list(INPUT_VARIANTS),
                    help=f"policy inputs (default {DEFAULT_INPUT_VARIANT})")
+    p.add_argument("--reference-history-frames", type=int, default=DEFAULT_REFERENCE_HISTORY_FRAMES,
+                   help="control steps d back of the reference-change inputs q*_t - q*_{t-d}, F*_t - F*_{t-d} "
+                        f"(input variant error_features_history; default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
     p.add_argument("--label-joints", default="commanded", choices=list(LABEL_JOINT_SOURCES),
                    help="joint array of targets and action labels (default commanded = q_cmd)")
     p.add_argument("--shuffle-buffer", type=int, default=None, help="shuffle buffer capacity in samples (default 65536)")
@@ -120,6 +125,12 @@ def register(sub) -> None:
     c.add_argument("--backend", choices=list(BACKENDS), default="process",
                    help="process pool (default) or ray, as in reforce eval")
     c.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
+    c.add_argument("--held-demos-only", action="store_true",
+                   help="skip episodes whose demonstration dropped its object (their labels squeeze against a "
+                        "zero force reference), as reforce train --held-demos-only does")
+    c.add_argument("--reference-history-frames", type=int, default=DEFAULT_REFERENCE_HISTORY_FRAMES,
+                   help="control steps d back of the stored past reference; must match training's "
+                        f"--reference-history-frames (default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_closed_loop_samples)
 
@@ -158,8 +169,12 @@ def _closed_loop_samples(args) -> int:
 
     summary = generate_closed_loop_samples(
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
-                         seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address),
+                         seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
+                         reference_history_frames=args.reference_history_frames,
+                         held_demos_only=args.held_demos_only),
         args.out, progress=not args.quiet)
+    skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
+               if summary["held_demos_only"] else "")
     print(f"wrote {args.out}: {summary['samples']} samples from {summary['episodes_kept']} of "
-          f"{summary['episodes_requested']} rollouts")
+          f"{summary['episodes_requested']} rollouts{skipped}")
     return 0

@@ -15,7 +15,14 @@ of DAgger (Ross, Gordon and Bagnell, 2011) closes that gap with the simulator:
    seed) and run it on the forces the rollout measured. Its command
    increments c_{t+1} − c_t are the label: before a finger engages, the
    planned path's increment; after, dt·g·(F_target − F) on its flexion joints;
-3. keep (q_obs_t, F_t, q*_t, F*_t) of the rollout with that label.
+3. keep (q_obs_t, F_t, q*_t, F*_t) of the rollout, the command in force and
+   the reference d steps back (q*_{t−d}, F*_{t−d}; ``reference_history_frames``)
+   with that label.
+
+With ``held_demos_only`` the episodes whose demonstration dropped its object
+are not rolled out: after the drop their F* falls to 0 while the re-created
+demonstrator still chases its planned force, so its labels would teach the
+policy to squeeze against a zero force reference.
 
 The label is the demonstrator's *increment*, not "go to the demonstrator's
 pose": the demonstrator never drove the rollout, so its absolute command
@@ -35,10 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch
+from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES
+from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held, past_values
 
 FORMAT = "reforce-closed-loop-samples"
-FORMAT_VERSION = 2   # 2: with q_cmd, the command in force at each state
+FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the reference d steps back
 
 
 def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray) -> np.ndarray:
@@ -50,7 +58,8 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
     return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
 
 
-def relabel_rollout(scenario, trajectory, plan, spec) -> SampleBatch | None:
+def relabel_rollout(scenario, trajectory, plan, spec,
+                    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES) -> SampleBatch | None:
     """Samples t = 0 … T−2 of one rollout: its inputs and the demonstrator's increments as labels."""
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
@@ -62,10 +71,12 @@ def relabel_rollout(scenario, trajectory, plan, spec) -> SampleBatch | None:
     q_obs = np.asarray(trajectory.q_obs[:n], dtype=np.float64)
     # The command in force at step t: the rollout's command of t−1 (the controller starts from q_obs[0]).
     in_force = np.concatenate([q_obs[:1], np.asarray(trajectory.q_cmd[:n - 1], dtype=np.float64)])
-    return SampleBatch(q_obs=q_obs, force=force[:n].copy(),
-                       q_star=np.asarray(scenario.q_ref[:n], dtype=np.float64),
-                       force_star=np.asarray(scenario.force_ref[:n], dtype=np.float64),
+    q_star = np.asarray(scenario.q_ref[:n], dtype=np.float64)
+    force_star = np.asarray(scenario.force_ref[:n], dtype=np.float64)
+    return SampleBatch(q_obs=q_obs, force=force[:n].copy(), q_star=q_star, force_star=force_star,
                        delta_q=commands[1:n + 1] - commands[:n], q_cmd=in_force,
+                       q_star_past=past_values(q_star, reference_history_frames),
+                       force_star_past=past_values(force_star, reference_history_frames),
                        kind=np.full(n, -1, dtype=np.int8), frame=np.arange(n, dtype=np.int32))
 
 
@@ -98,8 +109,12 @@ def closed_loop_chunk(task: dict) -> dict:
     controller = _cached(("controller", "reforce", task["checkpoint"]),
                          lambda: make_controller("reforce", spec, checkpoint=task["checkpoint"]))
     scenarios, plans = [], []
+    skipped_dropped = 0
     for episode_index in task["episodes"]:
         record = reader.read_episode(episode_index)
+        if task["held_demos_only"] and not demonstration_held(record):
+            skipped_dropped += 1
+            continue
         drawn = episode_plan(generator_config, episode_index, int(reader.meta["base_seed"]), spec)
         check_plan_matches(record, drawn)
         perturbation = suite_perturbation(task["suite"], episode_index, task["seed"], spec.n_fingers)
@@ -109,20 +124,25 @@ def closed_loop_chunk(task: dict) -> dict:
     for scenario, trajectory, plan in zip(scenarios, rollout_batch(controller, scenarios, spec), plans):
         if trajectory.failed:
             continue
-        samples = relabel_rollout(scenario, trajectory, plan, spec)
+        samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"])
         if samples is not None:
             batches.append(samples)
     if not batches:
-        return {name: np.zeros((0, 1), np.float32) for name in SAMPLE_FIELDS} | {"episodes": 0}
+        return ({name: np.zeros((0, 1), np.float32) for name in SAMPLE_FIELDS}
+                | {"episodes": 0, "skipped_dropped": skipped_dropped})
     merged = SampleBatch.concatenate(batches)
-    return {name: getattr(merged, name).astype(np.float32) for name in SAMPLE_FIELDS} | {"episodes": len(batches)}
+    return ({name: getattr(merged, name).astype(np.float32) for name in SAMPLE_FIELDS}
+            | {"episodes": len(batches), "skipped_dropped": skipped_dropped})
 
 
 @dataclass
 class ClosedLoopConfig:
     """Which rollouts make the samples: ``episodes`` training-split episodes (the first ones of a
     seeded shuffle), perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size`` on
-    ``workers`` processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``)."""
+    ``workers`` processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``).
+    ``reference_history_frames``: d of the stored past reference (as ``SampleConfig``'s; training
+    refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
+    dropped its object (as ``SampleConfig.held_demos_only``)."""
 
     data: str
     checkpoint: str
@@ -133,6 +153,8 @@ class ClosedLoopConfig:
     workers: int = 1
     backend: str = "process"
     ray_address: str | None = None
+    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
+    held_demos_only: bool = False
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -142,8 +164,9 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     from reforce_core.evaluation.scenarios import check_suite
 
     check_suite(config.suite)
-    if config.episodes < 1 or config.chunk_size < 1 or config.workers < 1:
-        raise ValueError("episodes, chunk_size and workers must be at least 1")
+    if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
+            or config.reference_history_frames < 1):
+        raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
     if config.backend not in BACKENDS:
         raise ValueError(f"unknown backend '{config.backend}'; valid backends: {', '.join(BACKENDS)}")
     reader = DatasetReader(config.data)
@@ -155,17 +178,23 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     order = np.random.default_rng(config.seed).permutation(len(train))
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
+                  reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
                   episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
                       worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
     kept = [p for p in parts if p["episodes"]]
+    skipped_dropped = int(sum(p["skipped_dropped"] for p in parts))
     if not kept:
-        raise ValueError("no rollout gave samples (every simulation failed)")
+        raise ValueError("no rollout gave samples (every simulation failed"
+                         + (f"; {skipped_dropped} demonstrations that dropped their object were skipped)"
+                            if skipped_dropped else ")"))
     arrays = {name: np.concatenate([p[name] for p in kept]) for name in SAMPLE_FIELDS}
     summary = dict(format=FORMAT, format_version=FORMAT_VERSION, data=str(config.data),
                    checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                    episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
-                   samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash)
+                   held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
+                   samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
+                   reference_history_frames=config.reference_history_frames)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")
@@ -174,8 +203,11 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     return summary
 
 
-def load_closed_loop_samples(path: Path | str, hand_spec) -> tuple[dict[str, np.ndarray], dict]:
-    """(arrays by field, summary) of a closed-loop samples file; clear errors for foreign or bad files."""
+def load_closed_loop_samples(path: Path | str, hand_spec,
+                             reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
+                             ) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays by field, summary) of a closed-loop samples file; clear errors for foreign or bad files,
+    and for one whose past reference looks another number of steps back than ``reference_history_frames``."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"closed-loop samples {path} do not exist (make them with reforce closed-loop-samples)")
@@ -192,6 +224,10 @@ def load_closed_loop_samples(path: Path | str, hand_spec) -> tuple[dict[str, np.
         raise ValueError(f"{path} is not a closed-loop samples file: {err}") from None
     if summary.get("hand_spec_hash") != hand_spec.hash:
         raise ValueError(f"{path} was made for another hand (HandSpec hash {summary['hand_spec_hash']})")
+    if summary.get("reference_history_frames") != reference_history_frames:
+        raise ValueError(f"{path} holds the reference {summary.get('reference_history_frames')} steps back, training "
+                         f"asks for {reference_history_frames} (--reference-history-frames); make it again with "
+                         "the same value")
     width = {"J": hand_spec.n_joints, "F": hand_spec.n_fingers}
     rows = arrays["q_obs"].shape[0]
     for name, w in SAMPLE_FIELDS.items():

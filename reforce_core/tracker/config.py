@@ -24,15 +24,30 @@ from pathlib import Path
 #   F_err  force error F_t^* - F_t                      (N, F)
 #   q_lead the tracker's command in force minus the observed joints,
 #          q_{t-1}^cmd - q_t^obs                        (rad, J; not in the paper)
+#   q_ref_change  the joint reference's change over the last d control steps,
+#          q_t^* - q_{t-d}^*                            (rad, J; not in the paper)
+#   F_ref_change  the force reference's change over the last d control steps,
+#          F_t^* - F_{t-d}^*                            (N, F; not in the paper)
+# (d = SampleConfig.reference_history_frames; before step d the reference's first value stands in.)
 INPUT_VARIANTS: dict[str, tuple[str, ...]] = {
     "state_force_target": ("q", "F", "F_ref"),
     "pose_reference": ("q", "F", "q_ref", "F_ref"),
     "error_features": ("q", "F", "q_ref", "F_ref", "q_err", "F_err"),
     "error_features_command": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "q_lead"),
+    "error_features_history": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "q_ref_change", "F_ref_change"),
+    "error_features_force_history": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "F_ref_change"),
 }
+# Blocks that need the reference's past (q_{t-d}^*, F_{t-d}^*).
+REFERENCE_HISTORY_BLOCKS = ("q_ref_change", "F_ref_change")
+DEFAULT_REFERENCE_HISTORY_FRAMES = 6
 # The paper's three (its ablation's columns).
 PAPER_INPUT_VARIANTS = ("state_force_target", "pose_reference", "error_features")
 DEFAULT_INPUT_VARIANT = "error_features"
+
+
+def uses_reference_history(variant: str) -> bool:
+    """Whether ``variant``'s input needs the reference d steps back."""
+    return any(block in REFERENCE_HISTORY_BLOCKS for block in INPUT_VARIANTS[variant])
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")
 LR_SCHEDULES = ("constant", "cosine")
@@ -92,6 +107,14 @@ class SampleConfig:
       After a drop the demonstrator's force law keeps closing the fingers on
       air, and a policy cloned from that squeezes hard when it has not
       dropped the object. Not in the paper.
+    - ``reference_history_frames``: d, how many control steps back the
+      reference-change blocks look (q*_t − q*_{t−d}, F*_t − F*_{t−d}; input
+      variant ``error_features_history``; not in the paper). F* and q* are
+      means over the next 16 frames, so they run about 8.5 frames ahead of
+      the instantaneous force the metric scores; their recent change tells
+      the policy how fast the reference moves, and so where the present
+      force lies (on data/sim_v2's val split, F*_t − 8.5·(F*_t − F*_{t−6})/6
+      is 0.044 N from the instantaneous force, F*_t itself 0.107 N).
     - ``force_active_threshold_n``: a finger with F*_i ≥ this is force-active
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
@@ -118,6 +141,7 @@ class SampleConfig:
     force_offset_prob: float = 0.0
     force_offset_max_n: float = 3.0
     held_demos_only: bool = False
+    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
     stall_offset_max_rad: float = 0.0
@@ -140,6 +164,8 @@ class SampleConfig:
                  f"must be finite and > 0, got {self.force_offset_max_n!r}")
         _require(0.0 <= self.force_dropout_prob <= 1.0, "force_dropout_prob",
                  f"must lie in [0, 1], got {self.force_dropout_prob!r}")
+        _require(isinstance(self.reference_history_frames, int) and self.reference_history_frames >= 1,
+                 "reference_history_frames", f"must be an integer ≥ 1, got {self.reference_history_frames!r}")
         _require(isinstance(self.stall_max_lag_frames, int) and self.stall_max_lag_frames >= 1,
                  "stall_max_lag_frames", f"must be an integer ≥ 1, got {self.stall_max_lag_frames!r}")
         _require(0.0 < self.drift_max_fraction <= 1.0, "drift_max_fraction",

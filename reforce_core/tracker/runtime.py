@@ -20,6 +20,12 @@ allocation but the returned command) and runs the regrouped dense layers of
 ``NumpyPolicy`` with the input standardisation folded into the first layer;
 it equals the torch model to float32 precision (tests: 1e-5 rad). One
 tracker serves one control loop: ``step`` is not thread-safe.
+
+Variants with the reference changes (``error_features_history``) also need
+the reference d control steps back (d from the checkpoint). ``step`` keeps
+it itself (``reset`` clears it; until step d the first reference stands in,
+as in training); the batched calls take it as ``q_ref_past``/``force_ref_past``
+(``ReferenceHistory`` keeps it for B streams).
 """
 from __future__ import annotations
 
@@ -30,19 +36,57 @@ import numpy as np
 
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import CheckpointError, checkpoint_hand_spec, load_checkpoint
-from reforce_core.tracker.config import INPUT_VARIANTS
+from reforce_core.tracker.config import INPUT_VARIANTS, uses_reference_history
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.numpy_policy import NumpyPolicy
 
 # Layout of the runtime's full feature vector; a variant's unused blocks get zero weights.
-# Raw inputs first (q, q_ref, F, F_ref), then F_err right after the forces so one log1p covers all three;
-# q_lead (the accumulated command minus q_obs) last.
-_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "q_err", "q_lead")
+# Raw inputs first (q, q_ref, F, F_ref), then F_err and F_ref_change right after the forces so one log1p
+# covers all four; the joint blocks that are differences (q_err, q_lead, q_ref_change) last.
+_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "F_ref_change", "q_err", "q_lead", "q_ref_change")
 
 
 class InvalidInput(ValueError):
     """A tracker input is non-finite (beyond a missing force reading) or has the wrong shape."""
+
+
+class ReferenceHistory:
+    """The last ``frames`` references (q* [..., J] rad, F* [..., F] N) of one stream or of B in lockstep.
+
+    ``past(q_ref, force_ref)`` gives the reference ``frames`` pushes back (the first one pushed until
+    there are that many; the given one when none was); ``push`` records the current one once the step
+    it fed has succeeded.
+    """
+
+    def __init__(self, frames: int):
+        if frames < 1:
+            raise ValueError(f"reference history needs at least 1 frame, got {frames}")
+        self.frames = int(frames)
+        self.reset()
+
+    def reset(self) -> None:
+        self._q: np.ndarray | None = None
+        self._force: np.ndarray | None = None
+        self._pushed = 0
+
+    def past(self, q_ref, force_ref) -> tuple[np.ndarray, np.ndarray]:
+        if self._q is None:
+            return np.array(q_ref, dtype=np.float64), np.array(force_ref, dtype=np.float64)
+        slot = self._pushed % self.frames
+        return self._q[slot].copy(), self._force[slot].copy()
+
+    def push(self, q_ref, force_ref) -> None:
+        q_ref, force_ref = np.asarray(q_ref, dtype=np.float64), np.asarray(force_ref, dtype=np.float64)
+        if self._q is None or self._q.shape[1:] != q_ref.shape or self._force.shape[1:] != force_ref.shape:
+            # Every slot starts as the first reference, so until ``frames`` pushes it is the one returned.
+            self._q = np.repeat(q_ref[None], self.frames, axis=0)
+            self._force = np.repeat(force_ref[None], self.frames, axis=0)
+            self._pushed = 0
+        slot = self._pushed % self.frames
+        self._q[slot] = q_ref
+        self._force[slot] = force_ref
+        self._pushed += 1
 
 
 class ReForceTracker:
@@ -54,8 +98,13 @@ class ReForceTracker:
     """
 
     def __init__(self, hand_spec: HandSpec, normalizer: InputNormalizer, policy: NumpyPolicy, input_variant: str,
-                 metadata: dict | None = None):
+                 metadata: dict | None = None, reference_history_frames: int | None = None):
         self.hand_spec = hand_spec
+        self.uses_reference_history = uses_reference_history(input_variant)
+        if self.uses_reference_history and (reference_history_frames is None or reference_history_frames < 1):
+            raise CheckpointError(f"input variant '{input_variant}' needs reference_history_frames ≥ 1, "
+                                  f"got {reference_history_frames!r}")
+        self.reference_history_frames = reference_history_frames
         self.normalizer = normalizer
         self.input_variant = input_variant
         self.policy = policy  # takes standardised features of ``input_variant``
@@ -64,7 +113,8 @@ class ReForceTracker:
         self.upper = np.asarray(hand_spec.upper, dtype=np.float64)
         n_j, n_f = hand_spec.n_joints, hand_spec.n_fingers
         self._n_joints, self._n_fingers = n_j, n_f
-        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f, "q_lead": n_j}
+        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f, "q_lead": n_j,
+                  "q_ref_change": n_j, "F_ref_change": n_f}
         offsets = np.cumsum([0] + [widths[b] for b in _FULL_BLOCKS])
         self._slices = {b: slice(int(offsets[i]), int(offsets[i + 1])) for i, b in enumerate(_FULL_BLOCKS)}
         self._n_raw = 2 * n_j + 2 * n_f                      # q, q_ref, F, F_ref: what the caller gives
@@ -78,10 +128,16 @@ class ReForceTracker:
         self._v_q, self._v_q_ref, self._v_q_err = x[sl["q"]], x[sl["q_ref"]], x[sl["q_err"]]
         self._v_f, self._v_f_ref, self._v_f_err = x[sl["F"]], x[sl["F_ref"]], x[sl["F_err"]]
         self._v_q_lead = x[sl["q_lead"]]
+        self._v_q_ref_change, self._v_f_ref_change = x[sl["q_ref_change"]], x[sl["F_ref_change"]]
         self._uses_q_lead = "q_lead" in INPUT_VARIANTS[input_variant]
         self._v_f_pos = x[sl["F"].start:sl["F_ref"].stop]           # F, F_ref: max(·, 0)
-        self._v_f_log = x[sl["F"].start:sl["F_err"].stop]           # F, F_ref, |F_err|: log1p
+        self._v_f_log = x[sl["F"].start:sl["F_ref_change"].stop]    # F, F_ref, |F_err|, |F_ref_change|: log1p
         self._force_error = np.zeros(n_f, dtype=dtype)
+        self._force_ref_change = np.zeros(n_f, dtype=dtype)
+        d = reference_history_frames if self.uses_reference_history else 1
+        self._history_q_ref = np.zeros((d, n_j), dtype=dtype)    # ring buffers of the raw references
+        self._history_f_ref = np.zeros((d, n_f), dtype=dtype)
+        self._history_steps = 0
         self._zeros_f2 = np.zeros(2 * n_f, dtype=dtype)
         self._log_scale_inv = dtype.type(1.0 / self.normalizer.force_log_scale_n)
         self._unit_scale = self.normalizer.force_log_scale_n == 1.0
@@ -122,7 +178,11 @@ class ReForceTracker:
                                   f"{model['input_dim']}")
         metadata = {k: payload.get(k) for k in ("format_version", "package_version", "dataset_summary",
                                                 "training_config", "history", "epoch")}
-        return cls(spec, normalizer, policy, variant, metadata)
+        frames = model.get("reference_history_frames")
+        if uses_reference_history(variant) and not (isinstance(frames, int) and frames >= 1):
+            raise CheckpointError(f"{source}: input variant '{variant}' needs model_config.reference_history_frames "
+                                  f"(an integer ≥ 1), got {frames!r}")
+        return cls(spec, normalizer, policy, variant, metadata, reference_history_frames=frames)
 
     def _full_feature_policy(self, policy: NumpyPolicy) -> NumpyPolicy:
         """``policy`` re-expressed on the full raw feature vector ``_FULL_BLOCKS``.
@@ -163,6 +223,7 @@ class ReForceTracker:
             raise InvalidInput(f"q_cmd_initial must be {self._n_joints} finite joint angles (rad), "
                                f"got shape {q.shape}")
         self._q_cmd = np.clip(q, self.lower, self.upper)
+        self._history_steps = 0
 
     def step(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
         """One control step: q_obs [J] rad, force [F] N (None/NaN = no reading), q_ref [J], force_ref [F].
@@ -188,6 +249,8 @@ class ReForceTracker:
             f[np.isnan(f)] = 0.0  # a missing reading is dropout: 0 N
             if not np.isfinite(self._v_raw).all():
                 raise InvalidInput(self._non_finite_message(q_obs, force, q_ref, force_ref))
+        if self.uses_reference_history:
+            self._reference_changes()
         error = self._force_error
         np.subtract(self._v_f_ref, self._v_f, out=error)
         np.abs(error, out=self._v_f_err)
@@ -196,6 +259,8 @@ class ReForceTracker:
             self._v_f_log *= self._log_scale_inv
         np.log1p(self._v_f_log, out=self._v_f_log)
         np.copysign(self._v_f_err, error, out=self._v_f_err)      # signed log of F* − F
+        if self.uses_reference_history:
+            np.copysign(self._v_f_ref_change, self._force_ref_change, out=self._v_f_ref_change)
         np.subtract(self._v_q_ref, self._v_q, out=self._v_q_err)
         if self._uses_q_lead:
             np.subtract(self._q_cmd, self._v_q, out=self._v_q_lead)
@@ -205,6 +270,20 @@ class ReForceTracker:
         np.minimum(q_next, self.upper, out=q_next)
         self._q_cmd = q_next
         return q_next.copy()
+
+    def _reference_changes(self) -> None:
+        """Fill q* − q*_{t−d} and |F* − F*_{t−d}| (raw, N) from the ring buffers, then record this step's
+        reference (called once the step's input is known to be valid)."""
+        if self._history_steps == 0:
+            self._history_q_ref[:] = self._v_q_ref   # until step d the first reference stands in
+            self._history_f_ref[:] = self._v_f_ref
+        slot = self._history_steps % self.reference_history_frames
+        np.subtract(self._v_q_ref, self._history_q_ref[slot], out=self._v_q_ref_change)
+        np.subtract(self._v_f_ref, self._history_f_ref[slot], out=self._force_ref_change)
+        np.abs(self._force_ref_change, out=self._v_f_ref_change)
+        self._history_q_ref[slot] = self._v_q_ref
+        self._history_f_ref[slot] = self._v_f_ref
+        self._history_steps += 1
 
     # --------------------------------------------------------------- batched
     def _batch_inputs(self, q_obs, force, q_ref, force_ref):
@@ -230,12 +309,28 @@ class ReForceTracker:
                                    "nothing was updated")
         return q_obs, force, q_ref, force_ref
 
-    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None) -> np.ndarray:
+    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None,
+                       force_ref_past=None) -> np.ndarray:
         """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``.
-        ``q_cmd`` [..., J] (rad): the command in force, needed by variants with ``q_lead``."""
+        ``q_cmd`` [..., J] (rad): the command in force, needed by variants with ``q_lead``;
+        ``q_ref_past`` [..., J] (rad) and ``force_ref_past`` [..., F] (N): the reference d steps back,
+        needed by variants with the reference changes."""
         q_obs, force, q_ref, force_ref = self._batch_inputs(q_obs, force, q_ref, force_ref)
         sl = self._slices
         x = np.empty(q_obs.shape[:-1] + self._features.shape, dtype=self._features.dtype)
+        force_ref_change = np.zeros_like(force_ref)
+        if self.uses_reference_history:
+            if q_ref_past is None or force_ref_past is None:
+                raise InvalidInput(f"input variant '{self.input_variant}' needs q_ref_past and force_ref_past, "
+                                   f"the reference {self.reference_history_frames} steps back")
+            q_ref_past, force_ref_past = (np.asarray(v, dtype=np.float64) for v in (q_ref_past, force_ref_past))
+            for name, past, now in (("q_ref_past", q_ref_past, q_ref), ("force_ref_past", force_ref_past, force_ref)):
+                if past.shape != now.shape or not np.all(np.isfinite(past)):
+                    raise InvalidInput(f"{name} must be finite with shape {now.shape}, got {past.shape}")
+            x[..., sl["q_ref_change"]] = q_ref - q_ref_past
+            force_ref_change = force_ref - force_ref_past
+        else:
+            x[..., sl["q_ref_change"]] = 0.0
         if self._uses_q_lead:
             if q_cmd is None:
                 raise InvalidInput(f"input variant '{self.input_variant}' needs q_cmd, the command in force")
@@ -249,18 +344,22 @@ class ReForceTracker:
         x[..., sl["F"]] = np.maximum(force, 0.0)
         x[..., sl["F_ref"]] = np.maximum(force_ref, 0.0)
         x[..., sl["F_err"]] = np.abs(error)
-        logs = x[..., sl["F"].start:sl["F_err"].stop]
+        x[..., sl["F_ref_change"]] = np.abs(force_ref_change)
+        logs = x[..., sl["F"].start:sl["F_ref_change"].stop]
         logs *= self._log_scale_inv
         np.log1p(logs, out=logs)
         x[..., sl["F_err"]] = np.copysign(x[..., sl["F_err"]], error)
+        x[..., sl["F_ref_change"]] = np.copysign(x[..., sl["F_ref_change"]], force_ref_change)
         return self._fast_policy(x).astype(np.float64, copy=False)
 
-    def step_batch(self, q_obs, force, q_ref, force_ref, q_cmd) -> np.ndarray:
-        """Stateless batched step: clip(q_cmd + Δq, lower, upper), all [B, J] (rad) / [B, F] (N)."""
+    def step_batch(self, q_obs, force, q_ref, force_ref, q_cmd, q_ref_past=None, force_ref_past=None) -> np.ndarray:
+        """Stateless batched step: clip(q_cmd + Δq, lower, upper), all [B, J] (rad) / [B, F] (N);
+        the reference d steps back as in ``predict_update``."""
         q_cmd = np.asarray(q_cmd, dtype=np.float64)
         if q_cmd.shape != np.shape(q_obs) or not np.all(np.isfinite(q_cmd)):
             raise InvalidInput(f"q_cmd must be finite with the shape of q_obs {np.shape(q_obs)}, got {q_cmd.shape}")
-        return np.clip(q_cmd + self.predict_update(q_obs, force, q_ref, force_ref, q_cmd), self.lower, self.upper)
+        update = self.predict_update(q_obs, force, q_ref, force_ref, q_cmd, q_ref_past, force_ref_past)
+        return np.clip(q_cmd + update, self.lower, self.upper)
 
     # -------------------------------------------------------------- messages
     def _shape_message(self, q_obs, force, q_ref, force_ref) -> str:
@@ -291,6 +390,7 @@ class BatchedReForceTracker:
     def __init__(self, tracker: ReForceTracker):
         self.tracker = tracker
         self._q_cmd: np.ndarray | None = None
+        self._history = ReferenceHistory(tracker.reference_history_frames or 1)
 
     @property
     def q_cmd(self) -> np.ndarray | None:
@@ -301,9 +401,13 @@ class BatchedReForceTracker:
         if q.ndim != 2 or q.shape[1] != self.tracker.hand_spec.n_joints or not np.all(np.isfinite(q)):
             raise InvalidInput(f"q_cmd_initial must be finite [B, {self.tracker.hand_spec.n_joints}], got {q.shape}")
         self._q_cmd = np.clip(q, self.tracker.lower, self.tracker.upper)
+        self._history.reset()
 
     def step(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
         if self._q_cmd is None:
             raise RuntimeError("call reset(q_cmd_initial) before step()")
-        self._q_cmd = self.tracker.step_batch(q_obs, force, q_ref, force_ref, self._q_cmd)
+        past = self._history.past(q_ref, force_ref) if self.tracker.uses_reference_history else (None, None)
+        self._q_cmd = self.tracker.step_batch(q_obs, force, q_ref, force_ref, self._q_cmd, *past)
+        if self.tracker.uses_reference_history:
+            self._history.push(q_ref, force_ref)
         return self._q_cmd.copy()

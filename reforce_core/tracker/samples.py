@@ -19,6 +19,10 @@ the same window. K_t = min(H, T−1−t) with H = ``future_horizon_frames``
 (paper: 16); the last frame has no future and gives no sample, so an episode
 of T frames gives T−1 samples (t = 0 … T−2).
 
+Every sample also carries the reference d steps back, q*_{max(t−d, 0)} and
+F*_{max(t−d, 0)} (d = ``SampleConfig.reference_history_frames``), which the
+input variant ``error_features_history`` turns into the reference changes.
+
 Sample kinds (``SampleConfig.mixture``, default 70 / 20 / 10 %)
 ----------------------------------------------------------------
 - Base: the demonstrated state, targets and label.
@@ -71,7 +75,16 @@ SAMPLE_FIELDS: dict[str, str] = {
     "force_star": "F",  # post-hoc force target (N)
     "delta_q": "J",     # action label (rad)
     "q_cmd": "J",       # the command in force at the state (rad): q^demo_t, or a rollout's last command
+    "q_star_past": "J",      # the joint reference d steps before, q*_{max(t−d, 0)} (rad)
+    "force_star_past": "F",  # the force reference d steps before, F*_{max(t−d, 0)} (N)
 }
+
+
+def past_values(values: np.ndarray, frames: int) -> np.ndarray:
+    """[T, D] → [T, D]: row t is values[max(t − frames, 0)] (the stream ``frames`` steps back; its first
+    value before that), as the runtime's reference history gives it."""
+    index = np.maximum(np.arange(values.shape[0]) - frames, 0)
+    return values[index]
 
 
 class EpisodeSource(Protocol):
@@ -120,6 +133,8 @@ class SampleBatch:
     force_star: np.ndarray
     delta_q: np.ndarray
     q_cmd: np.ndarray
+    q_star_past: np.ndarray
+    force_star_past: np.ndarray
     kind: np.ndarray
     frame: np.ndarray
 
@@ -147,6 +162,8 @@ class EpisodeTargets:
     q_demo_next: np.ndarray  # [N, J] rad, q^demo_{t+1}
     q_cmd: np.ndarray        # [N, J] rad, q^demo_t: the command in force (the runtime's accumulated command)
     window: np.ndarray       # [N] K_t, frames averaged
+    q_star_past: np.ndarray      # [N, J] rad, q*_{max(t−d, 0)}
+    force_star_past: np.ndarray  # [N, F] N, F*_{max(t−d, 0)}
     force_gain_step: np.ndarray | None = None  # [N, F] rad/N per control step of the demonstrator's force law
 
     def __len__(self) -> int:
@@ -191,7 +208,8 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
     gain_step = demonstrator_force_gain_step(record, hand_spec)[:-1] if config.needs_demonstrator_gains else None
     return EpisodeTargets(q_obs=q_obs[:-1], force=force[:-1], q_star=q_star, force_star=force_star,
                           delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], q_cmd=q_demo[:-1],
-                          window=window,
+                          window=window, q_star_past=past_values(q_star, config.reference_history_frames),
+                          force_star_past=past_values(force_star, config.reference_history_frames),
                           force_gain_step=gain_step)
 
 
@@ -237,6 +255,7 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     For each force-active finger (F*_i ≥ threshold) of the state, its flexion
     components of q* take the value q*_{max(t−k, 0)}, k ~ U{1 … stall_max_lag_frames},
     plus, when ``stall_offset_max_rad`` > 0, one offset per finger uniform in ± that value.
+    Their past reference is that of the lagged stream, q*_{max(t−k−d, 0)} plus the same offset.
     """
     if len(rows) == 0:
         return
@@ -245,11 +264,14 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     active_finger = targets.force_star[states] >= config.force_active_threshold_n   # [n, F]
     stalled = active_finger[:, hand_spec.joint_finger] & hand_spec.flexion_mask      # [n, J]
     stalled_q_star = targets.q_star[source]
+    stalled_q_star_past = targets.q_star_past[source]
     if config.stall_offset_max_rad > 0:
         finger_offset = rng.uniform(-config.stall_offset_max_rad, config.stall_offset_max_rad,
                                     size=(len(rows), hand_spec.n_fingers))
         stalled_q_star = stalled_q_star + finger_offset[:, hand_spec.joint_finger]
+        stalled_q_star_past = stalled_q_star_past + finger_offset[:, hand_spec.joint_finger]
     batch.q_star[rows] = np.where(stalled, stalled_q_star, targets.q_star[states])
+    batch.q_star_past[rows] = np.where(stalled, stalled_q_star_past, targets.q_star_past[states])
 
 
 def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarray, states: np.ndarray,
@@ -380,7 +402,9 @@ class SampleBuilder:
                     states[chosen] = eligible[rng.integers(0, len(eligible), size=len(chosen))]
         batch = SampleBatch(q_obs=targets.q_obs[states].copy(), force=targets.force[states].copy(),
                             q_star=targets.q_star[states].copy(), force_star=targets.force_star[states].copy(),
-                            delta_q=targets.delta_q[states].copy(), q_cmd=targets.q_cmd[states].copy(), kind=kind,
+                            delta_q=targets.delta_q[states].copy(), q_cmd=targets.q_cmd[states].copy(),
+                            q_star_past=targets.q_star_past[states].copy(),
+                            force_star_past=targets.force_star_past[states].copy(), kind=kind,
                             frame=states.astype(np.int32))
         if augment:
             for kind_id, apply in ((KIND_STALL, apply_reference_stall), (KIND_DRIFT, apply_pose_drift)):

@@ -60,6 +60,8 @@ def model_config_dict(config: TrainConfig, hand_spec: HandSpec, layout: FingerLa
         "finger_names": list(layout.finger_names),
         "finger_joint_indices": [list(j) for j in layout.finger_joint_indices],
         "finger_trunk": list(layout.finger_trunk),
+        # d of the reference-change blocks: the runtime keeps this many past references.
+        "reference_history_frames": config.samples.reference_history_frames,
     }
 
 
@@ -76,7 +78,7 @@ def _to_tensors(normalizer: InputNormalizer, variant: str, batch) -> tuple[torch
     """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict."""
     field = batch.__getitem__ if isinstance(batch, dict) else (lambda name: getattr(batch, name))
     features = normalizer.features(variant, field("q_obs"), field("force"), field("q_star"), field("force_star"),
-                                   field("q_cmd"))
+                                   field("q_cmd"), field("q_star_past"), field("force_star_past"))
     return (torch.from_numpy(features.astype(np.float32)),
             torch.from_numpy(np.asarray(field("delta_q"), dtype=np.float32)))
 
@@ -184,7 +186,8 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
     if config.closed_loop_samples:
         from reforce_core.tracker.closed_loop import load_closed_loop_samples
 
-        loaded = [load_closed_loop_samples(path, hand_spec) for path in config.closed_loop_samples]
+        loaded = [load_closed_loop_samples(path, hand_spec, config.samples.reference_history_frames)
+                  for path in config.closed_loop_samples]
         closed_loop = {name: np.concatenate([arrays[name] for arrays, _ in loaded]) for name in loaded[0][0]}
         dataset_summary = {**dataset_summary, "closed_loop_samples": [summary for _, summary in loaded]}
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)

@@ -38,6 +38,12 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
     np.testing.assert_allclose(samples.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0), atol=2e-5)
     np.testing.assert_array_equal(samples.q_star, scenario.q_ref[:-1])
     np.testing.assert_array_equal(samples.force, record.force[:-1])
+    # The reference d steps back, with the first value standing in before step d.
+    d = 4
+    with_history = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, reference_history_frames=d)
+    np.testing.assert_array_equal(with_history.q_star_past[:d + 1], np.repeat(scenario.q_ref[:1], d + 1, axis=0))
+    np.testing.assert_array_equal(with_history.q_star_past[d:], scenario.q_ref[:-1 - d])
+    np.testing.assert_array_equal(with_history.force_star_past[d:], scenario.force_ref[:-1 - d])
     # A rollout that reads 0.2 N more during the hold (every finger engaged): each finger's flexion
     # label is the demonstration's minus the force law's answer, gain · dt · 0.2 N.
     start = int(np.ceil(scenario.timeline_s["squeeze_end"] * record.control_rate_hz))
@@ -89,6 +95,10 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
         load_closed_loop_samples(broken, hand_spec)
     with pytest.raises(FileNotFoundError, match="closed-loop-samples"):
         load_closed_loop_samples(tmp_path / "missing.npz", hand_spec)
+    # Samples whose past reference looks back another number of steps than training's are refused.
+    assert summary["reference_history_frames"] == config.samples.reference_history_frames
+    with pytest.raises(ValueError, match="--reference-history-frames"):
+        load_closed_loop_samples(out, hand_spec, reference_history_frames=summary["reference_history_frames"] + 1)
 
 
 class _LinearForceLaw:
@@ -98,7 +108,7 @@ class _LinearForceLaw:
         self.hand_spec = hand_spec
         self.gain = gain_rad_per_n_step
 
-    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None):
+    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None, force_ref_past=None):
         per_joint = np.asarray(force)[:, self.hand_spec.joint_finger]
         return np.where(self.hand_spec.flexion_mask, -self.gain * per_joint, 0.0)
 
@@ -116,3 +126,27 @@ def test_force_gain_report_measures_a_known_gain_and_the_demonstrators(eval_data
         assert row["policy_mean_rad_per_n_step"] == pytest.approx(0.004)
         assert 0.1 * dt <= row["demonstrator_mean_rad_per_n_step"] <= 0.6 * dt   # the generator's gain range
     assert "ratio" in format_gain_report(report)
+
+
+def test_held_demos_only_skips_rollouts_of_demonstrations_that_dropped_their_object(eval_records, short_config,
+                                                                                     tiny_checkpoint, hand_spec,
+                                                                                     tmp_path):
+    from reforce_core.data.storage import write_dataset
+
+    records = copy.deepcopy(eval_records)
+    train = [r for r in records if r.split == "train"]
+    assert len(train) >= 2
+    train[0].params["hold_result"] = {**train[0].params.get("hold_result", {}), "held": False}
+    for r in train[1:]:
+        r.params["hold_result"] = {**r.params.get("hold_result", {}), "held": True}
+    path = tmp_path / "data"
+    write_dataset(path, records, hand_spec=hand_spec, shard_size=8, base_seed=BASE_SEED,
+                  generator_config=short_config.to_dict(), physics_rate_hz=short_config.physics_rate_hz)
+    summaries = {}
+    for held_only in (False, True):
+        summaries[held_only] = generate_closed_loop_samples(
+            ClosedLoopConfig(data=str(path), checkpoint=str(tiny_checkpoint), episodes=len(train), seed=0,
+                             held_demos_only=held_only), tmp_path / f"cl_{held_only}.npz", progress=False)
+    assert summaries[False]["episodes_kept"] == len(train) and summaries[False]["skipped_dropped_demos"] == 0
+    assert summaries[True]["episodes_kept"] == len(train) - 1 and summaries[True]["skipped_dropped_demos"] == 1
+    assert summaries[True]["samples"] == summaries[False]["samples"] - (train[0].n_steps - 1)

@@ -28,7 +28,7 @@ def inputs(hand, n, seed=0):
     return q, force, q_ref, force_ref
 
 
-def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None):
+def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None, q_ref_past=None, force_ref_past=None):
     """Δq from the torch model rebuilt from the checkpoint, on the training-time feature path."""
     model_config = payload["model_config"]
     layout = FingerLayout(tuple(model_config["finger_names"]),
@@ -37,7 +37,7 @@ def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None):
     policy = build_policy(model_config, layout)
     policy.load_state_dict(payload["state_dict"])
     normalizer = InputNormalizer.from_dict(payload["normalization"])
-    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref, q_cmd)
+    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref, q_cmd, q_ref_past, force_ref_past)
     with torch.no_grad():
         return policy(torch.tensor(x, dtype=torch.float32)).numpy()
 
@@ -50,7 +50,8 @@ def test_checkpoint_is_self_describing_and_loads_weights_only(tiny_run, tiny_sou
     assert payload["input_variant"] == "error_features"
     assert payload["training_config"]["samples"]["mixture"] == [0.7, 0.2, 0.1]
     assert payload["dataset_summary"]["episodes"] == len(tiny_source.records)
-    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err", "q_lead"}
+    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err", "q_lead", "q_ref_change",
+                                                       "F_ref_change"}
     assert payload["model_config"]["finger_names"] == list(hand_spec.finger_names)
     assert len(payload["history"]["val_loss"]) == 2
 
@@ -91,6 +92,81 @@ def test_command_lead_variant_runtime_equals_torch_in_both_paths(tiny_source, ha
     for b in range(len(q)):
         tracker.reset(q_cmd[b])                   # the single-step path uses its own accumulated command
         np.testing.assert_allclose(tracker.step(q[b], force[b], q_ref[b], force_ref[b]), batched[b], atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def history_run(tiny_source, tmp_path_factory):
+    from reforce_core.tracker.config import PolicyConfig, SampleConfig
+    from reforce_core.tracker.train import train_tracker
+    from tracker_synthetic import tiny_config
+
+    return train_tracker(tiny_source, tmp_path_factory.mktemp("history"), tiny_config(
+        policy=PolicyConfig(input_variant="error_features_history"),
+        samples=SampleConfig(reference_history_frames=3)), progress=False)
+
+
+def reference_stream(hand, steps, seed=7):
+    """A smoothly moving reference (q* rad, F* N) [T, ·] and observations along it."""
+    q, force, q_ref, force_ref = inputs(hand, 1, seed=seed)
+    t = np.arange(steps)[:, None]
+    q_refs = np.clip(q_ref + 0.02 * t, hand.lower, hand.upper)
+    force_refs = force_ref + 0.1 * t
+    return np.repeat(q, steps, 0), np.repeat(force, steps, 0), q_refs, force_refs
+
+
+def test_reference_history_variant_runtime_equals_torch_in_all_paths(history_run, hand_spec):
+    from reforce_core.tracker.samples import past_values
+
+    payload = load_checkpoint(history_run.final_checkpoint)
+    assert payload["model_config"]["reference_history_frames"] == 3
+    tracker = ReForceTracker.from_checkpoint(history_run.final_checkpoint, hand_spec)
+    q, force, q_ref, force_ref = reference_stream(hand_spec, 10)
+    q_past, force_past = past_values(q_ref, 3), past_values(force_ref, 3)
+    expected = torch_reference(payload, hand_spec, q, force, q_ref, force_ref, None, q_past, force_past)
+    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_past,
+                                                      force_ref_past=force_past), expected, atol=1e-5)
+    # The past matters: the same inputs with the present as the past give another update.
+    assert not np.allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_ref,
+                                                  force_ref_past=force_ref)[3:], expected[3:], atol=1e-5)
+    with pytest.raises(InvalidInput, match="q_ref_past"):
+        tracker.predict_update(q, force, q_ref, force_ref)
+    # The single-step path keeps the history itself: step t sees the reference of step max(t − 3, 0).
+    tracker.reset(q[0])
+    command = q[0].copy()
+    for t in range(len(q)):
+        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
+        np.testing.assert_allclose(tracker.step(q[t], force[t], q_ref[t], force_ref[t]), command, atol=1e-5)
+    # A refused step leaves the history as it was; reset starts it again.
+    with pytest.raises(InvalidInput):
+        tracker.step(q[0], force[0], q_ref[0] * np.nan, force_ref[0])
+    tracker.reset(q[0])
+    np.testing.assert_allclose(tracker.step(q[0], force[0], q_ref[0], force_ref[0]),
+                               np.clip(q[0] + expected[0], hand_spec.lower, hand_spec.upper), atol=1e-5)
+    # The controller's batched path keeps one history per row, as the single step does.
+    controller = ReForceController(tracker, hand_spec)
+    controller.reset_batch(np.stack([q[0], q[0]]))
+    command = q[0].copy()
+    for t in range(len(q)):
+        out = controller.step_batch(ObservationBatch(np.stack([q[t]] * 2), np.stack([force[t]] * 2), np.zeros(2)),
+                                    ReferenceBatch(np.stack([q_ref[t]] * 2), np.stack([force_ref[t]] * 2)))
+        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
+        np.testing.assert_allclose(out, np.stack([command] * 2), atol=1e-5)
+    batched = BatchedReForceTracker(tracker)
+    batched.reset(q[:1])
+    command = q[0].copy()
+    for t in range(len(q)):
+        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
+        np.testing.assert_allclose(batched.step(q[t:t + 1], force[t:t + 1], q_ref[t:t + 1], force_ref[t:t + 1])[0],
+                                   command, atol=1e-5)
+
+
+def test_a_history_checkpoint_without_its_frame_count_is_refused(history_run, hand_spec):
+    from reforce_core.tracker.checkpoint import CheckpointError
+
+    payload = load_checkpoint(history_run.final_checkpoint)
+    del payload["model_config"]["reference_history_frames"]
+    with pytest.raises(CheckpointError, match="reference_history_frames"):
+        ReForceTracker.from_payload(payload, hand_spec)
 
 
 def test_save_load_gives_identical_outputs(tiny_run, hand_spec, tmp_path):

@@ -30,7 +30,8 @@ def base_batch(targets, rows=None):
     return SampleBatch(q_obs=targets.q_obs[rows].copy(), force=targets.force[rows].copy(),
                        q_star=targets.q_star[rows].copy(), force_star=targets.force_star[rows].copy(),
                        delta_q=targets.delta_q[rows].copy(), q_cmd=targets.q_cmd[rows].copy(),
-                       kind=np.zeros(len(rows), np.int8),
+                       q_star_past=targets.q_star_past[rows].copy(),
+                       force_star_past=targets.force_star_past[rows].copy(), kind=np.zeros(len(rows), np.int8),
                        frame=rows.astype(np.int32))
 
 
@@ -48,6 +49,15 @@ def test_targets_and_labels_by_hand_with_shortened_window(hand_spec):
     np.testing.assert_allclose(targets.delta_q, np.array([1.0, 3, 5, 7])[:, None] * v, rtol=1e-12)
     np.testing.assert_allclose(targets.q_obs, record.q_obs[:4])
     np.testing.assert_allclose(targets.force, record.force[:4])
+
+
+def test_the_past_reference_looks_d_steps_back_with_the_first_value_before(hand_spec):
+    record, v, w = five_frame_episode(hand_spec)
+    targets = episode_targets(record, hand_spec, SampleConfig(reference_history_frames=2))
+    # q*_{max(t−2, 0)} for t = 0..3: q*_0, q*_0, q*_0, q*_1.
+    np.testing.assert_allclose(targets.q_star_past, np.array([7.5, 7.5, 7.5, 29 / 3])[:, None] * v, rtol=1e-12)
+    np.testing.assert_allclose(targets.force_star_past, np.array([1.625, 1.625, 1.625, 5.5 / 3])[:, None] * w,
+                               rtol=1e-12)
 
 
 def test_horizon_caps_the_window(hand_spec):
@@ -97,6 +107,10 @@ def test_reference_stall_changes_only_flexion_references_of_force_active_fingers
                    if np.array_equal(batch.q_star[row, cols], targets.q_star[s, cols])]
         assert matches, f"row {row}: stalled reference is not an earlier q*"
         np.testing.assert_array_equal(batch.q_star[row, ~cols], targets.q_star[t, ~cols])
+        # Its past reference is the lagged stream's own: d steps before that earlier frame.
+        lagged_past = [targets.q_star_past[s, cols] for s in matches]
+        assert any(np.array_equal(batch.q_star_past[row, cols], p) for p in lagged_past)
+        np.testing.assert_array_equal(batch.q_star_past[row, ~cols], targets.q_star_past[t, ~cols])
 
 
 def test_stall_offset_shifts_each_stalled_finger_by_one_bounded_offset(hand_spec):
@@ -112,6 +126,8 @@ def test_stall_offset_shifts_each_stalled_finger_by_one_bounded_offset(hand_spec
     for name in ("q_obs", "force", "force_star", "delta_q"):
         np.testing.assert_array_equal(getattr(shifted, name), getattr(targets, name)[states], err_msg=name)
     offset = shifted.q_star - stalled.q_star   # same lags (same generator draws first), plus the offsets
+    # The past reference moves with the same offset, so the reference's change is the lagged stream's.
+    np.testing.assert_allclose(shifted.q_star_past - stalled.q_star_past, offset, atol=1e-12)
     active = targets.force_star[states] >= 0.1
     may_change = active[:, hand_spec.joint_finger] & hand_spec.flexion_mask
     assert np.all(offset[~may_change] == 0.0)
