@@ -31,7 +31,8 @@ def _train(args) -> int:
                            held_demos_only=args.held_demos_only, force_offset_prob=args.force_offset_prob, force_offset_max_n=args.force_offset_max,
                            joint_noise_std_rad=(args.joint_noise if args.joint_noise is not None
                                                 else SampleConfig().joint_noise_std_rad),
-                           reference_history_frames=args.reference_history_frames)
+                           reference_history_frames=args.reference_history_frames,
+                           label_timing=args.label_timing)
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
         steps_per_epoch=args.steps_per_epoch if args.steps_per_epoch is not None else defaults.steps_per_epoch,
@@ -57,7 +58,7 @@ def _train(args) -> int:
 def register(sub) -> None:
     from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
-                                             LABEL_JOINT_SOURCES, LOSSES, LR_SCHEDULES)
+                                             LABEL_JOINT_SOURCES, LABEL_TIMINGS, LOSSES, LR_SCHEDULES)
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
                        description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
@@ -78,6 +79,10 @@ def register(sub) -> None:
                         f"(input variant error_features_history; default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
     p.add_argument("--label-joints", default="commanded", choices=list(LABEL_JOINT_SOURCES),
                    help="joint array of targets and action labels (default commanded = q_cmd)")
+    p.add_argument("--label-timing", default="next_command", choices=list(LABEL_TIMINGS),
+                   help="next_command (the paper's dq_t = q_{t+1} - q_t) or response (dq_t = q_t - q_{t-1}: the "
+                        "demonstrator's answer to state t's own reading, as the runtime applies it; not in the "
+                        "paper) (default next_command)")
     p.add_argument("--shuffle-buffer", type=int, default=None, help="shuffle buffer capacity in samples (default 65536)")
     p.add_argument("--stall-offset", type=float, default=0.0,
                    help="rad: stalled references are also shifted per finger by up to this (default 0, the paper's "
@@ -136,6 +141,8 @@ def register(sub) -> None:
     c.add_argument("--held-demos-only", action="store_true",
                    help="skip episodes whose demonstration dropped its object (their labels squeeze against a "
                         "zero force reference), as reforce train --held-demos-only does")
+    c.add_argument("--label-timing", default="next_command", choices=list(LABEL_TIMINGS),
+                   help="as reforce train --label-timing; must match it (default next_command)")
     c.add_argument("--reference-history-frames", type=int, default=DEFAULT_REFERENCE_HISTORY_FRAMES,
                    help="control steps d back of the stored past reference; must match training's "
                         f"--reference-history-frames (default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
@@ -179,7 +186,7 @@ def _closed_loop_samples(args) -> int:
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
                          seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
                          reference_history_frames=args.reference_history_frames,
-                         held_demos_only=args.held_demos_only),
+                         held_demos_only=args.held_demos_only, label_timing=args.label_timing),
         args.out, progress=not args.quiet)
     skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
                if summary["held_demos_only"] else "")

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES
+from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES, LABEL_TIMING_LAG
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held, past_values
 
 FORMAT = "reforce-closed-loop-samples"
@@ -59,25 +59,34 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
 
 
 def relabel_rollout(scenario, trajectory, plan, spec,
-                    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES) -> SampleBatch | None:
-    """Samples t = 0 … T−2 of one rollout: its inputs and the demonstrator's increments as labels."""
+                    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
+                    label_timing: str = "next_command") -> SampleBatch | None:
+    """Samples of one rollout: its inputs and the demonstrator's increments as labels.
+
+    ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
+    increment c_{t+1} − c_t; "response" gives states t = 1 … T−2 the increment c_t − c_{t−1}, the
+    demonstrator's answer to the reading of state t (c_t = its command for the rollout's F_t).
+    """
+    lag = LABEL_TIMING_LAG[label_timing]
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
     commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force)
     n = commands.shape[0] - 1
-    if n < 1:
+    if n < 1 + lag:
         return None
+    states = np.arange(lag, n)
     q_obs = np.asarray(trajectory.q_obs[:n], dtype=np.float64)
     # The command in force at step t: the rollout's command of t−1 (the controller starts from q_obs[0]).
     in_force = np.concatenate([q_obs[:1], np.asarray(trajectory.q_cmd[:n - 1], dtype=np.float64)])
-    q_star = np.asarray(scenario.q_ref[:n], dtype=np.float64)
-    force_star = np.asarray(scenario.force_ref[:n], dtype=np.float64)
-    return SampleBatch(q_obs=q_obs, force=force[:n].copy(), q_star=q_star, force_star=force_star,
-                       delta_q=commands[1:n + 1] - commands[:n], q_cmd=in_force,
-                       q_star_past=past_values(q_star, reference_history_frames),
-                       force_star_past=past_values(force_star, reference_history_frames),
-                       kind=np.full(n, -1, dtype=np.int8), frame=np.arange(n, dtype=np.int32))
+    q_ref = np.asarray(scenario.q_ref[:n], dtype=np.float64)
+    force_ref = np.asarray(scenario.force_ref[:n], dtype=np.float64)
+    return SampleBatch(q_obs=q_obs[states], force=force[states].copy(), q_star=q_ref[states],
+                       force_star=force_ref[states], delta_q=commands[states + 1 - lag] - commands[states - lag],
+                       q_cmd=in_force[states],
+                       q_star_past=past_values(q_ref, reference_history_frames)[states],
+                       force_star_past=past_values(force_ref, reference_history_frames)[states],
+                       kind=np.full(len(states), -1, dtype=np.int8), frame=states.astype(np.int32))
 
 
 def check_plan_matches(record, drawn) -> None:
@@ -124,7 +133,8 @@ def closed_loop_chunk(task: dict) -> dict:
     for scenario, trajectory, plan in zip(scenarios, rollout_batch(controller, scenarios, spec), plans):
         if trajectory.failed:
             continue
-        samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"])
+        samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
+                                  task["label_timing"])
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -142,7 +152,8 @@ class ClosedLoopConfig:
     ``workers`` processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``).
     ``reference_history_frames``: d of the stored past reference (as ``SampleConfig``'s; training
     refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
-    dropped its object (as ``SampleConfig.held_demos_only``)."""
+    dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
+    ``SampleConfig.label_timing`` (training refuses a file made with another)."""
 
     data: str
     checkpoint: str
@@ -155,6 +166,7 @@ class ClosedLoopConfig:
     ray_address: str | None = None
     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
     held_demos_only: bool = False
+    label_timing: str = "next_command"
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -167,6 +179,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
             or config.reference_history_frames < 1):
         raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
+    if config.label_timing not in LABEL_TIMING_LAG:
+        raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
     if config.backend not in BACKENDS:
         raise ValueError(f"unknown backend '{config.backend}'; valid backends: {', '.join(BACKENDS)}")
     reader = DatasetReader(config.data)
@@ -179,7 +193,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
-                  episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
+                  label_timing=config.label_timing, episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
                       worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
     kept = [p for p in parts if p["episodes"]]
@@ -194,7 +208,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
-                   reference_history_frames=config.reference_history_frames)
+                   reference_history_frames=config.reference_history_frames, label_timing=config.label_timing)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")
@@ -204,8 +218,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
 
 
 def load_closed_loop_samples(path: Path | str, hand_spec,
-                             reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
-                             ) -> tuple[dict[str, np.ndarray], dict]:
+                             reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
+                             label_timing: str = "next_command") -> tuple[dict[str, np.ndarray], dict]:
     """(arrays by field, summary) of a closed-loop samples file; clear errors for foreign or bad files,
     and for one whose past reference looks another number of steps back than ``reference_history_frames``."""
     path = Path(path)
@@ -228,6 +242,9 @@ def load_closed_loop_samples(path: Path | str, hand_spec,
         raise ValueError(f"{path} holds the reference {summary.get('reference_history_frames')} steps back, training "
                          f"asks for {reference_history_frames} (--reference-history-frames); make it again with "
                          "the same value")
+    if summary.get("label_timing", "next_command") != label_timing:
+        raise ValueError(f"{path} has labels timed '{summary.get('label_timing')}', training asks for "
+                         f"'{label_timing}' (--label-timing); make it again with the same value")
     width = {"J": hand_spec.n_joints, "F": hand_spec.n_fingers}
     rows = arrays["q_obs"].shape[0]
     for name, w in SAMPLE_FIELDS.items():

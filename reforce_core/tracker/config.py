@@ -50,6 +50,10 @@ def uses_reference_history(variant: str) -> bool:
     return any(block in REFERENCE_HISTORY_BLOCKS for block in INPUT_VARIANTS[variant])
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")
+# How many steps the label's end command trails q^demo_{t+1}: "next_command" (the paper's Δq_t = q_{t+1} − q_t)
+# or "response" (q^demo_t − q^demo_{t−1}, the demonstrator's answer to the state's own reading).
+LABEL_TIMING_LAG = {"next_command": 0, "response": 1}
+LABEL_TIMINGS = tuple(LABEL_TIMING_LAG)
 LR_SCHEDULES = ("constant", "cosine")
 LOSSES = ("mse", "label_scaled")
 
@@ -82,6 +86,10 @@ class SampleConfig:
       Δq = q_{t+1} − q_t: ``"commanded"`` (EpisodeRecord.q_cmd, default) or
       ``"observed"`` (EpisodeRecord.q_obs). The policy's state input is always
       q_obs.
+    - ``label_timing``: ``"next_command"`` (the paper's Δq_t = q^demo_{t+1} −
+      q^demo_t) or ``"response"`` (Δq_t = q^demo_t − q^demo_{t−1}, the
+      demonstrator's answer to the reading of state t, as the runtime applies
+      it; not in the paper). See ``tracker.samples``.
     - ``joint_noise_std_rad``: Gaussian noise on observed joints (rad). The
       paper uses Gaussian joint noise but gives no value; 0.01 rad is ours.
     - ``force_noise_std_n``: Gaussian noise on measured forces (paper: 0.1 N).
@@ -135,6 +143,7 @@ class SampleConfig:
 
     future_horizon_frames: int = 16
     label_joints: str = "commanded"
+    label_timing: str = "next_command"
     joint_noise_std_rad: float = 0.01
     force_noise_std_n: float = 0.1
     force_dropout_prob: float = 0.3
@@ -156,6 +165,8 @@ class SampleConfig:
                  "future_horizon_frames", f"must be an integer ≥ 1, got {self.future_horizon_frames!r}")
         _require(self.label_joints in LABEL_JOINT_SOURCES, "label_joints",
                  f"must be one of {', '.join(LABEL_JOINT_SOURCES)}, got {self.label_joints!r}")
+        _require(self.label_timing in LABEL_TIMINGS, "label_timing",
+                 f"must be one of {', '.join(LABEL_TIMINGS)}, got {self.label_timing!r}")
         for name in ("joint_noise_std_rad", "force_noise_std_n", "force_active_threshold_n", "stall_offset_max_rad"):
             value = getattr(self, name)
             _require(math.isfinite(value) and value >= 0, name, f"must be finite and ≥ 0, got {value!r}")

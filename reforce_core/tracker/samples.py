@@ -13,6 +13,15 @@ motion lives in q_cmd. Hence ``SampleConfig.label_joints`` (default
 - action label           Δq_t = q^demo_{t+1} − q^demo_t
 - the policy's state input q_t^obs is always ``q_obs`` (measured).
 
+Label timing (``SampleConfig.label_timing``). The recorder reads q_t^obs and
+F_t, *then* the demonstrator answers with q^demo_t, held for one period. The
+paper's Δq_t = q^demo_{t+1} − q^demo_t ("next_command", the default) is
+therefore the answer to the *next* reading F_{t+1}, which the policy has to
+predict; the runtime applies the policy's output at t as the answer to F_t
+(q^cmd_t = q^cmd_{t−1} + Δq). ``"response"`` pairs state t with that answer,
+Δq_t = q^demo_t − q^demo_{t−1}, the command in force being q^demo_{t−1}
+(states t = 1 … T−2).
+
 Forces: the measured input F_t is ``force`` (the sensor reading, not
 ``force_true``); the force target F*_t = mean_{k=1..K_t} force_{t+k} over
 the same window. K_t = min(H, T−1−t) with H = ``future_horizon_frames``
@@ -62,7 +71,7 @@ import numpy as np
 
 from reforce_core.data.episode import EpisodeRecord
 from reforce_core.hand.spec import HandSpec
-from reforce_core.tracker.config import SampleConfig
+from reforce_core.tracker.config import LABEL_TIMING_LAG, SampleConfig
 
 KIND_BASE, KIND_STALL, KIND_DRIFT = 0, 1, 2
 SAMPLE_KINDS = ("base", "stall", "drift")
@@ -201,16 +210,23 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
                              f"expected ({n_frames}, {width})")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"episode {record.episode_index}: '{name}' holds non-finite values")
-    if n_frames < 2:
+    # The command the label ends on: the next one (q^demo_{t+1}, "next_command") or the one answering
+    # this state's reading (q^demo_t, "response"); states t = lag … T−2.
+    lag = LABEL_TIMING_LAG[config.label_timing]
+    if n_frames < 2 + lag:
         return None
     q_star, window = future_window_mean(q_demo, config.future_horizon_frames)
     force_star, _ = future_window_mean(force, config.future_horizon_frames)
-    gain_step = demonstrator_force_gain_step(record, hand_spec)[:-1] if config.needs_demonstrator_gains else None
-    return EpisodeTargets(q_obs=q_obs[:-1], force=force[:-1], q_star=q_star, force_star=force_star,
-                          delta_q=q_demo[1:] - q_demo[:-1], q_demo_next=q_demo[1:], q_cmd=q_demo[:-1],
-                          window=window, q_star_past=past_values(q_star, config.reference_history_frames),
-                          force_star_past=past_values(force_star, config.reference_history_frames),
-                          force_gain_step=gain_step)
+    d = config.reference_history_frames
+    states = slice(lag, n_frames - 1)
+    ends = slice(1, n_frames - lag)          # q^demo_{t+1−lag}
+    starts = slice(0, n_frames - 1 - lag)    # q^demo_{t−lag}: the command in force when the label begins
+    gain_step = (demonstrator_force_gain_step(record, hand_spec)[states] if config.needs_demonstrator_gains
+                 else None)
+    return EpisodeTargets(q_obs=q_obs[states], force=force[states], q_star=q_star[lag:], force_star=force_star[lag:],
+                          delta_q=q_demo[ends] - q_demo[starts], q_demo_next=q_demo[ends], q_cmd=q_demo[starts],
+                          window=window[lag:], q_star_past=past_values(q_star, d)[lag:],
+                          force_star_past=past_values(force_star, d)[lag:], force_gain_step=gain_step)
 
 
 def demonstration_held(record: EpisodeRecord) -> bool:

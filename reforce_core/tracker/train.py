@@ -188,8 +188,8 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
     if config.closed_loop_samples:
         from reforce_core.tracker.closed_loop import load_closed_loop_samples
 
-        loaded = [load_closed_loop_samples(path, hand_spec, config.samples.reference_history_frames)
-                  for path in config.closed_loop_samples]
+        loaded = [load_closed_loop_samples(path, hand_spec, config.samples.reference_history_frames,
+                                           config.samples.label_timing) for path in config.closed_loop_samples]
         closed_loop = {name: np.concatenate([arrays[name] for arrays, _ in loaded]) for name in loaded[0][0]}
         dataset_summary = {**dataset_summary, "closed_loop_samples": [summary for _, summary in loaded]}
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)

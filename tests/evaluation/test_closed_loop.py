@@ -44,6 +44,13 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
     np.testing.assert_array_equal(with_history.q_star_past[:d + 1], np.repeat(scenario.q_ref[:1], d + 1, axis=0))
     np.testing.assert_array_equal(with_history.q_star_past[d:], scenario.q_ref[:-1 - d])
     np.testing.assert_array_equal(with_history.force_star_past[d:], scenario.force_ref[:-1 - d])
+    # Response timing: state t gets c_t − c_{t−1}, the answer to its own reading, with c_{t−1} in force.
+    response = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, label_timing="response")
+    assert len(response) == record.n_steps - 2
+    np.testing.assert_allclose(response.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0)[:-1], atol=2e-5)
+    np.testing.assert_array_equal(response.q_obs, record.q_obs[1:-1])
+    np.testing.assert_array_equal(response.q_cmd, record.q_cmd[:-2])
+    np.testing.assert_array_equal(response.q_star, scenario.q_ref[1:-1])
     # A rollout that reads 0.2 N more during the hold (every finger engaged): each finger's flexion
     # label is the demonstration's minus the force law's answer, gain · dt · 0.2 N.
     start = int(np.ceil(scenario.timeline_s["squeeze_end"] * record.control_rate_hz))
@@ -99,6 +106,8 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     assert summary["reference_history_frames"] == config.samples.reference_history_frames
     with pytest.raises(ValueError, match="--reference-history-frames"):
         load_closed_loop_samples(out, hand_spec, reference_history_frames=summary["reference_history_frames"] + 1)
+    with pytest.raises(ValueError, match="--label-timing"):
+        load_closed_loop_samples(out, hand_spec, label_timing="response")
 
 
 class _LinearForceLaw:

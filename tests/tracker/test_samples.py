@@ -51,6 +51,25 @@ def test_targets_and_labels_by_hand_with_shortened_window(hand_spec):
     np.testing.assert_allclose(targets.force, record.force[:4])
 
 
+def test_response_label_timing_pairs_each_state_with_the_answer_to_its_own_reading(hand_spec):
+    record, v, w = five_frame_episode(hand_spec)
+    targets = episode_targets(record, hand_spec, SampleConfig(label_timing="response"))
+    # States t = 1..3 (t = 0 has no command before it); Δq_t = q_cmd_t − q_cmd_{t−1} = (2t − 1) v,
+    # the command in force q_cmd_{t−1}; inputs and targets are those of state t.
+    assert len(targets) == 3
+    np.testing.assert_allclose(targets.delta_q, np.array([1.0, 3, 5])[:, None] * v, rtol=1e-12)
+    np.testing.assert_allclose(targets.q_cmd, record.q_cmd[0:3])
+    np.testing.assert_allclose(targets.q_demo_next, record.q_cmd[1:4])
+    np.testing.assert_allclose(targets.q_obs, record.q_obs[1:4])
+    np.testing.assert_allclose(targets.force, record.force[1:4])
+    np.testing.assert_allclose(targets.q_star, np.array([29 / 3, 12.5, 16.0])[:, None] * v, rtol=1e-12)
+    np.testing.assert_array_equal(targets.window, [3, 2, 1])
+    # Two frames give no response sample.
+    short = synthetic_episode(hand_spec, 0, n_steps=2)
+    assert episode_targets(short, hand_spec, SampleConfig(label_timing="response")) is None
+    assert len(episode_targets(short, hand_spec, SampleConfig())) == 1
+
+
 def test_the_past_reference_looks_d_steps_back_with_the_first_value_before(hand_spec):
     record, v, w = five_frame_episode(hand_spec)
     targets = episode_targets(record, hand_spec, SampleConfig(reference_history_frames=2))
