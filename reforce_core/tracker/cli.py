@@ -39,8 +39,6 @@ def _train(args) -> int:
         batch_size=args.batch_size if args.batch_size is not None else defaults.batch_size,
         seed=args.seed,
         lr_schedule=args.lr_schedule,
-        loss=args.loss,
-        label_scale_floor_rad=args.label_scale_floor,
         closed_loop_samples=tuple(args.closed_loop_samples or ()),
         closed_loop_fraction=args.closed_loop_fraction,
         shuffle_buffer_samples=args.shuffle_buffer or defaults.shuffle_buffer_samples,
@@ -58,7 +56,7 @@ def _train(args) -> int:
 def register(sub) -> None:
     from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
-                                             LABEL_JOINT_SOURCES, LABEL_TIMINGS, LOSSES, LR_SCHEDULES)
+                                             LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES)
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
                        description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
@@ -107,12 +105,6 @@ def register(sub) -> None:
                    help="train only on demonstrations that kept their object through the hold (not in the paper)")
     p.add_argument("--lr-schedule", default="constant", choices=list(LR_SCHEDULES),
                    help="constant (the paper's) or cosine decay to 0 over the run (default constant)")
-    p.add_argument("--loss", default="mse", choices=list(LOSSES),
-                   help="mse (the paper's finger-balanced MSE) or label_scaled: each finger's error weighted by "
-                        "s^2/(its label's mean square + s^2), so small force-regulation updates count as much as "
-                        "large approach motions (default mse; not in the paper)")
-    p.add_argument("--label-scale-floor", type=float, default=0.005,
-                   help="rad: s of --loss label_scaled (default 0.005)")
     p.add_argument("--closed-loop-samples", nargs="+", default=None, metavar="NPZ",
                    help="files of reforce closed-loop-samples (DAgger rounds) to mix into every batch (not in the "
                         "paper)")

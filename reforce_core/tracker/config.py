@@ -55,7 +55,6 @@ LABEL_JOINT_SOURCES = ("commanded", "observed")
 LABEL_TIMING_LAG = {"next_command": 0, "response": 1}
 LABEL_TIMINGS = tuple(LABEL_TIMING_LAG)
 LR_SCHEDULES = ("constant", "cosine")
-LOSSES = ("mse", "label_scaled")
 
 # 5 degrees in rad: the recovery-label clip of pose-drift augmentation.
 FIVE_DEGREES_RAD = math.radians(5.0)
@@ -265,13 +264,6 @@ class TrainConfig:
       the last weights are not a noisy iterate. It is a function of the step
       index, so a resumed run continues it exactly; resuming with more
       epochs stretches the rest of it.
-    - ``loss``: ``"mse"`` (the paper's finger-balanced MSE of Δq) or
-      ``"label_scaled"`` (not in the paper): each finger's squared error is
-      weighted by s² / (mean Δq_label² of that finger + s²), s =
-      ``label_scale_floor_rad``, so that the small force-regulation updates
-      (~0.003 rad per step) are fitted to the same relative precision as the
-      free approach motions (~0.03 rad), which otherwise carry about 80 % of
-      the loss. The validation loss stays the plain MSE.
     - ``closed_loop_samples``: ``.npz`` files of ``reforce closed-loop-samples``
       (the tracker's own rollouts labelled by the demonstrator, DAgger; see
       ``tracker.closed_loop``; one per DAgger round, aggregated); a
@@ -285,8 +277,6 @@ class TrainConfig:
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
     lr_schedule: str = "constant"
-    loss: str = "mse"
-    label_scale_floor_rad: float = 0.005
     closed_loop_samples: tuple[str, ...] = ()
     closed_loop_fraction: float = 0.3
     seed: int = 0
@@ -319,9 +309,6 @@ class TrainConfig:
                  f"must be finite and > 0, got {self.learning_rate!r}")
         _require(math.isfinite(self.weight_decay) and self.weight_decay >= 0, "weight_decay",
                  f"must be finite and ≥ 0, got {self.weight_decay!r}")
-        _require(self.loss in LOSSES, "loss", f"must be one of {', '.join(LOSSES)}, got {self.loss!r}")
-        _require(math.isfinite(self.label_scale_floor_rad) and self.label_scale_floor_rad > 0, "label_scale_floor_rad",
-                 f"must be finite and > 0, got {self.label_scale_floor_rad!r}")
         _require(self.lr_schedule in LR_SCHEDULES, "lr_schedule",
                  f"must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         _require(math.isfinite(self.closed_loop_fraction) and 0.0 <= self.closed_loop_fraction < 1.0,

@@ -73,27 +73,7 @@ def finger_joint_weights(layout: FingerLayout, dtype: torch.dtype = torch.float3
     return weights
 
 
-def finger_balanced_mse(predicted: torch.Tensor, target: torch.Tensor, joint_weights: torch.Tensor,
-                        sample_weights: torch.Tensor | None = None) -> torch.Tensor:
-    """(1/n_fingers) Σ_i (1/D_i) ||Δq^(i) − Δq̂^(i)||², averaged over the batch (rad²);
-    ``sample_weights`` [B, J] multiply each term (``label_scaled_weights``)."""
-    squared = (predicted - target) ** 2 * joint_weights
-    if sample_weights is not None:
-        squared = squared * sample_weights
-    return squared.sum(dim=-1).mean()
+def finger_balanced_mse(predicted: torch.Tensor, target: torch.Tensor, joint_weights: torch.Tensor) -> torch.Tensor:
+    """(1/n_fingers) Σ_i (1/D_i) ||Δq^(i) − Δq̂^(i)||², averaged over the batch (rad²)."""
+    return ((predicted - target) ** 2 * joint_weights).sum(dim=-1).mean()
 
-
-def label_scaled_weights(target: torch.Tensor, layout: FingerLayout, floor_rad: float) -> torch.Tensor:
-    """[B, J] weights s² / (m_i + s²), m_i the mean squared label of joint j's finger i (rad²), s = ``floor_rad``.
-
-    A finger whose label is much larger than s (a free approach motion, ~0.03 rad per step) weighs
-    (s / |Δq|)², one at s or below (force regulation, ~0.003 rad) about 1: the loss then asks for the
-    same relative precision of both, where plain MSE lets the approach motions, 100 times larger in
-    squares, decide the fit.
-    """
-    finger_of_joint = torch.zeros(layout.n_joints, len(layout.finger_joint_indices), dtype=target.dtype)
-    for finger, joints in enumerate(layout.finger_joint_indices):
-        finger_of_joint[list(joints), finger] = 1.0 / len(joints)
-    mean_square = (target ** 2) @ finger_of_joint                                   # [B, F]
-    weight = floor_rad ** 2 / (mean_square + floor_rad ** 2)
-    return weight @ (finger_of_joint > 0).to(target.dtype).T                        # [B, J]

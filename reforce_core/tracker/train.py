@@ -15,9 +15,7 @@ One run (``train_tracker``):
 4. Per epoch: validation loss, ``checkpoints/epoch_NNN.pt``, ``history.json``
    and ``loss.png``. At the end: the self-describing ``tracker.pt``.
 
-Losses are finger-balanced MSE (rad²) of Δq, see ``model.finger_balanced_mse``; with
-``TrainConfig.loss = "label_scaled"`` the training loss weighs each finger's error by its label's scale
-(``model.label_scaled_weights``), the validation loss stays the plain MSE.
+Losses are finger-balanced MSE (rad²) of Δq, see ``model.finger_balanced_mse``.
 """
 from __future__ import annotations
 
@@ -33,7 +31,7 @@ from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import checkpoint_payload, load_checkpoint, save_checkpoint
 from reforce_core.tracker.config import TrainConfig
 from reforce_core.tracker.layout import FingerLayout, input_dim
-from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights, label_scaled_weights
+from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
 from reforce_core.tracker.normalization import InputNormalizer, compute_normalizer
 from reforce_core.tracker.samples import EpisodeSource, SampleBuilder, SampleStream, collect_samples
 
@@ -230,9 +228,7 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
                 rows = closed_loop_rng.integers(0, closed_loop["q_obs"].shape[0], size=n_closed_loop)
                 batch = {name: np.concatenate([batch[name], closed_loop[name][rows]]) for name in batch}
             x, y = _to_tensors(normalizer, variant, batch)
-            weights = (label_scaled_weights(y, layout, config.label_scale_floor_rad) if config.loss == "label_scaled"
-                       else None)
-            loss = finger_balanced_mse(policy(x), y, joint_weights, weights)
+            loss = finger_balanced_mse(policy(x), y, joint_weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

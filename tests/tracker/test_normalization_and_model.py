@@ -8,7 +8,7 @@ import torch
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, PolicyConfig, SampleConfig, TrackerConfigError
 from reforce_core.tracker.layout import FingerLayout, input_dim
-from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights, label_scaled_weights
+from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
 from reforce_core.tracker.normalization import InputNormalizer, RunningMoments, compute_normalizer, log_force
 from reforce_core.tracker.numpy_policy import NumpyPolicy
 from reforce_core.tracker.samples import SampleBuilder
@@ -192,29 +192,6 @@ def test_loss_weights_fingers_equally_whatever_their_joint_count(hand_spec):
                                  for j in hand_spec.finger_joint_indices]) for b in range(8)])
     got = float(finger_balanced_mse(torch.tensor(p), torch.tensor(y), finger_joint_weights(layout, torch.float64)))
     assert got == pytest.approx(expected, rel=1e-12)
-
-
-def test_label_scaled_weights_by_hand(hand_spec):
-    layout = FingerLayout.from_hand(hand_spec, PolicyConfig())
-    s = 0.005
-    target = torch.zeros(2, hand_spec.n_joints, dtype=torch.float64)
-    first = list(hand_spec.finger_joint_indices[0])
-    target[0, first[0]] = 0.03                 # one joint of the first finger moves 0.03 rad
-    weights = label_scaled_weights(target, layout, s)
-    mean_square = 0.03 ** 2 / len(first)
-    np.testing.assert_allclose(weights[0, first].numpy(), s ** 2 / (mean_square + s ** 2))
-    np.testing.assert_allclose(weights[0, [j for j in range(hand_spec.n_joints) if j not in first]].numpy(), 1.0)
-    np.testing.assert_allclose(weights[1].numpy(), 1.0)   # no motion: full weight
-    # A weighted loss counts a 10 % error of a small update as much as a 10 % error of a large one.
-    small, large = torch.full((1, hand_spec.n_joints), 0.003, dtype=torch.float64), \
-        torch.full((1, hand_spec.n_joints), 0.03, dtype=torch.float64)
-    joint_weights = finger_joint_weights(layout, torch.float64)
-    loss = {name: float(finger_balanced_mse(1.1 * y, y, joint_weights, label_scaled_weights(y, layout, 1e-6)))
-            for name, y in (("small", small), ("large", large))}
-    assert loss["small"] == pytest.approx(loss["large"], rel=1e-6)
-    plain = {name: float(finger_balanced_mse(1.1 * y, y, joint_weights)) for name, y in (("small", small),
-                                                                                         ("large", large))}
-    assert plain["large"] == pytest.approx(100 * plain["small"])
 
 
 @pytest.mark.parametrize("variant", list(INPUT_VARIANTS))

@@ -76,16 +76,6 @@ def test_cosine_schedule_decays_to_zero_and_resumes_exactly(tiny_source, tmp_pat
     assert same_weights(resumed.final_checkpoint, full.final_checkpoint)
 
 
-def test_label_scaled_loss_reweights_training_and_keeps_the_plain_validation_loss(tiny_source, tmp_path):
-    runs = {name: train_tracker(tiny_source, tmp_path / name, tiny_config(**overrides), progress=False).history
-            for name, overrides in (("mse", {}), ("wide", dict(loss="label_scaled", label_scale_floor_rad=1e3)),
-                                    ("scaled", dict(loss="label_scaled", label_scale_floor_rad=1e-3)))}
-    # A floor far above every label weighs every term ~1: the plain MSE run, to float precision.
-    assert runs["wide"]["val_loss"] == pytest.approx(runs["mse"]["val_loss"], rel=1e-4)
-    assert runs["scaled"]["train_loss"] != pytest.approx(runs["mse"]["train_loss"], rel=1e-2)
-    assert runs["scaled"]["initial_val_loss"] == runs["mse"]["initial_val_loss"]   # the same (plain) measure
-
-
 def test_input_variant_changes_the_model_input(tiny_source, tmp_path, hand_spec):
     config = tiny_config(epochs=1, steps_per_epoch=2, policy=PolicyConfig(input_variant="state_force_target"))
     result = train_tracker(tiny_source, tmp_path / "variant", config, progress=False)
