@@ -5,7 +5,9 @@ hand arrays to ``reforce_core`` and publish what comes back.
 """
 from __future__ import annotations
 
+import signal
 import sys
+import time
 from typing import Callable, Iterable, Sequence
 
 import rclpy
@@ -109,6 +111,25 @@ def drop_summary(gates: Iterable[InputGate]) -> str:
 
 
 # ------------------------------------------------------------------ lifecycle
+def _context_shutting_down(grace_s: float = 0.5) -> bool:
+    """Whether rclpy's context is (or within ``grace_s`` becomes) shut down."""
+    deadline = time.monotonic() + grace_s
+    while rclpy.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def _stop_on_signal(signum, frame) -> None:
+    """Python-level SIGINT / SIGTERM handler: shut the context down (the spin then ends cleanly);
+    before rclpy is up, stop the way Ctrl-C always does."""
+    if rclpy.ok():
+        rclpy.try_shutdown()
+    else:
+        raise KeyboardInterrupt
+
+
 def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None = None,
               executor_factory: Callable = SingleThreadedExecutor,
               should_stop: Callable[[], bool] | None = None, spin_period_s: float = 0.1) -> int:
@@ -120,6 +141,10 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     printed as one line).
     """
     args = sys.argv if args is None else args
+    # Ctrl-C / SIGTERM shut the rclpy context down instead of raising KeyboardInterrupt, which
+    # could land anywhere (inside a garbage-collected rclpy Future, say) and print a traceback.
+    signal.signal(signal.SIGINT, _stop_on_signal)
+    signal.signal(signal.SIGTERM, _stop_on_signal)
     try:
         rclpy.init(args=args)
     except KeyboardInterrupt:
@@ -141,8 +166,9 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
         pass
     except RuntimeError:
         # SIGINT shuts the context down from rclpy's signal handler; a message take already in
-        # flight then fails with a RuntimeError. That is the stop we were asked for, not a fault.
-        if rclpy.ok():
+        # flight then fails with a RuntimeError, sometimes a moment before rclpy.ok() turns False.
+        # That is the stop we were asked for, not a fault.
+        if not _context_shutting_down():
             raise
     except (ValueError, FileNotFoundError, OSError) as err:
         print(f"error: {err} (node parameters: --ros-args -p NAME:=VALUE or --params-file FILE)", file=sys.stderr)

@@ -15,7 +15,7 @@ mkdir -p "$RUNS" "$LOOPS"
 
 # Sample augmentations and training flags shared by every stage (all chosen on the val split).
 FLAGS=(--stall-offset 0.2 --mixture 0.5,0.4,0.1 --force-dropout 0 --force-response-labels
-       --force-offset-prob 0.2 --force-offset-max 10 --held-demos-only)
+       --force-offset-prob 0.2 --force-offset-max 10 --held-demos-only --label-timing response)
 
 train() {  # train OUT [extra flags...]: one training run, skipped when OUT/tracker.pt exists
   local out=$1; shift
@@ -25,16 +25,15 @@ train() {  # train OUT [extra flags...]: one training run, skipped when OUT/trac
 
 rollouts() {  # rollouts CHECKPOINT OUT EPISODES SEED: one DAgger round's closed-loop samples
   [ -f "$2" ] || $REFORCE closed-loop-samples --data "$DATA" --checkpoint "$1" --out "$2" \
-    --episodes "$3" --seed "$4" --workers 2
+    --episodes "$3" --seed "$4" --workers 2 --held-demos-only --label-timing response
 }
 
-# gen-data keeps complete shards, so on an existing dataset this only checks it.
 $REFORCE gen-data --episodes 6000 --out "$DATA" --workers 2 --seed 0
 
-train "$RUNS/v8_held"                                              # behaviour cloning
-rollouts "$RUNS/v8_held/tracker.pt" "$LOOPS/v8_train1500.npz" 1500 1
-train "$RUNS/v9_dagger" --lr-schedule cosine --closed-loop-samples "$LOOPS/v8_train1500.npz"
-rollouts "$RUNS/v9_dagger/tracker.pt" "$LOOPS/v9_train1500_seed2.npz" 1500 2
-train "$RUNS/v10_dagger2" --lr-schedule cosine --closed-loop-fraction 0.4 \
-  --closed-loop-samples "$LOOPS/v8_train1500.npz" "$LOOPS/v9_train1500_seed2.npz"
-echo "done: $RUNS/v10_dagger2/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+train "$RUNS/r1_bc"                                                # behaviour cloning
+rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/r1_held.npz" 1500 1
+train "$RUNS/r2_dagger" --lr-schedule cosine --closed-loop-samples "$LOOPS/r1_held.npz"
+rollouts "$RUNS/r2_dagger/tracker.pt" "$LOOPS/r2_held_seed2.npz" 1500 2
+train "$RUNS/r3_dagger2" --lr-schedule cosine --closed-loop-fraction 0.4 \
+  --closed-loop-samples "$LOOPS/r1_held.npz" "$LOOPS/r2_held_seed2.npz"
+echo "done: $RUNS/r3_dagger2/tracker.pt (copy it to models/reforce_default.pt to ship it)"
