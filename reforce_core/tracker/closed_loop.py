@@ -193,7 +193,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
-                  label_timing=config.label_timing, episodes=chosen[i:i + config.chunk_size]) for i in range(0, len(chosen), config.chunk_size)]
+                  label_timing=config.label_timing, episodes=chosen[i:i + config.chunk_size])
+             for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
                       worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
     kept = [p for p in parts if p["episodes"]]

@@ -55,8 +55,9 @@ class ReferenceHistory:
     """The last ``frames`` references (q* [..., J] rad, F* [..., F] N) of one stream or of B in lockstep.
 
     ``past(q_ref, force_ref)`` gives the reference ``frames`` pushes back (the first one pushed until
-    there are that many; the given one when none was); ``push`` records the current one once the step
-    it fed has succeeded.
+    there are that many; the given one when none was), as views into the history that stay valid until
+    the next ``push``; ``push`` records the current one once the step it fed has succeeded. After the
+    first push neither allocates (the single-step path relies on it).
     """
 
     def __init__(self, frames: int):
@@ -74,14 +75,13 @@ class ReferenceHistory:
         if self._q is None:
             return np.array(q_ref, dtype=np.float64), np.array(force_ref, dtype=np.float64)
         slot = self._pushed % self.frames
-        return self._q[slot].copy(), self._force[slot].copy()
+        return self._q[slot], self._force[slot]
 
     def push(self, q_ref, force_ref) -> None:
-        q_ref, force_ref = np.asarray(q_ref, dtype=np.float64), np.asarray(force_ref, dtype=np.float64)
-        if self._q is None or self._q.shape[1:] != q_ref.shape or self._force.shape[1:] != force_ref.shape:
+        if self._q is None or self._q.shape[1:] != np.shape(q_ref) or self._force.shape[1:] != np.shape(force_ref):
             # Every slot starts as the first reference, so until ``frames`` pushes it is the one returned.
-            self._q = np.repeat(q_ref[None], self.frames, axis=0)
-            self._force = np.repeat(force_ref[None], self.frames, axis=0)
+            self._q = np.repeat(np.asarray(q_ref, dtype=np.float64)[None], self.frames, axis=0)
+            self._force = np.repeat(np.asarray(force_ref, dtype=np.float64)[None], self.frames, axis=0)
             self._pushed = 0
         slot = self._pushed % self.frames
         self._q[slot] = q_ref
@@ -134,10 +134,7 @@ class ReForceTracker:
         self._v_f_log = x[sl["F"].start:sl["F_ref_change"].stop]    # F, F_ref, |F_err|, |F_ref_change|: log1p
         self._force_error = np.zeros(n_f, dtype=dtype)
         self._force_ref_change = np.zeros(n_f, dtype=dtype)
-        d = reference_history_frames if self.uses_reference_history else 1
-        self._history_q_ref = np.zeros((d, n_j), dtype=dtype)    # ring buffers of the raw references
-        self._history_f_ref = np.zeros((d, n_f), dtype=dtype)
-        self._history_steps = 0
+        self._history = ReferenceHistory(reference_history_frames if self.uses_reference_history else 1)
         self._zeros_f2 = np.zeros(2 * n_f, dtype=dtype)
         self._log_scale_inv = dtype.type(1.0 / self.normalizer.force_log_scale_n)
         self._unit_scale = self.normalizer.force_log_scale_n == 1.0
@@ -223,7 +220,7 @@ class ReForceTracker:
             raise InvalidInput(f"q_cmd_initial must be {self._n_joints} finite joint angles (rad), "
                                f"got shape {q.shape}")
         self._q_cmd = np.clip(q, self.lower, self.upper)
-        self._history_steps = 0
+        self._history.reset()
 
     def step(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
         """One control step: q_obs [J] rad, force [F] N (None/NaN = no reading), q_ref [J], force_ref [F].
@@ -272,18 +269,13 @@ class ReForceTracker:
         return q_next.copy()
 
     def _reference_changes(self) -> None:
-        """Fill q* − q*_{t−d} and |F* − F*_{t−d}| (raw, N) from the ring buffers, then record this step's
+        """Fill q* − q*_{t−d} and |F* − F*_{t−d}| (raw, N) from the history, then record this step's
         reference (called once the step's input is known to be valid)."""
-        if self._history_steps == 0:
-            self._history_q_ref[:] = self._v_q_ref   # until step d the first reference stands in
-            self._history_f_ref[:] = self._v_f_ref
-        slot = self._history_steps % self.reference_history_frames
-        np.subtract(self._v_q_ref, self._history_q_ref[slot], out=self._v_q_ref_change)
-        np.subtract(self._v_f_ref, self._history_f_ref[slot], out=self._force_ref_change)
+        q_past, force_past = self._history.past(self._v_q_ref, self._v_f_ref)
+        np.subtract(self._v_q_ref, q_past, out=self._v_q_ref_change)
+        np.subtract(self._v_f_ref, force_past, out=self._force_ref_change)
         np.abs(self._force_ref_change, out=self._v_f_ref_change)
-        self._history_q_ref[slot] = self._v_q_ref
-        self._history_f_ref[slot] = self._v_f_ref
-        self._history_steps += 1
+        self._history.push(self._v_q_ref, self._v_f_ref)
 
     # --------------------------------------------------------------- batched
     def _batch_inputs(self, q_obs, force, q_ref, force_ref):
