@@ -189,11 +189,16 @@ def future_mean_reference(values: np.ndarray, horizon: int) -> np.ndarray:
 def extrapolated_reference(values: np.ndarray, horizon: int, frames: int = EXTRAPOLATION_FRAMES) -> np.ndarray:
     """[T, D] → [T, D]: the future-mean reference r*_t taken back by its mean lead L = (horizon + 1)/2
     frames along its recent slope, r*_t − L·(r*_t − r*_{max(t−frames, 0)})/frames."""
+    from reforce_core.tracker.config import reference_taken_back
     from reforce_core.tracker.samples import past_values
 
     mean = future_mean_reference(values, horizon)
-    lead = (horizon + 1) / 2.0
-    return mean - lead * (mean - past_values(mean, frames)) / frames
+    return reference_taken_back(mean, past_values(mean, frames), future_mean_lead_frames(horizon), frames)
+
+
+def future_mean_lead_frames(horizon: int) -> float:
+    """How many frames a mean over the next ``horizon`` frames runs ahead of the stream: (horizon + 1)/2."""
+    return (horizon + 1) / 2.0
 
 
 def palm_lift_profile(n_steps: int, control_rate_hz: float, hold_start_s: float, lift_height_m: float) -> np.ndarray:

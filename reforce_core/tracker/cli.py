@@ -32,6 +32,7 @@ def _train(args) -> int:
                            joint_noise_std_rad=(args.joint_noise if args.joint_noise is not None
                                                 else SampleConfig().joint_noise_std_rad),
                            reference_history_frames=args.reference_history_frames,
+                           reference_lead_frames=args.reference_lead_frames,
                            label_timing=args.label_timing)
     config = TrainConfig(
         epochs=args.epochs if args.epochs is not None else defaults.epochs,
@@ -75,6 +76,11 @@ def register(sub) -> None:
     p.add_argument("--reference-history-frames", type=int, default=DEFAULT_REFERENCE_HISTORY_FRAMES,
                    help="control steps d back of the reference-change inputs q*_t - q*_{t-d}, F*_t - F*_{t-d} "
                         f"(input variant error_features_history; default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
+    p.add_argument("--reference-lead-frames", type=float, default=0.0,
+                   help="L (control steps): the policy sees the reference taken back L steps along its slope over "
+                        "the last --reference-history-frames, r - L(r - r_{t-d})/d, in training and at run time; "
+                        "8.5 undoes the lead of the 16-frame future mean (default 0 = the reference as given, the "
+                        "paper's; not with the reference-change variants)")
     p.add_argument("--label-joints", default="commanded", choices=list(LABEL_JOINT_SOURCES),
                    help="joint array of targets and action labels (default commanded = q_cmd)")
     p.add_argument("--label-timing", default="next_command", choices=list(LABEL_TIMINGS),

@@ -14,6 +14,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+import numpy as np
+
 # Policy input layouts, by name (paper, "Simulation Ablation", policy inputs).
 # Each names the blocks it concatenates, in order:
 #   q      observed joints q_t^obs                     (rad, J)
@@ -48,6 +50,26 @@ DEFAULT_INPUT_VARIANT = "error_features"
 def uses_reference_history(variant: str) -> bool:
     """Whether ``variant``'s input needs the reference d steps back."""
     return any(block in REFERENCE_HISTORY_BLOCKS for block in INPUT_VARIANTS[variant])
+
+
+def reference_taken_back(reference, reference_past, lead_frames: float, history_frames: int):
+    """The reference r_t taken back ``lead_frames`` control steps along its slope over the last
+    ``history_frames``: r_t − L·(r_t − r_{t−d})/d (same units as r; arrays broadcast).
+
+    A future-window mean of H frames runs (H + 1)/2 frames ahead of the stream it averages; with
+    L = (H + 1)/2 this estimates the present value from the reference alone (causal: no future used).
+    """
+    return reference - (lead_frames / history_frames) * (reference - reference_past)
+
+
+def policy_reference(q_ref, force_ref, q_ref_past, force_ref_past, lead_frames: float, history_frames: int):
+    """The (joint [..., J] rad, force [..., F] N) reference the policy sees: as given for
+    ``lead_frames`` 0, else both taken back by ``reference_taken_back`` and the force clipped at 0 N."""
+    if lead_frames <= 0:
+        return q_ref, force_ref
+    force = reference_taken_back(force_ref, force_ref_past, lead_frames, history_frames)
+    return (reference_taken_back(q_ref, q_ref_past, lead_frames, history_frames),
+            np.maximum(force, 0.0))
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")
 # How many steps the label's end command trails q^demo_{t+1}: "next_command" (the paper's Δq_t = q_{t+1} − q_t)
@@ -123,6 +145,14 @@ class SampleConfig:
       the policy how fast the reference moves, and so where the present
       force lies (on data/sim_v2's val split, F*_t − 8.5·(F*_t − F*_{t−6})/6
       is 0.044 N from the instantaneous force, F*_t itself 0.107 N).
+    - ``reference_lead_frames``: L; when > 0 the policy sees the reference
+      taken back L control steps along its slope over the last d
+      (``reference_taken_back``; forces then clipped at 0 N) in place of
+      (q*, F*), in training and at run time alike, so that it tracks the
+      present demonstration rather than one 8.5 frames ahead. L = (H + 1)/2
+      = 8.5 undoes the lead of the 16-frame future mean. 0 (default, the
+      paper's): the reference as given. Not with the reference-change
+      variants. Not in the paper.
     - ``force_active_threshold_n``: a finger with F*_i ≥ this is force-active
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
@@ -151,6 +181,7 @@ class SampleConfig:
     force_offset_max_n: float = 3.0
     held_demos_only: bool = False
     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
+    reference_lead_frames: float = 0.0
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
     stall_offset_max_rad: float = 0.0
@@ -177,6 +208,8 @@ class SampleConfig:
                  f"must lie in [0, 1], got {self.force_dropout_prob!r}")
         _require(isinstance(self.reference_history_frames, int) and self.reference_history_frames >= 1,
                  "reference_history_frames", f"must be an integer ≥ 1, got {self.reference_history_frames!r}")
+        _require(math.isfinite(self.reference_lead_frames) and self.reference_lead_frames >= 0,
+                 "reference_lead_frames", f"must be finite and ≥ 0, got {self.reference_lead_frames!r}")
         _require(isinstance(self.stall_max_lag_frames, int) and self.stall_max_lag_frames >= 1,
                  "stall_max_lag_frames", f"must be an integer ≥ 1, got {self.stall_max_lag_frames!r}")
         _require(0.0 < self.drift_max_fraction <= 1.0, "drift_max_fraction",
@@ -300,6 +333,9 @@ class TrainConfig:
             self.closed_loop_samples = (str(self.closed_loop_samples),)
         else:
             self.closed_loop_samples = tuple(str(p) for p in self.closed_loop_samples)
+        _require(not (self.samples.reference_lead_frames > 0 and uses_reference_history(self.policy.input_variant)),
+                 "samples.reference_lead_frames", f"input variant '{self.policy.input_variant}' already takes the "
+                 "reference's change; a taken-back reference goes with the variants without it")
         for name in ("epochs", "steps_per_epoch", "batch_size", "shuffle_buffer_samples",
                      "val_max_samples", "val_batch_size"):
             value = getattr(self, name)

@@ -25,7 +25,7 @@ from typing import Iterable
 import numpy as np
 
 from reforce_core.data.episode import EpisodeRecord
-from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, check_input_variant
+from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, check_input_variant, policy_reference
 
 # Which statistic standardises each input block, and whether it is a force (log) block.
 BLOCK_STAT = {"q": "q", "q_ref": "q", "q_err": "q_err", "F": "F", "F_ref": "F", "F_err": "F_err",
@@ -173,11 +173,13 @@ class InputNormalizer:
 
 
 def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: NormalizationConfig,
-                       n_joints: int, n_fingers: int) -> tuple[InputNormalizer, int]:
+                       n_joints: int, n_fingers: int, reference_lead_frames: float = 0.0,
+                       reference_history_frames: int = 1) -> tuple[InputNormalizer, int]:
     """Stream the training split once; returns the normaliser and the number of frames used.
 
     ``targets_of(record)`` returns the record's ``EpisodeTargets`` (or None).
-    Failed records are skipped.
+    Failed records are skipped. The error statistics are of the reference the policy sees
+    (``policy_reference`` with ``reference_lead_frames`` L and ``reference_history_frames`` d).
     """
     moments = {"q": RunningMoments(n_joints), "F": RunningMoments(n_fingers),
                "q_err": RunningMoments(n_joints), "F_err": RunningMoments(n_fingers),
@@ -192,8 +194,10 @@ def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: No
             continue
         moments["q"].update(record.q_obs)
         moments["F"].update(log_force(np.asarray(record.force, dtype=np.float64), s))
-        moments["q_err"].update(targets.q_star - targets.q_obs)
-        moments["F_err"].update(signed_log_force(targets.force_star - targets.force, s))
+        q_ref, force_ref = policy_reference(targets.q_star, targets.force_star, targets.q_star_past,
+                                            targets.force_star_past, reference_lead_frames, reference_history_frames)
+        moments["q_err"].update(q_ref - targets.q_obs)
+        moments["F_err"].update(signed_log_force(force_ref - targets.force, s))
         moments["q_lead"].update(targets.q_cmd - targets.q_obs)
         moments["q_ref_change"].update(targets.q_star - targets.q_star_past)
         moments["F_ref_change"].update(signed_log_force(targets.force_star - targets.force_star_past, s))

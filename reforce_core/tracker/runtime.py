@@ -26,6 +26,11 @@ the reference d control steps back (d from the checkpoint). ``step`` keeps
 it itself (``reset`` clears it; until step d the first reference stands in,
 as in training); the batched calls take it as ``q_ref_past``/``force_ref_past``
 (``ReferenceHistory`` keeps it for B streams).
+
+A checkpoint trained with ``reference_lead_frames`` L > 0 sees the reference
+taken back L steps along its slope over the last d
+(``config.policy_reference``); it needs the reference d steps back in the
+same way, and ``uses_reference_history`` says so for both.
 """
 from __future__ import annotations
 
@@ -36,7 +41,7 @@ import numpy as np
 
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import CheckpointError, checkpoint_hand_spec, load_checkpoint
-from reforce_core.tracker.config import INPUT_VARIANTS, uses_reference_history
+from reforce_core.tracker.config import INPUT_VARIANTS, policy_reference, uses_reference_history
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.numpy_policy import NumpyPolicy
@@ -98,11 +103,22 @@ class ReForceTracker:
     """
 
     def __init__(self, hand_spec: HandSpec, normalizer: InputNormalizer, policy: NumpyPolicy, input_variant: str,
-                 metadata: dict | None = None, reference_history_frames: int | None = None):
+                 metadata: dict | None = None, reference_history_frames: int | None = None,
+                 reference_lead_frames: float = 0.0):
         self.hand_spec = hand_spec
-        self.uses_reference_history = uses_reference_history(input_variant)
+        self._uses_change_blocks = uses_reference_history(input_variant)
+        if not (isinstance(reference_lead_frames, (int, float)) and math.isfinite(reference_lead_frames)
+                and reference_lead_frames >= 0):
+            raise CheckpointError(f"reference_lead_frames must be a finite number ≥ 0, got {reference_lead_frames!r}")
+        if self._uses_change_blocks and reference_lead_frames > 0:
+            raise CheckpointError(f"input variant '{input_variant}' takes the reference's change; it cannot also "
+                                  "take the reference back (reference_lead_frames > 0)")
+        self.reference_lead_frames = float(reference_lead_frames)
+        # Whether the caller must give (batched) or the tracker keeps (step) the reference d steps back.
+        self.uses_reference_history = self._uses_change_blocks or self.reference_lead_frames > 0
         if self.uses_reference_history and (reference_history_frames is None or reference_history_frames < 1):
-            raise CheckpointError(f"input variant '{input_variant}' needs reference_history_frames ≥ 1, "
+            raise CheckpointError(f"input variant '{input_variant}' (reference_lead_frames "
+                                  f"{reference_lead_frames:g}) needs reference_history_frames ≥ 1, "
                                   f"got {reference_history_frames!r}")
         self.reference_history_frames = reference_history_frames
         self.normalizer = normalizer
@@ -134,6 +150,8 @@ class ReForceTracker:
         self._v_f_log = x[sl["F"].start:sl["F_ref_change"].stop]    # F, F_ref, |F_err|, |F_ref_change|: log1p
         self._force_error = np.zeros(n_f, dtype=dtype)
         self._force_ref_change = np.zeros(n_f, dtype=dtype)
+        self._q_ref_slope = np.zeros(n_j, dtype=dtype)
+        self._lead_factor = dtype.type(self.reference_lead_frames / (reference_history_frames or 1))
         self._history = ReferenceHistory(reference_history_frames if self.uses_reference_history else 1)
         self._zeros_f2 = np.zeros(2 * n_f, dtype=dtype)
         self._log_scale_inv = dtype.type(1.0 / self.normalizer.force_log_scale_n)
@@ -176,10 +194,16 @@ class ReForceTracker:
         metadata = {k: payload.get(k) for k in ("format_version", "package_version", "dataset_summary",
                                                 "training_config", "history", "epoch")}
         frames = model.get("reference_history_frames")
-        if uses_reference_history(variant) and not (isinstance(frames, int) and frames >= 1):
+        lead = model.get("reference_lead_frames", 0.0)   # absent in checkpoints made before it existed
+        if (uses_reference_history(variant) or (isinstance(lead, (int, float)) and lead > 0)) and not (
+                isinstance(frames, int) and frames >= 1):
             raise CheckpointError(f"{source}: input variant '{variant}' needs model_config.reference_history_frames "
                                   f"(an integer ≥ 1), got {frames!r}")
-        return cls(spec, normalizer, policy, variant, metadata, reference_history_frames=frames)
+        try:
+            return cls(spec, normalizer, policy, variant, metadata, reference_history_frames=frames,
+                       reference_lead_frames=lead)
+        except CheckpointError as err:
+            raise CheckpointError(f"{source}: {err}") from None
 
     def _full_feature_policy(self, policy: NumpyPolicy) -> NumpyPolicy:
         """``policy`` re-expressed on the full raw feature vector ``_FULL_BLOCKS``.
@@ -246,8 +270,10 @@ class ReForceTracker:
             f[np.isnan(f)] = 0.0  # a missing reading is dropout: 0 N
             if not np.isfinite(self._v_raw).all():
                 raise InvalidInput(self._non_finite_message(q_obs, force, q_ref, force_ref))
-        if self.uses_reference_history:
+        if self._uses_change_blocks:
             self._reference_changes()
+        elif self.uses_reference_history:
+            self._take_reference_back()
         error = self._force_error
         np.subtract(self._v_f_ref, self._v_f, out=error)
         np.abs(error, out=self._v_f_err)
@@ -256,7 +282,7 @@ class ReForceTracker:
             self._v_f_log *= self._log_scale_inv
         np.log1p(self._v_f_log, out=self._v_f_log)
         np.copysign(self._v_f_err, error, out=self._v_f_err)      # signed log of F* − F
-        if self.uses_reference_history:
+        if self._uses_change_blocks:
             np.copysign(self._v_f_ref_change, self._force_ref_change, out=self._v_f_ref_change)
         np.subtract(self._v_q_ref, self._v_q, out=self._v_q_err)
         if self._uses_q_lead:
@@ -276,6 +302,19 @@ class ReForceTracker:
         np.subtract(self._v_f_ref, force_past, out=self._force_ref_change)
         np.abs(self._force_ref_change, out=self._v_f_ref_change)
         self._history.push(self._v_q_ref, self._v_f_ref)
+
+    def _take_reference_back(self) -> None:
+        """Replace the reference in the feature buffer by the one taken back L steps along its slope
+        (forces clipped at 0 N), after recording the reference as given in the history."""
+        q_past, force_past = self._history.past(self._v_q_ref, self._v_f_ref)
+        np.subtract(self._v_q_ref, q_past, out=self._q_ref_slope)
+        np.subtract(self._v_f_ref, force_past, out=self._force_ref_change)
+        self._history.push(self._v_q_ref, self._v_f_ref)
+        self._q_ref_slope *= self._lead_factor
+        self._force_ref_change *= self._lead_factor
+        self._v_q_ref -= self._q_ref_slope
+        self._v_f_ref -= self._force_ref_change
+        np.maximum(self._v_f_ref, self._zeros_f2[:self._n_fingers], out=self._v_f_ref)
 
     # --------------------------------------------------------------- batched
     def _batch_inputs(self, q_obs, force, q_ref, force_ref):
@@ -306,7 +345,7 @@ class ReForceTracker:
         """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``.
         ``q_cmd`` [..., J] (rad): the command in force, needed by variants with ``q_lead``;
         ``q_ref_past`` [..., J] (rad) and ``force_ref_past`` [..., F] (N): the reference d steps back,
-        needed by variants with the reference changes."""
+        needed when ``uses_reference_history`` (reference-change variants, or a lead L > 0)."""
         q_obs, force, q_ref, force_ref = self._batch_inputs(q_obs, force, q_ref, force_ref)
         sl = self._slices
         x = np.empty(q_obs.shape[:-1] + self._features.shape, dtype=self._features.dtype)
@@ -319,10 +358,14 @@ class ReForceTracker:
             for name, past, now in (("q_ref_past", q_ref_past, q_ref), ("force_ref_past", force_ref_past, force_ref)):
                 if past.shape != now.shape or not np.all(np.isfinite(past)):
                     raise InvalidInput(f"{name} must be finite with shape {now.shape}, got {past.shape}")
+        if self._uses_change_blocks:
             x[..., sl["q_ref_change"]] = q_ref - q_ref_past
             force_ref_change = force_ref - force_ref_past
         else:
             x[..., sl["q_ref_change"]] = 0.0
+            if self.uses_reference_history:
+                q_ref, force_ref = policy_reference(q_ref, force_ref, q_ref_past, force_ref_past,
+                                                    self.reference_lead_frames, self.reference_history_frames)
         if self._uses_q_lead:
             if q_cmd is None:
                 raise InvalidInput(f"input variant '{self.input_variant}' needs q_cmd, the command in force")

@@ -29,7 +29,7 @@ import torch
 
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import checkpoint_payload, load_checkpoint, save_checkpoint
-from reforce_core.tracker.config import TrainConfig
+from reforce_core.tracker.config import SampleConfig, TrainConfig, policy_reference
 from reforce_core.tracker.layout import FingerLayout, input_dim
 from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
 from reforce_core.tracker.normalization import InputNormalizer, compute_normalizer
@@ -62,6 +62,8 @@ def model_config_dict(config: TrainConfig, hand_spec: HandSpec, layout: FingerLa
         "finger_trunk": list(layout.finger_trunk),
         # d of the reference-change blocks: the runtime keeps this many past references.
         "reference_history_frames": config.samples.reference_history_frames,
+        # L: the policy sees the reference taken back this many steps along its slope (0: as given).
+        "reference_lead_frames": config.samples.reference_lead_frames,
     }
 
 
@@ -74,10 +76,15 @@ def _stream_seed(seed: int, epoch: int, *more: int) -> np.random.SeedSequence:
     return np.random.SeedSequence([seed, epoch, *more])
 
 
-def _to_tensors(normalizer: InputNormalizer, variant: str, batch) -> tuple[torch.Tensor, torch.Tensor]:
-    """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict."""
+def _to_tensors(normalizer: InputNormalizer, variant: str, samples: SampleConfig,
+                batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict.
+    The reference is the one the policy sees (``policy_reference`` with the samples' lead)."""
     field = batch.__getitem__ if isinstance(batch, dict) else (lambda name: getattr(batch, name))
-    features = normalizer.features(variant, field("q_obs"), field("force"), field("q_star"), field("force_star"),
+    q_ref, force_ref = policy_reference(field("q_star"), field("force_star"), field("q_star_past"),
+                                        field("force_star_past"), samples.reference_lead_frames,
+                                        samples.reference_history_frames)
+    features = normalizer.features(variant, field("q_obs"), field("force"), q_ref, force_ref,
                                    field("q_cmd"), field("q_star_past"), field("force_star_past"))
     return (torch.from_numpy(features.astype(np.float32)),
             torch.from_numpy(np.asarray(field("delta_q"), dtype=np.float32)))
@@ -180,7 +187,9 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
                              f"(--epochs {start_epoch} or more)")
     else:
         normalizer, _ = compute_normalizer(source.iter_episodes("train"), builder.targets, config.normalization,
-                                           hand_spec.n_joints, hand_spec.n_fingers)
+                                           hand_spec.n_joints, hand_spec.n_fingers,
+                                           reference_lead_frames=config.samples.reference_lead_frames,
+                                           reference_history_frames=config.samples.reference_history_frames)
 
     closed_loop = None
     if config.closed_loop_samples:
@@ -193,7 +202,7 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)
     if val is None:
         raise ValueError("the dataset has no usable 'val' episodes to validate on")
-    val_x, val_y = _to_tensors(normalizer, variant, val)
+    val_x, val_y = _to_tensors(normalizer, variant, config.samples, val)
     if history.get("initial_val_loss") is None:
         history["initial_val_loss"] = evaluate(policy, val_x, val_y, joint_weights, config.val_batch_size)
 
@@ -227,7 +236,7 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
             if n_closed_loop:
                 rows = closed_loop_rng.integers(0, closed_loop["q_obs"].shape[0], size=n_closed_loop)
                 batch = {name: np.concatenate([batch[name], closed_loop[name][rows]]) for name in batch}
-            x, y = _to_tensors(normalizer, variant, batch)
+            x, y = _to_tensors(normalizer, variant, config.samples, batch)
             loss = finger_balanced_mse(policy(x), y, joint_weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -130,19 +130,26 @@ def test_reference_history_variant_runtime_equals_torch_in_all_paths(history_run
                                                   force_ref_past=force_ref)[3:], expected[3:], atol=1e-5)
     with pytest.raises(InvalidInput, match="q_ref_past"):
         tracker.predict_update(q, force, q_ref, force_ref)
-    # The single-step path keeps the history itself: step t sees the reference of step max(t − 3, 0).
-    tracker.reset(q[0])
-    command = q[0].copy()
-    for t in range(len(q)):
-        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
-        np.testing.assert_allclose(tracker.step(q[t], force[t], q_ref[t], force_ref[t]), command, atol=1e-5)
     # A refused step leaves the history as it was; reset starts it again.
+    tracker.reset(q[0])
+    tracker.step(q[0], force[0], q_ref[0], force_ref[0])
     with pytest.raises(InvalidInput):
         tracker.step(q[0], force[0], q_ref[0] * np.nan, force_ref[0])
     tracker.reset(q[0])
     np.testing.assert_allclose(tracker.step(q[0], force[0], q_ref[0], force_ref[0]),
                                np.clip(q[0] + expected[0], hand_spec.lower, hand_spec.upper), atol=1e-5)
-    # The controller's batched path keeps one history per row, as the single step does.
+    # Every stateful path keeps the history itself: step t sees the reference of step max(t − 3, 0).
+    assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref)
+
+
+def assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref):
+    """The single-step path, the controller's batched path (one history per row) and
+    ``BatchedReForceTracker`` each accumulate the updates ``expected`` [T, J] over the stream."""
+    tracker.reset(q[0])
+    command = q[0].copy()
+    for t in range(len(q)):
+        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
+        np.testing.assert_allclose(tracker.step(q[t], force[t], q_ref[t], force_ref[t]), command, atol=1e-5)
     controller = ReForceController(tracker, hand_spec)
     controller.reset_batch(np.stack([q[0], q[0]]))
     command = q[0].copy()
@@ -158,6 +165,60 @@ def test_reference_history_variant_runtime_equals_torch_in_all_paths(history_run
         command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
         np.testing.assert_allclose(batched.step(q[t:t + 1], force[t:t + 1], q_ref[t:t + 1], force_ref[t:t + 1])[0],
                                    command, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def lead_run(tiny_source, tmp_path_factory):
+    from reforce_core.tracker.config import SampleConfig
+    from reforce_core.tracker.train import train_tracker
+    from tracker_synthetic import tiny_config
+
+    return train_tracker(tiny_source, tmp_path_factory.mktemp("lead"), tiny_config(
+        samples=SampleConfig(reference_history_frames=3, reference_lead_frames=4.5)), progress=False)
+
+
+def test_a_lead_checkpoint_sees_the_reference_taken_back_in_all_paths(lead_run, hand_spec):
+    from reforce_core.tracker.samples import past_values
+
+    payload = load_checkpoint(lead_run.final_checkpoint)
+    assert payload["model_config"]["reference_lead_frames"] == 4.5
+    tracker = ReForceTracker.from_checkpoint(lead_run.final_checkpoint, hand_spec)
+    assert tracker.uses_reference_history
+    q, force, q_ref, force_ref = reference_stream(hand_spec, 10)
+    force_ref[:, 0] = np.linspace(0.0, 1.0, 10)   # a force rising from 0 N: taken back, it goes below 0 N
+    q_past, force_past = past_values(q_ref, 3), past_values(force_ref, 3)
+    # By hand: r − (4.5 / 3)·(r − r_{t−3}); forces clipped at 0 N.
+    q_seen = q_ref - 1.5 * (q_ref - q_past)
+    force_seen = np.maximum(force_ref - 1.5 * (force_ref - force_past), 0.0)
+    assert (force_ref[:, 0] - 1.5 * (force_ref[:, 0] - force_past[:, 0]) < 0).any()
+    expected = torch_reference(payload, hand_spec, q, force, q_seen, force_seen)
+    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_past,
+                                                      force_ref_past=force_past), expected, atol=1e-5)
+    # The lead changes the update wherever the reference moved over the last 3 steps.
+    plain = torch_reference(payload, hand_spec, q, force, q_ref, force_ref)
+    assert not np.allclose(plain[1:], expected[1:], atol=1e-5)
+    with pytest.raises(InvalidInput, match="q_ref_past"):
+        tracker.predict_update(q, force, q_ref, force_ref)
+    assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref)
+
+
+def test_a_lead_is_refused_with_the_reference_change_variants_and_when_malformed(lead_run, hand_spec):
+    from reforce_core.tracker.checkpoint import CheckpointError
+    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrackerConfigError, TrainConfig
+
+    with pytest.raises(TrackerConfigError, match="reference_lead_frames"):
+        TrainConfig(policy=PolicyConfig(input_variant="error_features_history"),
+                    samples=SampleConfig(reference_lead_frames=8.5))
+    with pytest.raises(TrackerConfigError, match="reference_lead_frames"):
+        SampleConfig(reference_lead_frames=-1.0)
+    payload = load_checkpoint(lead_run.final_checkpoint)
+    payload["model_config"]["reference_lead_frames"] = float("nan")
+    with pytest.raises(CheckpointError, match="reference_lead_frames"):
+        ReForceTracker.from_payload(payload, hand_spec)
+    payload["model_config"]["reference_lead_frames"] = 4.5
+    del payload["model_config"]["reference_history_frames"]
+    with pytest.raises(CheckpointError, match="reference_history_frames"):
+        ReForceTracker.from_payload(payload, hand_spec)
 
 
 def test_a_history_checkpoint_without_its_frame_count_is_refused(history_run, hand_spec):
