@@ -144,6 +144,9 @@ def register(sub) -> None:
     c.add_argument("--reference-history-frames", type=int, default=DEFAULT_REFERENCE_HISTORY_FRAMES,
                    help="control steps d back of the stored past reference; must match training's "
                         f"--reference-history-frames (default {DEFAULT_REFERENCE_HISTORY_FRAMES})")
+    c.add_argument("--expert-gain-scale", type=float, default=1.0,
+                   help="the relabelling demonstrator regulates force with this many times its own integral gain "
+                        "(default 1: the demonstrator; not in the paper)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_closed_loop_samples)
 
@@ -184,7 +187,8 @@ def _closed_loop_samples(args) -> int:
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
                          seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
                          reference_history_frames=args.reference_history_frames,
-                         held_demos_only=args.held_demos_only, label_timing=args.label_timing),
+                         held_demos_only=args.held_demos_only, label_timing=args.label_timing,
+                         expert_gain_scale=args.expert_gain_scale),
         args.out, progress=not args.quiet)
     skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
                if summary["held_demos_only"] else "")

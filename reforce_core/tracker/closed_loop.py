@@ -24,6 +24,12 @@ are not rolled out: after the drop their F* falls to 0 while the re-created
 demonstrator still chases its planned force, so its labels would teach the
 policy to squeeze against a zero force reference.
 
+With ``expert_gain_scale`` k ≠ 1 (not in the paper) the re-created
+demonstrator regulates force with k times its own integral gain: a more
+decisive expert for the states where the rollout has drifted from the
+demonstration (a joint-reference offset, a shifted object), where the
+demonstrator's own gain (0.1–0.6 rad/(N·s)) recovers slowly.
+
 The label is the demonstrator's *increment*, not "go to the demonstrator's
 pose": the demonstrator never drove the rollout, so its absolute command
 carries an integrator state built from forces it did not cause.
@@ -35,6 +41,7 @@ and test splits are never touched.
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from dataclasses import dataclass
@@ -49,10 +56,16 @@ FORMAT = "reforce-closed-loop-samples"
 FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the reference d steps back
 
 
-def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray) -> np.ndarray:
-    """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N)."""
+def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray,
+                          gain_scale: float = 1.0) -> np.ndarray:
+    """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N),
+    its integral gain scaled by ``gain_scale``."""
+    from dataclasses import replace
+
     from reforce_core.data.generator import ForceRegulatedDemonstrator
 
+    if gain_scale != 1.0:
+        plan = replace(plan, gain=np.asarray(plan.gain, dtype=np.float64) * gain_scale)
     demonstrator = ForceRegulatedDemonstrator(plan, spec, control_dt_s)
     steps = min(len(measured_force), len(plan.times))
     return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
@@ -60,18 +73,19 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
 
 def relabel_rollout(scenario, trajectory, plan, spec,
                     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
-                    label_timing: str = "next_command") -> SampleBatch | None:
+                    label_timing: str = "next_command", gain_scale: float = 1.0) -> SampleBatch | None:
     """Samples of one rollout: its inputs and the demonstrator's increments as labels.
 
     ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
     increment c_{t+1} − c_t; "response" gives states t = 1 … T−2 the increment c_t − c_{t−1}, the
     demonstrator's answer to the reading of state t (c_t = its command for the rollout's F_t).
+    ``gain_scale``: the demonstrator's integral gain is scaled by it (``ClosedLoopConfig.expert_gain_scale``).
     """
     lag = LABEL_TIMING_LAG[label_timing]
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
-    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force)
+    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale)
     n = commands.shape[0] - 1
     if n < 1 + lag:
         return None
@@ -134,7 +148,7 @@ def closed_loop_chunk(task: dict) -> dict:
         if trajectory.failed:
             continue
         samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
-                                  task["label_timing"])
+                                  task["label_timing"], task["expert_gain_scale"])
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -153,7 +167,8 @@ class ClosedLoopConfig:
     ``reference_history_frames``: d of the stored past reference (as ``SampleConfig``'s; training
     refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
     dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
-    ``SampleConfig.label_timing`` (training refuses a file made with another)."""
+    ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert_gain_scale``:
+    the relabelling demonstrator's integral gain is this many times its own (1: the demonstrator)."""
 
     data: str
     checkpoint: str
@@ -167,6 +182,7 @@ class ClosedLoopConfig:
     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
     held_demos_only: bool = False
     label_timing: str = "next_command"
+    expert_gain_scale: float = 1.0
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -179,6 +195,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
             or config.reference_history_frames < 1):
         raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
+    if not (math.isfinite(config.expert_gain_scale) and config.expert_gain_scale > 0):
+        raise ValueError(f"expert_gain_scale must be finite and > 0, got {config.expert_gain_scale!r}")
     if config.label_timing not in LABEL_TIMING_LAG:
         raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
     if config.backend not in BACKENDS:
@@ -193,7 +211,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
-                  label_timing=config.label_timing, episodes=chosen[i:i + config.chunk_size])
+                  label_timing=config.label_timing, expert_gain_scale=config.expert_gain_scale,
+                  episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
                       worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
@@ -209,7 +228,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
-                   reference_history_frames=config.reference_history_frames, label_timing=config.label_timing)
+                   reference_history_frames=config.reference_history_frames, label_timing=config.label_timing,
+                   expert_gain_scale=config.expert_gain_scale)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")

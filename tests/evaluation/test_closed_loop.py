@@ -64,6 +64,17 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
         answer = drawn.regulated.gain[hand_spec.joint_finger[j]] * dt * 0.2
         np.testing.assert_allclose(harder.delta_q[start:end - 1, j], samples.delta_q[start:end - 1, j] - answer,
                                    atol=1e-9)
+    # An expert with twice the demonstrator's gain answers the same 0.2 N with twice the step, and the
+    # plan it was given keeps its own gains.
+    gains = drawn.regulated.gain.copy()
+    base_2 = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, gain_scale=2.0)
+    harder_2 = relabel_rollout(scenario, Trajectory(**{**as_rollout.__dict__, "force": pressed}), drawn.regulated,
+                               hand_spec, gain_scale=2.0)
+    np.testing.assert_array_equal(drawn.regulated.gain, gains)
+    for j in np.flatnonzero(hand_spec.flexion_mask):
+        answer = 2.0 * drawn.regulated.gain[hand_spec.joint_finger[j]] * dt * 0.2
+        np.testing.assert_allclose(harder_2.delta_q[start:end - 1, j], base_2.delta_q[start:end - 1, j] - answer,
+                                   atol=1e-9)
 
 
 def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
