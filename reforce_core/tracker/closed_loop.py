@@ -30,6 +30,15 @@ decisive expert for the states where the rollout has drifted from the
 demonstration (a joint-reference offset, a shifted object), where the
 demonstrator's own gain (0.1–0.6 rad/(N·s)) recovers slowly.
 
+With ``expert_force_target`` "reference" (not in the paper) the re-created
+demonstrator regulates toward the force reference F* the rollout was given
+instead of its planned target profile. The demonstrations track their
+target to a few tenths of a newton, so for a demonstration that held its
+object the two nearly agree; for one that dropped it F* falls to 0 after
+the drop and the expert opens the fingers where the planned target would
+keep squeezing, so such rollouts can be kept (no ``held_demos_only``) and
+teach the policy to let go when the reference does.
+
 The label is the demonstrator's *increment*, not "go to the demonstrator's
 pose": the demonstrator never drove the rollout, so its absolute command
 carries an integrator state built from forces it did not cause.
@@ -54,18 +63,26 @@ from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstrati
 
 FORMAT = "reforce-closed-loop-samples"
 FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the reference d steps back
+# What the relabelling demonstrator regulates toward: its planned target profile, or the rollout's F*.
+EXPERT_FORCE_TARGETS = ("plan", "reference")
 
 
 def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray,
-                          gain_scale: float = 1.0) -> np.ndarray:
+                          gain_scale: float = 1.0, force_target: np.ndarray | None = None) -> np.ndarray:
     """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N),
-    its integral gain scaled by ``gain_scale``."""
+    its integral gain scaled by ``gain_scale``; with ``force_target`` [T', F] (N), regulating toward
+    it (over its first T' steps) instead of the plan's target."""
     from dataclasses import replace
 
     from reforce_core.data.generator import ForceRegulatedDemonstrator
 
     if gain_scale != 1.0:
         plan = replace(plan, gain=np.asarray(plan.gain, dtype=np.float64) * gain_scale)
+    if force_target is not None:
+        target = np.array(plan.force_target, dtype=np.float64)
+        steps = min(len(target), len(force_target))
+        target[:steps] = force_target[:steps]
+        plan = replace(plan, force_target=target)
     demonstrator = ForceRegulatedDemonstrator(plan, spec, control_dt_s)
     steps = min(len(measured_force), len(plan.times))
     return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
@@ -73,19 +90,24 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
 
 def relabel_rollout(scenario, trajectory, plan, spec,
                     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
-                    label_timing: str = "next_command", gain_scale: float = 1.0) -> SampleBatch | None:
+                    label_timing: str = "next_command", gain_scale: float = 1.0,
+                    force_target: str = "plan") -> SampleBatch | None:
     """Samples of one rollout: its inputs and the demonstrator's increments as labels.
 
     ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
     increment c_{t+1} − c_t; "response" gives states t = 1 … T−2 the increment c_t − c_{t−1}, the
     demonstrator's answer to the reading of state t (c_t = its command for the rollout's F_t).
     ``gain_scale``: the demonstrator's integral gain is scaled by it (``ClosedLoopConfig.expert_gain_scale``).
+    ``force_target``: "plan" (the demonstrator's planned target) or "reference" (the scenario's F*).
     """
+    if force_target not in EXPERT_FORCE_TARGETS:
+        raise ValueError(f"unknown expert force target '{force_target}'; valid: {', '.join(EXPERT_FORCE_TARGETS)}")
     lag = LABEL_TIMING_LAG[label_timing]
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
-    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale)
+    target = np.asarray(scenario.force_ref, dtype=np.float64) if force_target == "reference" else None
+    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale, target)
     n = commands.shape[0] - 1
     if n < 1 + lag:
         return None
@@ -148,7 +170,7 @@ def closed_loop_chunk(task: dict) -> dict:
         if trajectory.failed:
             continue
         samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
-                                  task["label_timing"], task["expert_gain_scale"])
+                                  task["label_timing"], task["expert_gain_scale"], task["expert_force_target"])
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -168,7 +190,8 @@ class ClosedLoopConfig:
     refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
     dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
     ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert_gain_scale``:
-    the relabelling demonstrator's integral gain is this many times its own (1: the demonstrator)."""
+    the relabelling demonstrator's integral gain is this many times its own (1: the demonstrator).
+    ``expert_force_target``: what it regulates toward, "plan" (its planned target) or "reference" (F*)."""
 
     data: str
     checkpoint: str
@@ -183,6 +206,7 @@ class ClosedLoopConfig:
     held_demos_only: bool = False
     label_timing: str = "next_command"
     expert_gain_scale: float = 1.0
+    expert_force_target: str = "plan"
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -197,6 +221,9 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
         raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
     if not (math.isfinite(config.expert_gain_scale) and config.expert_gain_scale > 0):
         raise ValueError(f"expert_gain_scale must be finite and > 0, got {config.expert_gain_scale!r}")
+    if config.expert_force_target not in EXPERT_FORCE_TARGETS:
+        raise ValueError(f"unknown expert force target '{config.expert_force_target}'; "
+                         f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
     if config.label_timing not in LABEL_TIMING_LAG:
         raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
     if config.backend not in BACKENDS:
@@ -212,6 +239,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
                   label_timing=config.label_timing, expert_gain_scale=config.expert_gain_scale,
+                  expert_force_target=config.expert_force_target,
                   episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
@@ -229,7 +257,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
                    reference_history_frames=config.reference_history_frames, label_timing=config.label_timing,
-                   expert_gain_scale=config.expert_gain_scale)
+                   expert_gain_scale=config.expert_gain_scale, expert_force_target=config.expert_force_target)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")

@@ -77,6 +77,31 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
                                    atol=1e-9)
 
 
+def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_from_the_plan(
+        eval_records, short_config, hand_spec):
+    record = eval_records[1]
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    scenario = build_scenario(record, Perturbation(), SimConfig(), hand_spec)
+    as_rollout = Trajectory(q_obs=record.q_obs, q_cmd=record.q_cmd, force=record.force, force_true=record.force_true,
+                            palm_pose=record.palm_pose, object_pose=record.object_pose)
+    plan_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec)
+    reference_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="reference")
+    # During the hold every finger regulates: label t (c_{t+1} − c_t) differs by g·dt·(F*_{t+1} − target_{t+1}).
+    start = int(np.ceil(scenario.timeline_s["squeeze_end"] * record.control_rate_hz))
+    end = int(scenario.timeline_s["hold_end"] * record.control_rate_hz)
+    dt = 1.0 / record.control_rate_hz
+    target = drawn.regulated.force_target
+    assert np.abs(scenario.force_ref[start + 1:end] - target[start + 1:end]).max() > 1e-3
+    for j in np.flatnonzero(hand_spec.flexion_mask):
+        finger = hand_spec.joint_finger[j]
+        step = drawn.regulated.gain[finger] * dt * (scenario.force_ref[start + 1:end, finger]
+                                                     - target[start + 1:end, finger])
+        np.testing.assert_allclose(reference_labels.delta_q[start:end - 1, j] - plan_labels.delta_q[start:end - 1, j],
+                                   step, atol=1e-9)
+    with pytest.raises(ValueError, match="expert force target"):
+        relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="planned")
+
+
 def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
     record = copy.deepcopy(eval_records[0])
     record.params["plan"]["fingers"][0]["force_gain_rad_per_ns"] += 0.1
@@ -119,6 +144,14 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
         load_closed_loop_samples(out, hand_spec, reference_history_frames=summary["reference_history_frames"] + 1)
     with pytest.raises(ValueError, match="--label-timing"):
         load_closed_loop_samples(out, hand_spec, label_timing="response")
+    # The expert's settings are recorded with the samples; bad ones are refused before any rollout.
+    assert summary["expert_gain_scale"] == 1.0 and summary["expert_force_target"] == "plan"
+    for bad, match in (({"expert_gain_scale": 0.0}, "expert_gain_scale"),
+                       ({"expert_gain_scale": float("inf")}, "expert_gain_scale"),
+                       ({"expert_force_target": "target"}, "expert force target")):
+        with pytest.raises(ValueError, match=match):
+            generate_closed_loop_samples(ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(tiny_checkpoint),
+                                                          episodes=2, **bad), tmp_path / "bad.npz", progress=False)
 
 
 class _LinearForceLaw:
