@@ -24,16 +24,19 @@ train() {  # train OUT [extra flags...]: one training run, skipped when OUT/trac
 }
 
 rollouts() {  # rollouts CHECKPOINT OUT EPISODES SEED: one DAgger round's closed-loop samples
+  # The expert: the re-created demonstrator with twice its force gain, regulating toward the
+  # rollout's force reference (so rollouts of demonstrations that dropped their object stay in).
   [ -f "$2" ] || $REFORCE closed-loop-samples --data "$DATA" --checkpoint "$1" --out "$2" \
-    --episodes "$3" --seed "$4" --workers 2 --held-demos-only --label-timing response
+    --episodes "$3" --seed "$4" --workers 2 --label-timing response \
+    --expert-gain-scale 2 --expert-force-target reference
 }
 
 $REFORCE gen-data --episodes 6000 --out "$DATA" --workers 2 --seed 0
 
 train "$RUNS/r1_bc"                                                # behaviour cloning
-rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/r1_held.npz" 1500 1
-train "$RUNS/r2_dagger" --lr-schedule cosine --closed-loop-samples "$LOOPS/r1_held.npz"
-rollouts "$RUNS/r2_dagger/tracker.pt" "$LOOPS/r2_held_seed2.npz" 1500 2
-train "$RUNS/r3_dagger2" --lr-schedule cosine --closed-loop-fraction 0.4 \
-  --closed-loop-samples "$LOOPS/r1_held.npz" "$LOOPS/r2_held_seed2.npz"
-echo "done: $RUNS/r3_dagger2/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/r1_f2.npz" 1500 1
+train "$RUNS/f2_r2" --lr-schedule cosine --closed-loop-samples "$LOOPS/r1_f2.npz"
+rollouts "$RUNS/f2_r2/tracker.pt" "$LOOPS/r2_seed2_f2.npz" 1500 2
+train "$RUNS/f2_r3" --lr-schedule cosine --closed-loop-fraction 0.4 \
+  --closed-loop-samples "$LOOPS/r1_f2.npz" "$LOOPS/r2_seed2_f2.npz"
+echo "done: $RUNS/f2_r3/tracker.pt (copy it to models/reforce_default.pt to ship it)"
