@@ -22,8 +22,9 @@ DOMAIN_REFORCE = 101
 DOMAIN_REPLAY = 102
 
 
-def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> tuple[dict, dict]:
-    """Run driver + controller + player as three processes; return (recording, exit codes)."""
+def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> tuple[dict, dict, str]:
+    """Run driver + controller + player as three processes; return (recording, exit codes, the
+    controller's log tail, for failure messages)."""
     spec = load_hand_spec()
     probe = Probe(domain, sim_time=True)
     recorder = Recorder(probe, spec)
@@ -42,7 +43,7 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
         player.wait_for_log("finished:", timeout_s=90)
         time.sleep(0.3)
         codes = {p.module: p.interrupt() for p in processes}
-        return recorder.recording(), codes
+        return recorder.recording(), codes, control.output()[-3000:]
     finally:
         for p in processes:
             p.kill()
@@ -51,7 +52,7 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
 
 @pytest.fixture(scope="module")
 def runs(tracker_checkpoint, tmp_path_factory):
-    """One graph run per controller on the shipped bag: {name: (recording, exit codes)}."""
+    """One graph run per controller on the shipped bag: {name: (recording, exit codes, controller log tail)}."""
     bag = default_bag()
     log_dir = tmp_path_factory.mktemp("closed_loop")
     return {
@@ -65,7 +66,7 @@ def runs(tracker_checkpoint, tmp_path_factory):
 def test_tracker_closes_the_loop_against_the_driver(runs):
     scene = load_scene(default_bag())
     n_frames = scene.demo_force_n.shape[0]
-    for name, (run, codes) in runs.items():
+    for name, (run, codes, _) in runs.items():
         assert set(codes.values()) == {0}, (name, codes)
         # The loop ran: commands at the control rate for most of the bag, and fingers touched.
         assert run["command_t_s"].size > 0.5 * n_frames, name
@@ -76,7 +77,10 @@ def test_tracker_closes_the_loop_against_the_driver(runs):
 
 def test_tracker_lowers_the_force_error_against_replay(runs):
     scene = load_scene(default_bag())
-    e_reforce = score_recording(runs["reforce"][0], scene)["e_f_n"]
+    reforce, _, tracker_log = runs["reforce"]
+    e_reforce = score_recording(reforce, scene)["e_f_n"]
     e_replay = score_recording(runs["replay"][0], scene)["e_f_n"]
     print(f"E_F reforce {e_reforce:.4f} N, replay {e_replay:.4f} N, ratio {e_reforce / e_replay:.3f}")
-    assert e_reforce < e_replay, f"E_F reforce {e_reforce:.4f} N is not below replay {e_replay:.4f} N"
+    # The tracker node's log goes with a failure: it once failed here (1 run in 3) with its logs gone.
+    assert e_reforce < e_replay, (f"E_F reforce {e_reforce:.4f} N is not below replay {e_replay:.4f} N; "
+                                  f"{reforce['command_t_s'].size} tracker commands; tracker_node log:\n{tracker_log}")
