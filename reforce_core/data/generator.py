@@ -287,7 +287,9 @@ class ForceRegulatedPlan:
     q_approach [T, J] (rad): the planned open -> contact path (held at the contact pose after it);
     force_target [T, F] (N): the intended fingertip force; retreat [T, F] (rad): how far the finger
     opens after the release; gain [F] (rad/(N·s)): the integral gain of each finger's force law;
-    contact_time_s [F]: when each finger switches from its approach to force regulation.
+    contact_time_s [F]: when each finger switches from its approach to force regulation;
+    excess_gain [F] (rad/(N·s)) or None: the gain while the measured force exceeds the target
+    (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``).
     """
 
     times: np.ndarray
@@ -296,6 +298,7 @@ class ForceRegulatedPlan:
     retreat: np.ndarray
     gain: np.ndarray
     contact_time_s: np.ndarray
+    excess_gain: np.ndarray | None = None
 
 
 class ForceRegulatedDemonstrator:
@@ -327,7 +330,8 @@ class ForceRegulatedDemonstrator:
         approaching = ~self.engaged[self._joint_finger]
         self.frozen_pose[approaching] = plan.q_approach[t, approaching]
         error = plan.force_target[t] - measured_force
-        step = np.clip(self.dt * plan.gain * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+        gain = plan.gain if plan.excess_gain is None else np.where(error < 0, plan.excess_gain, plan.gain)
+        step = np.clip(self.dt * gain * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
         regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
         self.regulation = np.where(self.engaged, regulated, self.regulation)
         offset = (self.regulation - plan.retreat[t])[self._joint_finger]

@@ -147,6 +147,9 @@ def register(sub) -> None:
     c.add_argument("--expert-gain-scale", type=float, default=1.0,
                    help="the relabelling demonstrator regulates force with this many times its own integral gain "
                         "(default 1: the demonstrator; not in the paper)")
+    c.add_argument("--expert-excess-gain-scale", type=float, default=None,
+                   help="the gain's scale while the measured force exceeds the target (default: "
+                        "--expert-gain-scale); a larger one backs off an excess harder than it closes a deficit")
     c.add_argument("--expert-force-target", choices=["plan", "reference"], default="plan",
                    help="what the relabelling demonstrator regulates toward: its planned target (default) or the "
                         "force reference F* the rollout was given, which falls to 0 where a demonstration dropped "
@@ -192,7 +195,8 @@ def _closed_loop_samples(args) -> int:
                          seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
                          reference_history_frames=args.reference_history_frames,
                          held_demos_only=args.held_demos_only, label_timing=args.label_timing,
-                         expert_gain_scale=args.expert_gain_scale, expert_force_target=args.expert_force_target),
+                         expert_gain_scale=args.expert_gain_scale, expert_force_target=args.expert_force_target,
+                         expert_excess_gain_scale=args.expert_excess_gain_scale),
         args.out, progress=not args.quiet)
     skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
                if summary["held_demos_only"] else "")

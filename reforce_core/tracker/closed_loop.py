@@ -68,16 +68,21 @@ EXPERT_FORCE_TARGETS = ("plan", "reference")
 
 
 def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray,
-                          gain_scale: float = 1.0, force_target: np.ndarray | None = None) -> np.ndarray:
+                          gain_scale: float = 1.0, force_target: np.ndarray | None = None,
+                          excess_gain_scale: float | None = None) -> np.ndarray:
     """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N),
-    its integral gain scaled by ``gain_scale``; with ``force_target`` [T', F] (N), regulating toward
-    it (over its first T' steps) instead of the plan's target."""
+    its integral gain scaled by ``gain_scale`` (by ``excess_gain_scale`` while the force exceeds the
+    target, when given); with ``force_target`` [T', F] (N), regulating toward it (over its first T'
+    steps) instead of the plan's target."""
     from dataclasses import replace
 
     from reforce_core.data.generator import ForceRegulatedDemonstrator
 
+    own_gain = np.asarray(plan.gain, dtype=np.float64)
+    if excess_gain_scale is not None and excess_gain_scale != gain_scale:
+        plan = replace(plan, excess_gain=own_gain * excess_gain_scale)
     if gain_scale != 1.0:
-        plan = replace(plan, gain=np.asarray(plan.gain, dtype=np.float64) * gain_scale)
+        plan = replace(plan, gain=own_gain * gain_scale)
     if force_target is not None:
         target = np.array(plan.force_target, dtype=np.float64)
         steps = min(len(target), len(force_target))
@@ -91,7 +96,7 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
 def relabel_rollout(scenario, trajectory, plan, spec,
                     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
                     label_timing: str = "next_command", gain_scale: float = 1.0,
-                    force_target: str = "plan") -> SampleBatch | None:
+                    force_target: str = "plan", excess_gain_scale: float | None = None) -> SampleBatch | None:
     """Samples of one rollout: its inputs and the demonstrator's increments as labels.
 
     ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
@@ -99,6 +104,7 @@ def relabel_rollout(scenario, trajectory, plan, spec,
     demonstrator's answer to the reading of state t (c_t = its command for the rollout's F_t).
     ``gain_scale``: the demonstrator's integral gain is scaled by it (``ClosedLoopConfig.expert_gain_scale``).
     ``force_target``: "plan" (the demonstrator's planned target) or "reference" (the scenario's F*).
+    ``excess_gain_scale``: the gain's scale while the force exceeds the target (None: ``gain_scale``).
     """
     if force_target not in EXPERT_FORCE_TARGETS:
         raise ValueError(f"unknown expert force target '{force_target}'; valid: {', '.join(EXPERT_FORCE_TARGETS)}")
@@ -107,7 +113,8 @@ def relabel_rollout(scenario, trajectory, plan, spec,
     if force.shape[0] < 2:
         return None
     target = np.asarray(scenario.force_ref, dtype=np.float64) if force_target == "reference" else None
-    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale, target)
+    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale, target,
+                                     excess_gain_scale)
     n = commands.shape[0] - 1
     if n < 1 + lag:
         return None
@@ -170,7 +177,8 @@ def closed_loop_chunk(task: dict) -> dict:
         if trajectory.failed:
             continue
         samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
-                                  task["label_timing"], task["expert_gain_scale"], task["expert_force_target"])
+                                  task["label_timing"], task["expert_gain_scale"], task["expert_force_target"],
+                                  task["expert_excess_gain_scale"])
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -191,7 +199,9 @@ class ClosedLoopConfig:
     dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
     ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert_gain_scale``:
     the relabelling demonstrator's integral gain is this many times its own (1: the demonstrator).
-    ``expert_force_target``: what it regulates toward, "plan" (its planned target) or "reference" (F*)."""
+    ``expert_force_target``: what it regulates toward, "plan" (its planned target) or "reference" (F*).
+    ``expert_excess_gain_scale``: the gain's scale while the force exceeds the target (None: the same
+    as ``expert_gain_scale``)."""
 
     data: str
     checkpoint: str
@@ -207,6 +217,7 @@ class ClosedLoopConfig:
     label_timing: str = "next_command"
     expert_gain_scale: float = 1.0
     expert_force_target: str = "plan"
+    expert_excess_gain_scale: float | None = None
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -219,8 +230,10 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
             or config.reference_history_frames < 1):
         raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
-    if not (math.isfinite(config.expert_gain_scale) and config.expert_gain_scale > 0):
-        raise ValueError(f"expert_gain_scale must be finite and > 0, got {config.expert_gain_scale!r}")
+    for name in ("expert_gain_scale", "expert_excess_gain_scale"):
+        value = getattr(config, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
     if config.expert_force_target not in EXPERT_FORCE_TARGETS:
         raise ValueError(f"unknown expert force target '{config.expert_force_target}'; "
                          f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
@@ -240,6 +253,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
                   label_timing=config.label_timing, expert_gain_scale=config.expert_gain_scale,
                   expert_force_target=config.expert_force_target,
+                  expert_excess_gain_scale=config.expert_excess_gain_scale,
                   episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
@@ -257,7 +271,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
                    reference_history_frames=config.reference_history_frames, label_timing=config.label_timing,
-                   expert_gain_scale=config.expert_gain_scale, expert_force_target=config.expert_force_target)
+                   expert_gain_scale=config.expert_gain_scale, expert_force_target=config.expert_force_target,
+                   expert_excess_gain_scale=config.expert_excess_gain_scale)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")

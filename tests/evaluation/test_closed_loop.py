@@ -102,6 +102,24 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
         relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="planned")
 
 
+def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eval_records, short_config,
+                                                                             hand_spec):
+    record = eval_records[1]
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    plan = drawn.regulated
+    dt = 1.0 / record.control_rate_hz
+    start = int(plan.times.searchsorted(record.params["plan"]["timeline_s"]["squeeze_end"]))   # the hold
+    flexion = np.flatnonzero(hand_spec.flexion_mask)
+    gain = plan.gain[hand_spec.joint_finger[flexion]]
+    for offset_n, expected_scale in ((0.3, 4.0), (-0.3, 2.0)):   # an excess, then a deficit
+        measured = np.asarray(record.force, dtype=np.float64).copy()
+        measured[start:start + 5] = plan.force_target[start:start + 5] + offset_n
+        commands = demonstrator_commands(plan, hand_spec, dt, measured, gain_scale=2.0, excess_gain_scale=4.0)
+        steps = np.diff(commands[start - 1:start + 5], axis=0)[:, flexion]
+        np.testing.assert_allclose(steps, np.tile(-expected_scale * gain * dt * offset_n, (5, 1)), atol=1e-9)
+    assert plan.excess_gain is None   # the plan given is left as it was
+
+
 def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
     record = copy.deepcopy(eval_records[0])
     record.params["plan"]["fingers"][0]["force_gain_rad_per_ns"] += 0.1
@@ -148,6 +166,7 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     assert summary["expert_gain_scale"] == 1.0 and summary["expert_force_target"] == "plan"
     for bad, match in (({"expert_gain_scale": 0.0}, "expert_gain_scale"),
                        ({"expert_gain_scale": float("inf")}, "expert_gain_scale"),
+                       ({"expert_excess_gain_scale": -1.0}, "expert_excess_gain_scale"),
                        ({"expert_force_target": "target"}, "expert force target")):
         with pytest.raises(ValueError, match=match):
             generate_closed_loop_samples(ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(tiny_checkpoint),
