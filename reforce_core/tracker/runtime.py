@@ -154,6 +154,7 @@ class ReForceTracker:
         self._lead_factor = dtype.type(self.reference_lead_frames / (reference_history_frames or 1))
         self._history = ReferenceHistory(reference_history_frames if self.uses_reference_history else 1)
         self._zeros_f2 = np.zeros(2 * n_f, dtype=dtype)
+        self._zeros_f = self._zeros_f2[:n_f]
         self._log_scale_inv = dtype.type(1.0 / self.normalizer.force_log_scale_n)
         self._unit_scale = self.normalizer.force_log_scale_n == 1.0
         self._q_cmd: np.ndarray | None = None
@@ -314,7 +315,7 @@ class ReForceTracker:
         self._force_ref_change *= self._lead_factor
         self._v_q_ref -= self._q_ref_slope
         self._v_f_ref -= self._force_ref_change
-        np.maximum(self._v_f_ref, self._zeros_f2[:self._n_fingers], out=self._v_f_ref)
+        np.maximum(self._v_f_ref, self._zeros_f, out=self._v_f_ref)
 
     # --------------------------------------------------------------- batched
     def _batch_inputs(self, q_obs, force, q_ref, force_ref):
