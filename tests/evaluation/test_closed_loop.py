@@ -26,13 +26,18 @@ def test_the_recreated_demonstrator_replays_its_own_commands(eval_records, short
     np.testing.assert_allclose(commands, record.q_cmd, atol=1e-5)   # the record stores float32
 
 
-def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels(eval_records, short_config,
-                                                                                  hand_spec):
-    record = eval_records[1]
+def demonstration_as_rollout(record, short_config, hand_spec):
+    """(record, its re-created plan, its nominal scenario, the demonstration recorded as a rollout)."""
     drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
     scenario = build_scenario(record, Perturbation(), SimConfig(), hand_spec)
     as_rollout = Trajectory(q_obs=record.q_obs, q_cmd=record.q_cmd, force=record.force, force_true=record.force_true,
                             palm_pose=record.palm_pose, object_pose=record.object_pose)
+    return record, drawn, scenario, as_rollout
+
+
+def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels(eval_records, short_config,
+                                                                                  hand_spec):
+    record, drawn, scenario, as_rollout = demonstration_as_rollout(eval_records[1], short_config, hand_spec)
     samples = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec)
     assert len(samples) == record.n_steps - 1
     np.testing.assert_allclose(samples.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0), atol=2e-5)
@@ -79,11 +84,7 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
 
 def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_from_the_plan(
         eval_records, short_config, hand_spec):
-    record = eval_records[1]
-    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
-    scenario = build_scenario(record, Perturbation(), SimConfig(), hand_spec)
-    as_rollout = Trajectory(q_obs=record.q_obs, q_cmd=record.q_cmd, force=record.force, force_true=record.force_true,
-                            palm_pose=record.palm_pose, object_pose=record.object_pose)
+    record, drawn, scenario, as_rollout = demonstration_as_rollout(eval_records[1], short_config, hand_spec)
     plan_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec)
     reference_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="reference")
     # During the hold every finger regulates: label t (c_{t+1} − c_t) differs by g·dt·(F*_{t+1} − target_{t+1}).
