@@ -188,15 +188,15 @@ def _tracker_gain(args) -> int:
 
 
 def _closed_loop_samples(args) -> int:
-    from reforce_core.tracker.closed_loop import ClosedLoopConfig, generate_closed_loop_samples
+    from reforce_core.tracker.closed_loop import ClosedLoopConfig, ExpertConfig, generate_closed_loop_samples
 
     summary = generate_closed_loop_samples(
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
                          seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
                          reference_history_frames=args.reference_history_frames,
                          held_demos_only=args.held_demos_only, label_timing=args.label_timing,
-                         expert_gain_scale=args.expert_gain_scale, expert_force_target=args.expert_force_target,
-                         expert_excess_gain_scale=args.expert_excess_gain_scale),
+                         expert=ExpertConfig(args.expert_gain_scale, args.expert_force_target,
+                                             args.expert_excess_gain_scale)),
         args.out, progress=not args.quiet)
     skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
                if summary["held_demos_only"] else "")

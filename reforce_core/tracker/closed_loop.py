@@ -53,7 +53,7 @@ import json
 import math
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -67,27 +67,53 @@ FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the referenc
 EXPERT_FORCE_TARGETS = ("plan", "reference")
 
 
-def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray,
-                          gain_scale: float = 1.0, force_target: np.ndarray | None = None,
-                          excess_gain_scale: float | None = None) -> np.ndarray:
-    """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N),
-    its integral gain scaled by ``gain_scale`` (by ``excess_gain_scale`` while the force exceeds the
-    target, when given); with ``force_target`` [T', F] (N), regulating toward it (over its first T'
-    steps) instead of the plan's target."""
-    from dataclasses import replace
+@dataclass(frozen=True)
+class ExpertConfig:
+    """The DAgger expert: the re-created demonstrator with these changes (not in the paper).
 
+    - ``gain_scale``: k, its integral force gain is k times the demonstrator's (1: its own);
+    - ``force_target``: what it regulates toward, "plan" (the demonstrator's planned target
+      profile) or "reference" (the force reference F* the rollout was given);
+    - ``excess_gain_scale``: the gain's scale while the measured force exceeds the target
+      (None: ``gain_scale`` both ways).
+    """
+
+    gain_scale: float = 1.0
+    force_target: str = "plan"
+    excess_gain_scale: float | None = None
+
+    def __post_init__(self):
+        for name in ("gain_scale", "excess_gain_scale"):
+            value = getattr(self, name)
+            if (value is not None or name == "gain_scale") and not (
+                    isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"expert {name} must be finite and > 0, got {value!r}")
+        if self.force_target not in EXPERT_FORCE_TARGETS:
+            raise ValueError(f"unknown expert force target '{self.force_target}'; "
+                             f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
+
+    def plan_for(self, plan, force_reference: np.ndarray):
+        """The demonstrator's ``plan`` as this expert runs it; ``force_reference`` [T, F] (N) is the
+        rollout's F*, the target for ``force_target`` "reference" (over its first T steps)."""
+        from dataclasses import replace
+
+        own_gain = np.asarray(plan.gain, dtype=np.float64)
+        if self.excess_gain_scale is not None and self.excess_gain_scale != self.gain_scale:
+            plan = replace(plan, excess_gain=own_gain * self.excess_gain_scale)
+        if self.gain_scale != 1.0:
+            plan = replace(plan, gain=own_gain * self.gain_scale)
+        if self.force_target == "reference":
+            target = np.array(plan.force_target, dtype=np.float64)
+            steps = min(len(target), len(force_reference))
+            target[:steps] = force_reference[:steps]
+            plan = replace(plan, force_target=target)
+        return plan
+
+
+def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.ndarray) -> np.ndarray:
+    """[T, J] rad: the force-regulated demonstrator's commands for the measured forces [T, F] (N)."""
     from reforce_core.data.generator import ForceRegulatedDemonstrator
 
-    own_gain = np.asarray(plan.gain, dtype=np.float64)
-    if excess_gain_scale is not None and excess_gain_scale != gain_scale:
-        plan = replace(plan, excess_gain=own_gain * excess_gain_scale)
-    if gain_scale != 1.0:
-        plan = replace(plan, gain=own_gain * gain_scale)
-    if force_target is not None:
-        target = np.array(plan.force_target, dtype=np.float64)
-        steps = min(len(target), len(force_target))
-        target[:steps] = force_target[:steps]
-        plan = replace(plan, force_target=target)
     demonstrator = ForceRegulatedDemonstrator(plan, spec, control_dt_s)
     steps = min(len(measured_force), len(plan.times))
     return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
@@ -95,26 +121,20 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
 
 def relabel_rollout(scenario, trajectory, plan, spec,
                     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
-                    label_timing: str = "next_command", gain_scale: float = 1.0,
-                    force_target: str = "plan", excess_gain_scale: float | None = None) -> SampleBatch | None:
+                    label_timing: str = "next_command", expert: ExpertConfig = ExpertConfig()) -> SampleBatch | None:
     """Samples of one rollout: its inputs and the demonstrator's increments as labels.
 
     ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
     increment c_{t+1} − c_t; "response" gives states t = 1 … T−2 the increment c_t − c_{t−1}, the
     demonstrator's answer to the reading of state t (c_t = its command for the rollout's F_t).
-    ``gain_scale``: the demonstrator's integral gain is scaled by it (``ClosedLoopConfig.expert_gain_scale``).
-    ``force_target``: "plan" (the demonstrator's planned target) or "reference" (the scenario's F*).
-    ``excess_gain_scale``: the gain's scale while the force exceeds the target (None: ``gain_scale``).
+    ``expert``: how the re-created demonstrator that labels them differs from the one that made the data.
     """
-    if force_target not in EXPERT_FORCE_TARGETS:
-        raise ValueError(f"unknown expert force target '{force_target}'; valid: {', '.join(EXPERT_FORCE_TARGETS)}")
     lag = LABEL_TIMING_LAG[label_timing]
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
-    target = np.asarray(scenario.force_ref, dtype=np.float64) if force_target == "reference" else None
-    commands = demonstrator_commands(plan, spec, 1.0 / scenario.control_rate_hz, force, gain_scale, target,
-                                     excess_gain_scale)
+    expert_plan = expert.plan_for(plan, np.asarray(scenario.force_ref, dtype=np.float64))
+    commands = demonstrator_commands(expert_plan, spec, 1.0 / scenario.control_rate_hz, force)
     n = commands.shape[0] - 1
     if n < 1 + lag:
         return None
@@ -177,8 +197,7 @@ def closed_loop_chunk(task: dict) -> dict:
         if trajectory.failed:
             continue
         samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
-                                  task["label_timing"], task["expert_gain_scale"], task["expert_force_target"],
-                                  task["expert_excess_gain_scale"])
+                                  task["label_timing"], ExpertConfig(**task["expert"]))
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -197,11 +216,8 @@ class ClosedLoopConfig:
     ``reference_history_frames``: d of the stored past reference (as ``SampleConfig``'s; training
     refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
     dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
-    ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert_gain_scale``:
-    the relabelling demonstrator's integral gain is this many times its own (1: the demonstrator).
-    ``expert_force_target``: what it regulates toward, "plan" (its planned target) or "reference" (F*).
-    ``expert_excess_gain_scale``: the gain's scale while the force exceeds the target (None: the same
-    as ``expert_gain_scale``)."""
+    ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert``: the
+    relabelling demonstrator's changes (``ExpertConfig``; default: none)."""
 
     data: str
     checkpoint: str
@@ -215,9 +231,7 @@ class ClosedLoopConfig:
     reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
     held_demos_only: bool = False
     label_timing: str = "next_command"
-    expert_gain_scale: float = 1.0
-    expert_force_target: str = "plan"
-    expert_excess_gain_scale: float | None = None
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
@@ -230,13 +244,6 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
             or config.reference_history_frames < 1):
         raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
-    for name in ("expert_gain_scale", "expert_excess_gain_scale"):
-        value = getattr(config, name)
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    if config.expert_force_target not in EXPERT_FORCE_TARGETS:
-        raise ValueError(f"unknown expert force target '{config.expert_force_target}'; "
-                         f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
     if config.label_timing not in LABEL_TIMING_LAG:
         raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
     if config.backend not in BACKENDS:
@@ -251,10 +258,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
-                  label_timing=config.label_timing, expert_gain_scale=config.expert_gain_scale,
-                  expert_force_target=config.expert_force_target,
-                  expert_excess_gain_scale=config.expert_excess_gain_scale,
-                  episodes=chosen[i:i + config.chunk_size])
+                  label_timing=config.label_timing, expert=asdict(config.expert), episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
                       worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
@@ -271,8 +275,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
                    reference_history_frames=config.reference_history_frames, label_timing=config.label_timing,
-                   expert_gain_scale=config.expert_gain_scale, expert_force_target=config.expert_force_target,
-                   expert_excess_gain_scale=config.expert_excess_gain_scale)
+                   expert=asdict(config.expert))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.npz")

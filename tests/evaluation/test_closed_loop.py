@@ -10,9 +10,9 @@ from reforce_core.data.generator import episode_plan
 from reforce_core.evaluation.rollout import Trajectory
 from reforce_core.evaluation.scenarios import Perturbation, build_scenario
 from reforce_core.sim.hand_sim import SimConfig
-from reforce_core.tracker.closed_loop import (ClosedLoopConfig, check_plan_matches, demonstrator_commands,
-                                              generate_closed_loop_samples, load_closed_loop_samples,
-                                              relabel_rollout)
+from reforce_core.tracker.closed_loop import (ClosedLoopConfig, ExpertConfig, check_plan_matches,
+                                              demonstrator_commands, generate_closed_loop_samples,
+                                              load_closed_loop_samples, relabel_rollout)
 
 BASE_SEED = 3   # the eval_dataset fixture's
 
@@ -72,9 +72,10 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
     # An expert with twice the demonstrator's gain answers the same 0.2 N with twice the step, and the
     # plan it was given keeps its own gains.
     gains = drawn.regulated.gain.copy()
-    base_2 = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, gain_scale=2.0)
+    twice = ExpertConfig(gain_scale=2.0)
+    base_2 = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, expert=twice)
     harder_2 = relabel_rollout(scenario, Trajectory(**{**as_rollout.__dict__, "force": pressed}), drawn.regulated,
-                               hand_spec, gain_scale=2.0)
+                               hand_spec, expert=twice)
     np.testing.assert_array_equal(drawn.regulated.gain, gains)
     for j in np.flatnonzero(hand_spec.flexion_mask):
         answer = 2.0 * drawn.regulated.gain[hand_spec.joint_finger[j]] * dt * 0.2
@@ -86,7 +87,8 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
         eval_records, short_config, hand_spec):
     record, drawn, scenario, as_rollout = demonstration_as_rollout(eval_records[1], short_config, hand_spec)
     plan_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec)
-    reference_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="reference")
+    reference_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec,
+                                       expert=ExpertConfig(force_target="reference"))
     # During the hold every finger regulates: label t (c_{t+1} − c_t) differs by g·dt·(F*_{t+1} − target_{t+1}).
     start = int(np.ceil(scenario.timeline_s["squeeze_end"] * record.control_rate_hz))
     end = int(scenario.timeline_s["hold_end"] * record.control_rate_hz)
@@ -100,7 +102,7 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
         np.testing.assert_allclose(reference_labels.delta_q[start:end - 1, j] - plan_labels.delta_q[start:end - 1, j],
                                    step, atol=1e-9)
     with pytest.raises(ValueError, match="expert force target"):
-        relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, force_target="planned")
+        ExpertConfig(force_target="planned")
 
 
 def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eval_records, short_config,
@@ -115,7 +117,8 @@ def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eva
     for offset_n, expected_scale in ((0.3, 4.0), (-0.3, 2.0)):   # an excess, then a deficit
         measured = np.asarray(record.force, dtype=np.float64).copy()
         measured[start:start + 5] = plan.force_target[start:start + 5] + offset_n
-        commands = demonstrator_commands(plan, hand_spec, dt, measured, gain_scale=2.0, excess_gain_scale=4.0)
+        expert_plan = ExpertConfig(gain_scale=2.0, excess_gain_scale=4.0).plan_for(plan, measured)
+        commands = demonstrator_commands(expert_plan, hand_spec, dt, measured)
         steps = np.diff(commands[start - 1:start + 5], axis=0)[:, flexion]
         np.testing.assert_allclose(steps, np.tile(-expected_scale * gain * dt * offset_n, (5, 1)), atol=1e-9)
     assert plan.excess_gain is None   # the plan given is left as it was
@@ -164,14 +167,12 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     with pytest.raises(ValueError, match="--label-timing"):
         load_closed_loop_samples(out, hand_spec, label_timing="response")
     # The expert's settings are recorded with the samples; bad ones are refused before any rollout.
-    assert summary["expert_gain_scale"] == 1.0 and summary["expert_force_target"] == "plan"
-    for bad, match in (({"expert_gain_scale": 0.0}, "expert_gain_scale"),
-                       ({"expert_gain_scale": float("inf")}, "expert_gain_scale"),
-                       ({"expert_excess_gain_scale": -1.0}, "expert_excess_gain_scale"),
-                       ({"expert_force_target": "target"}, "expert force target")):
+    assert summary["expert"] == {"gain_scale": 1.0, "force_target": "plan", "excess_gain_scale": None}
+    for bad, match in (({"gain_scale": 0.0}, "gain_scale"), ({"gain_scale": float("inf")}, "gain_scale"),
+                       ({"excess_gain_scale": -1.0}, "excess_gain_scale"),
+                       ({"force_target": "target"}, "expert force target")):
         with pytest.raises(ValueError, match=match):
-            generate_closed_loop_samples(ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(tiny_checkpoint),
-                                                          episodes=2, **bad), tmp_path / "bad.npz", progress=False)
+            ExpertConfig(**bad)
 
 
 class _LinearForceLaw:
