@@ -56,6 +56,7 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     from reforce_core.evaluation.evaluate import BACKENDS
+    from reforce_core.tracker.closed_loop import EXPERT_FORCE_TARGETS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
                                              LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES)
 
@@ -150,7 +151,7 @@ def register(sub) -> None:
     c.add_argument("--expert-excess-gain-scale", type=float, default=None,
                    help="the gain's scale while the measured force exceeds the target (default: "
                         "--expert-gain-scale); a larger one backs off an excess harder than it closes a deficit")
-    c.add_argument("--expert-force-target", choices=["plan", "reference"], default="plan",
+    c.add_argument("--expert-force-target", choices=list(EXPERT_FORCE_TARGETS), default="plan",
                    help="what the relabelling demonstrator regulates toward: its planned target (default) or the "
                         "force reference F* the rollout was given, which falls to 0 where a demonstration dropped "
                         "its object (not in the paper)")
