@@ -45,7 +45,7 @@ class Trajectory:
 def rollout_batch(controller: Controller, scenarios: list[Scenario], spec) -> list[Trajectory]:
     """Run ``controller`` on every scenario in lockstep; one ``Trajectory`` per scenario."""
     n_joints, n_fingers = spec.n_joints, spec.n_fingers
-    sims, buffers, ended, failures = [], [], [], []
+    sims, buffers, palm_paths = [], [], []
     for sc in scenarios:
         sim = HandSim(spec, sc.obj, sc.placement, sc.sim_config, sensor_seed=sc.sensor_seed)
         sim.reset(sc.q_initial)
@@ -54,51 +54,51 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec) -> li
         buffers.append({k: np.zeros((n, w)) for k, w in (("q_obs", n_joints), ("q_cmd", n_joints),
                                                           ("force", n_fingers), ("force_true", n_fingers),
                                                           ("palm_pose", 7), ("object_pose", 7))})
-        ended.append(n)
-        failures.append(None)
+        # Palm position per step (m): its placement raised by the scenario's lift profile.
+        path = np.tile(np.asarray(sc.placement.palm_position_m, dtype=float), (n, 1))
+        path[:, 2] += sc.lift_m
+        palm_paths.append(path)
+    batch = len(scenarios)
+    ended = [sc.n_steps for sc in scenarios]
+    failures: list[tuple[str, int] | None] = [None] * batch
     q0 = np.stack([sim.q_obs() for sim in sims])
     controller.reset_batch(q0)
-    steps = max(sc.n_steps for sc in scenarios)
-    active = np.ones(len(scenarios), dtype=bool)
-    q_obs = np.zeros((len(scenarios), n_joints))
-    force = np.zeros((len(scenarios), n_fingers))
-    q_ref = np.zeros((len(scenarios), n_joints))
-    f_ref = np.zeros((len(scenarios), n_fingers))
-    stamp = np.zeros(len(scenarios))
+    steps = max(ended)
+    active = np.ones(batch, dtype=bool)
+    q_obs = np.zeros((batch, n_joints))
+    force = np.zeros((batch, n_fingers))
+    q_ref = np.zeros((batch, n_joints))
+    f_ref = np.zeros((batch, n_fingers))
+    stamp = np.zeros(batch)
+    live = list(range(batch))
     for t in range(steps):
-        for b, sc in enumerate(scenarios):
-            if active[b] and t >= sc.n_steps:
-                active[b] = False
-        if not active.any():
+        live = [b for b in live if t < ended[b]]
+        active[:] = False
+        active[live] = True
+        if not live:
             break
-        for b, (sim, sc, buf) in enumerate(zip(sims, scenarios, buffers)):
-            if not active[b]:
-                continue
-            q_obs[b] = sim.q_obs()
-            force[b] = sim.force()
-            buf["q_obs"][t] = q_obs[b]
-            buf["force"][t] = force[b]
-            buf["force_true"][t] = sim.force_true()
-            buf["palm_pose"][t] = sim.palm_pose()
-            buf["object_pose"][t] = sim.object_pose()
+        for b in live:
+            sim, sc, buf = sims[b], scenarios[b], buffers[b]
+            sim.read_into(buf["q_obs"][t], buf["force"][t], buf["force_true"][t], buf["palm_pose"][t],
+                          buf["object_pose"][t])
+            q_obs[b] = buf["q_obs"][t]
+            force[b] = buf["force"][t]
             q_ref[b] = sc.q_ref[t]
             f_ref[b] = sc.force_ref[t]
             stamp[b] = t / sc.control_rate_hz
         q_cmd = controller.step_batch(ObservationBatch(q_obs.copy(), force.copy(), stamp.copy()),
                                       ReferenceBatch(q_ref.copy(), f_ref.copy()), active.copy())
-        for b, (sim, sc, buf) in enumerate(zip(sims, scenarios, buffers)):
-            if not active[b]:
-                continue
-            buf["q_cmd"][t] = q_cmd[b]
-            if t * sim.config.control_dt_s >= sc.hold_start_s:
+        for b in live:
+            sim = sims[b]
+            buffers[b]["q_cmd"][t] = q_cmd[b]
+            if t * sim.config.control_dt_s >= scenarios[b].hold_start_s:
                 sim.set_object_supported(False)
-            sim.set_palm_pose(np.asarray(sc.placement.palm_position_m, dtype=float) + np.array([0.0, 0.0, sc.lift_m[t]]))
+            sim.set_palm_pose(palm_paths[b][t])
             try:
                 sim.step(q_cmd[b])
             except (SimulationUnstable, ValueError) as err:
                 failures[b] = (str(err) or type(err).__name__, t)
                 ended[b] = t + 1
-                active[b] = False
     out = []
     for buf, n, failure in zip(buffers, ended, failures):
         arrays = {k: v[:n] for k, v in buf.items()}

@@ -6,6 +6,7 @@ i.e. ``physics_rate_hz / control_rate_hz`` MuJoCo steps.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 import mujoco
@@ -86,6 +87,9 @@ class HandSim:
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
+        self._substeps = config.substeps
+        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        self._ctrl_scratch = np.zeros(spec.n_joints)
         self.reset()
 
     # ------------------------------------------------------------- control
@@ -105,15 +109,19 @@ class HandSim:
     def step(self, q_cmd: np.ndarray) -> None:
         """Hold position set-points ``q_cmd`` (rad, clipped to limits) for one control period."""
         q_cmd = np.asarray(q_cmd, dtype=float)
-        if q_cmd.shape != (self.spec.n_joints,) or not np.all(np.isfinite(q_cmd)):
+        if q_cmd.shape != (self.spec.n_joints,) or not np.isfinite(q_cmd).all():
             raise ValueError(f"q_cmd must be {self.spec.n_joints} finite joint angles")
-        self.data.ctrl[self._ctrl_id] = self.spec.clip(q_cmd)
-        mujoco.mj_step(self.model, self.data, nstep=self.config.substeps)
-        self.physics_steps += self.config.substeps
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))) or \
-                self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        clipped = self._ctrl_scratch
+        np.maximum(q_cmd, self.spec.lower, out=clipped)
+        np.minimum(clipped, self.spec.upper, out=clipped)
+        self.data.ctrl[self._ctrl_id] = clipped
+        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+        self.physics_steps += self._substeps
+        # A NaN or an overflow anywhere in the state makes these squared norms non-finite.
+        qpos, qvel = self.data.qpos, self.data.qvel
+        if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or self._bad_qacc.number > 0:
             raise SimulationUnstable(f"simulation diverged at t = {self.data.time:.3f} s")
-        self._last_reading = self.sensor.measure(self.force_true())
+        self._last_reading = self.sensor.measure(self.data.sensordata[self._touch_adr])
 
     def set_palm_pose(self, position_m: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
         """Send the palm (hand base) to a world pose: directly for a mocap palm; through inverse
@@ -135,6 +143,21 @@ class HandSim:
         return bool(self.data.eq_active[self._support_id])
 
     # ------------------------------------------------------------ readings
+    def read_into(self, q_obs: np.ndarray, force: np.ndarray, force_true: np.ndarray, palm_pose: np.ndarray,
+                  object_pose: np.ndarray) -> None:
+        """Write this control step's readings into caller-owned rows, allocating nothing (the rollout
+        loops' path): joints [J] rad, sensor and solver forces [F] N, palm and object poses [7]."""
+        np.take(self.data.qpos, self._qpos_adr, out=q_obs)
+        force[:] = self._last_reading
+        np.take(self.data.sensordata, self._touch_adr, out=force_true)
+        if self.arm is not None:
+            palm_pose[:3] = self.data.xpos[self._base_body]
+            palm_pose[3:] = self.data.xquat[self._base_body]
+        else:
+            palm_pose[:3] = self.data.mocap_pos[self._mocap_id]
+            palm_pose[3:] = self.data.mocap_quat[self._mocap_id]
+        object_pose[:] = self.data.qpos[self._object_qpos_adr:self._object_qpos_adr + 7]
+
     def q_obs(self) -> np.ndarray:
         """Measured joint positions (rad)."""
         return self.data.qpos[self._qpos_adr].copy()
