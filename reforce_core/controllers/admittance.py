@@ -4,6 +4,9 @@ q_cmd_t = clip(q*_t + Δq_t), with Δq_t from the admittance law evaluated on
 the fingertip Jacobians at the *measured* joints, then rate-limited so that
 |q_cmd_t − q_cmd_{t−1}| ≤ ``max_step_rad`` per joint (default 0.088 rad,
 ReForce's bound on its per-step update), then clipped to the joint limits.
+
+``step_batch`` runs the law once on B episodes' stacked state (the Jacobians
+still come one episode at a time from Pinocchio); ``step`` is a batch of one.
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.controllers.admittance_rule import AdmittanceGains, AdmittanceRule
-from reforce_core.controllers.base import Controller, Observation, Reference
+from reforce_core.controllers.base import Controller, Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.hand.spec import HandSpec
 from reforce_core.paths import models_dir
 
@@ -56,17 +59,47 @@ class AdmittanceController(Controller):
         return AdmittanceController(self.spec, self.gains, 1.0 / self.rule.dt_s, self.max_step_rad, self.kinematics)
 
     def reset(self, q_initial: np.ndarray) -> None:
-        self.rule.reset()
-        self._previous_cmd = self.spec.clip(np.asarray(q_initial, dtype=float))
+        self.reset_batch(np.asarray(q_initial, dtype=float)[None, :])
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
         if self._previous_cmd is None:
             self.reset(observation.q)
-        error = np.asarray(reference.force, dtype=float) - np.asarray(observation.force, dtype=float)
-        jacobians = self.kinematics.fingertip_jacobians(np.asarray(observation.q, dtype=float))
-        dq = self.rule.step(error, jacobians)
-        target = self.spec.clip(np.asarray(reference.q, dtype=float) + dq)
-        step = np.clip(target - self._previous_cmd, -self.max_step_rad, self.max_step_rad)
-        q_cmd = self.spec.clip(self._previous_cmd + step)
-        self._previous_cmd = q_cmd
-        return q_cmd.copy()
+        batch = ObservationBatch(np.asarray(observation.q, dtype=float)[None, :],
+                                 np.asarray(observation.force, dtype=float)[None, :],
+                                 np.array([observation.stamp_s], dtype=float))
+        return self.step_batch(batch, ReferenceBatch(np.asarray(reference.q, dtype=float)[None, :],
+                                                     np.asarray(reference.force, dtype=float)[None, :]))[0]
+
+    def reset_batch(self, q_initial: np.ndarray) -> None:
+        q_initial = np.asarray(q_initial, dtype=float)
+        if q_initial.ndim != 2 or q_initial.shape[1] != self.spec.n_joints:
+            raise ValueError(f"q_initial must be [B, {self.spec.n_joints}], got {q_initial.shape}")
+        self.rule.reset((q_initial.shape[0],))
+        self._previous_cmd = self.spec.clip(q_initial.copy())
+
+    def step_batch(self, observations: ObservationBatch, references: ReferenceBatch,
+                   active: np.ndarray | None = None) -> np.ndarray:
+        """q_cmd [B, J] (rad); rows where ``active`` is False are not stepped (they repeat the clipped q)."""
+        if self._previous_cmd is None or len(self._previous_cmd) != len(observations):
+            raise RuntimeError("call reset_batch with one row per episode before step_batch")
+        q_obs = np.asarray(observations.q, dtype=float)
+        out = self.spec.clip(q_obs.copy())
+        every = active is None or bool(np.all(active))
+        rows = None if every else np.flatnonzero(np.asarray(active, dtype=bool))
+        if rows is not None and not len(rows):
+            return out
+        pick = (lambda a: a) if rows is None else (lambda a: a[rows])
+        q, previous = pick(q_obs), pick(self._previous_cmd)
+        error = pick(np.asarray(references.force, dtype=float)) - pick(np.asarray(observations.force, dtype=float))
+        jacobians = np.stack([self.kinematics.fingertip_jacobians(q_b) for q_b in q])
+        dq = self.rule.step(error, jacobians, rows)
+        target = self.spec.clip(pick(np.asarray(references.q, dtype=float)) + dq)
+        step = np.clip(target - previous, -self.max_step_rad, self.max_step_rad)
+        q_cmd = self.spec.clip(previous + step)
+        if rows is None:
+            self._previous_cmd = q_cmd.copy()
+            out[:] = q_cmd
+        else:
+            self._previous_cmd[rows] = q_cmd
+            out[rows] = q_cmd
+        return out

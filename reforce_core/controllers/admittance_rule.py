@@ -147,9 +147,13 @@ def flexion_normal(finger_jacobian: np.ndarray, flexion_columns: np.ndarray) -> 
 
 
 class AdmittanceRule:
-    """The law's state for one hand: per-finger offset, velocity and error history.
+    """The law's state: per-finger offset, velocity and error history, for one hand or a batch.
 
     ``finger_joint_indices`` and ``flexion_mask`` come from the HandSpec.
+    ``reset(batch_shape)`` sizes the state: ``()`` (the default) for one hand,
+    ``(B,)`` for B episodes stepped in lockstep; every array then carries
+    those leading axes (offset [..., F, 3] m, error [..., F] N, Jacobians
+    [..., F, 3, J] m/rad, Δq [..., J] rad). The maths is the same either way.
     """
 
     def __init__(self, gains: AdmittanceGains, finger_joint_indices: tuple[tuple[int, ...], ...],
@@ -167,43 +171,55 @@ class AdmittanceRule:
         for f, idx in enumerate(self.finger_joint_indices):
             self._own[f, idx] = 1.0
         self._own_flexion = self._own * self.flexion_mask[None, :]
+        self._damping_eye = (self.gains.damping_lambda_m ** 2) * np.eye(3)
         self.reset()
 
-    def reset(self) -> None:
-        self.offset = np.zeros((self.n_fingers, 3))
-        self.velocity = np.zeros((self.n_fingers, 3))
-        self.previous_error: np.ndarray | None = None
-        self.error_rate = np.zeros(self.n_fingers)
+    def reset(self, batch_shape: tuple[int, ...] = ()) -> None:
+        """Zero the state for one hand (``()``) or a batch (``(B,)``)."""
+        self.batch_shape = tuple(batch_shape)
+        self.offset = np.zeros((*self.batch_shape, self.n_fingers, 3))
+        self.velocity = np.zeros((*self.batch_shape, self.n_fingers, 3))
+        # NaN: no error seen yet (the first step's error rate is then 0).
+        self.previous_error = np.full((*self.batch_shape, self.n_fingers), np.nan)
+        self.error_rate = np.zeros((*self.batch_shape, self.n_fingers))
 
     def normals(self, fingertip_jacobians: np.ndarray) -> np.ndarray:
-        """Contact normals [F, 3] from fingertip Jacobians [F, 3, J] (see ``flexion_normal``)."""
-        direction = np.einsum("fij,fj->fi", fingertip_jacobians, self._own_flexion)
-        norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        """Contact normals [..., F, 3] from fingertip Jacobians [..., F, 3, J] (see ``flexion_normal``)."""
+        direction = np.einsum("...fij,fj->...fi", fingertip_jacobians, self._own_flexion)
+        norm = np.linalg.norm(direction, axis=-1, keepdims=True)
         return np.where(norm > 1e-9, direction / np.maximum(norm, 1e-12), 0.0)
 
     def joint_correction(self, fingertip_jacobians: np.ndarray, offsets_m: np.ndarray) -> np.ndarray:
-        """Σ_i J_iᵀ (J_i J_iᵀ + λ² I)⁻¹ Δx_i over fingers, J_i restricted to finger i's joints; [J] rad.
+        """Σ_i J_iᵀ (J_i J_iᵀ + λ² I)⁻¹ Δx_i over fingers, J_i restricted to finger i's joints; [..., J] rad.
 
-        Same as ``damped_least_squares`` per finger, batched over the fingers."""
-        jac = fingertip_jacobians * self._own[:, None, :]                        # [F, 3, J]
-        jj = jac @ np.swapaxes(jac, 1, 2) + (self.gains.damping_lambda_m ** 2) * np.eye(3)
-        y = np.linalg.solve(jj, offsets_m[..., None])[..., 0]                    # [F, 3]
-        return np.einsum("fij,fi->j", jac, y)
+        Same as ``damped_least_squares`` per finger, batched over the fingers (and episodes)."""
+        jac = fingertip_jacobians * self._own[:, None, :]                        # [..., F, 3, J]
+        jj = jac @ np.swapaxes(jac, -1, -2) + self._damping_eye
+        y = np.linalg.solve(jj, offsets_m[..., None])[..., 0]                    # [..., F, 3]
+        return np.einsum("...fij,...fi->...j", jac, y)
 
-    def step(self, force_error_n: np.ndarray, fingertip_jacobians: np.ndarray) -> np.ndarray:
-        """Advance one control period; return the joint correction Δq [J] (rad).
+    def step(self, force_error_n: np.ndarray, fingertip_jacobians: np.ndarray,
+             rows: np.ndarray | None = None) -> np.ndarray:
+        """Advance one control period; return the joint correction Δq [..., J] (rad).
 
-        force_error_n: e = F* − F, [F] (N); fingertip_jacobians: [F, 3, J] (m/rad)
-        at the measured joints.
+        force_error_n: e = F* − F, [..., F] (N); fingertip_jacobians: [..., F, 3, J] (m/rad)
+        at the measured joints. ``rows`` (batched state only): step just these episodes,
+        whose errors and Jacobians are the arguments; the others keep their state.
         """
         error = np.asarray(force_error_n, dtype=float)
-        if self.previous_error is None:
-            self.previous_error = error.copy()
-        self.error_rate = filtered_rate(error, self.previous_error, self.error_rate, self.dt_s,
-                                        self.gains.derivative_filter_s)
-        self.previous_error = error.copy()
-        command = force_command(error, self.error_rate, self.gains)
+        if rows is None:
+            offset, velocity, previous, rate = self.offset, self.velocity, self.previous_error, self.error_rate
+        else:
+            offset, velocity = self.offset[rows], self.velocity[rows]
+            previous, rate = self.previous_error[rows], self.error_rate[rows]
+        previous = np.where(np.isnan(previous), error, previous)
+        rate = filtered_rate(error, previous, rate, self.dt_s, self.gains.derivative_filter_s)
+        command = force_command(error, rate, self.gains)
         normals = self.normals(fingertip_jacobians)
-        self.offset, self.velocity = integrate_offset(self.offset, self.velocity, command, normals, self.gains,
-                                                      self.dt_s)
-        return self.joint_correction(fingertip_jacobians, self.offset)
+        offset, velocity = integrate_offset(offset, velocity, command, normals, self.gains, self.dt_s)
+        if rows is None:
+            self.offset, self.velocity, self.previous_error, self.error_rate = offset, velocity, error.copy(), rate
+        else:
+            self.offset[rows], self.velocity[rows] = offset, velocity
+            self.previous_error[rows], self.error_rate[rows] = error, rate
+        return self.joint_correction(fingertip_jacobians, offset)
