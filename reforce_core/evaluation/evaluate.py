@@ -4,15 +4,19 @@
 draw), builds one scenario per episode from the suite (``scenarios``), runs
 every controller on every scenario and returns a JSON-ready results dict.
 
-Parallelism. Work is cut into chunks of ``chunk_size`` scenarios of one
-controller. A chunk is run by one worker in lockstep (``rollout_batch``): all
-its simulations advance together and the controller's ``step_batch`` is called
-once per control step, so ReForce's policy runs one batched forward pass per
-step for the whole chunk. Chunks go to a process pool (``backend="process"``)
-or to Ray tasks (``backend="ray"``); results are put back in chunk order, so
+Parallelism. Work is cut into chunks of ``chunk_size`` episodes. A chunk is one
+task: its episodes are read, turned into scenarios and compiled into MuJoCo
+models once, then every controller runs them in lockstep (``rollout_batch``),
+one controller after another: all the chunk's simulations advance together
+and the controller's ``step_batch`` is called once per control step, so
+ReForce's policy and the admittance law run one batched evaluation per step
+for the whole chunk. Chunks go to a process pool (``backend="process"``) or
+to Ray tasks (``backend="ray"``); results are put back in chunk order, so
 the outcome is the same whatever the backend or the number of workers.
 Nothing in a rollout depends on wall-clock time or on process identity: the
-results are a function of (dataset, controllers, suite, seed, options).
+results are a function of (dataset, controllers, suite, seed, options), except
+``worker_cpu_s``, the CPU seconds the workers spent per controller (and on
+preparing the chunks), which ``bench/eval_scale.py`` reads.
 """
 from __future__ import annotations
 
@@ -152,40 +156,53 @@ def _cached(key, build):
 
 
 def run_chunk(task: dict) -> dict:
-    """Run one chunk (one controller, several scenarios) in lockstep; JSON-ready outcomes (+ kept curves).
+    """Run one chunk (several scenarios) in lockstep under every controller of the task, one controller
+    after another; JSON-ready outcomes per controller, the demonstrations' own safety rows, kept curves
+    and the worker's CPU seconds.
 
-    ``task``: data, controller, options, scenarios (ScenarioRef dicts), horizon_frames, reference_mode,
-    metric_force, keep (episode indices whose curves to return).
+    Each episode is read, turned into a scenario and compiled into a MuJoCo model once, for all the
+    controllers. ``task``: data, controllers (a list of [name, options]), scenarios (ScenarioRef
+    dicts), horizon_frames, reference_mode, metric_force, keep (episode indices whose curves to return).
     """
+    import time
+
     from reforce_core.controllers.registry import make_controller
     from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.rollout import rollout_batch, score_rollout
+    from reforce_core.evaluation.rollout import rollout_batch, scenario_model, score_rollout
     from reforce_core.evaluation.scenarios import Perturbation
 
+    started = time.process_time()
     reader = _cached(("reader", task["data"]), lambda: DatasetReader(task["data"]))
     spec = _cached(("spec", task["data"]), lambda: hand_spec_for(reader))
     sim_config = sim_config_of(reader.meta)
-    controller = _cached(("controller", task["controller"], json.dumps(task["options"], sort_keys=True)),
-                         lambda: make_controller(task["controller"], spec, **task["options"]))
-    scenarios = []
+    scenarios, demonstrations = [], []
     for ref in task["scenarios"]:
         perturbation = Perturbation(**{**ref["perturbation"],
                                        "finger_offset_rad": tuple(ref["perturbation"]["finger_offset_rad"]),
                                        "shift_m": tuple(ref["perturbation"]["shift_m"])})
         record = reader.read_episode(ref["episode_index"])
+        demonstrations.append(demonstration_row(record))
         scenarios.append(build_scenario(record, perturbation, sim_config, spec, task["horizon_frames"],
                                         task["reference_mode"], task["metric_force"], seed=ref["seed"]))
-    trajectories = rollout_batch(controller, scenarios, spec)
-    outcomes, curves = [], {}
-    for scenario, trajectory in zip(scenarios, trajectories):
-        outcomes.append(score_rollout(task["controller"], scenario, trajectory, task["metric_force"]).to_dict())
-        if scenario.episode_index in task["keep"]:
-            curves[str(scenario.episode_index)] = {
-                "force_true": trajectory.force_true.tolist(), "force": trajectory.force.tolist(),
-                "force_metric_ref": scenario.force_metric_ref.tolist(), "force_ref": scenario.force_ref.tolist(),
-                "perturbation": scenario.perturbation.family, "object_family": scenario.object_family,
-                "control_rate_hz": scenario.control_rate_hz}
-    return {"outcomes": outcomes, "curves": curves}
+    models = [scenario_model(scenario, spec) for scenario in scenarios]
+    cpu_s = {"prepare": time.process_time() - started}
+    outcomes, curves = {}, {}
+    for name, options in task["controllers"]:
+        started = time.process_time()
+        controller = _cached(("controller", name, json.dumps(options, sort_keys=True)),
+                             lambda: make_controller(name, spec, **options))
+        trajectories = rollout_batch(controller, scenarios, spec, models)
+        outcomes[name] = [score_rollout(name, scenario, trajectory, task["metric_force"]).to_dict()
+                          for scenario, trajectory in zip(scenarios, trajectories)]
+        for scenario, trajectory in zip(scenarios, trajectories):
+            if scenario.episode_index in task["keep"]:
+                curves.setdefault(str(scenario.episode_index), {})[name] = {
+                    "force_true": trajectory.force_true.tolist(), "force": trajectory.force.tolist(),
+                    "force_metric_ref": scenario.force_metric_ref.tolist(),
+                    "force_ref": scenario.force_ref.tolist(), "perturbation": scenario.perturbation.family,
+                    "object_family": scenario.object_family, "control_rate_hz": scenario.control_rate_hz}
+        cpu_s[name] = time.process_time() - started
+    return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s}
 
 
 def _single_thread_env() -> None:
@@ -246,24 +263,27 @@ def run_tasks(tasks: list[dict], workers: int, backend: str, progress: bool = Tr
 
 
 # ----------------------------------------------------------------------- results
-def demonstration_summary(reader, episode_indices: list[int]) -> dict:
-    """The same safety metrics on the demonstrations themselves (their own force_true; E_F is 0 by definition)."""
+def demonstration_row(record) -> dict:
+    """One demonstration's own safety figures (its force_true; E_F is 0 by definition)."""
     from reforce_core.sim.objects import ObjectParams
 
-    rows = []
-    for i in episode_indices:
-        record = reader.read_episode(i)
-        threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
-        active = contact_fingers(record.force_true)
-        over = is_over_force(record.force_true, threshold)
-        severe = is_severe_missing_contact(active)
-        held = bool((record.params.get("hold_result") or {}).get("held", False))
-        rows.append((held and not over and not severe, over, severe, int(active.sum())))
+    threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
+    active = contact_fingers(record.force_true)
+    over = is_over_force(record.force_true, threshold)
+    severe = is_severe_missing_contact(active)
+    held = bool((record.params.get("hold_result") or {}).get("held", False))
+    return {"success": bool(held and not over and not severe), "over_force": bool(over),
+            "severe_missing_contact": bool(severe), "active_fingers": int(active.sum())}
+
+
+def demonstration_summary(rows: list[dict]) -> dict:
+    """The paper's safety metrics over demonstrations (``demonstration_row`` of each)."""
     n = len(rows)
-    return {"episodes": n, "force_safe_success": sum(r[0] for r in rows),
-            "force_safe_success_rate": sum(r[0] for r in rows) / n if n else float("nan"),
-            "over_force": sum(r[1] for r in rows), "severe_missing_contact": sum(r[2] for r in rows),
-            "mean_active_fingers": float(np.mean([r[3] for r in rows])) if rows else float("nan")}
+    return {"episodes": n, "force_safe_success": sum(r["success"] for r in rows),
+            "force_safe_success_rate": sum(r["success"] for r in rows) / n if n else float("nan"),
+            "over_force": sum(r["over_force"] for r in rows),
+            "severe_missing_contact": sum(r["severe_missing_contact"] for r in rows),
+            "mean_active_fingers": float(np.mean([r["active_fingers"] for r in rows])) if rows else float("nan")}
 
 
 def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> float | None:
@@ -296,21 +316,28 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
     refs = [ScenarioRef(i, suite_perturbation(config.suite, i, config.seed, spec.n_fingers), config.seed)
             for i in episodes]
     keep = set(episodes[:PLOT_TRAJECTORIES])
+    # One task per chunk of episodes runs every controller on it: the episode is read, turned into a
+    # scenario and compiled once. The chunks (and so each lockstep batch) are the same whatever the
+    # controllers, workers or backend.
     tasks = []
-    for name in config.controllers:
-        for start in range(0, len(refs), config.chunk_size):
-            chunk = refs[start:start + config.chunk_size]
-            tasks.append({"data": str(config.data), "controller": name, "options": options[name],
-                          "scenarios": [{"episode_index": r.episode_index, "perturbation": r.perturbation.to_dict(),
-                                         "seed": r.seed} for r in chunk],
-                          "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
-                          "metric_force": config.metric_force, "keep": sorted(keep)})
+    for start in range(0, len(refs), config.chunk_size):
+        chunk = refs[start:start + config.chunk_size]
+        tasks.append({"data": str(config.data), "controllers": [[name, options[name]] for name in config.controllers],
+                      "scenarios": [{"episode_index": r.episode_index, "perturbation": r.perturbation.to_dict(),
+                                     "seed": r.seed} for r in chunk],
+                      "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
+                      "metric_force": config.metric_force, "keep": sorted(keep)})
     chunk_results = run_tasks(tasks, config.workers, config.backend, progress, config.ray_address)
-    outcomes = [EpisodeOutcome.from_dict(o) for r in chunk_results for o in r["outcomes"]]
+    outcomes = [EpisodeOutcome.from_dict(o) for name in config.controllers
+                for r in chunk_results for o in r["outcomes"][name]]
     curves: dict = {}
-    for task, result in zip(tasks, chunk_results):
-        for episode, curve in result["curves"].items():
-            curves.setdefault(episode, {})[task["controller"]] = curve
+    for result in chunk_results:
+        for episode, by_controller in result["curves"].items():
+            curves.setdefault(episode, {}).update(by_controller)
+    cpu_s: dict = {}
+    for result in chunk_results:
+        for part, seconds in result["cpu_s"].items():
+            cpu_s[part] = cpu_s.get(part, 0.0) + seconds
     summaries = {name: summarize([o for o in outcomes if o.controller == name], spec.finger_names)
                  for name in config.controllers}
     return {
@@ -324,7 +351,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "reforce_over_replay": paired_ratio(outcomes, "reforce", "replay"),
         "reforce_over_admittance": paired_ratio(outcomes, "reforce", "admittance"),
         "controllers": summaries,
-        "demonstration": demonstration_summary(reader, episodes),
+        "demonstration": demonstration_summary([row for r in chunk_results for row in r["demonstrations"]]),
+        "worker_cpu_s": cpu_s,
         "outcomes": [o.to_dict() for o in outcomes],
         "curves": curves,
     }

@@ -24,7 +24,7 @@ from reforce_core.controllers.base import Controller, ObservationBatch, Referenc
 from reforce_core.data.generator import hold_result
 from reforce_core.evaluation.metrics import EpisodeOutcome, score_episode
 from reforce_core.evaluation.scenarios import Scenario
-from reforce_core.sim.hand_sim import HandSim, SimulationUnstable
+from reforce_core.sim.hand_sim import HandSim, SimulationUnstable, compile_scene
 
 
 @dataclass
@@ -42,66 +42,77 @@ class Trajectory:
     failed_at_step: int | None = None
 
 
-def rollout_batch(controller: Controller, scenarios: list[Scenario], spec) -> list[Trajectory]:
-    """Run ``controller`` on every scenario in lockstep; one ``Trajectory`` per scenario."""
+def scenario_model(scenario: Scenario, spec):
+    """The compiled MuJoCo model of a scenario's world, to share between the controllers run on it."""
+    return compile_scene(spec, scenario.obj, scenario.placement, scenario.sim_config)
+
+
+def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, models: list | None = None) \
+        -> list[Trajectory]:
+    """Run ``controller`` on every scenario in lockstep; one ``Trajectory`` per scenario.
+
+    ``models``: ``scenario_model`` of each scenario, when the caller compiled them once for several
+    controllers (compiled here otherwise)."""
     n_joints, n_fingers = spec.n_joints, spec.n_fingers
-    sims, buffers, palm_paths = [], [], []
-    for sc in scenarios:
-        sim = HandSim(spec, sc.obj, sc.placement, sc.sim_config, sensor_seed=sc.sensor_seed)
+    if models is not None and len(models) != len(scenarios):
+        raise ValueError(f"got {len(models)} models for {len(scenarios)} scenarios")
+    batch = len(scenarios)
+    ended = [sc.n_steps for sc in scenarios]
+    steps = max(ended)
+
+    def per_step(width: int) -> np.ndarray:
+        return np.zeros((batch, steps, width))
+
+    # What is recorded, [B, T_max, ·]; a trajectory is its episode's rows cut to the steps simulated.
+    recorded = {"q_obs": per_step(n_joints), "q_cmd": per_step(n_joints), "force": per_step(n_fingers),
+                "force_true": per_step(n_fingers), "palm_pose": per_step(7), "object_pose": per_step(7)}
+    # The controllers' inputs per step, padded past an episode's end with its last frame.
+    q_ref, f_ref, palm_path = per_step(n_joints), per_step(n_fingers), per_step(3)
+    stamp = np.zeros((batch, steps))
+    sims = []
+    for b, sc in enumerate(scenarios):
+        sim = HandSim(spec, sc.obj, sc.placement, sc.sim_config, sensor_seed=sc.sensor_seed,
+                      model=None if models is None else models[b])
         sim.reset(sc.q_initial)
         sims.append(sim)
         n = sc.n_steps
-        buffers.append({k: np.zeros((n, w)) for k, w in (("q_obs", n_joints), ("q_cmd", n_joints),
-                                                          ("force", n_fingers), ("force_true", n_fingers),
-                                                          ("palm_pose", 7), ("object_pose", 7))})
+        q_ref[b, :n], q_ref[b, n:] = sc.q_ref, sc.q_ref[-1]
+        f_ref[b, :n], f_ref[b, n:] = sc.force_ref, sc.force_ref[-1]
         # Palm position per step (m): its placement raised by the scenario's lift profile.
-        path = np.tile(np.asarray(sc.placement.palm_position_m, dtype=float), (n, 1))
-        path[:, 2] += sc.lift_m
-        palm_paths.append(path)
-    batch = len(scenarios)
-    ended = [sc.n_steps for sc in scenarios]
+        palm_path[b, :n] = np.asarray(sc.placement.palm_position_m, dtype=float)
+        palm_path[b, :n, 2] += sc.lift_m
+        stamp[b] = np.arange(steps) / sc.control_rate_hz
     failures: list[tuple[str, int] | None] = [None] * batch
     q0 = np.stack([sim.q_obs() for sim in sims])
     controller.reset_batch(q0)
-    steps = max(ended)
-    active = np.ones(batch, dtype=bool)
-    q_obs = np.zeros((batch, n_joints))
-    force = np.zeros((batch, n_fingers))
-    q_ref = np.zeros((batch, n_joints))
-    f_ref = np.zeros((batch, n_fingers))
-    stamp = np.zeros(batch)
+    active = np.zeros(batch, dtype=bool)
     live = list(range(batch))
+    q_obs, force, q_cmd_rec = recorded["q_obs"], recorded["force"], recorded["q_cmd"]
+    force_true, palm_pose, object_pose = recorded["force_true"], recorded["palm_pose"], recorded["object_pose"]
     for t in range(steps):
         live = [b for b in live if t < ended[b]]
-        active[:] = False
-        active[live] = True
         if not live:
             break
+        active[:] = False
+        active[live] = True
         for b in live:
-            sim, sc, buf = sims[b], scenarios[b], buffers[b]
-            sim.read_into(buf["q_obs"][t], buf["force"][t], buf["force_true"][t], buf["palm_pose"][t],
-                          buf["object_pose"][t])
-            q_obs[b] = buf["q_obs"][t]
-            force[b] = buf["force"][t]
-            q_ref[b] = sc.q_ref[t]
-            f_ref[b] = sc.force_ref[t]
-            stamp[b] = t / sc.control_rate_hz
-        q_cmd = controller.step_batch(ObservationBatch(q_obs.copy(), force.copy(), stamp.copy()),
-                                      ReferenceBatch(q_ref.copy(), f_ref.copy()), active.copy())
+            sims[b].read_into(q_obs[b, t], force[b, t], force_true[b, t], palm_pose[b, t], object_pose[b, t])
+        q_cmd = controller.step_batch(ObservationBatch(q_obs[:, t].copy(), force[:, t].copy(), stamp[:, t].copy()),
+                                      ReferenceBatch(q_ref[:, t].copy(), f_ref[:, t].copy()), active.copy())
         for b in live:
             sim = sims[b]
-            buffers[b]["q_cmd"][t] = q_cmd[b]
+            q_cmd_rec[b, t] = q_cmd[b]
             if t * sim.config.control_dt_s >= scenarios[b].hold_start_s:
                 sim.set_object_supported(False)
-            sim.set_palm_pose(palm_paths[b][t])
+            sim.set_palm_pose(palm_path[b, t])
             try:
                 sim.step(q_cmd[b])
             except (SimulationUnstable, ValueError) as err:
                 failures[b] = (str(err) or type(err).__name__, t)
                 ended[b] = t + 1
     out = []
-    for buf, n, failure in zip(buffers, ended, failures):
-        arrays = {k: v[:n] for k, v in buf.items()}
+    for b, (n, failure) in enumerate(zip(ended, failures)):
+        arrays = {k: v[b, :n] for k, v in recorded.items()}
         if failure is None:
             out.append(Trajectory(**arrays))
         else:

@@ -60,20 +60,41 @@ class SimConfig:
         return cls(data["control_rate_hz"], data["physics_rate_hz"], ForceSensorConfig(**data["sensor"]))
 
 
+def compile_scene(spec: HandSpec, obj: ObjectParams, placement: ScenePlacement, config: SimConfig = SimConfig(),
+                  with_arm: bool = False) -> mujoco.MjModel:
+    """The compiled MuJoCo model of the hand with ``obj`` at ``placement`` (what HandSim steps)."""
+    return mujoco.MjModel.from_xml_string(build_scene_xml(spec, obj, placement, config.physics_dt_s,
+                                                          with_arm=with_arm))
+
+
+def _as_slice(addresses: np.ndarray) -> slice | np.ndarray:
+    """``addresses`` as a slice when they are consecutive (indexing then gives a view), else unchanged."""
+    addresses = np.asarray(addresses)
+    first = int(addresses[0]) if len(addresses) else 0
+    if len(addresses) and np.array_equal(addresses, np.arange(first, first + len(addresses))):
+        return slice(first, first + len(addresses))
+    return addresses
+
+
 class HandSim:
     """The hand and one object in MuJoCo, driven by joint position commands."""
 
     def __init__(self, spec: HandSpec, obj: ObjectParams, placement: ScenePlacement,
-                 config: SimConfig = SimConfig(), sensor_seed: int = 0, with_arm: bool = False):
+                 config: SimConfig = SimConfig(), sensor_seed: int = 0, with_arm: bool = False,
+                 model: mujoco.MjModel | None = None):
         """``with_arm``: mount the hand on the xArm7 (palm moved by inverse kinematics) instead of a
-        mocap palm (moved directly)."""
+        mocap palm (moved directly). ``model``: ``compile_scene`` of these same arguments, to share one
+        compiled model between several rollouts of one scene (a model is only read while stepping);
+        compiled here when not given."""
         self.spec = spec
         self.obj = obj
         self.placement = placement
         self.config = config
         self.with_arm = with_arm
-        self.model = mujoco.MjModel.from_xml_string(
-            build_scene_xml(spec, obj, placement, config.physics_dt_s, with_arm=with_arm))
+        self.model = model if model is not None else compile_scene(spec, obj, placement, config, with_arm)
+        if abs(self.model.opt.timestep - config.physics_dt_s) > 1e-9:
+            raise ValueError(f"the given model steps at {self.model.opt.timestep} s, the config at "
+                             f"{config.physics_dt_s} s: compile it with compile_scene for this config")
         self.data = mujoco.MjData(self.model)
         self._qpos_adr = np.array([self.model.joint(j).qposadr[0] for j in spec.joint_names])
         self._qvel_adr = np.array([self.model.joint(j).dofadr[0] for j in spec.joint_names])
@@ -87,7 +108,17 @@ class HandSim:
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
+        # The per-step path reads and writes through views of MjData's buffers (they never move) and
+        # slices where the addresses are contiguous, as they are in the shipped scenes.
         self._substeps = config.substeps
+        self._qpos, self._qvel, self._ctrl, self._sensordata = \
+            self.data.qpos, self.data.qvel, self.data.ctrl, self.data.sensordata
+        self._q_index, self._ctrl_index = _as_slice(self._qpos_adr), _as_slice(self._ctrl_id)
+        self._touch_index = _as_slice(self._touch_adr)
+        self._object_pose = self._qpos[self._object_qpos_adr:self._object_qpos_adr + 7]
+        if not with_arm:   # a mocap palm; on the arm the palm is a body the arm carries
+            self._palm_pos, self._palm_quat = self.data.mocap_pos[self._mocap_id], \
+                self.data.mocap_quat[self._mocap_id]
         self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         self._ctrl_scratch = np.zeros(spec.n_joints)
         self.reset()
@@ -114,14 +145,14 @@ class HandSim:
         clipped = self._ctrl_scratch
         np.maximum(q_cmd, self.spec.lower, out=clipped)
         np.minimum(clipped, self.spec.upper, out=clipped)
-        self.data.ctrl[self._ctrl_id] = clipped
+        self._ctrl[self._ctrl_index] = clipped
         mujoco.mj_step(self.model, self.data, nstep=self._substeps)
         self.physics_steps += self._substeps
         # A NaN or an overflow anywhere in the state makes these squared norms non-finite.
-        qpos, qvel = self.data.qpos, self.data.qvel
+        qpos, qvel = self._qpos, self._qvel
         if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or self._bad_qacc.number > 0:
             raise SimulationUnstable(f"simulation diverged at t = {self.data.time:.3f} s")
-        self._last_reading = self.sensor.measure(self.data.sensordata[self._touch_adr])
+        self._last_reading = self.sensor.measure(self._sensordata[self._touch_index])
 
     def set_palm_pose(self, position_m: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
         """Send the palm (hand base) to a world pose: directly for a mocap palm; through inverse
@@ -130,9 +161,9 @@ class HandSim:
             self.arm.track(self.data, self._base_body, np.asarray(position_m, dtype=float),
                            None if quat_wxyz is None else np.asarray(quat_wxyz, dtype=float))
             return
-        self.data.mocap_pos[self._mocap_id] = position_m
+        self._palm_pos[:] = position_m
         if quat_wxyz is not None:
-            self.data.mocap_quat[self._mocap_id] = quat_wxyz
+            self._palm_quat[:] = quat_wxyz
 
     def set_object_supported(self, supported: bool) -> None:
         """Hold the object on its support (a soft weld, like a table) or release it to the grasp."""
@@ -147,16 +178,16 @@ class HandSim:
                   object_pose: np.ndarray) -> None:
         """Write this control step's readings into caller-owned rows, allocating nothing (the rollout
         loops' path): joints [J] rad, sensor and solver forces [F] N, palm and object poses [7]."""
-        np.take(self.data.qpos, self._qpos_adr, out=q_obs)
+        q_obs[:] = self._qpos[self._q_index]
         force[:] = self._last_reading
-        np.take(self.data.sensordata, self._touch_adr, out=force_true)
+        force_true[:] = self._sensordata[self._touch_index]
         if self.arm is not None:
             palm_pose[:3] = self.data.xpos[self._base_body]
             palm_pose[3:] = self.data.xquat[self._base_body]
         else:
-            palm_pose[:3] = self.data.mocap_pos[self._mocap_id]
-            palm_pose[3:] = self.data.mocap_quat[self._mocap_id]
-        object_pose[:] = self.data.qpos[self._object_qpos_adr:self._object_qpos_adr + 7]
+            palm_pose[:3] = self._palm_pos
+            palm_pose[3:] = self._palm_quat
+        object_pose[:] = self._object_pose
 
     def q_obs(self) -> np.ndarray:
         """Measured joint positions (rad)."""

@@ -38,23 +38,31 @@ def test_admittance_command_is_bounded_per_step_and_within_limits(hand_spec):
         previous = out
 
 
-def test_default_step_batch_equals_independent_episodes(hand_spec):
+def test_admittance_batch_equals_independent_episodes_and_leaves_inactive_rows_alone(hand_spec):
+    # The batched law is the per-episode law: same commands to the bit, and a row marked inactive
+    # keeps its state (episode 1 skips step 2, as its single-episode twin does).
     ctrl = make_controller("admittance", hand_spec)
     rng = np.random.default_rng(1)
     q0 = np.stack([hand_spec.clip(rng.uniform(0, 1, hand_spec.n_joints)) for _ in range(3)])
     obs = [[Observation(q0[b] + 0.01 * t, rng.uniform(0, 1, hand_spec.n_fingers)) for t in range(5)] for b in range(3)]
     refs = [[Reference(q0[b] + 0.02 * t, rng.uniform(0, 1, hand_spec.n_fingers)) for t in range(5)] for b in range(3)]
+    skipped = {(1, 2)}
     single = []
     for b in range(3):
         c = make_controller("admittance", hand_spec)
         c.reset(q0[b])
-        single.append([c.step(obs[b][t], refs[b][t]) for t in range(5)])
+        single.append([None if (b, t) in skipped else c.step(obs[b][t], refs[b][t]) for t in range(5)])
     ctrl.reset_batch(q0)
     for t in range(5):
+        active = np.array([(b, t) not in skipped for b in range(3)])
         out = ctrl.step_batch(ObservationBatch.stack([obs[b][t] for b in range(3)]),
-                              ReferenceBatch.stack([refs[b][t] for b in range(3)]))
+                              ReferenceBatch.stack([refs[b][t] for b in range(3)]), active)
         for b in range(3):
-            assert np.allclose(out[b], single[b][t])
+            if active[b]:
+                assert np.array_equal(out[b], single[b][t])
+            else:
+                assert np.array_equal(out[b], hand_spec.clip(obs[b][t].q))
+    assert not np.allclose(single[0][4], single[1][4])     # the episodes differ, so the check has teeth
 
 
 def test_reforce_without_checkpoint_is_refused(hand_spec, tmp_path):

@@ -35,6 +35,9 @@ def test_results_hold_the_paper_metrics_and_ratios(inline_results, hand_spec):
     # one episode's curves for all three controllers, for the plots
     (curves,) = r["curves"].values()
     assert set(curves) == {"replay", "admittance", "reforce"}
+    # the workers' CPU time, per controller and for preparing the chunks once for all of them
+    assert set(r["worker_cpu_s"]) == {"prepare", "replay", "admittance", "reforce"}
+    assert all(seconds > 0 for seconds in r["worker_cpu_s"].values())
 
 
 def test_evaluation_is_reproducible_and_the_same_on_process_pool_and_ray(inline_results, eval_dataset, tiny_checkpoint):

@@ -89,3 +89,42 @@ def test_every_family_can_be_built(hand_spec):
         sim = _sim(hand_spec, obj=sample_object(family, rng))
         sim.step(np.zeros(hand_spec.n_joints))
         assert np.all(np.isfinite(sim.object_pose()))
+
+
+def _close_on_cup(sim, hand_spec, steps=80):
+    """Close every flexion joint toward 80 % of its range (onto the cup); the readings of each step."""
+    target = hand_spec.clip(np.zeros(hand_spec.n_joints))
+    target[hand_spec.flexion_mask] = 0.8 * hand_spec.upper[hand_spec.flexion_mask]
+    rows = []
+    for t in range(steps):
+        row = [np.zeros(hand_spec.n_joints), np.zeros(hand_spec.n_fingers), np.zeros(hand_spec.n_fingers),
+               np.zeros(7), np.zeros(7)]
+        sim.read_into(*row)
+        rows.append(row)
+        sim.step(target * min(1.0, t / 30))
+    return rows
+
+
+def test_read_into_gives_the_readers_values(hand_spec):
+    sim = _sim(hand_spec)
+    rows = _close_on_cup(sim, hand_spec)
+    q_obs, force, force_true, palm_pose, object_pose = rows[-1]
+    sim.read_into(q_obs, force, force_true, palm_pose, object_pose)
+    assert np.array_equal(q_obs, sim.q_obs()) and np.array_equal(force, sim.force())
+    assert np.array_equal(force_true, sim.force_true()) and force_true.max() > 0.05   # the cup is held
+    assert np.array_equal(palm_pose, sim.palm_pose()) and np.array_equal(object_pose, sim.object_pose())
+
+
+def test_a_shared_compiled_model_gives_the_same_rollout(hand_spec):
+    from reforce_core.sim.hand_sim import compile_scene
+
+    own = _sim(hand_spec)
+    model = compile_scene(hand_spec, own.obj, own.placement, own.config)
+    first = HandSim(hand_spec, own.obj, own.placement, own.config, model=model)
+    second = HandSim(hand_spec, own.obj, own.placement, own.config, model=model)
+    expected = _close_on_cup(own, hand_spec)
+    for sim in (first, second):      # one after the other on the same model, as evaluation does
+        for got, want in zip(_close_on_cup(sim, hand_spec), expected):
+            assert all(np.array_equal(g, w) for g, w in zip(got, want))
+    with pytest.raises(ValueError, match="compile_scene"):
+        HandSim(hand_spec, own.obj, own.placement, SimConfig(physics_rate_hz=1000.0), model=model)
