@@ -30,6 +30,7 @@ class HandKinematics:
         self._tip_ids = [self.model.getFrameId(f) for f in spec.tip_frames]
         if any(fid >= self.model.nframes for fid in self._tip_ids):
             raise ValueError(f"URDF {spec.urdf_path} lacks one of the tip frames {spec.tip_frames}")
+        self._frame_jacobians = np.zeros((spec.n_fingers, 6, self.model.nv))   # scratch of fingertip_jacobians
 
     def _pin_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
@@ -49,11 +50,10 @@ class HandKinematics:
         pin_q = self._pin_q(q)
         pin.computeJointJacobians(self.model, self.data, pin_q)
         pin.updateFramePlacements(self.model, self.data)
-        out = np.empty((self.spec.n_fingers, 3, self.spec.n_joints))
+        frames = self._frame_jacobians                                  # [F, 6, nv], Pinocchio's order
         for finger, fid in enumerate(self._tip_ids):
-            jac = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            out[finger] = jac[:3, self._v_index]
-        return out
+            frames[finger] = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return frames[:, :3, self._v_index]
 
     def finger_jacobian(self, q: np.ndarray, finger: int) -> np.ndarray:
         """Jacobian ``[3, D_i]`` of finger ``finger``'s tip w.r.t. its own joints."""

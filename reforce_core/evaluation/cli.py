@@ -84,7 +84,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
     p.add_argument("--backend", default="process", help=f"{' | '.join(BACKENDS)} (default process)")
     p.add_argument("--ray-address", default=None, help="connect to this Ray cluster instead of a local one")
-    p.add_argument("--chunk-size", type=int, default=8, help="episodes stepped in lockstep per worker task (default 8)")
+    p.add_argument("--chunk-size", type=int, default=32, help="episodes stepped in lockstep per worker task (default 32): larger chunks share each batched controller call among more episodes")
     p.add_argument("--horizon", type=int, default=DEFAULT_HORIZON_FRAMES,
                    help=f"future-window frames of the reference (default {DEFAULT_HORIZON_FRAMES}, as in training)")
     p.add_argument("--reference-mode", default="future_mean", choices=list(REFERENCE_MODES),

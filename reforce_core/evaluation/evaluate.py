@@ -53,7 +53,7 @@ class EvalConfig:
     admittance_gains: str | dict | None = None   # a gains JSON path, a gains dict, or None (shipped default)
     workers: int = 1
     backend: str = "process"
-    chunk_size: int = 8
+    chunk_size: int = 32
     horizon_frames: int = DEFAULT_HORIZON_FRAMES
     reference_mode: str = "future_mean"
     metric_force: str = "true"
