@@ -19,8 +19,13 @@ Where the time goes, from the workers' CPU seconds of the same two runs
 and each controller's rollouts. The baseline measured in the same run is the
 bare physics of such scenes: mj_step on replayed commands, nothing else, in
 this process, per control step, times the mean length of the episodes timed. ``vs_physics`` = a controller's CPU per episode / that floor;
-``speed_vs_replay`` = replay's CPU per episode / the controller's. Prints a
-table, then one JSON line of figures.
+``speed_vs_replay`` = replay's CPU per episode / the controller's.
+``physics_floor_minutes`` is what the paper-scale run would take if it did
+nothing but that physics on every worker (14,605 × controllers × floor /
+workers), and ``ratio_to_physics_floor`` = paper_scale_minutes / that: how
+much the rest of the evaluation costs, a figure that does not move with the
+machine's speed the way the minutes do. Prints a table, then one JSON line
+of figures.
 
     .venv/bin/python bench/eval_scale.py --data DIR [--episodes 128] [--workers 2] [--checkpoint PATH]
 """
@@ -114,8 +119,10 @@ def main(argv=None) -> int:
     for part, ms in cpu_ms.items():
         vs_replay = f"{replay_ms / ms:>10.2f}" if replay_ms and part != "prepare" else f"{'':>10}"
         print(f"{part:<12} {ms:>15.1f} {ms / physics_ms:>11.2f} {vs_replay}")
+    floor_minutes = PAPER_EPISODES * len(controllers) * physics_ms / 1e3 / args.workers / 60.0
     print(f"paper scale ({PAPER_EPISODES} episodes x {len(controllers)} controllers, one command, "
-          f"{args.workers} workers): {minutes:.1f} min")
+          f"{args.workers} workers): {minutes:.1f} min; bare physics alone: {floor_minutes:.1f} min "
+          f"(ratio {minutes / floor_minutes:.2f})")
     print(json.dumps({"bench": "eval_scale", "workers": args.workers, "backend": args.backend,
                       "chunk_size": args.chunk_size, "episodes": [n, n2], "suite": args.suite,
                       "controllers": list(controllers), "wall_s": [round(wall_n, 2), round(wall_2n, 2)],
@@ -125,7 +132,9 @@ def main(argv=None) -> int:
                       "vs_physics": {k: round(v / physics_ms, 3) for k, v in cpu_ms.items()},
                       "speed_vs_replay": {k: round(replay_ms / v, 3) for k, v in cpu_ms.items()
                                           if replay_ms and k != "prepare"},
-                      "paper_episodes": PAPER_EPISODES, "paper_scale_minutes": round(minutes, 2)}))
+                      "paper_episodes": PAPER_EPISODES, "paper_scale_minutes": round(minutes, 2),
+                      "physics_floor_minutes": round(floor_minutes, 2),
+                      "ratio_to_physics_floor": round(minutes / floor_minutes, 3)}))
     return 0
 
 
