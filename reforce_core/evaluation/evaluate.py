@@ -16,7 +16,8 @@ the outcome is the same whatever the backend or the number of workers.
 Nothing in a rollout depends on wall-clock time or on process identity: the
 results are a function of (dataset, controllers, suite, seed, options), except
 ``worker_cpu_s``, the CPU seconds the workers spent per controller (and on
-preparing the chunks), which ``bench/eval_scale.py`` reads.
+preparing the chunks), and ``worker_physics_s``, the part of it spent inside
+``mj_step``, which ``bench/eval_scale.py`` reads.
 """
 from __future__ import annotations
 
@@ -186,6 +187,7 @@ def run_chunk(task: dict) -> dict:
                                         task["reference_mode"], task["metric_force"], seed=ref["seed"]))
     models = [scenario_model(scenario, spec) for scenario in scenarios]
     cpu_s = {"prepare": time.process_time() - started}
+    physics_s: dict = {}
     outcomes, curves = {}, {}
     for name, options in task["controllers"]:
         started = time.process_time()
@@ -202,7 +204,9 @@ def run_chunk(task: dict) -> dict:
                     "force_ref": scenario.force_ref.tolist(), "perturbation": scenario.perturbation.family,
                     "object_family": scenario.object_family, "control_rate_hz": scenario.control_rate_hz}
         cpu_s[name] = time.process_time() - started
-    return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s}
+        physics_s[name] = sum(trajectory.physics_s for trajectory in trajectories)
+    return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s,
+            "physics_s": physics_s}
 
 
 def _single_thread_env() -> None:
@@ -335,9 +339,12 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         for episode, by_controller in result["curves"].items():
             curves.setdefault(episode, {}).update(by_controller)
     cpu_s: dict = {}
+    physics_s: dict = {}
     for result in chunk_results:
         for part, seconds in result["cpu_s"].items():
             cpu_s[part] = cpu_s.get(part, 0.0) + seconds
+        for name, seconds in result["physics_s"].items():
+            physics_s[name] = physics_s.get(name, 0.0) + seconds
     summaries = {name: summarize([o for o in outcomes if o.controller == name], spec.finger_names)
                  for name in config.controllers}
     return {
@@ -353,6 +360,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "controllers": summaries,
         "demonstration": demonstration_summary([row for r in chunk_results for row in r["demonstrations"]]),
         "worker_cpu_s": cpu_s,
+        "worker_physics_s": physics_s,
         "outcomes": [o.to_dict() for o in outcomes],
         "curves": curves,
     }

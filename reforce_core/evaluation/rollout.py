@@ -40,6 +40,7 @@ class Trajectory:
     failed: bool = False
     failure_reason: str = ""
     failed_at_step: int | None = None
+    physics_s: float = 0.0   # CPU seconds the rollout spent inside mj_step
 
 
 def scenario_model(scenario: Scenario, spec):
@@ -114,9 +115,10 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
     for b, (n, failure) in enumerate(zip(ended, failures)):
         arrays = {k: v[b, :n] for k, v in recorded.items()}
         if failure is None:
-            out.append(Trajectory(**arrays))
+            out.append(Trajectory(**arrays, physics_s=sims[b].physics_s))
         else:
-            out.append(Trajectory(**arrays, failed=True, failure_reason=failure[0], failed_at_step=failure[1]))
+            out.append(Trajectory(**arrays, failed=True, failure_reason=failure[0], failed_at_step=failure[1],
+                                  physics_s=sims[b].physics_s))
     return out
 
 

@@ -7,6 +7,7 @@ i.e. ``physics_rate_hz / control_rate_hz`` MuJoCo steps.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, dataclass, field
 
 import mujoco
@@ -108,6 +109,7 @@ class HandSim:
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
+        self.physics_s = 0.0       # CPU seconds spent inside mj_step (what evaluation benchmarks compare to)
         # The per-step path reads and writes through views of MjData's buffers (they never move) and
         # slices where the addresses are contiguous, as they are in the shipped scenes.
         self._substeps = config.substeps
@@ -146,7 +148,9 @@ class HandSim:
         np.maximum(q_cmd, self.spec.lower, out=clipped)
         np.minimum(clipped, self.spec.upper, out=clipped)
         self._ctrl[self._ctrl_index] = clipped
+        started = time.process_time()
         mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+        self.physics_s += time.process_time() - started
         self.physics_steps += self._substeps
         # A NaN or an overflow anywhere in the state makes these squared norms non-finite.
         qpos, qvel = self._qpos, self._qvel
