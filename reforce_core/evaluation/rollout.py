@@ -84,6 +84,12 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
         palm_path[b, :n, 2] += sc.lift_m
         stamp[b] = np.arange(steps) / sc.control_rate_hz
     failures: list[tuple[str, int] | None] = [None] * batch
+    # The step at which each episode's support is released (the first at or after its hold start),
+    # and the steps at which its palm moves (the first, and those of the lift).
+    release_at = [next((t for t in range(sc.n_steps) if t * sim.config.control_dt_s >= sc.hold_start_s), steps)
+                  for sc, sim in zip(scenarios, sims)]
+    palm_moves = np.ones((batch, steps), dtype=bool)
+    palm_moves[:, 1:] = np.any(palm_path[:, 1:] != palm_path[:, :-1], axis=2)
     q0 = np.stack([sim.q_obs() for sim in sims])
     controller.reset_batch(q0)
     active = np.zeros(batch, dtype=bool)
@@ -100,14 +106,22 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
             sims[b].read_into(q_obs[b, t], force[b, t], force_true[b, t], palm_pose[b, t], object_pose[b, t])
         q_cmd = controller.step_batch(ObservationBatch(q_obs[:, t].copy(), force[:, t].copy(), stamp[:, t].copy()),
                                       ReferenceBatch(q_ref[:, t].copy(), f_ref[:, t].copy()), active.copy())
+        q_cmd = np.asarray(q_cmd, dtype=float)
+        if q_cmd.shape != (batch, n_joints):
+            raise ValueError(f"{type(controller).__name__}.step_batch returned {q_cmd.shape}, not {(batch, n_joints)}")
+        q_cmd_rec[:, t] = q_cmd
+        q_cmd = spec.clip(q_cmd)
+        finite = np.isfinite(q_cmd).all(axis=1)
         for b in live:
             sim = sims[b]
-            q_cmd_rec[b, t] = q_cmd[b]
-            if t * sim.config.control_dt_s >= scenarios[b].hold_start_s:
+            if t == release_at[b]:
                 sim.set_object_supported(False)
-            sim.set_palm_pose(palm_path[b, t])
+            if palm_moves[b, t]:
+                sim.set_palm_pose(palm_path[b, t])
             try:
-                sim.step(q_cmd[b])
+                if not finite[b]:
+                    raise ValueError(f"the controller's command at step {t} is not finite")
+                sim.step_clipped(q_cmd[b])
             except (SimulationUnstable, ValueError) as err:
                 failures[b] = (str(err) or type(err).__name__, t)
                 ended[b] = t + 1

@@ -147,7 +147,12 @@ class HandSim:
         clipped = self._ctrl_scratch
         np.maximum(q_cmd, self.spec.lower, out=clipped)
         np.minimum(clipped, self.spec.upper, out=clipped)
-        self._ctrl[self._ctrl_index] = clipped
+        self.step_clipped(clipped)
+
+    def step_clipped(self, q_cmd: np.ndarray) -> None:
+        """``step`` for a command the caller has already checked (finite, [J]) and clipped to the
+        joint limits: the batched rollout does both for all its episodes at once."""
+        self._ctrl[self._ctrl_index] = q_cmd
         started = time.process_time()
         mujoco.mj_step(self.model, self.data, nstep=self._substeps)
         self.physics_s += time.process_time() - started

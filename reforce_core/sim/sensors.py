@@ -46,7 +46,11 @@ class ForceSensor:
 
     def measure(self, true_force: np.ndarray) -> np.ndarray:
         """Feed this control step's true force; return the reading the sensor reports now."""
-        self._pipeline.append(np.asarray(true_force, dtype=float).copy())
-        delayed = self._pipeline[0]
-        noise = self.rng.normal(0.0, self.config.noise_std_n, self.n_fingers) if self.config.noise_std_n > 0 else 0.0
-        return delayed + self.bias + noise
+        if self.config.latency_steps:
+            self._pipeline.append(np.array(true_force, dtype=float))
+            reading = self._pipeline[0] + self.bias
+        else:
+            reading = np.asarray(true_force, dtype=float) + self.bias
+        if self.config.noise_std_n > 0:
+            reading += self.rng.normal(0.0, self.config.noise_std_n, self.n_fingers)
+        return reading

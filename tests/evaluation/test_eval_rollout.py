@@ -87,7 +87,7 @@ def test_perturbations_change_the_scenario(eval_records, short_config, hand_spec
 def test_an_unstable_simulation_is_recorded_and_the_rest_complete(eval_records, short_config, hand_spec, monkeypatch):
     scenarios = [build_scenario(r, Perturbation(), short_config.sim_config, hand_spec, seed=11)
                  for r in eval_records[:3]]
-    original = HandSim.step
+    original = HandSim.step_clipped
     target_seed = scenarios[1].sensor_seed
 
     def flaky(self, q_cmd):
@@ -95,7 +95,7 @@ def test_an_unstable_simulation_is_recorded_and_the_rest_complete(eval_records, 
             raise SimulationUnstable("simulation diverged at t = 0.400 s")
         return original(self, q_cmd)
 
-    monkeypatch.setattr(HandSim, "step", flaky)
+    monkeypatch.setattr(HandSim, "step_clipped", flaky)
     trajectories = rollout_batch(make_controller("replay", hand_spec), scenarios, hand_spec)
     outcomes = [score_rollout("replay", s, t) for s, t in zip(scenarios, trajectories)]
     assert [o.failed for o in outcomes] == [False, True, False]
@@ -105,3 +105,31 @@ def test_an_unstable_simulation_is_recorded_and_the_rest_complete(eval_records, 
     summary = summarize(outcomes, hand_spec.finger_names)
     assert summary["sim_failed"] == 1 and summary["completed"] == 2
     assert summary["sim_failed_episodes"][0]["episode_index"] == eval_records[1].episode_index
+
+
+def test_a_non_finite_command_fails_its_episode_only_and_commands_are_clipped(eval_records, short_config, hand_spec):
+    from reforce_core.controllers.replay import ReplayController
+
+    class Faulty(ReplayController):
+        """Replay whose command for episode 1 turns NaN at step 25 and overshoots the limits for episode 0."""
+
+        def reset_batch(self, q_initial):
+            super().reset_batch(q_initial)
+            self.t = 0
+
+        def step_batch(self, observations, references, active=None):
+            out = super().step_batch(observations, references, active)
+            out[0] = out[0] + 5.0
+            if self.t == 25:
+                out[1, 3] = np.nan
+            self.t += 1
+            return out
+
+    scenarios = [build_scenario(r, Perturbation(), short_config.sim_config, hand_spec) for r in eval_records[:3]]
+    trajectories = rollout_batch(Faulty(hand_spec), scenarios, hand_spec)
+    assert [t.failed for t in trajectories] == [False, True, False]
+    assert trajectories[1].failed_at_step == 25 and "not finite" in trajectories[1].failure_reason
+    assert trajectories[1].q_obs.shape[0] == 26 and trajectories[2].q_obs.shape[0] == eval_records[2].n_steps
+    # What the controller asked is recorded; what the hand got stayed within the limits.
+    assert np.all(trajectories[0].q_cmd > hand_spec.upper)
+    assert np.all(trajectories[0].q_obs <= hand_spec.upper + 0.02)
