@@ -27,8 +27,10 @@ minute:
     physics_floor_minutes = paper_scale_minutes / ratio_to_physics_floor
 
 (the time the paper-scale run would take doing nothing but its physics).
-``speed_vs_replay`` = replay's CPU per episode / the controller's. Prints a
-table, then one JSON line of figures.
+``speed_vs_replay`` = replay's CPU per episode / the controller's;
+``controller_episodes_per_s`` = workers / (the controller's CPU per episode +
+preparing one), the rate of a run of that controller alone. Prints a table,
+then one JSON line of figures.
 
     .venv/bin/python bench/eval_scale.py --data DIR [--episodes 128] [--workers 2] [--checkpoint PATH]
 """
@@ -82,18 +84,22 @@ def main(argv=None) -> int:
     cpu_ms = {part: (cpu_2n[part] - cpu_n[part]) / (n2 - n) * 1e3 for part in cpu_2n}
     physics_ms = {name: (physics_2n[name] - physics_n[name]) / (n2 - n) * 1e3 for name in physics_2n}
     ratio = sum(cpu_ms.values()) / sum(physics_ms.values())
+    prepare_ms = cpu_ms.get("prepare", 0.0)
+    alone_rate = {name: args.workers * 1e3 / (cpu_ms[name] + prepare_ms) for name in controllers}
     floor_minutes = minutes / ratio
 
     print(f"one evaluate() with {', '.join(controllers)}: {n} episodes in {wall_n:.2f} s, {n2} in {wall_2n:.2f} s "
           f"({args.workers} workers, chunks of {args.chunk_size})")
     print(f"steady rate {rate:.2f} episodes/s (each under every controller), start-up {startup:.2f} s")
-    print(f"{'part':<12} {'CPU ms/episode':>15} {'mj_step ms':>11} {'vs physics':>11} {'vs replay':>10}")
+    print(f"{'part':<12} {'CPU ms/episode':>15} {'mj_step ms':>11} {'vs physics':>11} {'vs replay':>10} "
+          f"{'alone ep/s':>11}")
     replay_ms = cpu_ms.get("replay")
     for part, ms in cpu_ms.items():
         physics = physics_ms.get(part)
         physics_cols = f"{physics:>11.1f} {ms / physics:>11.2f}" if physics else f"{'':>11} {'':>11}"
         vs_replay = f"{replay_ms / ms:>10.2f}" if replay_ms and part != "prepare" else f"{'':>10}"
-        print(f"{part:<12} {ms:>15.1f} {physics_cols} {vs_replay}")
+        alone = f"{alone_rate[part]:>11.1f}" if part in alone_rate else f"{'':>11}"
+        print(f"{part:<12} {ms:>15.1f} {physics_cols} {vs_replay} {alone}")
     print(f"paper scale ({PAPER_EPISODES} episodes x {len(controllers)} controllers, one command, "
           f"{args.workers} workers): {minutes:.1f} min; its mj_step alone: {floor_minutes:.1f} min "
           f"(ratio {ratio:.2f})")
@@ -106,6 +112,7 @@ def main(argv=None) -> int:
                       "vs_physics": {k: round(cpu_ms[k] / v, 3) for k, v in physics_ms.items()},
                       "speed_vs_replay": {k: round(replay_ms / v, 3) for k, v in cpu_ms.items()
                                           if replay_ms and k != "prepare"},
+                      "controller_episodes_per_s": {k: round(v, 2) for k, v in alone_rate.items()},
                       "paper_episodes": PAPER_EPISODES, "paper_scale_minutes": round(minutes, 2),
                       "physics_floor_minutes": round(floor_minutes, 2),
                       "ratio_to_physics_floor": round(ratio, 3)}))
