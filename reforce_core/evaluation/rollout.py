@@ -111,12 +111,13 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
             raise ValueError(f"{type(controller).__name__}.step_batch returned {q_cmd.shape}, not {(batch, n_joints)}")
         q_cmd_rec[:, t] = q_cmd
         q_cmd = spec.clip(q_cmd)
-        finite = np.isfinite(q_cmd).all(axis=1)
+        finite = np.isfinite(q_cmd).all(axis=1).tolist()
+        moves = palm_moves[:, t].tolist()
         for b in live:
             sim = sims[b]
             if t == release_at[b]:
                 sim.set_object_supported(False)
-            if palm_moves[b, t]:
+            if moves[b]:
                 sim.set_palm_pose(palm_path[b, t])
             try:
                 if not finite[b]:
