@@ -152,9 +152,10 @@ def register(sub) -> None:
                    help="the gain's scale while the measured force exceeds the target (default: "
                         "--expert-gain-scale); a larger one backs off an excess harder than it closes a deficit")
     c.add_argument("--expert-force-target", choices=list(EXPERT_FORCE_TARGETS), default="plan",
-                   help="what the relabelling demonstrator regulates toward: its planned target (default) or the "
-                        "force reference F* the rollout was given, which falls to 0 where a demonstration dropped "
-                        "its object (not in the paper)")
+                   help="what the relabelling demonstrator regulates toward: its planned target (default), the "
+                        "force reference F* the rollout was given (a future-window mean), or the demonstration's "
+                        "instantaneous force, the error metric's F_ref; both of the last two fall to 0 where a "
+                        "demonstration dropped its object (not in the paper)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_closed_loop_samples)
 

@@ -37,7 +37,11 @@ target to a few tenths of a newton, so for a demonstration that held its
 object the two nearly agree; for one that dropped it F* falls to 0 after
 the drop and the expert opens the fingers where the planned target would
 keep squeezing, so such rollouts can be kept (no ``held_demos_only``) and
-teach the policy to let go when the reference does.
+teach the policy to let go when the reference does. With "demonstration" it
+regulates toward the demonstration's instantaneous contact force instead, the
+F_ref that the error metric measures against: F* is a mean over the next
+frames and runs ahead of it, so an expert chasing F* presses early on a
+rising force.
 
 The label is the demonstrator's *increment*, not "go to the demonstrator's
 pose": the demonstrator never drove the rollout, so its absolute command
@@ -63,8 +67,9 @@ from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstrati
 
 FORMAT = "reforce-closed-loop-samples"
 FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the reference d steps back
-# What the relabelling demonstrator regulates toward: its planned target profile, or the rollout's F*.
-EXPERT_FORCE_TARGETS = ("plan", "reference")
+# What the relabelling demonstrator regulates toward: its planned target profile, the rollout's F*,
+# or the demonstration's own instantaneous force (the error metric's F_ref).
+EXPERT_FORCE_TARGETS = ("plan", "reference", "demonstration")
 
 
 @dataclass(frozen=True)
@@ -73,7 +78,9 @@ class ExpertConfig:
 
     - ``gain_scale``: k, its integral force gain is k times the demonstrator's (1: its own);
     - ``force_target``: what it regulates toward, "plan" (the demonstrator's planned target
-      profile) or "reference" (the force reference F* the rollout was given);
+      profile), "reference" (the force reference F* the rollout was given: the future-window
+      mean, which runs ahead of the demonstration by about half its window) or "demonstration"
+      (the demonstration's instantaneous contact force, the F_ref the error metric compares with);
     - ``excess_gain_scale``: the gain's scale while the measured force exceeds the target
       (None: ``gain_scale`` both ways).
     """
@@ -92,9 +99,11 @@ class ExpertConfig:
             raise ValueError(f"unknown expert force target '{self.force_target}'; "
                              f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
 
-    def plan_for(self, plan, force_reference: np.ndarray):
-        """The demonstrator's ``plan`` as this expert runs it; ``force_reference`` [T, F] (N) is the
-        rollout's F*, the target for ``force_target`` "reference" (over its first T steps)."""
+    def plan_for(self, plan, force_reference: np.ndarray, demonstration_force: np.ndarray | None = None):
+        """The demonstrator's ``plan`` as this expert runs it. ``force_reference`` [T, F] (N) is the
+        rollout's F*, the target for ``force_target`` "reference"; ``demonstration_force`` [T, F] (N)
+        the demonstration's instantaneous force, the target for "demonstration" (over their first T
+        steps)."""
         from dataclasses import replace
 
         own_gain = np.asarray(plan.gain, dtype=np.float64)
@@ -102,10 +111,13 @@ class ExpertConfig:
             plan = replace(plan, excess_gain=own_gain * self.excess_gain_scale)
         if self.gain_scale != 1.0:
             plan = replace(plan, gain=own_gain * self.gain_scale)
-        if self.force_target == "reference":
+        if self.force_target != "plan":
+            wanted = force_reference if self.force_target == "reference" else demonstration_force
+            if wanted is None:
+                raise ValueError(f"an expert with force target '{self.force_target}' needs that force profile")
             target = np.array(plan.force_target, dtype=np.float64)
-            steps = min(len(target), len(force_reference))
-            target[:steps] = force_reference[:steps]
+            steps = min(len(target), len(wanted))
+            target[:steps] = np.asarray(wanted, dtype=np.float64)[:steps]
             plan = replace(plan, force_target=target)
         return plan
 
@@ -133,7 +145,8 @@ def relabel_rollout(scenario, trajectory, plan, spec,
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
-    expert_plan = expert.plan_for(plan, np.asarray(scenario.force_ref, dtype=np.float64))
+    expert_plan = expert.plan_for(plan, np.asarray(scenario.force_ref, dtype=np.float64),
+                                  np.asarray(scenario.force_metric_ref, dtype=np.float64))
     commands = demonstrator_commands(expert_plan, spec, 1.0 / scenario.control_rate_hz, force)
     n = commands.shape[0] - 1
     if n < 1 + lag:

@@ -103,6 +103,19 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
                                    step, atol=1e-9)
     with pytest.raises(ValueError, match="expert force target"):
         ExpertConfig(force_target="planned")
+    # Toward the demonstration's own instantaneous force (the metric's F_ref) the same holds with that
+    # force in place of F*; it is not F*, which runs ahead of it.
+    demonstration_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec,
+                                           expert=ExpertConfig(force_target="demonstration"))
+    demo = scenario.force_metric_ref
+    assert np.abs(demo[start + 1:end] - scenario.force_ref[start + 1:end]).max() > 1e-3
+    for j in np.flatnonzero(hand_spec.flexion_mask):
+        finger = hand_spec.joint_finger[j]
+        step = drawn.regulated.gain[finger] * dt * (demo[start + 1:end, finger] - target[start + 1:end, finger])
+        np.testing.assert_allclose(demonstration_labels.delta_q[start:end - 1, j]
+                                   - plan_labels.delta_q[start:end - 1, j], step, atol=1e-9)
+    with pytest.raises(ValueError, match="needs that force profile"):
+        ExpertConfig(force_target="demonstration").plan_for(drawn.regulated, scenario.force_ref)
 
 
 def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eval_records, short_config,
