@@ -54,10 +54,6 @@ class AdmittanceController(Controller):
         self.rule = AdmittanceRule(self.gains, spec.finger_joint_indices, spec.flexion_mask, 1.0 / control_rate_hz)
         self._previous_cmd: np.ndarray | None = None
 
-    def spawn(self) -> "AdmittanceController":
-        # Share the (read-only) kinematics model; copy only the law's state.
-        return AdmittanceController(self.spec, self.gains, 1.0 / self.rule.dt_s, self.max_step_rad, self.kinematics)
-
     def reset(self, q_initial: np.ndarray) -> None:
         self.reset_batch(np.asarray(q_initial, dtype=float)[None, :])
 
