@@ -497,11 +497,8 @@ def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int
     palm_home = np.asarray(family.placement.palm_position_m, dtype=float)
     failed, reason, recorded = False, "", n
     for t in range(n):
-        rec["q_obs"][t] = sim.q_obs()
-        rec["force"][t] = sim.force()
-        rec["force_true"][t] = sim.force_true()
-        rec["palm_pose"][t] = sim.palm_pose()
-        rec["object_pose"][t] = sim.object_pose()
+        sim.read_into(rec["q_obs"][t], rec["force"][t], rec["force_true"][t], rec["palm_pose"][t],
+                      rec["object_pose"][t])
         q_command = q_plan[t] if demonstrator is None else demonstrator.command(t, rec["force"][t])
         rec["q_cmd"][t] = q_command
         if t * sim.config.control_dt_s >= hold_start:
