@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def _eval(args) -> int:
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate, format_table, write_json
+    from reforce_core.evaluation.evaluate import EvalConfig, evaluate, format_table, format_timing, write_json
 
     config = EvalConfig(data=args.data, controllers=args.controllers, split=args.split, episodes=args.episodes,
                         suite=args.suite, seed=args.seed, checkpoint=args.checkpoint,
@@ -21,6 +21,7 @@ def _eval(args) -> int:
     n = len(results["dataset"]["evaluated_episodes"])
     print(f"suite {config.suite}, split {config.split}, {n} episodes, seed {config.seed}, data {config.data}")
     print(format_table(results))
+    print(format_timing(results))
     if args.json:
         print(f"wrote {write_json(results, args.json)}")
     if args.plots:

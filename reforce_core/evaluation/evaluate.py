@@ -190,9 +190,10 @@ def run_chunk(task: dict) -> dict:
     physics_s: dict = {}
     outcomes, curves = {}, {}
     for name, options in task["controllers"]:
-        started = time.process_time()
+        # Building the controller (once per worker: torch, the checkpoint) is start-up, not its rollouts.
         controller = _cached(("controller", name, json.dumps(options, sort_keys=True)),
                              lambda: make_controller(name, spec, **options))
+        started = time.process_time()
         trajectories = rollout_batch(controller, scenarios, spec, models)
         outcomes[name] = [score_rollout(name, scenario, trajectory, task["metric_force"]).to_dict()
                           for scenario, trajectory in zip(scenarios, trajectories)]
@@ -382,6 +383,18 @@ def format_table(results: dict) -> str:
         if results.get(key) is not None:
             lines.append(f"{key} = {results[key]:.3f}")
     return "\n".join(lines)
+
+
+def format_timing(results: dict) -> str:
+    """One line: the workers' CPU seconds for preparing the chunks and per controller, with the share
+    spent inside mj_step (the physics, which bounds how fast an evaluation can run)."""
+    cpu, physics = results.get("worker_cpu_s", {}), results.get("worker_physics_s", {})
+    parts = [f"prepare {cpu['prepare']:.1f} s"] if "prepare" in cpu else []
+    for name in results["controllers"]:
+        if name in cpu:
+            share = f" (mj_step {100.0 * physics[name] / cpu[name]:.0f} %)" if physics.get(name) and cpu[name] > 0 else ""
+            parts.append(f"{name} {cpu[name]:.1f} s{share}")
+    return "workers' CPU: " + ", ".join(parts)
 
 
 def write_json(results: dict, path: str | Path) -> Path:

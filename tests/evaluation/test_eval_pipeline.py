@@ -99,6 +99,11 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
                  "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "replay" in printed and "admittance" in printed and "E_F (N)" in printed
+    # Where the workers' time went, with the physics' share of each controller's.
+    import re
+    timing = next(line for line in printed.splitlines() if line.startswith("workers' CPU:"))
+    shares = [int(v) for v in re.findall(r"mj_step (\d+) %", timing)]
+    assert "prepare" in timing and len(shares) == 2 and all(0 < v <= 100 for v in shares)
     data = json.loads(out.read_text())
     assert "reforce_over_replay" in data and data["reforce_over_replay"] is None   # no reforce in this run
     assert (tmp_path / "plots" / "summary.png").stat().st_size > 1000
