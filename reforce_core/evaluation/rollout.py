@@ -110,8 +110,9 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
         if q_cmd.shape != (batch, n_joints):
             raise ValueError(f"{type(controller).__name__}.step_batch returned {q_cmd.shape}, not {(batch, n_joints)}")
         q_cmd_rec[:, t] = q_cmd
-        q_cmd = spec.clip(q_cmd)
+        # Checked before clipping: clipping would turn an infinite command into a joint limit.
         finite = np.isfinite(q_cmd).all(axis=1).tolist()
+        q_cmd = spec.clip(q_cmd)
         moves = palm_moves[:, t].tolist()
         for b in live:
             sim = sims[b]

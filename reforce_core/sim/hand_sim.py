@@ -122,7 +122,6 @@ class HandSim:
             self._palm_pos, self._palm_quat = self.data.mocap_pos[self._mocap_id], \
                 self.data.mocap_quat[self._mocap_id]
         self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
-        self._ctrl_scratch = np.zeros(spec.n_joints)
         self.reset()
 
     # ------------------------------------------------------------- control
@@ -144,10 +143,7 @@ class HandSim:
         q_cmd = np.asarray(q_cmd, dtype=float)
         if q_cmd.shape != (self.spec.n_joints,) or not np.isfinite(q_cmd).all():
             raise ValueError(f"q_cmd must be {self.spec.n_joints} finite joint angles")
-        clipped = self._ctrl_scratch
-        np.maximum(q_cmd, self.spec.lower, out=clipped)
-        np.minimum(clipped, self.spec.upper, out=clipped)
-        self.step_clipped(clipped)
+        self.step_clipped(self.spec.clip(q_cmd))
 
     def step_clipped(self, q_cmd: np.ndarray) -> None:
         """``step`` for a command the caller has already checked (finite, [J]) and clipped to the

@@ -111,7 +111,8 @@ def test_a_non_finite_command_fails_its_episode_only_and_commands_are_clipped(ev
     from reforce_core.controllers.replay import ReplayController
 
     class Faulty(ReplayController):
-        """Replay whose command for episode 1 turns NaN at step 25 and overshoots the limits for episode 0."""
+        """Replay whose command for episode 1 turns NaN at step 25, for episode 2 infinite at step 30, and
+        overshoots the limits for episode 0."""
 
         def reset_batch(self, q_initial):
             super().reset_batch(q_initial)
@@ -122,14 +123,17 @@ def test_a_non_finite_command_fails_its_episode_only_and_commands_are_clipped(ev
             out[0] = out[0] + 5.0
             if self.t == 25:
                 out[1, 3] = np.nan
+            if self.t == 30:
+                out[2, 0] = np.inf
             self.t += 1
             return out
 
     scenarios = [build_scenario(r, Perturbation(), short_config.sim_config, hand_spec) for r in eval_records[:3]]
     trajectories = rollout_batch(Faulty(hand_spec), scenarios, hand_spec)
-    assert [t.failed for t in trajectories] == [False, True, False]
+    assert [t.failed for t in trajectories] == [False, True, True]
     assert trajectories[1].failed_at_step == 25 and "not finite" in trajectories[1].failure_reason
-    assert trajectories[1].q_obs.shape[0] == 26 and trajectories[2].q_obs.shape[0] == eval_records[2].n_steps
+    assert trajectories[2].failed_at_step == 30 and "not finite" in trajectories[2].failure_reason
+    assert trajectories[1].q_obs.shape[0] == 26 and trajectories[0].q_obs.shape[0] == eval_records[0].n_steps
     # What the controller asked is recorded; what the hand got stayed within the limits.
     assert np.all(trajectories[0].q_cmd > hand_spec.upper)
     assert np.all(trajectories[0].q_obs <= hand_spec.upper + 0.02)
