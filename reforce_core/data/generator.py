@@ -289,7 +289,9 @@ class ForceRegulatedPlan:
     opens after the release; gain [F] (rad/(N·s)): the integral gain of each finger's force law;
     contact_time_s [F]: when each finger switches from its approach to force regulation;
     excess_gain [F] (rad/(N·s)) or None: the gain while the measured force exceeds the target
-    (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``).
+    (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``);
+    max_step_rad: the largest change of a finger's regulation coordinate per control step
+    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it).
     """
 
     times: np.ndarray
@@ -299,6 +301,7 @@ class ForceRegulatedPlan:
     gain: np.ndarray
     contact_time_s: np.ndarray
     excess_gain: np.ndarray | None = None
+    max_step_rad: float = MAX_REGULATION_STEP_RAD
 
 
 class ForceRegulatedDemonstrator:
@@ -331,7 +334,7 @@ class ForceRegulatedDemonstrator:
         self.frozen_pose[approaching] = plan.q_approach[t, approaching]
         error = plan.force_target[t] - measured_force
         gain = plan.gain if plan.excess_gain is None else np.where(error < 0, plan.excess_gain, plan.gain)
-        step = np.clip(self.dt * gain * error, -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+        step = np.clip(self.dt * gain * error, -plan.max_step_rad, plan.max_step_rad)
         regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
         self.regulation = np.where(self.engaged, regulated, self.regulation)
         offset = (self.regulation - plan.retreat[t])[self._joint_finger]

@@ -151,6 +151,10 @@ def register(sub) -> None:
     c.add_argument("--expert-excess-gain-scale", type=float, default=None,
                    help="the gain's scale while the measured force exceeds the target (default: "
                         "--expert-gain-scale); a larger one backs off an excess harder than it closes a deficit")
+    c.add_argument("--expert-max-step", type=float, default=None,
+                   help="largest change (rad) of a finger's force-regulation coordinate per control step for the "
+                        "relabelling demonstrator (default: the demonstrator's 0.02; the tracker's own bound is "
+                        "0.088): a larger one lets the expert back off a large excess faster (not in the paper)")
     c.add_argument("--expert-force-target", choices=list(EXPERT_FORCE_TARGETS), default="plan",
                    help="what the relabelling demonstrator regulates toward: its planned target (default), the "
                         "force reference F* the rollout was given (a future-window mean), or the demonstration's "
@@ -198,7 +202,7 @@ def _closed_loop_samples(args) -> int:
                          reference_history_frames=args.reference_history_frames,
                          held_demos_only=args.held_demos_only, label_timing=args.label_timing,
                          expert=ExpertConfig(args.expert_gain_scale, args.expert_force_target,
-                                             args.expert_excess_gain_scale)),
+                                             args.expert_excess_gain_scale, args.expert_max_step)),
         args.out, progress=not args.quiet)
     skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
                if summary["held_demos_only"] else "")

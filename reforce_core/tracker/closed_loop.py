@@ -82,15 +82,20 @@ class ExpertConfig:
       mean, which runs ahead of the demonstration by about half its window) or "demonstration"
       (the demonstration's instantaneous contact force, the F_ref the error metric compares with);
     - ``excess_gain_scale``: the gain's scale while the measured force exceeds the target
-      (None: ``gain_scale`` both ways).
+      (None: ``gain_scale`` both ways);
+    - ``max_step_rad``: the largest change of a finger's regulation coordinate per control step
+      (None: the demonstrator's, ``data.generator.MAX_REGULATION_STEP_RAD`` = 0.02 rad). The
+      demonstrator's bound caps how fast any gain can back off a large excess (2 rad/s); the
+      tracker's own bound on a joint update is 0.088 rad per step.
     """
 
     gain_scale: float = 1.0
     force_target: str = "plan"
     excess_gain_scale: float | None = None
+    max_step_rad: float | None = None
 
     def __post_init__(self):
-        for name in ("gain_scale", "excess_gain_scale"):
+        for name in ("gain_scale", "excess_gain_scale", "max_step_rad"):
             value = getattr(self, name)
             if (value is not None or name == "gain_scale") and not (
                     isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -111,6 +116,8 @@ class ExpertConfig:
             plan = replace(plan, excess_gain=own_gain * self.excess_gain_scale)
         if self.gain_scale != 1.0:
             plan = replace(plan, gain=own_gain * self.gain_scale)
+        if self.max_step_rad is not None:
+            plan = replace(plan, max_step_rad=float(self.max_step_rad))
         if self.force_target != "plan":
             wanted = force_reference if self.force_target == "reference" else demonstration_force
             if wanted is None:

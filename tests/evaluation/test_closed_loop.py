@@ -137,6 +137,27 @@ def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eva
     assert plan.excess_gain is None   # the plan given is left as it was
 
 
+def test_an_expert_with_a_larger_step_bound_backs_off_a_large_excess_faster(eval_records, short_config, hand_spec):
+    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+
+    record = eval_records[1]
+    plan = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec).regulated
+    dt = 1.0 / record.control_rate_hz
+    start = int(plan.times.searchsorted(record.params["plan"]["timeline_s"]["squeeze_end"]))   # the hold
+    flexion = np.flatnonzero(hand_spec.flexion_mask)
+    measured = np.asarray(record.force, dtype=np.float64).copy()
+    measured[start:start + 5] = plan.force_target[start:start + 5] + 1000.0   # an excess no gain answers in time
+    for max_step, expected in ((None, MAX_REGULATION_STEP_RAD), (0.06, 0.06)):
+        expert_plan = ExpertConfig(gain_scale=2.0, max_step_rad=max_step).plan_for(plan, measured)
+        commands = demonstrator_commands(expert_plan, hand_spec, dt, measured)
+        steps = np.diff(commands[start - 1:start + 5], axis=0)[:, flexion]
+        # Each flexion joint opens by the bound per step (unless a joint limit stops it first).
+        at_limit = np.isclose(commands[start:start + 5][:, flexion], hand_spec.lower[flexion])
+        np.testing.assert_allclose(np.where(at_limit, -expected, steps), -expected, atol=1e-9)
+        assert not at_limit[0].all()
+    assert plan.max_step_rad == MAX_REGULATION_STEP_RAD   # the plan given is left as it was
+
+
 def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
     record = copy.deepcopy(eval_records[0])
     record.params["plan"]["fingers"][0]["force_gain_rad_per_ns"] += 0.1
@@ -180,9 +201,10 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     with pytest.raises(ValueError, match="--label-timing"):
         load_closed_loop_samples(out, hand_spec, label_timing="response")
     # The expert's settings are recorded with the samples; bad ones are refused before any rollout.
-    assert summary["expert"] == {"gain_scale": 1.0, "force_target": "plan", "excess_gain_scale": None}
+    assert summary["expert"] == {"gain_scale": 1.0, "force_target": "plan", "excess_gain_scale": None,
+                                 "max_step_rad": None}
     for bad, match in (({"gain_scale": 0.0}, "gain_scale"), ({"gain_scale": float("inf")}, "gain_scale"),
-                       ({"excess_gain_scale": -1.0}, "excess_gain_scale"),
+                       ({"excess_gain_scale": -1.0}, "excess_gain_scale"), ({"max_step_rad": 0.0}, "max_step_rad"),
                        ({"force_target": "target"}, "expert force target")):
         with pytest.raises(ValueError, match=match):
             ExpertConfig(**bad)
