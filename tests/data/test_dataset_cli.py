@@ -89,3 +89,18 @@ def test_inspect_truncated_shard_is_one_line(tmp_path, yaml_config, capsys):
     assert main(["inspect-data", str(out)]) == 2
     line = _error_line(capsys)
     assert shard_file_name(1) in line and "damaged" in line
+
+
+def test_the_shipped_held_out_config_puts_every_family_in_the_test_split():
+    """config/datasets/heldout_test.yaml (the paper-scale evaluation set) changes only the split."""
+    from dataclasses import asdict
+
+    from reforce_core.data.cli import load_config_file
+    from reforce_core.data.generator import GeneratorConfig
+    from reforce_core.data.splits import split_of_family
+    from reforce_core.paths import shipped_dir
+
+    config = GeneratorConfig.from_dict(load_config_file(shipped_dir("config") / "datasets" / "heldout_test.yaml"))
+    assert {split_of_family(family, config.split_seed, config.split_fractions) for family in range(500)} == {"test"}
+    changed = {k for k, v in asdict(config).items() if v != asdict(GeneratorConfig())[k]}
+    assert changed == {"split_fractions"}
