@@ -291,8 +291,8 @@ def demonstration_summary(rows: list[dict]) -> dict:
             "mean_active_fingers": float(np.mean([r["active_fingers"] for r in rows])) if rows else float("nan")}
 
 
-def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> float | None:
-    """E_F(numerator) / E_F(denominator) over the episodes both completed (equal weights)."""
+def _paired_errors(outcomes: list[EpisodeOutcome], numerator: str, denominator: str):
+    """Per-episode E_F (N) of two controllers on the episodes both completed, as two aligned arrays."""
     by = {}
     for o in outcomes:
         if not o.failed:
@@ -302,8 +302,42 @@ def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: st
     common = sorted(set(by[numerator]) & set(by[denominator]))
     if not common:
         return None
-    den = float(np.mean([by[denominator][i] for i in common]))
-    return float(np.mean([by[numerator][i] for i in common])) / den if den > 0 else None
+    return (np.array([by[numerator][i] for i in common], dtype=float),
+            np.array([by[denominator][i] for i in common], dtype=float))
+
+
+def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> float | None:
+    """E_F(numerator) / E_F(denominator) over the episodes both completed (equal weights)."""
+    errors = _paired_errors(outcomes, numerator, denominator)
+    if errors is None:
+        return None
+    num, den = errors
+    return float(num.mean()) / float(den.mean()) if den.mean() > 0 else None
+
+
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def paired_ratio_interval(outcomes: list[EpisodeOutcome], numerator: str, denominator: str,
+                          level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
+                          seed: int = 0) -> list[float] | None:
+    """[low, high]: the ``level`` percentile interval of ``paired_ratio`` under a paired bootstrap
+    (episodes drawn with replacement, each keeping both controllers' errors), seeded, so that a
+    reader sees how far the ratio of a few hundred closed-loop episodes can be trusted."""
+    errors = _paired_errors(outcomes, numerator, denominator)
+    if errors is None or not errors[1].mean() > 0:
+        return None
+    num, den = errors
+    rng = np.random.default_rng(seed)
+    ratios = []
+    for start in range(0, resamples, 200):   # in blocks: [200, episodes] indices at a time
+        picks = rng.integers(0, len(num), (min(200, resamples - start), len(num)))
+        den_means = den[picks].mean(axis=1)
+        ratios.append(num[picks].mean(axis=1) / np.where(den_means > 0, den_means, np.nan))
+    ratios = np.concatenate(ratios)
+    tail = 100.0 * (1.0 - level) / 2.0
+    low, high = np.nanpercentile(ratios, [tail, 100.0 - tail])
+    return [float(low), float(high)]
 
 
 def evaluate(config: EvalConfig, progress: bool = True) -> dict:
@@ -358,6 +392,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "admittance_gains": options.get("admittance", {}).get("gains"),
         "reforce_over_replay": paired_ratio(outcomes, "reforce", "replay"),
         "reforce_over_admittance": paired_ratio(outcomes, "reforce", "admittance"),
+        "reforce_over_replay_ci95": paired_ratio_interval(outcomes, "reforce", "replay"),
+        "reforce_over_admittance_ci95": paired_ratio_interval(outcomes, "reforce", "admittance"),
         "controllers": summaries,
         "demonstration": demonstration_summary([row for r in chunk_results for row in r["demonstrations"]]),
         "worker_cpu_s": cpu_s,
@@ -381,7 +417,10 @@ def format_table(results: dict) -> str:
                  f"{d['severe_missing_contact']:>8} {d['mean_active_fingers']:>8.2f} {'':>8}")
     for key in ("reforce_over_replay", "reforce_over_admittance"):
         if results.get(key) is not None:
-            lines.append(f"{key} = {results[key]:.3f}")
+            interval = results.get(f"{key}_ci95")
+            spread = (f"  (95 % paired bootstrap over episodes: {interval[0]:.3f}–{interval[1]:.3f})"
+                      if interval else "")
+            lines.append(f"{key} = {results[key]:.3f}{spread}")
     return "\n".join(lines)
 
 

@@ -82,3 +82,33 @@ def test_summary_counts_failed_simulations_without_averaging_them():
     assert summary["sim_failed_episodes"] == [{"episode_index": 2, "seed": 5, "perturbation": "stiffness",
                                                "failed_at_step": 6, "reason": "diverged"}]
     assert summary["mean_active_fingers"] == pytest.approx(5.0)
+
+
+def test_paired_ratio_and_its_bootstrap_interval():
+    from reforce_core.evaluation.evaluate import paired_ratio, paired_ratio_interval
+
+    def pair(errors_a, errors_b):
+        return ([_outcome(e, 10, controller="a", episode_index=i) for i, e in enumerate(errors_a)] +
+                [_outcome(e, 10, controller="b", episode_index=i) for i, e in enumerate(errors_b)])
+
+    # Every episode at the same ratio: every resample gives it, so the interval is that point.
+    same = pair([0.05, 0.1, 0.4, 0.2], [0.1, 0.2, 0.8, 0.4])
+    assert paired_ratio(same, "a", "b") == pytest.approx(0.5)
+    assert paired_ratio_interval(same, "a", "b") == pytest.approx([0.5, 0.5])
+    # Ratios that vary: an interval around the ratio of means, narrower with more episodes,
+    # and the same for the same seed.
+    rng = np.random.default_rng(3)
+    den = rng.uniform(0.05, 0.5, 400)
+    num = den * rng.uniform(0.5, 1.2, 400)
+    few, many = pair(num[:40], den[:40]), pair(num, den)
+    low, high = paired_ratio_interval(many, "a", "b")
+    assert low < paired_ratio(many, "a", "b") < high
+    few_low, few_high = paired_ratio_interval(few, "a", "b")
+    assert few_high - few_low > high - low
+    assert paired_ratio_interval(many, "a", "b") == [low, high]
+    # Only the episodes both completed count; no common episode: no ratio, no interval.
+    failed = pair([0.1, 0.2], [0.2, 0.4]) + [_outcome(None, 3, controller="a", episode_index=5, failed=True),
+                                             _outcome(9.0, 10, controller="b", episode_index=5)]
+    assert paired_ratio(failed, "a", "b") == pytest.approx(0.5)
+    assert paired_ratio_interval(failed, "a", "b") == pytest.approx([0.5, 0.5])
+    assert paired_ratio_interval(pair([0.1], [0.2]), "a", "missing") is None

@@ -32,6 +32,8 @@ def test_results_hold_the_paper_metrics_and_ratios(inline_results, hand_spec):
     if r["controllers"]["replay"]["sim_failed"] == r["controllers"]["reforce"]["sim_failed"] == 0:
         assert r["reforce_over_replay"] == pytest.approx(reforce / replay)
     assert r["reforce_over_admittance"] is not None
+    low, high = r["reforce_over_admittance_ci95"]
+    assert low <= r["reforce_over_admittance"] <= high
     # one episode's curves for all three controllers, for the plots
     (curves,) = r["curves"].values()
     assert set(curves) == {"replay", "admittance", "reforce"}
