@@ -24,19 +24,22 @@ train() {  # train OUT [extra flags...]: one training run, skipped when OUT/trac
 }
 
 rollouts() {  # rollouts CHECKPOINT OUT EPISODES SEED: one DAgger round's closed-loop samples
-  # The expert: the re-created demonstrator with twice its force gain, regulating toward the
-  # rollout's force reference (so rollouts of demonstrations that dropped their object stay in).
+  # The expert: the re-created demonstrator with twice its force gain (four times while the force
+  # exceeds the target), regulating toward the rollout's force reference (so rollouts of
+  # demonstrations that dropped their object stay in), and allowed to move a finger by up to the
+  # tracker's own bound per step, 0.088 rad, instead of the demonstrator's 0.02.
   [ -f "$2" ] || $REFORCE closed-loop-samples --data "$DATA" --checkpoint "$1" --out "$2" \
     --episodes "$3" --seed "$4" --workers 2 --label-timing response \
-    --expert-gain-scale 2 --expert-force-target reference
+    --expert-gain-scale 2 --expert-excess-gain-scale 4 --expert-max-step 0.088 --expert-force-target reference
 }
 
 $REFORCE gen-data --episodes 6000 --out "$DATA" --workers 2 --seed 0
 
 train "$RUNS/r1_bc"                                                # behaviour cloning
-rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/r1_f2.npz" 1500 1
-train "$RUNS/f2_r2" --lr-schedule cosine --closed-loop-samples "$LOOPS/r1_f2.npz"
-rollouts "$RUNS/f2_r2/tracker.pt" "$LOOPS/r2_seed2_f2.npz" 1500 2
-train "$RUNS/f2_r3" --lr-schedule cosine --closed-loop-fraction 0.4 \
-  --closed-loop-samples "$LOOPS/r1_f2.npz" "$LOOPS/r2_seed2_f2.npz"
-echo "done: $RUNS/f2_r3/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/m9_1.npz" 1500 1
+train "$RUNS/m9_r2" --lr-schedule cosine --closed-loop-samples "$LOOPS/m9_1.npz"
+rollouts "$RUNS/m9_r2/tracker.pt" "$LOOPS/m9_2.npz" 1500 2
+# The last stage was trained with seeds 0 and 1 and the better on the validation split ships (seed 1).
+train "$RUNS/m9_r3_seed1" --seed 1 --lr-schedule cosine --closed-loop-fraction 0.4 \
+  --closed-loop-samples "$LOOPS/m9_1.npz" "$LOOPS/m9_2.npz"
+echo "done: $RUNS/m9_r3_seed1/tracker.pt (copy it to models/reforce_default.pt to ship it)"
