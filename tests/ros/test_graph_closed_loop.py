@@ -66,10 +66,11 @@ def runs(tracker_checkpoint, tmp_path_factory):
 def test_tracker_closes_the_loop_against_the_driver(runs):
     scene = load_scene(default_bag())
     n_frames = scene.demo_force_n.shape[0]
-    for name, (run, codes, _) in runs.items():
+    for name, (run, codes, log_tail) in runs.items():
         assert set(codes.values()) == {0}, (name, codes)
         # The loop ran: commands at the control rate for most of the bag, and fingers touched.
-        assert run["command_t_s"].size > 0.5 * n_frames, name
+        assert run["command_t_s"].size > 0.5 * n_frames, \
+            f"{name}: {run['command_t_s'].size} commands recorded for {n_frames} frames; its log:\n{log_tail}"
         assert np.max(run["force_n"]) > 0.3, name
         # The commands moved the hand: the driver's joints follow them.
         assert np.ptp(run["command_rad"], axis=0).max() > 0.1, name
