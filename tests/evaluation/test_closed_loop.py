@@ -259,3 +259,21 @@ def test_held_demos_only_skips_rollouts_of_demonstrations_that_dropped_their_obj
     assert summaries[False]["episodes_kept"] == len(train) and summaries[False]["skipped_dropped_demos"] == 0
     assert summaries[True]["episodes_kept"] == len(train) - 1 and summaries[True]["skipped_dropped_demos"] == 1
     assert summaries[True]["samples"] == summaries[False]["samples"] - (train[0].n_steps - 1)
+
+
+def test_closed_loop_samples_cli_passes_the_expert_flags_through(eval_dataset, tiny_checkpoint, hand_spec,
+                                                                 tmp_path, capsys):
+    from reforce_core.cli import main
+
+    out = tmp_path / "cli.npz"
+    assert main(["closed-loop-samples", "--data", str(eval_dataset), "--checkpoint", str(tiny_checkpoint),
+                 "--out", str(out), "--episodes", "1", "--expert-gain-scale", "2", "--expert-excess-gain-scale",
+                 "4", "--expert-max-step", "0.088", "--expert-force-target", "reference", "--quiet"]) == 0
+    _, summary = load_closed_loop_samples(out, hand_spec)
+    assert summary["expert"] == {"gain_scale": 2.0, "force_target": "reference", "excess_gain_scale": 4.0,
+                                 "max_step_rad": 0.088}
+    capsys.readouterr()
+    assert main(["closed-loop-samples", "--data", str(eval_dataset), "--checkpoint", str(tiny_checkpoint),
+                 "--out", str(tmp_path / "bad.npz"), "--episodes", "1", "--expert-max-step", "0", "--quiet"]) == 2
+    assert "max_step_rad" in capsys.readouterr().err
+    assert not (tmp_path / "bad.npz").exists()
