@@ -56,9 +56,10 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     from reforce_core.evaluation.evaluate import BACKENDS
+    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
     from reforce_core.tracker.closed_loop import EXPERT_FORCE_TARGETS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
-                                             LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES)
+                                             LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES, PolicyConfig)
 
     p = sub.add_parser("train", help="train the ReForce force tracker on a dataset",
                        description="Behaviour-cloning training of the ReForce tracker (paper defaults: AdamW "
@@ -153,8 +154,9 @@ def register(sub) -> None:
                         "--expert-gain-scale); a larger one backs off an excess harder than it closes a deficit")
     c.add_argument("--expert-max-step", type=float, default=None,
                    help="largest change (rad) of a finger's force-regulation coordinate per control step for the "
-                        "relabelling demonstrator (default: the demonstrator's 0.02; the tracker's own bound is "
-                        "0.088): a larger one lets the expert back off a large excess faster (not in the paper)")
+                        f"relabelling demonstrator (default: the demonstrator's {MAX_REGULATION_STEP_RAD}; the "
+                        f"tracker's own bound is {PolicyConfig().max_joint_update_rad}): a larger one lets the "
+                        "expert back off a large excess faster (not in the paper)")
     c.add_argument("--expert-force-target", choices=list(EXPERT_FORCE_TARGETS), default="plan",
                    help="what the relabelling demonstrator regulates toward: its planned target (default), the "
                         "force reference F* the rollout was given (a future-window mean), or the demonstration's "
