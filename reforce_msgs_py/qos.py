@@ -16,6 +16,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 SENSOR_DEPTH = 5
 """History depth of sensor streams, messages (as ``qos_profile_sensor_data``)."""
+RECORDING_DEPTH = 1000
+"""History depth of recording subscriptions, messages (10 s of a 100 Hz stream)."""
 
 
 def _volatile_keep_last(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
@@ -77,3 +79,15 @@ def clock_publisher_qos() -> QoSProfile:
     and only the newest time matters.
     """
     return _volatile_keep_last(1, ReliabilityPolicy.RELIABLE)
+
+
+def recording_qos() -> QoSProfile:
+    """Recorders and monitors (test probes, loggers): best effort, keep last 1000, volatile.
+
+    Best effort matches every publisher of the contract, reliable or not. The
+    deep history is the difference from the control-loop subscriptions: a
+    recorder must keep every sample that arrives even when it falls behind,
+    where a controller wants only the newest (``command_subscription_qos``
+    keeps 1, so a reader that is late by one period loses a command).
+    """
+    return _volatile_keep_last(RECORDING_DEPTH, ReliabilityPolicy.BEST_EFFORT)

@@ -58,6 +58,15 @@ def test_command_profiles():
     assert pub.durability == sub.durability == DurabilityPolicy.VOLATILE
 
 
+def test_recording_profile_matches_every_publisher_and_keeps_a_deep_history():
+    rec = qos.recording_qos()
+    assert (rec.reliability, rec.history, rec.depth) == (ReliabilityPolicy.BEST_EFFORT, HistoryPolicy.KEEP_LAST,
+                                                         qos.RECORDING_DEPTH)
+    assert rec.depth >= 100 * qos.command_subscription_qos().depth
+    for publisher in (qos.sensor_qos(), qos.command_publisher_qos(), qos.clock_publisher_qos()):
+        assert qos_check_compatible(publisher, rec)[0] == QoSCompatibility.OK
+
+
 def test_profiles_are_fresh_objects():
     a = qos.sensor_qos()
     a.depth = 50

@@ -136,32 +136,35 @@ def wait_until(condition, timeout_s: float, what: str, period_s: float = 0.05) -
 
 
 class Recorder:
-    """Records validated messages of the graph's topics on a probe, with arrival times (``Probe.now_s``)."""
+    """Records validated messages of the graph's topics on a probe, with arrival times (``Probe.now_s``).
+
+    ``topics``: {key: (message type, topic, reader)}; default: the graph's five streams."""
 
     def __init__(self, probe: Probe, spec, topics=None):
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float32MultiArray
 
         from reforce_msgs_py.conversions import force_msg_to_array, joint_state_to_array
-        from reforce_msgs_py.qos import command_subscription_qos, sensor_qos
+        from reforce_msgs_py.qos import recording_qos
         from reforce_msgs_py.topics import DEFAULT_TOPICS
 
         self.probe, self.spec = probe, spec
         self.rows: dict[str, list] = {}
         self.raw: dict[str, list] = {}
         topics = topics or {
-            "force": (Float32MultiArray, DEFAULT_TOPICS.xhand_fingertip_force, force_msg_to_array, sensor_qos()),
-            "joints": (JointState, DEFAULT_TOPICS.xhand_joint_states, joint_state_to_array, sensor_qos()),
-            "command": (JointState, DEFAULT_TOPICS.xhand_joint_command, joint_state_to_array,
-                        command_subscription_qos()),
-            "reference": (JointState, DEFAULT_TOPICS.reference_joint_states, joint_state_to_array, sensor_qos()),
-            "reference_force": (Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force, force_msg_to_array,
-                                sensor_qos()),
+            "force": (Float32MultiArray, DEFAULT_TOPICS.xhand_fingertip_force, force_msg_to_array),
+            "joints": (JointState, DEFAULT_TOPICS.xhand_joint_states, joint_state_to_array),
+            "command": (JointState, DEFAULT_TOPICS.xhand_joint_command, joint_state_to_array),
+            "reference": (JointState, DEFAULT_TOPICS.reference_joint_states, joint_state_to_array),
+            "reference_force": (Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force, force_msg_to_array),
         }
-        for key, (msg_type, topic, reader, qos) in topics.items():
+        # A deep best-effort history: the probe shares 2 cores with the graph and may fall behind; with
+        # the control loop's own depth-1 command profile it would lose commands that were sent.
+        for key, (msg_type, topic, reader) in topics.items():
             self.rows[key] = []
             self.raw[key] = []
-            probe.node.create_subscription(msg_type, topic, lambda m, k=key, r=reader: self._on(k, r, m), qos)
+            probe.node.create_subscription(msg_type, topic, lambda m, k=key, r=reader: self._on(k, r, m),
+                                           recording_qos())
 
     def _on(self, key, reader, msg) -> None:
         t = self.probe.now_s()

@@ -15,6 +15,7 @@ import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 
 from reforce_core.sim.scene_file import load_scene
+from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.demo import default_bag, score_recording
 from reforce_core.hand import load_hand_spec
 
@@ -37,6 +38,10 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
         driver.wait_for_log("simulating")
         control.wait_for_log("controller at")
         wait_until(lambda: recorder.count("joints") > 20, 60, "joint states from the driver")
+        # Commands published before this probe has discovered the controller's publisher are lost
+        # to it (volatile durability); on a loaded machine discovery can take seconds.
+        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_command) > 0, 60,
+                   "the controller's command publisher")
         player = NodeProcess("reference_player_node", domain, log_dir,
                              {"bag": str(bag), "start_delay_s": 1.0, "use_sim_time": True})
         processes.append(player)
