@@ -55,8 +55,8 @@ def _train(args) -> int:
 
 
 def register(sub) -> None:
-    from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.tracker.closed_loop import EXPERT_FORCE_TARGETS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
                                              LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES, PolicyConfig)
