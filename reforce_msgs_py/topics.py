@@ -9,8 +9,15 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, fields
 
+GLOVE_SKELETON = "/manus/skeleton"
+"""Raw glove hand skeleton, geometry_msgs/PoseArray of the Manus publisher's 25 nodes, input of glove_node."""
 HUMAN_HAND_KEYPOINTS = "/human/hand_keypoints"
-"""Glove hand pose, input of retarget_node (message layout fixed with the glove/retarget nodes)."""
+"""Human hand keypoints, geometry_msgs/PoseArray of 21 positions (m, MediaPipe order, hand frame of
+reforce_core.retarget.keypoints), stamped when the glove sampled them; output of glove_node."""
+HUMAN_WRIST_POSE = "/human/wrist_pose"
+"""Operator wrist pose for the arm, m and unit quaternion, geometry_msgs/PoseStamped; output of glove_node."""
+HUMAN_FSR_COUNTS = "/human/fsr_counts"
+"""Raw FSR readings, ADC counts per fingertip in finger order, std_msgs/Int32MultiArray; output of fsr_node."""
 HUMAN_FINGERTIP_FORCE = "/human/fingertip_force"
 """Operator's fingertip normal forces from the glove FSRs, N, std_msgs/Float32MultiArray in finger order."""
 REFERENCE_JOINT_STATES = "/reforce/reference/joint_states"
@@ -35,7 +42,10 @@ _NAME = re.compile(r"^(~/|/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 class Topics:
     """The topic names one graph uses; the defaults are the module constants."""
 
+    glove_skeleton: str = GLOVE_SKELETON
     human_hand_keypoints: str = HUMAN_HAND_KEYPOINTS
+    human_wrist_pose: str = HUMAN_WRIST_POSE
+    human_fsr_counts: str = HUMAN_FSR_COUNTS
     human_fingertip_force: str = HUMAN_FINGERTIP_FORCE
     reference_joint_states: str = REFERENCE_JOINT_STATES
     reference_fingertip_force: str = REFERENCE_FINGERTIP_FORCE

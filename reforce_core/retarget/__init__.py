@@ -1,0 +1,1 @@
+"""Kinematic retargeting: human hand keypoints -> XHand joint reference q*."""
