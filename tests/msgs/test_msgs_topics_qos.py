@@ -19,7 +19,10 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 
 def test_default_topic_names():
     assert dataclasses.asdict(DEFAULT_TOPICS) == {
+        "glove_skeleton": "/manus/skeleton",
         "human_hand_keypoints": "/human/hand_keypoints",
+        "human_wrist_pose": "/human/wrist_pose",
+        "human_fsr_counts": "/human/fsr_counts",
         "human_fingertip_force": "/human/fingertip_force",
         "reference_joint_states": "/reforce/reference/joint_states",
         "reference_fingertip_force": "/reforce/reference/fingertip_force",
