@@ -25,8 +25,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-ADC_MAX_COUNTS = 4095
-"""Full scale of the glove's 12-bit ADC (counts)."""
+from reforce_core.human.fsr_protocol import ADC_MAX_COUNTS
 
 
 @dataclass(frozen=True)
