@@ -1,8 +1,10 @@
-"""Hand kinematics with Pinocchio: fingertip positions and Jacobians.
+"""Hand kinematics with Pinocchio: fingertip and frame positions and Jacobians.
 
 Joint vectors are in HandSpec order (radians); positions are in metres in the
-hand's base frame (``HandSpec.base_frame``). Pinocchio orders joints its own
-way, so every call maps by name.
+hand's base frame (``HandSpec.base_frame``, the URDF root) unless a method says
+otherwise. Pinocchio orders joints its own way, so every call maps by name.
+Frames here are Pinocchio frames: every URDF link and joint has one (a joint's
+frame sits at its origin), and ``add_point_frame`` adds points fixed on a link.
 """
 from __future__ import annotations
 
@@ -31,6 +33,52 @@ class HandKinematics:
         if any(fid >= self.model.nframes for fid in self._tip_ids):
             raise ValueError(f"URDF {spec.urdf_path} lacks one of the tip frames {spec.tip_frames}")
         self._frame_jacobians = np.zeros((spec.n_fingers, 6, self.model.nv))   # scratch of fingertip_jacobians
+
+    # ------------------------------------------------------------- frames
+    def frame_id(self, name: str) -> int:
+        """Pinocchio id of frame ``name`` (a URDF link, a URDF joint or an added point frame)."""
+        if not self.model.existFrame(name):
+            raise ValueError(f"hand {self.spec.name} has no frame '{name}'")
+        return self.model.getFrameId(name)
+
+    def add_point_frame(self, name: str, anchor_frame: str, offset: np.ndarray) -> int:
+        """Add a frame ``name`` rigidly attached to ``anchor_frame``, at ``offset`` (m, in the anchor
+        frame's axes) from it; return its id. The point moves with the anchor's link."""
+        if self.model.existFrame(name):
+            raise ValueError(f"hand {self.spec.name} already has a frame '{name}'")
+        anchor = self.model.frames[self.frame_id(anchor_frame)]
+        placement = anchor.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float).reshape(3))
+        frame = pin.Frame(name, anchor.parentJoint, self.frame_id(anchor_frame), placement, pin.FrameType.OP_FRAME)
+        frame_id = self.model.addFrame(frame)
+        self.data = self.model.createData()
+        return frame_id
+
+    def fixed_frame_transform(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(R, t)`` of frame ``name`` in the base frame (rotation, translation m) for a frame that
+        no joint moves (the palm frame, say); raise ValueError for a frame on a moving link."""
+        frame = self.model.frames[self.frame_id(name)]
+        if frame.parentJoint != 0:
+            raise ValueError(f"frame '{name}' moves with joint {self.model.names[frame.parentJoint]}; not a fixed frame")
+        # Frames on the universe joint are placed relative to the base: their placement is absolute.
+        return np.array(frame.placement.rotation), np.array(frame.placement.translation)
+
+    def frame_positions(self, q: np.ndarray, frame_ids) -> np.ndarray:
+        """Positions ``[K, 3]`` (m, base frame) of the frames ``frame_ids`` for joints ``q`` (rad)."""
+        pin.framesForwardKinematics(self.model, self.data, self._pin_q(q))
+        return np.array([self.data.oMf[int(fid)].translation for fid in frame_ids]).reshape(-1, 3)
+
+    def frame_positions_and_jacobians(self, q: np.ndarray, frame_ids) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``[K, 3]`` (m) and linear Jacobians ``[K, 3, n_joints]`` (m/rad, HandSpec joint
+        order) of the frames ``frame_ids``, both in the base frame, from one kinematics pass."""
+        pin.computeJointJacobians(self.model, self.data, self._pin_q(q))
+        pin.updateFramePlacements(self.model, self.data)
+        positions = np.empty((len(frame_ids), 3))
+        jacobians = np.empty((len(frame_ids), 3, self.spec.n_joints))
+        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k, fid in enumerate(map(int, frame_ids)):
+            positions[k] = self.data.oMf[fid].translation
+            jacobians[k] = pin.getFrameJacobian(self.model, self.data, fid, world)[:3, self._v_index]
+        return positions, jacobians
 
     def _pin_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)

@@ -1,0 +1,128 @@
+"""Retargeter: human hand keypoints (m, hand frame) -> joint reference q* (rad, in limits).
+
+Built by ``RetargetConfig.build(spec)``. Each call rotates the keypoints by the config's
+operator-to-hand rotation, turns them into the objective's target vectors, and solves a
+box-constrained Levenberg-Marquardt problem warm-started from the previous frame's solution,
+with a small pull toward it; an optional first-order low-pass filter smooths the output.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from reforce_core.hand import HandSpec
+from reforce_core.retarget.filter import LowPassFilter
+from reforce_core.retarget.keypoints import FINGERTIPS, WRIST, check_keypoints
+from reforce_core.retarget.objectives import DexPilotObjective, VectorObjective
+from reforce_core.retarget.robot_keypoints import RobotKeypointModel
+from reforce_core.retarget.solver import BoxLevenbergMarquardt
+
+if TYPE_CHECKING:
+    from reforce_core.retarget.config import RetargetConfig
+
+
+class Retargeter:
+    """Stateful retargeter of one hand (warm start, filter, pinch state); not thread-safe."""
+
+    def __init__(self, config: "RetargetConfig", spec: HandSpec):
+        self.config = config
+        self.spec = spec
+        self.model = RobotKeypointModel(spec)
+        self.operator_to_hand = np.array(config.operator_to_hand_rotation)
+        self._finger_scaling = np.array(config.finger_scaling)
+        weights = np.array(config.finger_weights)
+        if config.objective == "vector":
+            self.objective = VectorObjective(self._finger_scaling, weights)
+        else:
+            self.objective = DexPilotObjective(
+                self._finger_scaling, weights, pinch_distance_m=config.pinch_distance_m,
+                release_distance_m=config.release_distance_m, pinch_target_m=config.pinch_target_m,
+                finger_pair_target_m=config.finger_pair_target_m, pinch_weight=config.pinch_weight,
+                finger_pair_weight=config.finger_pair_weight, wrist_weight=config.wrist_weight)
+        self.solver = BoxLevenbergMarquardt(
+            self.model, self.objective.origins, self.objective.tasks, max_iterations=config.max_iterations,
+            tolerance_rad=config.tolerance_rad, damping=config.damping, regularization=config.regularization)
+        self.filter = (LowPassFilter(config.filter_cutoff_hz, config.filter_rate_hz)
+                       if config.filter_cutoff_hz is not None else None)
+        self.initial_q = 0.5 * (spec.lower + spec.upper)
+        """Cold-start joints (rad): the middle of the limits, away from the straight-finger singularity."""
+        self.flat_q = spec.clip(np.zeros(spec.n_joints))
+        """The robot's flat hand (rad): every joint at zero (clipped into the limits)."""
+        self._previous: np.ndarray | None = None
+        self.last_iterations = 0
+        """Solver trial steps the last frame took."""
+        self.last_cost = 0.0
+        """Objective the last frame reached (m^2, weighted, with the regulariser)."""
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the warm start, the filter state and the pinch state (not the hand-scale calibration)."""
+        self._previous = None
+        self.objective.reset()
+        if self.filter is not None:
+            self.filter.reset()
+
+    @property
+    def finger_scaling(self) -> np.ndarray:
+        """Per-finger robot/human scale in use (from the config or the last calibration)."""
+        return self._finger_scaling.copy()
+
+    def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
+        scaling = np.asarray(finger_scaling, dtype=float)
+        if scaling.shape != (self.spec.n_fingers,) or not np.all(np.isfinite(scaling)) or np.any(scaling <= 0):
+            raise ValueError(f"finger scaling must be {self.spec.n_fingers} positive finite values, got {scaling}")
+        self._finger_scaling = scaling
+        self.objective.set_finger_scaling(scaling)
+
+    def calibrate_hand_scale(self, flat_hand_keypoints: np.ndarray) -> np.ndarray:
+        """Set (and return) the per-finger scale that maps this operator's flat hand onto the robot's
+        flat hand: robot wrist-to-tip length / human wrist-to-tip length, per finger."""
+        human = self._to_hand_frame(check_keypoints(flat_hand_keypoints))
+        robot = self.model.keypoints(self.flat_q)
+        tips = list(FINGERTIPS)
+        human_length = np.linalg.norm(human[tips] - human[WRIST], axis=1)
+        robot_length = np.linalg.norm(robot[tips] - robot[WRIST], axis=1)
+        if np.any(human_length < 1e-3):
+            short = [self.spec.finger_names[i] for i in np.flatnonzero(human_length < 1e-3)]
+            raise ValueError(f"flat-hand keypoints put the {', '.join(short)} tip on the wrist; cannot calibrate")
+        self.set_finger_scaling(robot_length / human_length)
+        return self.finger_scaling
+
+    # ---------------------------------------------------------------- retarget
+    def _to_hand_frame(self, keypoints: np.ndarray) -> np.ndarray:
+        return keypoints @ self.operator_to_hand.T
+
+    def retarget(self, keypoints: np.ndarray) -> np.ndarray:
+        """Joints ``[n_joints]`` (rad, HandSpec order, inside the limits) for ``keypoints`` ``[21, 3]``
+        (m, operator frame: the hand frame unless the config rotates). Raises ValueError for a wrong
+        shape or NaN/inf keypoints, keeping the state as it was."""
+        hand = self._to_hand_frame(check_keypoints(keypoints))
+        targets, weights = self.objective.targets(hand)
+        targets_base = targets @ self.model.palm_rotation.T          # vectors: hand frame -> URDF base frame
+        previous = self.initial_q if self._previous is None else self._previous
+        result = self.solver.solve(targets_base, weights, previous, previous)
+        q = result.q if np.all(np.isfinite(result.q)) else previous
+        self._previous = q
+        self.last_iterations = result.iterations
+        self.last_cost = result.cost
+        out = self.filter(q) if self.filter is not None else q
+        return self.spec.clip(out)
+
+    def retarget_batch(self, keypoints: np.ndarray) -> np.ndarray:
+        """``[N, 21, 3]`` -> ``[N, n_joints]``: the frames in order, each warm-started from the last
+        (the same as N ``retarget`` calls)."""
+        batch = check_keypoints(keypoints, batched=True)
+        out = np.empty((len(batch), self.spec.n_joints))
+        for i, frame in enumerate(batch):
+            out[i] = self.retarget(frame)
+        return out
+
+    def vector_error(self, q: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+        """Per-vector error ``[K]`` (m) of joints ``q`` against the objective's targets for ``keypoints``,
+        without touching the pinch state (vector objective: the targets, unweighted)."""
+        hand = self._to_hand_frame(check_keypoints(keypoints))
+        human = hand[self.objective.tasks] - hand[self.objective.origins]
+        robot_points = self.model.keypoints(q)
+        robot = robot_points[self.objective.tasks] - robot_points[self.objective.origins]
+        return np.linalg.norm(robot - human * self.objective.vector_scaling[:, None], axis=1)
