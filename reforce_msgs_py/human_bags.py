@@ -158,3 +158,62 @@ def read_human_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) -> 
         raise BagError(f"bag {path} has no {'skeleton' if not sk_ns else 'FSR'} messages")
     return HumanBag(np.array(sk_ns, dtype=np.int64), np.array(sk_stamp, dtype=np.int64),
                     np.array(sk_pos, dtype=float), np.array(f_ns, dtype=np.int64), np.stack(f_counts))
+
+
+SKELETON, FSR = 0, 1
+"""Event kinds of ``HumanBagSchedule``."""
+
+
+class HumanBagSchedule:
+    """Plays a ``HumanBag`` against any clock: which messages are due, in record order.
+
+    ``start(now_ns)`` makes the bag's first message due at ``now_ns``; ``due(now_ns)`` returns the
+    events (kind, index into the bag's arrays, the record-time offset from the first message, ns)
+    whose time has come since the last call, and ``next_due_ns()`` when the next one is (None when
+    finished). With ``loop`` the bag starts over one median message gap after its last message.
+    """
+
+    def __init__(self, bag: HumanBag, loop: bool = False):
+        self.bag = bag
+        self.loop = loop
+        start = bag.start_ns
+        events = [(int(ns) - start, SKELETON, k) for k, ns in enumerate(bag.skeleton_ns)]
+        events += [(int(ns) - start, FSR, k) for k, ns in enumerate(bag.fsr_ns)]
+        events.sort()
+        self.offsets_ns = np.array([e[0] for e in events], dtype=np.int64)
+        self.kinds = np.array([e[1] for e in events], dtype=np.int8)
+        self.indices = np.array([e[2] for e in events], dtype=np.int64)
+        gaps = np.diff(self.offsets_ns)
+        positive = gaps[gaps > 0]
+        self.loop_gap_ns = int(np.median(positive)) if positive.size else 10_000_000
+        self.t0_ns: int | None = None
+        self.position = 0
+        self.plays = 0
+
+    def __len__(self) -> int:
+        return int(self.offsets_ns.size)
+
+    def start(self, now_ns: int) -> None:
+        self.t0_ns, self.position = int(now_ns), 0
+        self.plays += 1
+
+    @property
+    def playing(self) -> bool:
+        return self.t0_ns is not None and self.position < len(self)
+
+    def next_due_ns(self) -> int | None:
+        if not self.playing:
+            return None
+        return self.t0_ns + int(self.offsets_ns[self.position])
+
+    def due(self, now_ns: int) -> list[tuple[int, int, int]]:
+        out = []
+        while self.playing and self.t0_ns + int(self.offsets_ns[self.position]) <= now_ns:
+            k = self.position
+            out.append((int(self.kinds[k]), int(self.indices[k]), int(self.offsets_ns[k])))
+            self.position += 1
+            if self.position >= len(self) and self.loop:
+                self.t0_ns += int(self.offsets_ns[-1]) + self.loop_gap_ns
+                self.position = 0
+                self.plays += 1
+        return out

@@ -5,7 +5,7 @@ import sys
 
 from reforce_core.cli import main as core_main
 
-ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo",)
+ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo", "reforce_ros.human_bag_cli")
 
 
 def main(argv: list[str] | None = None) -> int:
