@@ -34,3 +34,28 @@ def right_hand_keypoints(curl: float = 0.3, rng: np.random.Generator | None = No
 def mirrored(keypoints: np.ndarray) -> np.ndarray:
     """The mirror image through the hand frame's y-z plane: a left hand in a right-handed frame."""
     return keypoints * np.array([-1.0, 1.0, 1.0])
+
+
+FULL_SCALE = 4096.0
+
+
+def true_newtons(counts, gain_n: float, exponent: float) -> np.ndarray:
+    """The ground-truth divider-power curve the calibration tests recover, N."""
+    c = np.asarray(counts, dtype=float)
+    return gain_n * (c / (FULL_SCALE - c)) ** exponent
+
+
+def hysteretic_pairs(rng: np.random.Generator, gain_n: float = 8.0, exponent: float = 1.15, max_load_n: float = 20.0,
+                     hysteresis: float = 0.06, noise_counts: float = 4.0, cycles: int = 2):
+    """(counts, loads N, loading flags) of load cycles 0 -> max -> 0 on a hysteretic, noisy, quantised FSR.
+
+    While loading the sensor reads as if the load were ``(1 - hysteresis)`` times the true one, while
+    unloading ``(1 + hysteresis)`` times: the true curve runs midway between the two branches."""
+    up = np.linspace(0.0, max_load_n, 25)
+    loads = np.concatenate([np.concatenate([up, up[::-1][1:]]) for _ in range(cycles)])
+    loading = np.concatenate([np.concatenate([np.ones(up.size, bool), np.zeros(up.size - 1, bool)])
+                              for _ in range(cycles)])
+    seen = loads * np.where(loading, 1.0 - hysteresis, 1.0 + hysteresis)
+    ratio = (seen / gain_n) ** (1.0 / exponent)
+    counts = FULL_SCALE * ratio / (1.0 + ratio) + rng.normal(0.0, noise_counts, loads.size)
+    return np.clip(np.round(counts), 0, 4095), loads, loading
