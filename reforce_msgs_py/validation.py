@@ -10,7 +10,12 @@ checks rclpy messages (live topics) and rosbags' deserialized messages (bags):
 - ``std_msgs/Float32MultiArray`` of fingertip normal forces, N: one dimension
   labelled ``FORCE_DIM_LABEL`` with size = stride = number of fingers,
   ``data_offset`` 0, data in ``HandSpec.finger_names`` order. Negative values
-  (sensor noise after taring) are allowed; NaN and inf are not.
+  (sensor noise after taring) are allowed; NaN and inf are not. For interop
+  with plain scripts (``Float32MultiArray(data=[...])``), an *empty* layout (no
+  dimensions, data_offset 0) with exactly as many values as the hand has
+  fingers is read in finger order too; a layout that is present but
+  contradicts the contract is still rejected. Builders always write the
+  labelled layout.
 
 Validation never modifies the message; results are fresh float64 arrays.
 Sizes come from the HandSpec, never from constants.
@@ -180,12 +185,23 @@ def check_force_vector(values, spec: HandSpec) -> np.ndarray:
 def force_msg_to_array(msg, spec: HandSpec) -> np.ndarray:
     """Fingertip normal forces of a Float32MultiArray in finger order, ``[F]`` float64, N.
 
-    Rejects (``MessageRejected``): a layout other than one dimension labelled
-    ``FORCE_DIM_LABEL`` with stride = size and data_offset 0 (``bad_layout``);
-    a dimension size or data length other than ``spec.n_fingers``
-    (``wrong_size``); a NaN or inf (``non_finite``).
+    An empty layout (no dimensions, data_offset 0) means "finger order" and
+    needs exactly ``spec.n_fingers`` values. Rejects (``MessageRejected``): a
+    layout other than that or one dimension labelled ``FORCE_DIM_LABEL`` with
+    stride = size and data_offset 0 (``bad_layout``); a dimension size or data
+    length other than ``spec.n_fingers`` (``wrong_size``); a NaN or inf
+    (``non_finite``).
     """
     dims = list(msg.layout.dim)
+    if not dims:
+        if msg.layout.data_offset != 0:
+            raise MessageRejected(BAD_LAYOUT, f"force layout has no dimensions but data_offset {msg.layout.data_offset}"
+                                              ", expected 0")
+        if len(msg.data) != spec.n_fingers:
+            raise MessageRejected(WRONG_SIZE, f"force data with an empty layout has {len(msg.data)} values, hand "
+                                              f"{spec.name} has {spec.n_fingers} fingers (send one per finger, "
+                                              f"{', '.join(spec.finger_names)})")
+        return _finite_forces(msg.data, spec)
     if len(dims) != 1:
         raise MessageRejected(BAD_LAYOUT, f"force layout has {len(dims)} dimensions, expected 1 labelled {FORCE_DIM_LABEL!r}")
     dim = dims[0]
@@ -199,7 +215,11 @@ def force_msg_to_array(msg, spec: HandSpec) -> np.ndarray:
         raise MessageRejected(WRONG_SIZE, f"force layout size is {dim.size}, hand {spec.name} has {spec.n_fingers} fingers")
     if len(msg.data) != spec.n_fingers:
         raise MessageRejected(WRONG_SIZE, f"force data has {len(msg.data)} values, hand {spec.name} has {spec.n_fingers} fingers")
-    out = np.array(msg.data, dtype=np.float64)
+    return _finite_forces(msg.data, spec)
+
+
+def _finite_forces(data, spec: HandSpec) -> np.ndarray:
+    out = np.array(data, dtype=np.float64)
     bad = ~np.isfinite(out)
     if np.any(bad):
         names = [spec.finger_names[i] for i in np.flatnonzero(bad)]

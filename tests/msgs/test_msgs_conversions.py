@@ -222,7 +222,10 @@ def _force_msg(data, dims, data_offset=0) -> Float32MultiArray:
 
 
 @pytest.mark.parametrize("case, reason", [
-    ("no_dims", "bad_layout"),
+    ("no_dims_too_few", "wrong_size"),
+    ("no_dims_too_many", "wrong_size"),
+    ("no_dims_with_offset", "bad_layout"),
+    ("no_dims_nan", "non_finite"),
     ("two_dims", "bad_layout"),
     ("wrong_label", "bad_layout"),
     ("wrong_stride", "bad_layout"),
@@ -237,7 +240,10 @@ def test_force_rejections(spec, rng, case, reason):
     data = list(random_force(spec, rng))
     good = (FORCE_DIM_LABEL, n, n)
     msg = {
-        "no_dims": lambda: _force_msg(data, []),
+        "no_dims_too_few": lambda: _force_msg(data[:-1], []),
+        "no_dims_too_many": lambda: _force_msg(data + [0.0], []),
+        "no_dims_with_offset": lambda: _force_msg(data, [], data_offset=1),
+        "no_dims_nan": lambda: _force_msg([float("nan")] + data[1:], []),
         "two_dims": lambda: _force_msg(data, [good, ("xyz", 1, 1)]),
         "wrong_label": lambda: _force_msg(data, [("fingertip_force", n, n)]),
         "wrong_stride": lambda: _force_msg(data, [(FORCE_DIM_LABEL, n, n + 1)]),
@@ -252,6 +258,26 @@ def test_force_rejections(spec, rng, case, reason):
         force_msg_to_array(msg, spec)
     assert info.value.reason == reason
     assert msg.data.tobytes() == data_before.tobytes()
+
+
+def test_force_with_an_empty_layout_is_read_in_finger_order(spec, tiny_spec, rng):
+    """Interop: a plain ``Float32MultiArray(data=[one per finger])`` is accepted, in finger order."""
+    for hand in (spec, tiny_spec):
+        f = random_force(hand, rng)
+        msg = Float32MultiArray(data=[float(x) for x in f])
+        assert len(msg.layout.dim) == 0 and msg.layout.data_offset == 0
+        np.testing.assert_allclose(force_msg_to_array(msg, hand), f.astype(np.float32))
+    with pytest.raises(MessageRejected, match="2 fingers") as info:  # an XHand message for the two-finger hand
+        force_msg_to_array(Float32MultiArray(data=[0.1] * spec.n_fingers), tiny_spec)
+    assert info.value.reason == "wrong_size"
+
+
+def test_a_layout_that_contradicts_the_contract_is_still_rejected(spec):
+    n = spec.n_fingers
+    for dims in ([("newtons", n, n)], [(FORCE_DIM_LABEL, n, 1)], [(FORCE_DIM_LABEL, 1, 1), (FORCE_DIM_LABEL, n, n)]):
+        with pytest.raises(MessageRejected) as info:
+            force_msg_to_array(_force_msg([0.5] * n, dims), spec)
+        assert info.value.reason == "bad_layout", dims
 
 
 @pytest.mark.parametrize("value, reason", [
