@@ -11,8 +11,9 @@ writes, in the new folder ``--out``:
 - ``scene.json``: the episode's world and the demonstration's forces (as the reference bags carry),
   with the synthetic operator's config under ``source``;
 - ``fsr_calibration.yaml``: the FSRs' counts -> N calibration, fitted with
-  ``reforce_core.human.fsr_calibration.fit_fsr_calibration`` on (counts, known load) pairs recorded
-  from the same sensors on a load staircase (``fsr_calibration_pairs.csv`` holds the pairs);
+  ``reforce_core.human.fsr_calibration.fit_pairs`` on (counts, known load) pairs recorded from the
+  same sensors on a load staircase up and down (``fsr_calibration_pairs.csv``, in the layout that
+  ``reforce calibrate-fsr --pairs`` reads);
 - ``retarget.yaml``: the retargeting config with this operator's hand-scale calibration (from
   their flat hand), for retarget_node.
 
@@ -68,18 +69,12 @@ def load_episode(data: str | None, split: str | None, episode_index: int, episod
     return record, config, source
 
 
-def write_calibration_pairs(path: Path, counts: np.ndarray, loads_n: np.ndarray, finger_names) -> Path:
-    header = "load_n," + ",".join(f"counts_{f}" for f in finger_names)
-    rows = np.column_stack([loads_n, counts])
-    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt=["%.4f"] + ["%d"] * counts.shape[1])
-    return path
-
-
 def make_human_bag(out, *, data: str | None = None, split: str | None = None,
                    episode_index: int = DEFAULT_EPISODE_INDEX, episode_seed: int = DEFAULT_EPISODE_SEED,
                    operator_seed: int | None = None, retarget_config: str = DEFAULT_RETARGET_CONFIG,
                    spec=None) -> dict:
     """Write the human bag and its side files at ``out`` (see the module docstring); return a summary."""
+    from reforce_core.human.fsr_calibration import FsrPairs, fit_pairs, write_pairs_csv
     from reforce_core.human.fsr_sensor_model import calibration_pairs
     from reforce_core.human.glove_skeleton import GloveSkeletonConfig, keypoints_to_skeleton
     from reforce_core.human.synthetic_operator import SyntheticOperatorConfig, operator_sensor, synthesise_operator
@@ -103,13 +98,11 @@ def make_human_bag(out, *, data: str | None = None, split: str | None = None,
 
     # The same sensors on a calibration rig (known loads up and down), then the fit fsr_node loads.
     counts, loads = calibration_pairs(operator_sensor(spec, config))
-    write_calibration_pairs(out / CALIBRATION_PAIRS_FILE, counts, loads, spec.finger_names)
-    try:
-        from reforce_core.human.fsr_calibration import fit_fsr_calibration
-    except ImportError:   # human-io's calibration not merged yet: the pairs CSV only
-        fit_fsr_calibration = None
-    if fit_fsr_calibration is not None:
-        fit_fsr_calibration(counts, loads).to_yaml(out / CALIBRATION_FILE)
+    loading = np.arange(loads.size) <= int(np.argmax(loads))          # the staircase goes up, then down
+    pairs = {name: FsrPairs(counts[:, i].astype(float), loads, loading) for i, name in enumerate(spec.finger_names)}
+    write_pairs_csv(out / CALIBRATION_PAIRS_FILE, pairs)
+    calibration, fits = fit_pairs(pairs, spec.finger_names)
+    calibration.to_yaml(out / CALIBRATION_FILE)
 
     # The operator's flat hand (every joint at 0) calibrates the retargeter's per-finger scale.
     retargeting = RetargetConfig.from_yaml(retarget_config)
@@ -127,6 +120,7 @@ def make_human_bag(out, *, data: str | None = None, split: str | None = None,
     return {"out": str(out), "episode_index": int(record.episode_index), "split": record.split,
             "skeletons": int(streams.skeleton_t_s.size), "fsr_samples": int(streams.fsr_t_s.size),
             "duration_s": float(streams.skeleton_t_s[-1]), "finger_scaling": [float(s) for s in scale],
+            "fsr_fit_rms_n": [round(fit.rms_residual_n, 4) for fit in fits],
             "size_kb": sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1024}
 
 
@@ -137,7 +131,8 @@ def _command(args) -> int:
     print(f"wrote {summary['out']}: episode {summary['episode_index']} ({summary['split']} split), "
           f"{summary['skeletons']} glove skeletons at 90 Hz, {summary['fsr_samples']} FSR samples at 100 Hz, "
           f"{summary['duration_s']:.2f} s, {summary['size_kb']:.0f} kB; operator hand scale "
-          f"{json.dumps([round(s, 3) for s in summary['finger_scaling']])}")
+          f"{json.dumps([round(s, 3) for s in summary['finger_scaling']])}, FSR fit RMS (N) "
+          f"{summary['fsr_fit_rms_n']}")
     return 0
 
 
