@@ -26,6 +26,8 @@ NODES = [
     "admittance_node",
     "reference_player_node",
     "graph_runner",
+    "retarget_node",
+    "human_bag_player_node",
 ]
 
 setup(

@@ -1,0 +1,162 @@
+"""retarget_node: the operator's hand and fingertip forces in, the reference (q*, F*) out at the control rate.
+
+Subscribes (sensor QoS)
+  /human/hand_keypoints     geometry_msgs/PoseArray, 21 keypoints (m, hand frame), from glove_node
+  /human/fingertip_force    std_msgs/Float32MultiArray, the operator's fingertip forces (N), from fsr_node
+Publishes (sensor QoS), every 1/rate_hz s
+  /reforce/reference/joint_states     sensor_msgs/JointState, q* (rad), always inside the joint limits;
+                                      stamped with the glove sample time of the keypoints it came from
+  /reforce/reference/fingertip_force  std_msgs/Float32MultiArray, F* = clip(gain * F_human, 0, max_force_n) N
+
+Each keypoint frame is retargeted when it arrives (``reforce_core.retarget``, config
+``retarget_config``); the 100 Hz timer resamples the glove stream (``resample``: ``latest`` = the
+newest frame, ``interpolate`` = joint-space interpolation one glove period back). With
+``publish_on_keypoints`` the reference is also published as soon as a frame is retargeted (least
+latency; the timer then only fills in when no frame came for a period). When an input is older
+than ``staleness_timeout_s`` the last reference is held (published unchanged) and the node warns
+once; it resumes when both inputs are fresh. Bad keypoints (NaN, wrong size) and bad forces are
+dropped, counted and warned about (throttled). The logic is ``reforce_core.human.teleop_reference``.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+
+from reforce_core.human.teleop_reference import RESAMPLE_MODES, TeleopReference, TeleopReferenceConfig
+from reforce_core.retarget.config import RetargetConfig
+from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, force_msg_to_array, ns_to_time
+from reforce_msgs_py.human import pose_array_to_keypoints
+from reforce_msgs_py.qos import sensor_qos
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.common import (
+    InputGate,
+    TickStats,
+    declare,
+    declare_hand,
+    drop_summary,
+    main_guard,
+    now_s,
+    report_logger,
+    resolved,
+    run_nodes,
+)
+
+NODE_NAME = "retarget"
+RETARGET_FAILED = "retarget_failed"
+DEFAULT_RETARGET_CONFIG = "retarget/xhand_right.yaml"
+
+
+def default_retarget_config() -> str:
+    from reforce_core.paths import shipped_dir
+
+    return str(shipped_dir("config") / DEFAULT_RETARGET_CONFIG)
+
+
+class RetargetNode(Node):
+    """Keypoints + human forces -> (q*, F*) at ``rate_hz``."""
+
+    def __init__(self, **kwargs):
+        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        self.spec = declare_hand(self)
+        config_path = declare(self, "retarget_config", "", "retargeting config YAML (reforce_core.retarget); empty: "
+                              f"config/{DEFAULT_RETARGET_CONFIG}", read_only=True)
+        rate_hz = float(declare(self, "rate_hz", 100.0, "control rate (Hz): one q*, F* pair per period",
+                                read_only=True))
+        staleness = float(declare(self, "staleness_timeout_s", 0.25, "hold the last reference when the keypoints "
+                                  "or the forces are older than this (s)", read_only=True))
+        gain = declare(self, "force_gain", [1.0], "robot F* per operator N: one value for every finger or one per "
+                       "finger in finger order", dynamic_typing=True, read_only=True)
+        max_force = float(declare(self, "max_force_n", 10.0, "cap of F* (N)", read_only=True))
+        resample = str(declare(self, "resample", "latest", f"glove -> control rate resampling: "
+                               f"{' or '.join(RESAMPLE_MODES)}", read_only=True))
+        self.publish_on_keypoints = bool(declare(self, "publish_on_keypoints", False, "also publish as soon as a "
+                                                 "keypoint frame is retargeted (least latency)", read_only=True))
+        gains = tuple(float(g) for g in np.atleast_1d(np.asarray(gain, dtype=float)))
+        self.config_path = config_path or default_retarget_config()
+        retargeter = RetargetConfig.from_yaml(self.config_path).build(self.spec)
+        self.reference = TeleopReference(retargeter.retarget, self.spec, TeleopReferenceConfig(
+            force_gain=gains if len(gains) > 1 else gains[0], max_force_n=max_force,
+            staleness_timeout_s=staleness, resample=resample))
+        self.reference.config.gains(self.spec.n_fingers)   # refuse a gain list of the wrong length now
+
+        topics = DEFAULT_TOPICS
+        self.keypoint_gate = InputGate(self, resolved(self, topics.human_hand_keypoints),
+                                       lambda msg, spec: pose_array_to_keypoints(msg), self.spec)
+        self.force_gate = InputGate(self, resolved(self, topics.human_fingertip_force), force_msg_to_array, self.spec)
+        self.create_subscription(PoseArray, topics.human_hand_keypoints, self._on_keypoints, sensor_qos())
+        self.create_subscription(Float32MultiArray, topics.human_fingertip_force, self._on_force, sensor_qos())
+        self.joint_pub = self.create_publisher(JointState, topics.reference_joint_states, sensor_qos())
+        self.force_pub = self.create_publisher(Float32MultiArray, topics.reference_fingertip_force, sensor_qos())
+        self._stamp_ns = 0          # glove sample time of the newest retargeted frame (ns)
+        self._last_publish = -1.0
+        self.published = 0
+        self.stats = TickStats(1.0 / rate_hz)
+        self.timer = self.create_timer(1.0 / rate_hz, self._tick)
+        self.get_logger().info(
+            f"retargeting at {rate_hz:g} Hz ({self.config_path}, resample {resample}, force gain "
+            f"{list(self.reference.config.gains(self.spec.n_fingers))}, staleness {staleness:g} s); "
+            "waiting for hand keypoints and fingertip forces")
+
+    # ------------------------------------------------------------ callbacks
+    def _on_keypoints(self, msg) -> None:
+        keypoints = self.keypoint_gate.parse(msg)
+        if keypoints is None:
+            return
+        try:
+            self.reference.add_keypoints(keypoints, now_s(self))
+        except ValueError as err:
+            self.keypoint_gate.reject(RETARGET_FAILED, str(err))
+            return
+        self._stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.publish_on_keypoints:
+            self._step()
+
+    def _on_force(self, msg) -> None:
+        force = self.force_gate.parse(msg)
+        if force is not None:
+            self.reference.add_force(force, now_s(self))
+
+    def _tick(self) -> None:
+        if self.publish_on_keypoints and time.monotonic() - self._last_publish < 1.5 * self.stats.period_s:
+            return
+        self._step()
+
+    def _step(self) -> None:
+        self._last_publish = time.monotonic()
+        self.stats.tick(self._last_publish)
+        tick = self.reference.tick(now_s(self))
+        if tick.changed:
+            if tick.holding:
+                self.get_logger().warning(f"holding the last reference: {tick.reason}")
+            else:
+                self.get_logger().info("hand keypoints and fingertip forces fresh: publishing the reference"
+                                       if self.published == 0 else "inputs fresh again: resumed")
+        if tick.q_ref is None:
+            return
+        q = self.spec.clip(tick.q_ref)
+        self.joint_pub.publish(array_to_joint_state(q, self.spec, stamp=ns_to_time(self._stamp_ns)))
+        self.force_pub.publish(force_array_to_msg(tick.force_ref, self.spec))
+        self.published += 1
+
+    def on_shutdown(self) -> None:
+        log = report_logger(self)
+        log.info(f"inputs: {drop_summary([self.keypoint_gate, self.force_gate])}")
+        report = {"node": self.get_name(), "references": self.published, **self.stats.summary(),
+                  "drops": {g.topic: g.drops.counts for g in (self.keypoint_gate, self.force_gate)}}
+        log.info(f"tick stats: {json.dumps(report)}")
+
+
+@main_guard
+def main(args: list[str] | None = None) -> int:
+    """Run retarget_node (``retarget_node --ros-args --params-file config/retarget_node.yaml``)."""
+    return run_nodes(lambda: [RetargetNode()], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
