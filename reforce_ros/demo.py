@@ -45,6 +45,8 @@ DEMO_DOMAIN_BASE = 200         # the demo's own DDS domains 200-202 (ROS tests u
 DEMO_START_DELAY_S = 1.5       # time for DDS discovery before the reference starts
 DEMO_TAIL_S = 0.3
 DEMO_WALL_CAP_FACTOR = 10.0    # a starved machine may run the graph this much slower than real time
+DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-out episode 45
+TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
 
 
 # =================================================================== make-bag
@@ -109,10 +111,20 @@ def default_bag() -> Path:
     return bags_dir() / DEFAULT_BAG_NAME
 
 
+def default_human_bag() -> Path:
+    from reforce_core.paths import bags_dir
+
+    return bags_dir() / DEFAULT_HUMAN_BAG_NAME
+
+
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
-              checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0) -> Path:
-    """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording."""
-    cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--bag", str(bag), "--controller", controller,
+              checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0,
+              human: bool = False) -> Path:
+    """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording.
+
+    ``human``: ``bag`` is a human bag, played through the teleoperation chain (``--human-bag``)."""
+    cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--human-bag" if human else "--bag", str(bag),
+           "--controller", controller,
            "--sim-time", "--until-bag-end", f"{DEMO_TAIL_S}", "--duration", f"{duration_s:.3f}",
            "--start-delay", f"{DEMO_START_DELAY_S}", "--record", str(record_path)]
     if checkpoint:
@@ -152,7 +164,9 @@ def score_recording(recording: dict, scene: SceneDescription) -> dict:
             "measured": measured}
 
 
-def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: HandSpec, e_f: dict) -> Path:
+def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: HandSpec, e_f: dict,
+                     title: str = "fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag",
+                     human_reference: np.ndarray | None = None) -> Path:
     """Per-finger force curves: the demonstration's (reference) and each controller's measured force."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -165,6 +179,9 @@ def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: 
     for i, finger in enumerate(fingers):
         axes = figure.add_subplot(len(fingers), 1, i + 1)
         axes.plot(times, scene.demo_force_n[:, i], color="black", linewidth=2, label="reference (demonstration)")
+        if human_reference is not None:
+            axes.plot(times, human_reference[:, i], color="grey", linewidth=1, linestyle="--",
+                      label="F* from the glove FSRs (retarget_node)")
         for name, force in measured.items():
             axes.plot(times, force[:, i], color=colours.get(name), linewidth=1,
                       label=f"{name} (E_F {e_f[name]:.3f} N)")
@@ -173,15 +190,19 @@ def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: 
         if i == 0:
             axes.legend(loc="upper right", fontsize=7)
     axes.set_xlabel("time since the reference started (s)")
-    figure.suptitle("fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
+    figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     return path
 
 
 def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CONTROLLERS,
-             checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print) -> dict:
-    """Run the graph once per controller on ``bag``, score E_F, write ``summary.json`` and ``force_tracking.png``."""
+             checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print,
+             human: bool = False) -> dict:
+    """Run the graph once per controller on ``bag``, score E_F, write ``summary.json`` and ``force_tracking.png``.
+
+    ``human``: ``bag`` is a human bag driving the teleoperation chain (glove_node, fsr_node on a
+    pty, retarget_node); files are then ``teleop_*`` and the summary ``teleop_summary.json``."""
     spec = load_hand_spec()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -193,27 +214,38 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
     # The graph runs on simulation time and stops after the bag; this is only a wall-clock cap.
     duration = DEMO_WALL_CAP_FACTOR * (DEMO_START_DELAY_S + bag_length_s + DEMO_TAIL_S)
     results, measured = {}, {}
+    prefix = "teleop_" if human else ""
+    human_reference = None
     for k, name in enumerate(controllers):
         started = time.perf_counter()
-        recording_path = run_graph(bag, name, out / f"{name}_recording.npz", domain_base + k, duration,
+        recording_path = run_graph(bag, name, out / f"{prefix}{name}_recording.npz", domain_base + k, duration,
                                    checkpoint=checkpoint if name == "reforce" else None,
-                                   log_path=out / f"{name}_graph.log")
+                                   log_path=out / f"{prefix}{name}_graph.log", human=human)
         with np.load(recording_path) as data:
             recording = {key: data[key] for key in data.files}
         score = score_recording(recording, scene)
+        if human and human_reference is None and recording.get("reference_force_n", np.zeros(0)).size:
+            human_reference = aligned_measured_force(
+                {"force_t_s": recording["reference_force_t_s"], "force_n": recording["reference_force_n"],
+                 "reference_start_s": recording["reference_start_s"]}, scene.demo_force_n.shape[0],
+                scene.control_rate_hz)
         measured[name] = score.pop("measured")
         score["commands"] = int(recording["command_t_s"].size)
         score["wall_s"] = time.perf_counter() - started
         results[name] = score
         echo(f"  {name:<11s} E_F = {score['e_f_n']:.4f} N   ({score['commands']} commands, {score['wall_s']:.1f} s)")
     e_f = {name: r["e_f_n"] for name, r in results.items()}
-    plot = write_force_plot(out / "force_tracking.png", scene, measured, spec, e_f)
-    summary = {"bag": str(bag), "controllers": results, "plot": str(plot),
+    title = ("teleoperation: glove + FSR bag -> glove_node, fsr_node (pty), retarget_node -> controller -> sim"
+             if human else "fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
+    plot = write_force_plot(out / f"{prefix}force_tracking.png", scene, measured, spec, e_f, title=title,
+                            human_reference=human_reference)
+    summary = {"bag": str(bag), "path": "teleoperation" if human else "reference bag", "controllers": results,
+               "plot": str(plot),
                "metric": "E_F = mean |F - F_ref| over time and fingertips (N); F: measured force on "
                          "/xhand/fingertip_force, F_ref: the demonstration's measured force at the same time"}
     if "reforce" in e_f:
         summary["ratios"] = {f"reforce/{n}": e_f["reforce"] / e_f[n] for n in e_f if n != "reforce" and e_f[n] > 0}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / f"{prefix}summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -236,6 +268,22 @@ def _demo_command(args) -> int:
     for label, ratio in summary.get("ratios", {}).items():
         print(f"E_F ratio {label}: {ratio:.3f}")
     print(f"plot: {summary['plot']}\nsummary: {Path(args.out) / 'summary.json'}")
+    human_bag = Path(args.human_bag) if args.human_bag else default_human_bag()
+    if args.no_teleop or not human_bag.exists():
+        if not args.no_teleop:
+            print(f"teleoperation skipped: no human bag at {human_bag} (reforce make-human-bag --out {human_bag})")
+        return 0
+    print(f"\nTeleoperation: human bag {human_bag} -> human_bag_player (glove skeleton, FSR lines on a pty) -> "
+          "glove_node, fsr_node -> retarget_node -> controller -> sim_driver")
+    teleop = run_demo(args.out, human_bag, controllers, checkpoint, domain_base=TELEOP_DOMAIN_BASE, human=True)
+    print()
+    print(f"{'path':<20s}{'controller':<12s}{'E_F (N)':>10s}")
+    for path, result in (("reference bag", summary), ("teleoperation", teleop)):
+        for name, r in result["controllers"].items():
+            print(f"{path:<20s}{name:<12s}{r['e_f_n']:>10.4f}")
+    for label, ratio in teleop.get("ratios", {}).items():
+        print(f"teleoperation E_F ratio {label}: {ratio:.3f}")
+    print(f"plot: {teleop['plot']}\nsummary: {Path(args.out) / 'teleop_summary.json'}")
     return 0
 
 
@@ -264,4 +312,7 @@ def register(sub) -> None:
     d.add_argument("--bag", default=None, help=f"reference bag with scene.json (default bags/{DEFAULT_BAG_NAME})")
     d.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
     d.add_argument("--controllers", default=None, help="comma-separated subset of reforce,replay,admittance")
+    d.add_argument("--human-bag", default=None,
+                   help=f"human bag for the teleoperation runs (default bags/{DEFAULT_HUMAN_BAG_NAME})")
+    d.add_argument("--no-teleop", action="store_true", help="skip the teleoperation runs")
     d.set_defaults(func=_demo_command)

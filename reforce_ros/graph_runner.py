@@ -9,7 +9,15 @@ forces and joints, commands and reference arrivals, with node-clock times (s; si
 with ``--sim-time``), and
 ``reference_start_s`` (arrival of the first reference message, i.e. bag time 0).
 ``--no-driver`` / ``--no-player`` leave those nodes out (e.g. for a real hand or a live
-reference). Standard ``--ros-args`` (``--params-file``, remaps, ``-p``) apply to every node;
+reference).
+
+Teleoperation: ``--human-bag bags/cylinder_human`` replaces the reference player with the human
+side of the graph: human_bag_player (the glove skeleton on /manus/skeleton, the FSR counts as
+serial lines into a pseudo-terminal), glove_node, fsr_node (reading that pty as its serial
+device, with the bag's fsr_calibration.yaml) and retarget_node (with the bag's retarget.yaml),
+which publishes the reference the controller tracks; the driver's scene is the human bag's.
+``--executor events`` spins the nodes on rclpy's EventsExecutor instead of the
+SingleThreadedExecutor. Standard ``--ros-args`` (``--params-file``, remaps, ``-p``) apply to every node;
 command-line options here win over them for the parameters they set.
 """
 from __future__ import annotations
@@ -21,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,6 +44,18 @@ from reforce_ros.common import declare_hand, main_guard, now_s, run_nodes
 from reforce_ros.reference_player_node import ReferencePlayerNode
 
 RECORDER_NAME = "graph_recorder"
+HUMAN_CALIBRATION_FILE = "fsr_calibration.yaml"   # beside a human bag (make-human-bag)
+HUMAN_RETARGET_FILE = "retarget.yaml"
+
+
+def _events_executor():
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+EXECUTORS = {"single": SingleThreadedExecutor, "events": _events_executor}
+"""Executors ``--executor`` chooses from (rclpy's EventsExecutor is experimental in Jazzy)."""
 
 
 class GraphRecorder(Node):
@@ -43,13 +64,15 @@ class GraphRecorder(Node):
     def __init__(self, **kwargs):
         super().__init__(kwargs.pop("node_name", RECORDER_NAME), **kwargs)
         self.spec = declare_hand(self)
-        self.rows: dict[str, list] = {"force": [], "joints": [], "command": [], "reference": []}
+        self.rows: dict[str, list] = {"force": [], "joints": [], "command": [], "reference": [], "reference_force": []}
         topics = DEFAULT_TOPICS
         for key, msg_type, topic, reader, qos in (
                 ("force", Float32MultiArray, topics.xhand_fingertip_force, force_msg_to_array, sensor_qos()),
                 ("joints", JointState, topics.xhand_joint_states, joint_state_to_array, sensor_qos()),
                 ("command", JointState, topics.xhand_joint_command, joint_state_to_array, command_subscription_qos()),
-                ("reference", JointState, topics.reference_joint_states, joint_state_to_array, sensor_qos())):
+                ("reference", JointState, topics.reference_joint_states, joint_state_to_array, sensor_qos()),
+                ("reference_force", Float32MultiArray, topics.reference_fingertip_force, force_msg_to_array,
+                 sensor_qos())):
             self.create_subscription(msg_type, topic, lambda msg, k=key, r=reader: self._on(k, r, msg), qos)
 
     def _on(self, key: str, reader, msg) -> None:
@@ -62,8 +85,9 @@ class GraphRecorder(Node):
     def arrays(self) -> dict[str, np.ndarray]:
         out = {}
         widths = {"force": self.spec.n_fingers, "joints": self.spec.n_joints, "command": self.spec.n_joints,
-                  "reference": self.spec.n_joints}
-        names = {"force": "force_n", "joints": "q_rad", "command": "command_rad", "reference": "reference_rad"}
+                  "reference": self.spec.n_joints, "reference_force": self.spec.n_fingers}
+        names = {"force": "force_n", "joints": "q_rad", "command": "command_rad", "reference": "reference_rad",
+                 "reference_force": "reference_force_n"}
         for key, rows in self.rows.items():
             out[f"{key}_t_s"] = np.array([t for t, _ in rows], dtype=float)
             out[names[key]] = np.array([v for _, v in rows], dtype=float).reshape(len(rows), widths[key])
@@ -94,6 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "desynchronising it (the driver still paces itself to real time)")
     p.add_argument("--no-driver", action="store_true", help="leave out sim_driver (a real hand drives the topics)")
     p.add_argument("--no-player", action="store_true", help="leave out reference_player (a live reference)")
+    p.add_argument("--human-bag", default="", help="teleoperation: drive the graph from this human bag through "
+                   "human_bag_player, glove_node, fsr_node (pty) and retarget_node instead of reference_player")
+    p.add_argument("--executor", default="single", choices=tuple(EXECUTORS),
+                   help="rclpy executor for every node in this process (default single)")
     return p
 
 
@@ -105,10 +133,11 @@ def make_graph(opts) -> list[Node]:
     from reforce_ros.sim_driver_node import SimDriverNode
 
     bag = Path(opts.bag) if opts.bag else default_bag()
+    human_bag = Path(opts.human_bag) if opts.human_bag else None
     nodes: list[Node] = []
     sim_time = [Parameter("use_sim_time", value=True)] if opts.sim_time else []
     if not opts.no_driver:
-        scene = opts.scene or str(bag / SCENE_FILE)
+        scene = opts.scene or str((human_bag or bag) / SCENE_FILE)
         nodes.append(SimDriverNode(parameter_overrides=[Parameter("scene_file", value=scene),
                                                         Parameter("publish_clock", value=bool(opts.sim_time))]))
     controller_params = list(sim_time)
@@ -117,7 +146,9 @@ def make_graph(opts) -> list[Node]:
     if opts.controller == "admittance" and opts.gains_file:
         controller_params.append(Parameter("gains_file", value=opts.gains_file))
     nodes.append(ControllerNode(opts.controller, parameter_overrides=controller_params))
-    if not opts.no_player:
+    if human_bag is not None:
+        nodes.extend(human_side(human_bag, opts, sim_time))
+    elif not opts.no_player:
         player_params = [Parameter("bag", value=str(bag)), *sim_time]
         if opts.start_delay is not None:
             player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
@@ -127,6 +158,36 @@ def make_graph(opts) -> list[Node]:
     if opts.record:
         nodes.append(GraphRecorder(parameter_overrides=sim_time))
     return nodes
+
+
+def human_side(human_bag: Path, opts, sim_time: list) -> list[Node]:
+    """human_bag_player, glove_node, fsr_node (on the player's pty) and retarget_node for ``human_bag``."""
+    from reforce_ros.fsr_node import FsrNode
+    from reforce_ros.glove_node import GloveNode
+    from reforce_ros.human_bag_player_node import HumanBagPlayerNode
+    from reforce_ros.retarget_node import RetargetNode
+
+    player_params = [Parameter("bag", value=str(human_bag)), *sim_time]
+    if opts.start_delay is not None:
+        player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
+    if opts.loop:
+        player_params.append(Parameter("loop", value=True))
+    player = HumanBagPlayerNode(parameter_overrides=player_params)
+    fsr_params = [Parameter("port", value=player.fsr_device_path), *sim_time]
+    if (human_bag / HUMAN_CALIBRATION_FILE).exists():
+        fsr_params.append(Parameter("calibration_file", value=str(human_bag / HUMAN_CALIBRATION_FILE)))
+    retarget_params = list(sim_time)
+    if (human_bag / HUMAN_RETARGET_FILE).exists():
+        retarget_params.append(Parameter("retarget_config", value=str(human_bag / HUMAN_RETARGET_FILE)))
+    return [player, GloveNode(parameter_overrides=list(sim_time)), FsrNode(parameter_overrides=fsr_params),
+            RetargetNode(parameter_overrides=retarget_params)]
+
+
+def finished_player(nodes: list[Node]):
+    """The reference or human bag player among ``nodes`` (None without one)."""
+    from reforce_ros.human_bag_player_node import HumanBagPlayerNode
+
+    return next((n for n in nodes if isinstance(n, (ReferencePlayerNode, HumanBagPlayerNode))), None)
 
 
 @main_guard
@@ -147,11 +208,12 @@ def main(args: list[str] | None = None) -> int:
     def should_stop() -> bool:
         if deadline[0] is not None and time.monotonic() >= deadline[0]:
             return True
-        player = next((n for n in nodes if isinstance(n, ReferencePlayerNode)), None)
+        player = finished_player(nodes)
         return (opts.until_bag_end is not None and player is not None and player.finished_at_s is not None
                 and now_s(player) - player.finished_at_s >= opts.until_bag_end)
 
-    status = run_nodes(build, argv, should_stop=should_stop, spin_period_s=0.05)
+    status = run_nodes(build, argv, executor_factory=EXECUTORS[opts.executor], should_stop=should_stop,
+                       spin_period_s=0.05)
     recorder = next((n for n in nodes if isinstance(n, GraphRecorder)), None)
     if recorder is not None and opts.record and status == 0:
         np.savez_compressed(opts.record, **recorder.arrays())
