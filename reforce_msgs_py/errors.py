@@ -22,8 +22,16 @@ BAD_LAYOUT = "bad_layout"
 MISMATCHED_LENGTHS = "mismatched_lengths"
 """JointState name/position/velocity/effort arrays disagree in length."""
 
+OUT_OF_RANGE = "out_of_range"
+"""A value lies outside the range its field allows (e.g. FSR counts beyond the 12-bit ADC)."""
+BAD_QUATERNION = "bad_quaternion"
+"""An orientation is not a unit quaternion."""
+WRONG_FRAME = "wrong_frame"
+"""A stamped message names another ``header.frame_id`` than the contract's."""
+
 REJECT_REASONS = frozenset({
     NON_FINITE, WRONG_SIZE, UNKNOWN_JOINT, MISSING_JOINT, DUPLICATE_JOINT, BAD_LAYOUT, MISMATCHED_LENGTHS,
+    OUT_OF_RANGE, BAD_QUATERNION, WRONG_FRAME,
 })
 """Every value ``MessageRejected.reason`` can take."""
 

@@ -270,3 +270,42 @@ def keypoints_to_skeleton(keypoints, config: GloveSkeletonConfig) -> np.ndarray:
             t = (k - before) / (nxt - before)
             positions[node] = (1 - t) * positions[nodes[before]] + t * positions[nodes[nxt]]
     return positions
+
+
+def quaternion_xyzw_to_matrix(quaternion_xyzw) -> np.ndarray:
+    """3x3 rotation matrix of a unit quaternion (x, y, z, w), the ROS order; normalised first."""
+    x, y, z, w = np.asarray(quaternion_xyzw, dtype=np.float64) / np.linalg.norm(quaternion_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion_xyzw(rotation) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) with w >= 0 of a 3x3 rotation matrix."""
+    m = np.asarray(rotation, dtype=np.float64)
+    trace = np.trace(m)
+    if trace > 0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i] = 0.25 * s
+        q[j] = (m[j, i] + m[i, j]) / s
+        q[k] = (m[k, i] + m[i, k]) / s
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+def wrist_pose_right_handed(position, quaternion_xyzw, config: GloveSkeletonConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The glove's wrist pose (position m, unit quaternion xyzw, in the glove frame) after ``config.frame_change``:
+    position ``M p`` and rotation ``M R M^T`` (a proper rotation also when M is a reflection). Returns
+    (position [3] m, quaternion [4] xyzw) in the right-handed glove frame, for the arm."""
+    change = config.frame_change_matrix
+    rotation = change @ quaternion_xyzw_to_matrix(quaternion_xyzw) @ change.T
+    return change @ np.asarray(position, dtype=np.float64), matrix_to_quaternion_xyzw(rotation)

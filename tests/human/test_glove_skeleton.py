@@ -136,3 +136,31 @@ def test_config_validation():
         GloveSkeletonConfig(expected_hand="both")
     flat = GloveSkeletonConfig(frame_change=np.eye(3).ravel().tolist())  # 9 values, row-major
     assert flat.frame_change == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def test_quaternion_helpers_and_the_wrist_pose_frame_change():
+    from reforce_core.human.glove_skeleton import (
+        matrix_to_quaternion_xyzw,
+        quaternion_xyzw_to_matrix,
+        wrist_pose_right_handed,
+    )
+
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        q = q if q[3] >= 0 else -q
+        r = quaternion_xyzw_to_matrix(q)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(matrix_to_quaternion_xyzw(r), q, atol=1e-9)
+    for angle in (np.pi, np.pi - 1e-9):  # the w ~ 0 branch
+        r = _rotation([0.0, 1.0, 0.0], angle)
+        np.testing.assert_allclose(quaternion_xyzw_to_matrix(matrix_to_quaternion_xyzw(r)), r, atol=1e-8)
+    config = GloveSkeletonConfig()
+    m = config.frame_change_matrix
+    q = matrix_to_quaternion_xyzw(_rotation([1.0, 2.0, 3.0], 0.7))
+    position, quaternion = wrist_pose_right_handed([0.1, 0.2, 0.3], q, config)
+    np.testing.assert_allclose(position, m @ [0.1, 0.2, 0.3])
+    rotation = quaternion_xyzw_to_matrix(quaternion)
+    assert np.linalg.det(rotation) == pytest.approx(1.0)
+    np.testing.assert_allclose(rotation, m @ quaternion_xyzw_to_matrix(q) @ m.T, atol=1e-12)
