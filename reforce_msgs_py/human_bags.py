@@ -8,7 +8,8 @@ Topics (names from ``reforce_msgs_py.topics``):
   one dimension labelled ``FSR_COUNTS_DIM_LABEL``; it has no header, so it is timed by its record
   time. Its order is the order the serial line protocol sends the samples in.
 
-``write_human_bag`` / ``read_human_bag`` write and read them; no ROS install is needed.
+``write_human_bag`` / ``read_human_bag`` write and read them with rosbags; the layout constants
+(``FSR_COUNTS_DIM_LABEL``, ``GLOVE_FRAME_ID``) are the live contract's, from ``reforce_msgs_py.human``.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from rosbags.rosbag2 import Writer
 from reforce_core.hand.spec import HandSpec
 from reforce_msgs_py.bags import BAG_VERSION, SENSOR_OFFERED_QOS, STORAGES, TYPESTORE, bag_topics, iter_bag_messages
 from reforce_msgs_py.errors import BagError
+from reforce_msgs_py.human import FSR_COUNTS_DIM_LABEL, GLOVE_FRAME_ID
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 from reforce_msgs_py.validation import NS_PER_S, ns_to_sec_nanosec, stamp_to_ns
 
@@ -28,10 +30,6 @@ POSE_ARRAY_TYPE = "geometry_msgs/msg/PoseArray"
 INT32_ARRAY_TYPE = "std_msgs/msg/Int32MultiArray"
 N_SKELETON_NODES = 25
 """Nodes of the Manus skeleton (glove_skeleton.MANUS_NODE_NAMES)."""
-FSR_COUNTS_DIM_LABEL = "fsr_counts"
-"""``layout.dim[0].label`` of /human/fsr_counts."""
-GLOVE_FRAME_ID = "manus_glove"
-"""``header.frame_id`` of the recorded skeleton (the glove's left-handed frame)."""
 
 
 @dataclass(frozen=True)

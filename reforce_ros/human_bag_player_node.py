@@ -13,14 +13,15 @@ Messages keep the bag's order and recorded spacing (record timestamps) on the no
 """
 from __future__ import annotations
 
-from geometry_msgs.msg import Pose, PoseArray
+from geometry_msgs.msg import PoseArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from reforce_core.human.pty_serial import PtySerialDevice
 from reforce_msgs_py.conversions import ns_to_time
-from reforce_msgs_py.human_bags import FSR, GLOVE_FRAME_ID, SKELETON, HumanBagSchedule, read_human_bag
+from reforce_msgs_py.human import GLOVE_FRAME_ID, skeleton_to_pose_array
+from reforce_msgs_py.human_bags import FSR, SKELETON, HumanBagSchedule, read_human_bag
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import declare, declare_hand, main_guard, report_logger, run_nodes
@@ -34,21 +35,6 @@ def default_human_bag() -> str:
     from reforce_core.paths import bags_dir
 
     return str(bags_dir() / DEFAULT_HUMAN_BAG)
-
-
-def skeleton_msg(positions, stamp, frame_id: str) -> PoseArray:
-    """A PoseArray of node positions ``[25, 3]`` (m), identity orientations."""
-    msg = PoseArray()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    poses = []
-    for x, y, z in positions.tolist():
-        pose = Pose()
-        pose.position.x, pose.position.y, pose.position.z = x, y, z
-        pose.orientation.w = 1.0
-        poses.append(pose)
-    msg.poses = poses
-    return msg
 
 
 class HumanBagPlayerNode(Node):
@@ -131,7 +117,7 @@ class HumanBagPlayerNode(Node):
         for kind, index, _ in self.schedule.due(now):
             if kind == SKELETON:
                 stamp = ns_to_time(max(0, now + int(self.stamp_offsets_ns[index])))
-                self.skeleton_pub.publish(skeleton_msg(self.bag.skeleton_m[index], stamp, self.frame_id))
+                self.skeleton_pub.publish(skeleton_to_pose_array(self.bag.skeleton_m[index], stamp, self.frame_id))
                 self.published["skeleton"] += 1
             elif kind == FSR:
                 self.fsr_device.write_counts(self.bag.fsr_counts[index])

@@ -105,15 +105,15 @@ class RetargetNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_keypoints(self, msg) -> None:
-        keypoints = self.keypoint_gate.parse(msg)
-        if keypoints is None:
+        sample = self.keypoint_gate.parse(msg)
+        if sample is None:
             return
         try:
-            self.reference.add_keypoints(keypoints, now_s(self))
+            self.reference.add_keypoints(sample.keypoints, now_s(self))
         except ValueError as err:
             self.keypoint_gate.reject(RETARGET_FAILED, str(err))
             return
-        self._stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._stamp_ns = sample.stamp_ns
         if self.publish_on_keypoints:
             self._step()
 
