@@ -1,0 +1,91 @@
+"""Teleoperation end to end over Fast DDS, on its own domains, on simulation time.
+
+The shipped human bag (bags/cylinder_human: the held-out demonstration through the synthetic
+operator) drives human_bag_player -> /manus/skeleton -> glove_node -> retarget_node, and its FSR
+counts go as serial lines through a pseudo-terminal that fsr_node reads -> /human/fingertip_force
+-> retarget_node -> (q*, F*) -> the controller -> sim_driver (a separate process). ReForce tracks
+the demonstration's fingertip forces better (lower E_F, N) than kinematic replay of the same
+retargeted reference, and no command leaves the joint limits.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ros_helpers import NodeProcess, Probe, Recorder, wait_until
+from std_srvs.srv import Trigger
+
+from reforce_core.hand import load_hand_spec
+from reforce_core.sim.scene_file import load_scene
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.demo import score_recording
+from reforce_ros.human_bag_player_node import default_human_bag
+
+DOMAINS = {"reforce": 142, "replay": 143}
+
+
+def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
+    """Driver process + teleop process (player, glove_node, fsr_node, retarget_node, controller);
+    returns (recording, exit codes, the teleop process's log tail)."""
+    spec = load_hand_spec()
+    bag = default_human_bag()
+    domain = DOMAINS[controller]
+    probe = Probe(domain, sim_time=True)
+    recorder = Recorder(probe, spec)
+    args = ["--human-bag", str(bag), "--controller", controller, "--no-driver", "--sim-time"]
+    if controller == "reforce":
+        args += ["--checkpoint", str(checkpoint)]
+    processes = []
+    try:
+        driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True})
+        # autostart:=false reaches the player only (no other node declares it): the test starts the bag.
+        teleop = NodeProcess("graph_runner", domain, log_dir, {"autostart": False}, args=args)
+        processes += [driver, teleop]
+        driver.wait_for_log("simulating")
+        teleop.wait_for_log("controller at")
+        teleop.wait_for_log("FSR serial device")
+        wait_until(lambda: recorder.count("joints") > 20, 60, "joint states from the driver")
+        for topic in (DEFAULT_TOPICS.xhand_joint_command, DEFAULT_TOPICS.reference_joint_states):
+            wait_until(lambda t=topic: probe.node.count_publishers(t) > 0, 60, f"a publisher on {topic}")
+        client = probe.node.create_client(Trigger, "/human_bag_player/start")
+        assert client.wait_for_service(timeout_sec=60), teleop.output()[-3000:]
+        client.call_async(Trigger.Request())
+        teleop.wait_for_log("finished:", timeout_s=120)
+        wait_until(lambda: recorder.count("command") > 0, 30, "commands")
+        codes = {p.module: p.interrupt() for p in processes}
+        recording = recorder.recording()
+        recording["reference_force_n"] = recorder.arrays("reference_force")[1]
+        return recording, codes, teleop.output()[-4000:]
+    finally:
+        for p in processes:
+            p.kill()
+        probe.close()
+
+
+@pytest.fixture(scope="module")
+def runs(tracker_checkpoint, tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp("teleop")
+    return {name: run_teleop(name, tracker_checkpoint, log_dir) for name in DOMAINS}
+
+
+def test_the_chain_runs_over_dds_and_commands_stay_in_limits(runs):
+    spec = load_hand_spec()
+    n_frames = load_scene(default_human_bag()).demo_force_n.shape[0]
+    for name, (run, codes, log_tail) in runs.items():
+        assert set(codes.values()) == {0}, (name, codes, log_tail)
+        assert run["command_t_s"].size > 0.5 * n_frames, f"{name}: {run['command_t_s'].size} commands\n{log_tail}"
+        command = run["command_rad"]
+        assert np.all(np.isfinite(command))
+        assert np.all(command >= spec.lower - 1e-9) and np.all(command <= spec.upper + 1e-9), name
+        assert np.max(run["force_n"]) > 0.3, f"{name}: no contact\n{log_tail}"
+        # The glove moved the hand: the retargeted reference closes the fingers.
+        assert np.ptp(command, axis=0).max() > 0.1, name
+        # fsr_node read the pty: the operator's force (only fsr_node publishes it) reached F*.
+        assert np.max(run["reference_force_n"]) > 0.3, f"{name}: no human force in F*\n{log_tail}"
+
+
+def test_reforce_tracks_the_human_force_better_than_replay(runs):
+    scene = load_scene(default_human_bag())
+    e = {name: score_recording(run, scene)["e_f_n"] for name, (run, _, _) in runs.items()}
+    print(f"teleoperation E_F reforce {e['reforce']:.4f} N, replay {e['replay']:.4f} N, "
+          f"ratio {e['reforce'] / e['replay']:.3f}")
+    assert e["reforce"] < e["replay"], (e, runs["reforce"][2])
