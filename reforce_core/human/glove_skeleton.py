@@ -309,3 +309,32 @@ def wrist_pose_right_handed(position, quaternion_xyzw, config: GloveSkeletonConf
     change = config.frame_change_matrix
     rotation = change @ quaternion_xyzw_to_matrix(quaternion_xyzw) @ change.T
     return change @ np.asarray(position, dtype=np.float64), matrix_to_quaternion_xyzw(rotation)
+
+
+@dataclass(frozen=True)
+class GloveHandSample:
+    """What glove_node publishes of one skeleton: ``keypoints`` [21,3] m (hand frame) and the wrist pose
+    (``wrist_position`` [3] m, ``wrist_orientation_xyzw`` [4]) in the right-handed glove frame."""
+
+    keypoints: np.ndarray
+    wrist_position: np.ndarray
+    wrist_orientation_xyzw: np.ndarray
+
+
+def glove_sample_to_hand(positions, wrist_orientation_xyzw, config: GloveSkeletonConfig,
+                         skeleton_in_wrist_frame: bool = True) -> GloveHandSample:
+    """One glove skeleton (node positions [25,3] m, the wrist node's unit quaternion xyzw) -> keypoints and wrist pose.
+
+    ``skeleton_in_wrist_frame``: the publisher sends positions in the wrist node's frame
+    (the Manus raw skeleton); False: in a world frame, so they are first expressed in
+    the wrist node's frame with its orientation. Raises ``GloveSkeletonError`` as
+    ``skeleton_to_keypoints`` does.
+    """
+    array = _check_positions(positions)
+    quaternion = np.asarray(wrist_orientation_xyzw, dtype=np.float64)
+    if quaternion.shape != (4,) or not np.all(np.isfinite(quaternion)) or not np.linalg.norm(quaternion) > 0:
+        raise GloveSkeletonError(NON_FINITE, f"wrist orientation is not a finite quaternion: {quaternion.tolist()}")
+    rotation = None if skeleton_in_wrist_frame else quaternion_xyzw_to_matrix(quaternion)
+    keypoints = skeleton_to_keypoints(array, config, wrist_rotation=rotation)
+    position, orientation = wrist_pose_right_handed(array[MANUS_WRIST], quaternion, config)
+    return GloveHandSample(keypoints, position, orientation)

@@ -160,3 +160,29 @@ def test_calibrate_fsr_cli_writes_yaml_and_png(tmp_path, capsys):
     write_pairs_csv(tmp_path / "four.csv", pairs)
     assert main(["calibrate-fsr", "--pairs", str(tmp_path / "four.csv"), "--out", str(tmp_path / "x.yaml")]) == 2
     assert f"missing ['{spec.finger_names[-1]}']" in capsys.readouterr().err
+
+
+def test_the_stream_decodes_calibrates_and_tares():
+    from reforce_core.human.fsr_protocol import FsrProtocolError, format_fsr_line
+    from reforce_core.human.fsr_stream import FsrReading, FsrStream
+
+    calibration = _calibration()
+    stream = FsrStream(2, calibration, tare_window=3)
+    with pytest.raises(ValueError, match="3 recent samples"):
+        stream.tare()
+    lines = b"".join(format_fsr_line(s, [300 + s, 200]) for s in range(3)) + b"junk\n" + format_fsr_line(5, [4095, 0])
+    out = stream.feed(lines)
+    assert [type(item) for item in out] == [FsrReading] * 3 + [FsrProtocolError, FsrReading]
+    np.testing.assert_allclose(out[0].forces_n, calibration.counts_to_newtons([300, 200]))
+    assert out[-1].lost == 2 and out[-1].saturated.tolist() == [True, False]
+    with pytest.raises(ValueError, match="saturated"):
+        stream.tare()  # the window holds a saturated sample
+    stream.feed(b"".join(format_fsr_line(s, [301, 200]) for s in range(6, 9)))
+    tare = stream.tare()
+    np.testing.assert_allclose(tare, calibration.counts_to_newtons([301, 200]))
+    (reading,) = stream.feed(format_fsr_line(9, [301, 200]))
+    np.testing.assert_allclose(reading.forces_n, 0.0, atol=1e-12)
+    raw = FsrStream(2, None).feed(format_fsr_line(1, [5, 6]))[0]
+    assert raw.forces_n is None and raw.counts.tolist() == [5, 6]
+    with pytest.raises(ValueError, match="no calibration"):
+        FsrStream(2, None, tare_window=1).tare()

@@ -164,3 +164,23 @@ def test_quaternion_helpers_and_the_wrist_pose_frame_change():
     rotation = quaternion_xyzw_to_matrix(quaternion)
     assert np.linalg.det(rotation) == pytest.approx(1.0)
     np.testing.assert_allclose(rotation, m @ quaternion_xyzw_to_matrix(q) @ m.T, atol=1e-12)
+
+
+def test_one_glove_sample_gives_keypoints_and_the_right_handed_wrist_pose():
+    from reforce_core.human.glove_skeleton import glove_sample_to_hand, matrix_to_quaternion_xyzw
+
+    config = GloveSkeletonConfig()
+    keypoints = right_hand_keypoints(0.3)
+    local = keypoints_to_skeleton(keypoints, config)
+    rotation = _rotation([0.2, -1.0, 0.4], 0.8)
+    world = local @ rotation.T + [0.4, 1.2, -0.3]
+    quaternion = matrix_to_quaternion_xyzw(rotation)
+    sample = glove_sample_to_hand(world, quaternion, config, skeleton_in_wrist_frame=False)
+    np.testing.assert_allclose(sample.keypoints, keypoints, atol=1e-12)
+    np.testing.assert_allclose(sample.wrist_position, config.frame_change_matrix @ [0.4, 1.2, -0.3])
+    assert np.linalg.norm(sample.wrist_orientation_xyzw) == pytest.approx(1.0)
+    local_sample = glove_sample_to_hand(local, [0, 0, 0, 1], config)
+    np.testing.assert_allclose(local_sample.keypoints, keypoints, atol=1e-12)
+    with pytest.raises(GloveSkeletonError) as err:
+        glove_sample_to_hand(local, [0, 0, 0, 0], config)
+    assert err.value.reason == "non_finite"
