@@ -14,6 +14,9 @@
   fingertip in finger order, one dimension labelled ``FSR_COUNTS_DIM_LABEL`` with
   size = stride = number of fingers (an empty layout with one value per finger is
   read in finger order, as for forces). ``fsr_counts_to_msg`` / ``fsr_counts_msg_to_array``.
+- fsr_node's ``~/saturated``, ``std_msgs/UInt8MultiArray``: one flag per finger (1 = the
+  reading is at or above the calibration's saturation counts), labelled
+  ``FSR_SATURATED_DIM_LABEL``. ``saturation_flags_to_msg``.
 - ``/human/fingertip_force``: the contract's force message (``reforce_msgs_py.conversions``).
 
 Readers work on rclpy and rosbags messages alike and raise ``MessageRejected``
@@ -26,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from std_msgs.msg import Int32MultiArray, MultiArrayDimension
+from std_msgs.msg import Int32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from reforce_core.hand.spec import HandSpec
 from reforce_core.human.fsr_protocol import ADC_MAX_COUNTS
@@ -53,6 +56,8 @@ GLOVE_FRAME_ID = "manus_glove"
 """Default ``header.frame_id`` of a skeleton this project writes (the glove's own frame)."""
 FSR_COUNTS_DIM_LABEL = "fsr_counts"
 """``layout.dim[0].label`` of /human/fsr_counts: raw ADC counts per fingertip."""
+FSR_SATURATED_DIM_LABEL = "fsr_saturated"
+"""``layout.dim[0].label`` of fsr_node's ~/saturated flags: 1 where a finger's reading is saturated."""
 QUATERNION_TOLERANCE = 1e-3
 """A quaternion whose norm is further than this from 1 is refused (not re-normalised)."""
 
@@ -266,6 +271,19 @@ def fsr_counts_to_msg(counts, spec: HandSpec) -> Int32MultiArray:
     label, size, stride = fsr_counts_layout(spec)
     msg = Int32MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)]
+    msg.layout.data_offset = 0
+    msg.data = [int(v) for v in values]
+    return msg
+
+
+def saturation_flags_to_msg(flags, spec: HandSpec) -> UInt8MultiArray:
+    """A UInt8MultiArray of per-finger saturation flags [F] bool (1 = saturated), labelled ``FSR_SATURATED_DIM_LABEL``."""
+    values = np.asarray(flags, dtype=bool)
+    if values.shape != (spec.n_fingers,):
+        raise MessageRejected(WRONG_SIZE, f"saturation flags have shape {list(values.shape)}, hand {spec.name} needs "
+                                          f"({spec.n_fingers},)")
+    msg = UInt8MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=FSR_SATURATED_DIM_LABEL, size=spec.n_fingers, stride=spec.n_fingers)]
     msg.layout.data_offset = 0
     msg.data = [int(v) for v in values]
     return msg

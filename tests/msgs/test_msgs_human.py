@@ -139,3 +139,13 @@ def test_fsr_counts_rejections(spec):
     labelled.layout.data_offset = 2
     assert _reason(lambda: fsr_counts_msg_to_array(labelled, spec)) == "bad_layout"
     assert _reason(lambda: fsr_counts_msg_to_array(Int32MultiArray(data=[5000] * n), spec)) == "out_of_range"
+
+
+def test_saturation_flags(spec):
+    from reforce_msgs_py.human import FSR_SATURATED_DIM_LABEL, saturation_flags_to_msg
+
+    flags = np.zeros(spec.n_fingers, bool)
+    flags[1] = True
+    msg = saturation_flags_to_msg(flags, spec)
+    assert msg.layout.dim[0].label == FSR_SATURATED_DIM_LABEL and list(msg.data) == [0, 1, 0, 0, 0]
+    assert _reason(lambda: saturation_flags_to_msg(flags[:-1], spec)) == "wrong_size"
