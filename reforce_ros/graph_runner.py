@@ -120,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-player", action="store_true", help="leave out reference_player (a live reference)")
     p.add_argument("--human-bag", default="", help="teleoperation: drive the graph from this human bag through "
                    "human_bag_player, glove_node, fsr_node (pty) and retarget_node instead of reference_player")
+    p.add_argument("--no-controller", action="store_true",
+                   help="leave out the controller node (e.g. the human side of a teleoperation graph alone)")
     p.add_argument("--executor", default="single", choices=tuple(EXECUTORS),
                    help="rclpy executor for every node in this process (default single)")
     return p
@@ -145,7 +147,8 @@ def make_graph(opts) -> list[Node]:
         controller_params.append(Parameter("checkpoint", value=opts.checkpoint))
     if opts.controller == "admittance" and opts.gains_file:
         controller_params.append(Parameter("gains_file", value=opts.gains_file))
-    nodes.append(ControllerNode(opts.controller, parameter_overrides=controller_params))
+    if not opts.no_controller:
+        nodes.append(ControllerNode(opts.controller, parameter_overrides=controller_params))
     if human_bag is not None:
         nodes.extend(human_side(human_bag, opts, sim_time))
     elif not opts.no_player:

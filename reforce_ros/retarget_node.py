@@ -100,7 +100,7 @@ class RetargetNode(Node):
         self.timer = self.create_timer(1.0 / rate_hz, self._tick)
         self.get_logger().info(
             f"retargeting at {rate_hz:g} Hz ({self.config_path}, resample {resample}, force gain "
-            f"{list(self.reference.config.gains(self.spec.n_fingers))}, staleness {staleness:g} s); "
+            f"{[float(g) for g in self.reference.config.gains(self.spec.n_fingers)]}, staleness {staleness:g} s); "
             "waiting for hand keypoints and fingertip forces")
 
     # ------------------------------------------------------------ callbacks

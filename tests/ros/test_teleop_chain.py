@@ -1,7 +1,8 @@
 """Teleoperation end to end over Fast DDS, on its own domains, on simulation time.
 
-The shipped human bag (bags/cylinder_human: the held-out demonstration through the synthetic
-operator) drives human_bag_player -> /manus/skeleton -> glove_node -> retarget_node, and its FSR
+Three processes: sim_driver, the human side (graph_runner --human-bag --no-controller) and the
+controller. The shipped human bag (bags/cylinder_human: the held-out demonstration through the
+synthetic operator) drives human_bag_player -> /manus/skeleton -> glove_node -> retarget_node, and its FSR
 counts go as serial lines through a pseudo-terminal that fsr_node reads -> /human/fingertip_force
 -> retarget_node -> (q*, F*) -> the controller -> sim_driver (a separate process). ReForce tracks
 the demonstration's fingertip forces better (lower E_F, N) than kinematic replay of the same
@@ -21,6 +22,9 @@ from reforce_ros.demo import score_recording
 from reforce_ros.human_bag_player_node import default_human_bag
 
 DOMAINS = {"reforce": 142, "replay": 143}
+# Each controller in its own process, as in the reference-bag closed-loop test.
+CONTROLLERS = {"reforce": ("tracker_node", {}, []),
+               "replay": ("graph_runner", {}, ["--controller", "replay", "--no-driver", "--no-player"])}
 
 
 def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
@@ -31,17 +35,19 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
     domain = DOMAINS[controller]
     probe = Probe(domain, sim_time=True)
     recorder = Recorder(probe, spec)
-    args = ["--human-bag", str(bag), "--controller", controller, "--no-driver", "--sim-time"]
+    module, params, args = CONTROLLERS[controller]
     if controller == "reforce":
-        args += ["--checkpoint", str(checkpoint)]
+        params = {**params, "checkpoint": str(checkpoint)}
     processes = []
     try:
         driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True})
+        control = NodeProcess(module, domain, log_dir, {**params, "use_sim_time": True}, args=args)
         # autostart:=false reaches the player only (no other node declares it): the test starts the bag.
-        teleop = NodeProcess("graph_runner", domain, log_dir, {"autostart": False}, args=args)
-        processes += [driver, teleop]
+        teleop = NodeProcess("graph_runner", domain, log_dir, {"autostart": False},
+                             args=["--human-bag", str(bag), "--no-controller", "--no-driver", "--sim-time"])
+        processes += [driver, control, teleop]
         driver.wait_for_log("simulating")
-        teleop.wait_for_log("controller at")
+        control.wait_for_log("controller at")
         teleop.wait_for_log("FSR serial device")
         wait_until(lambda: recorder.count("joints") > 20, 60, "joint states from the driver")
         for topic in (DEFAULT_TOPICS.xhand_joint_command, DEFAULT_TOPICS.reference_joint_states):
@@ -54,7 +60,7 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
         codes = {p.module: p.interrupt() for p in processes}
         recording = recorder.recording()
         recording["reference_force_n"] = recorder.arrays("reference_force")[1]
-        return recording, codes, teleop.output()[-4000:]
+        return recording, codes, control.output()[-3000:] + teleop.output()[-3000:]
     finally:
         for p in processes:
             p.kill()
