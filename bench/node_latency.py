@@ -211,7 +211,7 @@ def run() -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from reforce_ros.demo import default_bag
+    from reforce_core.paths import default_bag
     from reforce_core.hand import load_hand_spec
     from reforce_msgs_py.topics import DEFAULT_TOPICS
 

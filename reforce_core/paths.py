@@ -6,6 +6,8 @@ import sys
 from pathlib import Path
 
 _PACKAGE_SHARE = "reforce_ros"
+DEFAULT_BAG_NAME = "cylinder_offset"
+"""The shipped reference bag the demo and the player use by default (in bags/)."""
 
 
 class ShippedFileNotFound(FileNotFoundError):
@@ -44,3 +46,8 @@ def models_dir() -> Path:
 
 def bags_dir() -> Path:
     return shipped_dir("bags")
+
+
+def default_bag() -> Path:
+    """The shipped default reference bag (a folder with the bag and its scene.json)."""
+    return bags_dir() / DEFAULT_BAG_NAME

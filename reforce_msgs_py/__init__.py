@@ -4,9 +4,10 @@ Modules:
 
 - ``topics``      default topic names (``Topics``, ``DEFAULT_TOPICS``)
 - ``qos``         QoS profiles with the reason for each choice (imports rclpy)
-- ``validation``  message layouts and ROS-free readers/validators
+- ``validation``  message layouts and ROS-free readers/validators (JointState, forces, PoseStamped)
 - ``conversions`` numpy <-> rclpy messages (imports rclpy message types)
 - ``bags``        rosbag2 reference tracks via ``rosbags`` (no ROS needed)
+- ``playback``    a bag's reference messages replayed with their recorded timing (no ROS needed)
 - ``drops``       ``DropCounter``: rejected messages by reason, throttled warnings
 - ``errors``      ``MessageRejected`` (with ``reason``) and ``BagError``
 

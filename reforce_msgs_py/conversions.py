@@ -1,7 +1,7 @@
 """numpy <-> rclpy message conversion for the ReForce topics.
 
 Readers (``joint_state_to_array``, ``joint_state_to_arrays``,
-``force_msg_to_array``) live in ``reforce_msgs_py.validation`` and are
+``force_msg_to_array``, ``pose_stamped_to_arrays``) live in ``reforce_msgs_py.validation`` and are
 re-exported here; they accept rclpy and rosbags messages alike. Builders here
 make rclpy messages and validate their input the same way, raising
 ``MessageRejected`` rather than publishing a malformed message.
@@ -17,6 +17,7 @@ from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.validation import (
     FORCE_DIM_LABEL,
     JointArrays,
+    PoseArrays,
     check_force_vector,
     check_joint_vector,
     force_layout,
@@ -24,13 +25,14 @@ from reforce_msgs_py.validation import (
     joint_state_to_array,
     joint_state_to_arrays,
     ns_to_sec_nanosec,
+    pose_stamped_to_arrays,
     stamp_to_ns,
 )
 
 __all__ = [
-    "FORCE_DIM_LABEL", "JointArrays", "MessageRejected",
+    "FORCE_DIM_LABEL", "JointArrays", "MessageRejected", "PoseArrays",
     "array_to_joint_state", "force_array_to_msg", "force_msg_to_array",
-    "joint_state_to_array", "joint_state_to_arrays", "ns_to_time", "stamp_to_ns",
+    "joint_state_to_array", "joint_state_to_arrays", "ns_to_time", "pose_stamped_to_arrays", "stamp_to_ns",
 ]
 
 

@@ -21,9 +21,14 @@ BAD_LAYOUT = "bad_layout"
 """A MultiArray layout is not the one the contract names (label, stride, offset, dims)."""
 MISMATCHED_LENGTHS = "mismatched_lengths"
 """JointState name/position/velocity/effort arrays disagree in length."""
+WRONG_FRAME = "wrong_frame"
+"""A stamped message is in another frame than the one the receiver works in."""
+BAD_ROTATION = "bad_rotation"
+"""An orientation quaternion has (near) zero length, so it is no rotation."""
 
 REJECT_REASONS = frozenset({
     NON_FINITE, WRONG_SIZE, UNKNOWN_JOINT, MISSING_JOINT, DUPLICATE_JOINT, BAD_LAYOUT, MISMATCHED_LENGTHS,
+    WRONG_FRAME, BAD_ROTATION,
 })
 """Every value ``MessageRejected.reason`` can take."""
 

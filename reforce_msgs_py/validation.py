@@ -11,6 +11,9 @@ checks rclpy messages (live topics) and rosbags' deserialized messages (bags):
   labelled ``FORCE_DIM_LABEL`` with size = stride = number of fingers,
   ``data_offset`` 0, data in ``HandSpec.finger_names`` order. Negative values
   (sensor noise after taring) are allowed; NaN and inf are not.
+- ``geometry_msgs/PoseStamped`` of a target pose: position m, orientation a
+  quaternion (x y z w, normalised here), in the receiver's frame (an empty
+  ``frame_id`` means that frame).
 
 Validation never modifies the message; results are fresh float64 arrays.
 Sizes come from the HandSpec, never from constants.
@@ -25,11 +28,13 @@ import numpy as np
 from reforce_core.hand.spec import HandSpec
 from reforce_msgs_py.errors import (
     BAD_LAYOUT,
+    BAD_ROTATION,
     DUPLICATE_JOINT,
     MISMATCHED_LENGTHS,
     MISSING_JOINT,
     NON_FINITE,
     UNKNOWN_JOINT,
+    WRONG_FRAME,
     WRONG_SIZE,
     MessageRejected,
 )
@@ -42,6 +47,8 @@ FORCE_DIM_LABEL = "fingertip_normal_force_N"
 """``layout.dim[0].label`` of every fingertip force message: normal force per fingertip, N."""
 
 NS_PER_S = 1_000_000_000
+MIN_QUATERNION_NORM = 1e-6
+"""A quaternion shorter than this is no rotation (it cannot be normalised)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,14 @@ class JointArrays:
     velocity: np.ndarray | None
     effort: np.ndarray | None
     stamp_ns: int
+
+
+@dataclass(frozen=True)
+class PoseArrays:
+    """One PoseStamped: ``position_m`` [3] m and ``quat_wxyz`` [4], a unit quaternion in w x y z order."""
+
+    position_m: np.ndarray
+    quat_wxyz: np.ndarray
 
 
 # ------------------------------------------------------------------ time
@@ -205,3 +220,24 @@ def force_msg_to_array(msg, spec: HandSpec) -> np.ndarray:
         names = [spec.finger_names[i] for i in np.flatnonzero(bad)]
         raise MessageRejected(NON_FINITE, f"force is not finite for: {', '.join(names)}")
     return out
+
+
+# ------------------------------------------------------------------ pose
+def pose_stamped_to_arrays(msg, frame_id: str) -> PoseArrays:
+    """Position (m) and unit quaternion (w x y z) of a PoseStamped in frame ``frame_id``.
+
+    An empty ``header.frame_id`` is taken as ``frame_id``. Rejects (``MessageRejected``):
+    another frame (``wrong_frame``), a NaN or inf (``non_finite``), a quaternion shorter
+    than ``MIN_QUATERNION_NORM`` (``bad_rotation``).
+    """
+    if msg.header.frame_id not in ("", frame_id):
+        raise MessageRejected(WRONG_FRAME, f"frame_id {msg.header.frame_id!r}, expected {frame_id!r}")
+    p, o = msg.pose.position, msg.pose.orientation
+    position = np.array([p.x, p.y, p.z], dtype=np.float64)
+    quat = np.array([o.w, o.x, o.y, o.z], dtype=np.float64)
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))):
+        raise MessageRejected(NON_FINITE, "pose position or orientation is not finite")
+    norm = float(np.linalg.norm(quat))
+    if norm < MIN_QUATERNION_NORM:
+        raise MessageRejected(BAD_ROTATION, f"orientation quaternion has length {norm:.3g}")
+    return PoseArrays(position, quat / norm)

@@ -15,7 +15,7 @@ player + controller node) once per controller, each in its own process on its
 own DDS domain (``python -m reforce_ros.graph_runner --sim-time``: the driver
 publishes /clock, so a loaded machine slows the graph instead of
 desynchronising it), then scores the
-measured forces against the demonstration's. It lives in reforce_ros because
+measured forces against the demonstration's (``reforce_core.evaluation.force_tracking``). It lives in reforce_ros because
 it writes bags through the wire contract and runs the nodes; it imports no
 rclpy itself: the graph runs in a child process and hands back an ``.npz``
 recording.
@@ -32,10 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.evaluation.force_tracking import error_ratios, plot_force_tracking, score_recording
 from reforce_core.hand.spec import HandSpec, load_hand_spec
+from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene, scene_from_episode
 
-DEFAULT_BAG_NAME = "cylinder_offset"
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift
 DEFAULT_EPISODE_SEED = 0
 DEFAULT_PERTURBATION = "nominal"
@@ -103,12 +104,6 @@ def _make_bag_command(args) -> int:
 
 
 # =================================================================== demo
-def default_bag() -> Path:
-    from reforce_core.paths import bags_dir
-
-    return bags_dir() / DEFAULT_BAG_NAME
-
-
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
               checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0) -> Path:
     """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording."""
@@ -126,57 +121,6 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
         where = f"; see {log_path}" if log_path else ""
         raise RuntimeError(f"graph run for '{controller}' failed (exit {proc.returncode}){where}")
     return record_path
-
-
-def aligned_measured_force(recording: dict, n_frames: int, rate_hz: float) -> np.ndarray:
-    """[n_frames, F] N: the measured force at each demonstration frame time (zero-order hold).
-
-    Frame k is at ``k / rate_hz`` s after the first reference message arrived
-    (bag time 0); before the first force message the first one is used.
-    """
-    t_force = recording["force_t_s"] - float(recording["reference_start_s"])
-    force = recording["force_n"]
-    frame_t = np.arange(n_frames) / rate_hz
-    index = np.clip(np.searchsorted(t_force, frame_t, side="right") - 1, 0, len(t_force) - 1)
-    return force[index]
-
-
-def score_recording(recording: dict, scene: SceneDescription) -> dict:
-    """E_F (N) of one run against the demonstration's instantaneous measured force, per finger too."""
-    from reforce_core.evaluation.metrics import force_tracking_error, per_finger_error
-
-    reference = scene.demo_force_n
-    measured = aligned_measured_force(recording, reference.shape[0], scene.control_rate_hz)
-    return {"e_f_n": force_tracking_error(measured, reference),
-            "per_finger_e_f_n": [float(v) for v in per_finger_error(measured, reference)],
-            "measured": measured}
-
-
-def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: HandSpec, e_f: dict) -> Path:
-    """Per-finger force curves: the demonstration's (reference) and each controller's measured force."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fingers = spec.finger_names
-    times = np.arange(scene.demo_force_n.shape[0]) / scene.control_rate_hz
-    figure = Figure(figsize=(10, 2.0 * len(fingers)))
-    FigureCanvasAgg(figure)
-    colours = {"reforce": "tab:red", "replay": "tab:blue", "admittance": "tab:green"}
-    for i, finger in enumerate(fingers):
-        axes = figure.add_subplot(len(fingers), 1, i + 1)
-        axes.plot(times, scene.demo_force_n[:, i], color="black", linewidth=2, label="reference (demonstration)")
-        for name, force in measured.items():
-            axes.plot(times, force[:, i], color=colours.get(name), linewidth=1,
-                      label=f"{name} (E_F {e_f[name]:.3f} N)")
-        axes.set_ylabel(f"{finger} (N)")
-        axes.grid(True, alpha=0.3)
-        if i == 0:
-            axes.legend(loc="upper right", fontsize=7)
-    axes.set_xlabel("time since the reference started (s)")
-    figure.suptitle("fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
-    figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    return path
 
 
 def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CONTROLLERS,
@@ -200,19 +144,20 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
                                    log_path=out / f"{name}_graph.log")
         with np.load(recording_path) as data:
             recording = {key: data[key] for key in data.files}
-        score = score_recording(recording, scene)
+        score = score_recording(recording, scene.demo_force_n, scene.control_rate_hz)
         measured[name] = score.pop("measured")
         score["commands"] = int(recording["command_t_s"].size)
         score["wall_s"] = time.perf_counter() - started
         results[name] = score
         echo(f"  {name:<11s} E_F = {score['e_f_n']:.4f} N   ({score['commands']} commands, {score['wall_s']:.1f} s)")
     e_f = {name: r["e_f_n"] for name, r in results.items()}
-    plot = write_force_plot(out / "force_tracking.png", scene, measured, spec, e_f)
+    plot = plot_force_tracking(out / "force_tracking.png", scene.demo_force_n, scene.control_rate_hz, measured, e_f,
+                               spec.finger_names)
     summary = {"bag": str(bag), "controllers": results, "plot": str(plot),
                "metric": "E_F = mean |F - F_ref| over time and fingertips (N); F: measured force on "
                          "/xhand/fingertip_force, F_ref: the demonstration's measured force at the same time"}
     if "reforce" in e_f:
-        summary["ratios"] = {f"reforce/{n}": e_f["reforce"] / e_f[n] for n in e_f if n != "reforce" and e_f[n] > 0}
+        summary["ratios"] = error_ratios(e_f, "reforce")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

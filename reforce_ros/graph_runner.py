@@ -27,12 +27,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
 from reforce_core.controllers.registry import CONTROLLER_NAMES
+from reforce_core.paths import default_bag
+from reforce_core.sim.scene_file import SCENE_FILE
 from reforce_msgs_py.conversions import force_msg_to_array, joint_state_to_array
 from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.qos import command_subscription_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import declare_hand, main_guard, now_s, run_nodes
+from reforce_ros.controller_node import ControllerNode
 from reforce_ros.reference_player_node import ReferencePlayerNode
+from reforce_ros.sim_driver_node import SimDriverNode
 
 RECORDER_NAME = "graph_recorder"
 
@@ -99,11 +103,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def make_graph(opts) -> list[Node]:
     """The nodes for ``opts`` (parsed ``build_parser`` options), with their parameter overrides."""
-    from reforce_core.sim.scene_file import SCENE_FILE
-    from reforce_ros.demo import default_bag
-    from reforce_ros.controller_node import ControllerNode
-    from reforce_ros.sim_driver_node import SimDriverNode
-
     bag = Path(opts.bag) if opts.bag else default_bag()
     nodes: list[Node] = []
     sim_time = [Parameter("use_sim_time", value=True)] if opts.sim_time else []

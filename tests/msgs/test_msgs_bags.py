@@ -257,7 +257,8 @@ def test_writer_refusals_leave_nothing_behind(tmp_path, spec, rng):
 
 
 def test_bag_helpers_need_no_ros_install():
-    code = ("import sys, reforce_msgs_py, reforce_msgs_py.bags, reforce_msgs_py.validation, reforce_msgs_py.drops; "
+    code = ("import sys, reforce_msgs_py, reforce_msgs_py.bags, reforce_msgs_py.validation, reforce_msgs_py.drops, "
+            "reforce_msgs_py.playback; "
             "loaded = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'sensor_msgs', 'std_msgs')]; "
             "assert not loaded, loaded")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -189,7 +189,7 @@ class Recorder:
         return np.array([t for t, _ in rows]), np.array([v for _, v in rows])
 
     def recording(self) -> dict:
-        """In the layout of ``graph_runner --record`` (what ``reforce_ros.demo.score_recording`` reads)."""
+        """In the layout of ``graph_runner --record`` (what ``reforce_core.evaluation.force_tracking.score_recording`` reads)."""
         force_t, force = self.arrays("force")
         reference_t, _ = self.arrays("reference")
         command_t, command = self.arrays("command")

@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 
+from reforce_core.evaluation.force_tracking import score_recording
+from reforce_core.hand import load_hand_spec
+from reforce_core.paths import default_bag
 from reforce_core.sim.scene_file import load_scene
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.demo import default_bag, score_recording
-from reforce_core.hand import load_hand_spec
 
 DOMAIN_REFORCE = 101
 DOMAIN_REPLAY = 102
@@ -84,8 +85,8 @@ def test_tracker_closes_the_loop_against_the_driver(runs):
 def test_tracker_lowers_the_force_error_against_replay(runs):
     scene = load_scene(default_bag())
     reforce, _, tracker_log = runs["reforce"]
-    e_reforce = score_recording(reforce, scene)["e_f_n"]
-    e_replay = score_recording(runs["replay"][0], scene)["e_f_n"]
+    e_reforce = score_recording(reforce, scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
+    e_replay = score_recording(runs["replay"][0], scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
     print(f"E_F reforce {e_reforce:.4f} N, replay {e_replay:.4f} N, ratio {e_reforce / e_replay:.3f}")
     # The tracker node's log goes with a failure: it once failed here (1 run in 3) with its logs gone.
     assert e_reforce < e_replay, (f"E_F reforce {e_reforce:.4f} N is not below replay {e_replay:.4f} N; "

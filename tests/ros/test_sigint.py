@@ -10,7 +10,7 @@ import time
 
 from ros_helpers import REPO, NodeProcess, Probe, Recorder, wait_until
 
-from reforce_ros.demo import default_bag
+from reforce_core.paths import default_bag
 from reforce_core.hand import load_hand_spec
 
 DOMAIN = 106

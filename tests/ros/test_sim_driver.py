@@ -13,7 +13,7 @@ from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 from sensor_msgs.msg import JointState
 
 from reforce_core.sim.scene_file import load_scene
-from reforce_ros.demo import default_bag
+from reforce_core.paths import default_bag
 from reforce_core.hand import load_hand_spec
 from reforce_msgs_py.conversions import array_to_joint_state
 from reforce_msgs_py.qos import command_publisher_qos
