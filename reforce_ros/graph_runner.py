@@ -117,7 +117,8 @@ def make_graph(opts) -> list[Node]:
         controller_params.append(Parameter("gains_file", value=opts.gains_file))
     nodes.append(ControllerNode(opts.controller, parameter_overrides=controller_params))
     if not opts.no_player:
-        player_params = [Parameter("bag", value=str(bag)), *sim_time]
+        # The controller subscribes to both reference topics: the playback waits until it is matched.
+        player_params = [Parameter("bag", value=str(bag)), Parameter("min_subscribers", value=1), *sim_time]
         if opts.start_delay is not None:
             player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
         if opts.loop:

@@ -10,6 +10,8 @@ Start / stop
   - ``autostart`` (default true): start ``start_delay_s`` after the node comes up (on sim time:
     after the first /clock message).
   - service ``~/start`` (std_srvs/Trigger): (re)start from the bag's first message now.
+  - either waits, on sim time, for the first /clock message and, with ``min_subscribers``, until
+    each reference topic has that many matched subscriptions.
   - service ``~/stop``  (std_srvs/Trigger): stop publishing; the controller then holds.
   - ``loop``: start over after the last message (one median interval later).
 A bag message that breaks the wire contract is skipped at load time and counted.
@@ -46,6 +48,9 @@ class ReferencePlayerNode(Node):
         loop = bool(declare(self, "loop", False, "start over after the last message"))
         autostart = declare(self, "autostart", True, "start playing start_delay_s after start-up "
                             "(otherwise call ~/start)", read_only=True)
+        self.min_subscribers = int(declare(self, "min_subscribers", 0, "a playback (autostart or ~/start) begins "
+                                           "only once each reference topic has this many matched subscriptions, "
+                                           "so no listener misses the start (0: at once)"))
         self.bag = str(bag) if bag else str(default_bag())
         items, drops = load_playback(self.bag, self.spec)
         if drops.total:
@@ -61,24 +66,33 @@ class ReferencePlayerNode(Node):
         self.get_logger().info(f"loaded {len(items)} messages ({self.playback.duration_ns * 1e-9:.2f} s) from "
                                f"{self.bag}")
         self._pending_start = None
+        self._pending_delay_s = 0.0
         if autostart:
-            # On sim time the clock reads 0 until the first /clock message: wait for it (steady timer).
-            self._pending_start = self.create_timer(0.02, self._try_autostart,
+            self._start_when_clock_runs(self.start_delay_s)
+
+    def _ready(self) -> bool:
+        """The clock runs (on sim time: a /clock message came) and enough subscriptions are matched."""
+        return self._now_ns() != 0 and all(pub.get_subscription_count() >= self.min_subscribers
+                                           for pub in (self.joint_pub, self.force_pub))
+
+    def _start_when_clock_runs(self, delay_s: float) -> None:
+        """Start ``delay_s`` after now, or after ``_ready`` turns true (checked on a steady timer)."""
+        if self._ready():
+            self._start(self._now_ns() + int(round(delay_s * 1e9)))
+            return
+        self._pending_delay_s = delay_s
+        if self._pending_start is None:
+            self.get_logger().info(f"waiting for /clock and {self.min_subscribers} matched subscription(s) "
+                                   "per reference topic before playing")
+            self._pending_start = self.create_timer(0.02, self._try_pending_start,
                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    @property
-    def finished_at_s(self) -> float | None:
-        """Node-clock time the last playback ended (s); None while playing or before the first."""
-        ended = self.playback.finished_at_ns
-        return None if ended is None else ended * 1e-9
-
-    def _try_autostart(self) -> None:
-        now = self._now_ns()
-        if now == 0:
+    def _try_pending_start(self) -> None:
+        if not self._ready():
             return
         self.destroy_timer(self._pending_start)
         self._pending_start = None
-        self._start(now + int(round(self.start_delay_s * 1e9)))
+        self._start(self._now_ns() + int(round(self._pending_delay_s * 1e9)))
 
     # ------------------------------------------------------------- control
     def _now_ns(self) -> int:
@@ -97,14 +111,20 @@ class ReferencePlayerNode(Node):
         self.timer.reset()
 
     def _on_start(self, request, response):
-        self._start(self._now_ns())
-        response.success, response.message = True, f"playing {self.bag} from the start"
+        waiting = not self._ready()
+        self._start_when_clock_runs(0.0)
+        response.success = True
+        response.message = f"playing {self.bag} from the start" + (
+            " once /clock runs and the subscriptions are matched" if waiting else "")
         self.get_logger().info(response.message)
         return response
 
     def _on_stop(self, request, response):
         was = self.playback.stop()
         self.timer.cancel()
+        if self._pending_start is not None:
+            self.destroy_timer(self._pending_start)
+            self._pending_start = None
         response.success = True
         response.message = (f"stopped at message {self.playback.index} of {len(self.playback.items)}" if was
                             else "was not playing")

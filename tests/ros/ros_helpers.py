@@ -2,12 +2,15 @@
 
 Every test runs on its own ROS_DOMAIN_ID (100-160) with discovery kept on loopback, starts
 real node processes (``python -m reforce_ros.<node>``) and talks to them over Fast DDS from a
-probe node on a private ``rclpy.Context`` in the test process. Waits are generous and
-condition-based: CI has 2 loaded cores.
+probe node on a private ``rclpy.Context`` in the test process. Every wait is on a predicate
+(a log line, a matched publisher or subscription, messages that arrived), with a generous
+deadline that only bounds how long a failing test waits: CI has 2 loaded cores. No test
+asserts a wall-clock rate.
 """
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,6 +22,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 REPO = Path(__file__).resolve().parents[2]
+LOG_LINE = re.compile(r"\[\w+\] \[(\d+\.\d+)\] \[[^\]]+\]: (.*)")
+"""An rclpy log line: "[INFO] [1734355221.123456789] [node]: message" -> (time s, message)."""
 STARTUP_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 20.0
 
@@ -51,6 +56,15 @@ class NodeProcess:
 
     def stderr(self) -> str:
         return self.stderr_path.read_text()
+
+    def log_times(self, text: str) -> list[float]:
+        """ROS-clock times (s) of the log lines whose message contains ``text`` (rclpy's default format)."""
+        times = []
+        for line in self.output().splitlines():
+            match = LOG_LINE.match(line)
+            if match and text in match.group(2):
+                times.append(float(match.group(1)))
+        return times
 
     def wait_for_log(self, text: str, timeout_s: float = STARTUP_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout_s
@@ -126,6 +140,13 @@ class Probe:
         self.context.try_shutdown()
 
 
+def wait_matched(endpoint, timeout_s: float = STARTUP_TIMEOUT_S, what: str = "", count: int = 1) -> None:
+    """Wait until a probe publisher has ``count`` matched subscriptions (or a subscription ``count``
+    matched publishers): DDS has paired them, so what is sent from now on can arrive."""
+    matched = getattr(endpoint, "get_subscription_count", None) or endpoint.get_publisher_count
+    wait_until(lambda: matched() >= count, timeout_s, f"{what or endpoint.topic_name} matched ({count})")
+
+
 def wait_until(condition, timeout_s: float, what: str, period_s: float = 0.05) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -151,6 +172,7 @@ class Recorder:
         self.probe, self.spec = probe, spec
         self.rows: dict[str, list] = {}
         self.raw: dict[str, list] = {}
+        self.subscriptions = {}
         topics = topics or {
             "force": (Float32MultiArray, DEFAULT_TOPICS.xhand_fingertip_force, force_msg_to_array),
             "joints": (JointState, DEFAULT_TOPICS.xhand_joint_states, joint_state_to_array),
@@ -163,8 +185,8 @@ class Recorder:
         for key, (msg_type, topic, reader) in topics.items():
             self.rows[key] = []
             self.raw[key] = []
-            probe.node.create_subscription(msg_type, topic, lambda m, k=key, r=reader: self._on(k, r, m),
-                                           recording_qos())
+            self.subscriptions[key] = probe.node.create_subscription(
+                msg_type, topic, lambda m, k=key, r=reader: self._on(k, r, m), recording_qos())
 
     def _on(self, key, reader, msg) -> None:
         t = self.probe.now_s()
@@ -176,6 +198,16 @@ class Recorder:
             self.raw[key].append((t, msg))
             if value is not None:
                 self.rows[key].append((t, value))
+
+    def wait_matched(self, *keys: str, timeout_s: float = STARTUP_TIMEOUT_S) -> None:
+        """Wait until each recorded topic in ``keys`` has a matched publisher."""
+        for key in keys:
+            wait_matched(self.subscriptions[key], timeout_s, f"recorded topic {key!r}")
+
+    def last_time(self, key: str) -> float:
+        """Arrival time of the newest valid message of ``key`` (-inf before the first)."""
+        with self.probe.lock:
+            return self.rows[key][-1][0] if self.rows[key] else float("-inf")
 
     def count(self, key: str) -> int:
         with self.probe.lock:

@@ -8,8 +8,6 @@ kinematic retargeting error on q* (bags/cylinder_offset), and its force-tracking
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
@@ -28,6 +26,7 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
     """Run driver + controller + player as three processes; return (recording, exit codes, the
     controller's log tail, for failure messages)."""
     spec = load_hand_spec()
+    scene = load_scene(bag)
     probe = Probe(domain, sim_time=True)
     recorder = Recorder(probe, spec)
     module, params, args = controller
@@ -39,15 +38,19 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
         driver.wait_for_log("simulating")
         control.wait_for_log("controller at")
         wait_until(lambda: recorder.count("joints") > 20, 60, "joint states from the driver")
-        # Commands published before this probe has discovered the controller's publisher are lost
-        # to it (volatile durability); on a loaded machine discovery can take seconds.
-        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_command) > 0, 60,
-                   "the controller's command publisher")
+        # Commands published before this probe matched the controller's publisher are lost to it
+        # (volatile durability); on a loaded machine discovery can take seconds.
+        recorder.wait_matched("command")
+        # The reference starts only once the player has matched both the controller's and this
+        # probe's subscription to each reference topic: neither misses its start.
         player = NodeProcess("reference_player_node", domain, log_dir,
-                             {"bag": str(bag), "start_delay_s": 1.0, "use_sim_time": True})
+                             {"bag": str(bag), "start_delay_s": 0.5, "min_subscribers": 2, "use_sim_time": True})
         processes.append(player)
         player.wait_for_log("finished:", timeout_s=90)
-        time.sleep(0.3)
+        # Scoring needs the measured force up to the reference's last frame.
+        wait_until(lambda: recorder.count("reference") > 0 and recorder.last_time("force") >=
+                   recorder.arrays("reference")[0][0] + (scene.demo_force_n.shape[0] - 1) / scene.control_rate_hz,
+                   30, "the measured force through the end of the reference")
         codes = {p.module: p.interrupt() for p in processes}
         return recorder.recording(), codes, control.output()[-3000:]
     finally:

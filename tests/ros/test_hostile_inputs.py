@@ -13,7 +13,8 @@ import re
 import time
 
 import numpy as np
-from ros_helpers import NodeProcess, Probe, wait_until
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import NodeProcess, Probe, wait_matched, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
@@ -21,11 +22,13 @@ from reforce_core.hand import load_hand_spec
 from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.common import DROP_WARN_PERIOD_S
 
 DOMAIN = 103
 MAX_STEP_RAD = 0.005    # tighter than the tracker's own bound, so the loop's clip is what holds it
-STREAM_S = 4.0
+STREAM_COMMANDS = 300   # commands recorded under the hostile stream
 RATE_HZ = 100.0
+DROP_REASONS = ("non_finite", "wrong_size", "unknown_joint", "missing_joint", "duplicate_joint", "bad_layout")
 
 
 def hostile_joint_states(spec, rng, q):
@@ -66,11 +69,11 @@ def test_commands_stay_bounded_under_hostile_messages(tracker_checkpoint, log_di
     spec = load_hand_spec()
     rng = np.random.default_rng(3)
     probe = Probe(DOMAIN)
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     commands = []
-    probe.node.create_subscription(JointState, DEFAULT_TOPICS.xhand_joint_command, lambda m: commands.append(m),
-                                   QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    sub = probe.node.create_subscription(JointState, DEFAULT_TOPICS.xhand_joint_command,
+                                         lambda m: commands.append(m),
+                                         QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
     pubs = {
         "joints": probe.node.create_publisher(JointState, DEFAULT_TOPICS.xhand_joint_states, sensor_qos()),
         "force": probe.node.create_publisher(Float32MultiArray, DEFAULT_TOPICS.xhand_fingertip_force, sensor_qos()),
@@ -80,8 +83,12 @@ def test_commands_stay_bounded_under_hostile_messages(tracker_checkpoint, log_di
     }
     node = NodeProcess("tracker_node", DOMAIN, log_dir,
                        {"checkpoint": str(tracker_checkpoint), "max_step_rad": MAX_STEP_RAD})
+    started = time.monotonic()
     try:
         node.wait_for_log("controller at")
+        for publisher in pubs.values():
+            wait_matched(publisher, what=f"the tracker's subscription to {publisher.topic_name}")
+        wait_matched(sub, what="the tracker's command publisher")
         mid = 0.5 * (spec.lower + spec.upper)
         state = {"k": 0}
         bad_joints = hostile_joint_states(spec, rng, mid)
@@ -106,11 +113,14 @@ def test_commands_stay_bounded_under_hostile_messages(tracker_checkpoint, log_di
         timer = probe.node.create_timer(1.0 / RATE_HZ, publish_tick)
         wait_until(lambda: len(commands) > 10, 60, "the first commands")
         start = len(commands)
-        time.sleep(STREAM_S)
+        # The stream goes on until the node commanded through enough of it and warned about every
+        # kind of bad message: the node keeps commanding under bad input.
+        wait_until(lambda: len(commands) - start >= STREAM_COMMANDS and all(
+            f"dropped message ({reason})" in node.output() for reason in DROP_REASONS), 120,
+            f"{STREAM_COMMANDS} commands and a drop warning for each reason")
         timer.cancel()
-        time.sleep(0.5)
-        assert len(commands) - start > 0.25 * STREAM_S * RATE_HZ, "the node stopped commanding under bad input"
         assert node.interrupt() == 0
+        node_span_s = time.monotonic() - started
     finally:
         node.kill()
         probe.close()
@@ -125,18 +135,18 @@ def test_commands_stay_bounded_under_hostile_messages(tracker_checkpoint, log_di
     steps = np.abs(np.diff(q, axis=0)).max(axis=1)
     assert np.all(steps <= periods * MAX_STEP_RAD + 1e-9), \
         f"a command moved {np.max(steps / periods):.4f} rad per control step (bound {MAX_STEP_RAD})"
-    assert np.mean(periods == 1) > 0.8, "most commands should come one control period apart"
+    # The bound was checked in its tight form (one period apart) many times, and it was what held them.
+    assert np.sum(periods == 1) >= 20, f"only {np.sum(periods == 1)} command pairs one control period apart"
     assert steps.max() > 0.5 * MAX_STEP_RAD, "the commands never moved: the shuffled valid states were not used"
 
     log = node.stderr()
     assert "Traceback" not in log
-    for reason in ("non_finite", "wrong_size", "unknown_joint", "missing_joint", "duplicate_joint", "bad_layout"):
-        assert f"dropped message ({reason})" in log, f"no drop warning for {reason}"
-    # Warnings are throttled: per topic and reason, at most one per 5 s of the stream (+ the first).
+    # Warnings are throttled: per topic and reason, one at the first drop and then at most one per
+    # DROP_WARN_PERIOD_S of the node's life (a flood of bad messages would otherwise log each one).
     warnings = re.findall(r"\]: (\S+): dropped message \((\w+)\)", log)
     per_kind = {}
     for topic, reason in warnings:
         per_kind[(topic, reason)] = per_kind.get((topic, reason), 0) + 1
-    assert max(per_kind.values()) <= 2, per_kind
+    assert max(per_kind.values()) <= 1 + int(node_span_s // DROP_WARN_PERIOD_S), (per_kind, node_span_s)
     summary = re.search(r"inputs: (.*)", log).group(1)
     assert "/xhand/joint_states:" in summary and "dropped (" in summary

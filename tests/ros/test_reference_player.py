@@ -2,11 +2,12 @@
 and starts and stops on its std_srvs/Trigger services."""
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, Probe, wait_until
+from ros_helpers import NodeProcess, Probe, wait_matched, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 from std_srvs.srv import Trigger
@@ -20,7 +21,13 @@ DOMAIN = 105
 INTERVALS_S = [0.02, 0.05, 0.01, 0.1, 0.03, 0.2, 0.015, 0.04]
 # Scheduling jitter of a loaded 2-core machine stays well below this; a player that ignored the
 # recorded times would be off by up to the whole recording (1.9 s) or miss its 0.2 s gaps.
+# Times are the JointState header stamps: when the player sent each message (its node clock), so
+# the probe's own delivery delays do not count.
 TOLERANCE_S = 0.1
+
+
+def stamp_s(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def test_player_reproduces_recorded_timing_and_order(log_dir, tmp_path):
@@ -35,34 +42,45 @@ def test_player_reproduces_recorded_timing_and_order(log_dir, tmp_path):
     probe = Probe(DOMAIN)
     got_q, got_f = [], []
     deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-    probe.node.create_subscription(JointState, DEFAULT_TOPICS.reference_joint_states,
-                                   lambda m: got_q.append((time.monotonic(), joint_state_to_array(m, spec))), deep)
-    probe.node.create_subscription(Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force,
-                                   lambda m: got_f.append((time.monotonic(), force_msg_to_array(m, spec))), deep)
+    sub_q = probe.node.create_subscription(JointState, DEFAULT_TOPICS.reference_joint_states,
+                                           lambda m: got_q.append((stamp_s(m), joint_state_to_array(m, spec))),
+                                           deep)
+    sub_f = probe.node.create_subscription(Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force,
+                                           lambda m: got_f.append((time.monotonic(), force_msg_to_array(m, spec))),
+                                           deep)
     start = probe.node.create_client(Trigger, "/reference_player/start")
     stop = probe.node.create_client(Trigger, "/reference_player/stop")
     node = NodeProcess("reference_player_node", DOMAIN, log_dir, {"bag": str(bag), "autostart": False})
     try:
         node.wait_for_log("loaded")
         wait_until(lambda: start.service_is_ready() and stop.service_is_ready(), 60, "the player's services")
-        time.sleep(1.0)   # discovery of the topics too
-        assert not got_q, "autostart is off: nothing may be published before ~/start"
+        # The probe is matched to both publishers: from now on whatever the player sends arrives.
+        wait_matched(sub_q, what="reference joint states")
+        wait_matched(sub_f, what="reference forces")
+        time.sleep(0.5)   # a window in which an autostarting player would have begun
+        assert not got_q and not got_f, "autostart is off: nothing may be published before ~/start"
         future = start.call_async(Trigger.Request())
         wait_until(future.done, 30, "~/start")
         assert future.result().success
         node.wait_for_log("finished:", timeout_s=60)
-        time.sleep(0.3)
-        # Start again, then stop half way: the stream ends early.
+        # The last message of each stream was sent before "finished": wait for it to arrive.
+        wait_until(lambda: got_q and got_q[-1][1][0] == q_ref[-1, 0] and got_f and got_f[-1][1][0] == f_ref[-1, 0],
+                   30, "the last joint state and force of the first playback")
+        # Start again, then stop after a few messages: the stream ends early.
         n_first, n_first_f = len(got_q), len(got_f)
         future = start.call_async(Trigger.Request())
         wait_until(future.done, 30, "~/start again")
-        time.sleep(0.5 * times[-1])
+        wait_until(lambda: len(got_q) >= n_first + 3, 30, "the second playback")
         future = stop.call_async(Trigger.Request())
         wait_until(future.done, 30, "~/stop")
-        assert future.result().success and "stopped at message" in future.result().message
-        n_stopped = len(got_q)
-        time.sleep(times[-1])
-        assert len(got_q) == n_stopped, "the player kept publishing after ~/stop"
+        reply = future.result()
+        assert reply.success and "stopped at message" in reply.message, reply.message
+        sent_items = int(re.search(r"stopped at message (\d+)", reply.message).group(1))
+        time.sleep(1.0)   # a window in which a player that ignored ~/stop would go on
+        # Joint state and force alternate in the bag: the first ``sent_items`` items hold this many joint states.
+        sent_joint_states = (sent_items + 1) // 2
+        n_second = len(got_q) - n_first
+        assert n_second <= sent_joint_states, "the player kept publishing after ~/stop"
         assert node.interrupt() == 0
     finally:
         node.kill()
@@ -73,12 +91,12 @@ def test_player_reproduces_recorded_timing_and_order(log_dir, tmp_path):
                   for _, v in first])
     assert len(k) >= 0.9 * times.size, f"received {len(k)} of {times.size} joint states"
     assert np.all(np.diff(k) > 0), "order not preserved"
-    arrival = np.array([t for t, _ in first])
-    # Times relative to the first received message match the recorded ones.
-    assert np.max(np.abs((arrival - arrival[0]) - (times[k] - times[k[0]]))) < TOLERANCE_S
+    sent = np.array([t for t, _ in first])
+    # Send times relative to the first received message match the recorded ones.
+    assert np.max(np.abs((sent - sent[0]) - (times[k] - times[k[0]]))) < TOLERANCE_S
     # Inter-message intervals match the recorded ones.
-    assert np.max(np.abs(np.diff(arrival) - np.diff(times[k]))) < TOLERANCE_S
+    assert np.max(np.abs(np.diff(sent) - np.diff(times[k]))) < TOLERANCE_S
     forces = np.array([v[0] for _, v in got_f[:n_first_f]])
     assert len(forces) >= 0.9 * times.size and np.all(np.diff(forces) > 0), "force messages lost or reordered"
-    assert 0 < n_stopped - n_first < times.size, "~/stop should cut the second playback short"
+    assert 3 <= n_second < times.size, "~/stop should cut the second playback short"
     assert "Traceback" not in node.stderr()

@@ -6,8 +6,6 @@ YAML from config/ loaded through ``--ros-args --params-file``.
 """
 from __future__ import annotations
 
-import time
-
 from ros_helpers import REPO, NodeProcess, Probe, Recorder, wait_until
 
 from reforce_core.paths import default_bag
@@ -42,7 +40,6 @@ def test_every_node_exits_cleanly_on_sigint(tracker_checkpoint, log_dir):
             process.wait_for_log(ready)
         wait_until(lambda: recorder.count("command") > 10 and recorder.count("reference") > 10, 60,
                    "a running graph")
-        time.sleep(0.5)
         codes = {p.module: p.interrupt() for p in processes}
     finally:
         for p in processes:

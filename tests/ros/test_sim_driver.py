@@ -1,6 +1,6 @@
-"""The simulation driver as a process: publishes q and F at the control rate, runs on /clock when
-asked, follows joint commands by name, holds the last one, drops malformed commands and wrist
-targets in a foreign frame."""
+"""The simulation driver as a process: publishes q and F stamped with the simulation time (/clock),
+follows joint commands by name, holds the last one, drops malformed commands and wrist targets in
+a foreign frame."""
 from __future__ import annotations
 
 import time
@@ -9,7 +9,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from ros_helpers import NodeProcess, Probe, Recorder, wait_until
+from ros_helpers import NodeProcess, Probe, Recorder, wait_matched, wait_until
 from sensor_msgs.msg import JointState
 
 from reforce_core.sim.scene_file import load_scene
@@ -28,26 +28,30 @@ def test_driver_publishes_follows_holds_and_drops(log_dir):
     probe = Probe(DOMAIN)
     recorder = Recorder(probe, spec)
     clocks = []
-    probe.node.create_subscription(Clock, DEFAULT_TOPICS.clock, lambda m: clocks.append(m),
-                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    clock_sub = probe.node.create_subscription(Clock, DEFAULT_TOPICS.clock, lambda m: clocks.append(m),
+                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     pub_cmd = probe.node.create_publisher(JointState, DEFAULT_TOPICS.xhand_joint_command, command_publisher_qos())
     pub_wrist = probe.node.create_publisher(PoseStamped, DEFAULT_TOPICS.xarm_wrist_target, command_publisher_qos())
     driver = NodeProcess("sim_driver_node", DOMAIN, log_dir, {"scene_file": str(default_bag()),
                                                               "publish_clock": True})
     try:
         driver.wait_for_log("simulating")
-        wait_until(lambda: recorder.count("joints") > 20 and len(clocks) > 20, 60, "joint states and /clock")
-        # 1 s of publishing at 100 Hz: generous lower bound on a loaded machine.
-        n0, t0 = recorder.count("joints"), time.monotonic()
-        time.sleep(1.0)
-        rate = (recorder.count("joints") - n0) / (time.monotonic() - t0)
-        assert rate > 50, f"joint states at {rate:.0f} Hz"
-        assert recorder.count("force") > 50
-        # Stamps are simulation time: the /clock value, starting from 0 at start-up.
-        last = recorder.raw["joints"][-1][1].header.stamp
-        assert last.sec < 60
+        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_states) > 0, 60,
+                   "the driver's joint state publisher")
+        recorder.wait_matched("joints", "force")
+        wait_matched(clock_sub, what="/clock")
+        wait_until(lambda: recorder.count("joints") > 20 and recorder.count("force") > 20 and len(clocks) > 20, 60,
+                   "joint states, forces and /clock")
+        # Stamps are simulation time: the /clock value, from 0 at start-up, one control period apart.
+        with probe.lock:
+            stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                               for _, m in recorder.raw["joints"]])
+        assert stamps[-1] < 60
+        steps = np.round(np.diff(stamps) * scene.control_rate_hz)
+        assert np.all(steps >= 1) and np.allclose(np.diff(stamps) * scene.control_rate_hz, steps, atol=1e-6), \
+            "joint states must be stamped with the simulation time, a whole number of control periods apart"
 
-        # A command by name (shuffled order) that bends every flexion joint a little.
+        # A command by name (shuffled order) that bends every flexion joint a little, between two bad ones.
         q0 = scene.initial_q(spec)
         target = spec.clip(q0 + 0.15 * spec.flexion_mask)
         order = np.random.default_rng(0).permutation(spec.n_joints)
@@ -56,11 +60,23 @@ def test_driver_publishes_follows_holds_and_drops(log_dir):
         bad.position = list(bad.position)
         bad.position[0] = float("nan")
         unknown = JointState(name=list(spec.joint_names[:-1]) + ["elbow"], position=list(target))
-        for _ in range(20):   # the driver keeps only the newest command (depth 1): space them out
+        wait_matched(pub_cmd, what="the driver's command subscription")
+
+        def seen_commands():
+            log = driver.output()
+            return all(t in log for t in ("first joint command", "dropped message (non_finite)",
+                                          "dropped message (unknown_joint)"))
+
+        # The driver keeps only the newest command (depth 1): send the cycle until it saw each kind.
+        deadline = time.monotonic() + 60
+        while not seen_commands() and time.monotonic() < deadline:
             for msg in (shuffled, bad, unknown, shuffled):
                 pub_cmd.publish(msg)
                 time.sleep(0.01)
-        time.sleep(1.5)   # commands stopped: the driver holds the last valid one
+        assert seen_commands(), driver.output()[-3000:]
+        # Commands stopped: the driver holds the last valid one for 1.5 s of simulation.
+        held_from = recorder.count("joints")
+        wait_until(lambda: recorder.count("joints") > held_from + 150, 60, "joint states while holding")
         _, q = recorder.arrays("joints")
         flex = spec.flexion_mask
         free = np.abs(target - q0) > 1e-6
@@ -71,23 +87,21 @@ def test_driver_publishes_follows_holds_and_drops(log_dir):
         wrong = PoseStamped()
         wrong.header.frame_id = "camera"
         wrong.pose.orientation.w = 1.0
-        for _ in range(5):   # the driver keeps only the newest target (depth 1): space them out
-            pub_wrist.publish(wrong)
-            time.sleep(0.05)
         good = PoseStamped()
         good.header.frame_id = "world"
         good.pose.position.x, good.pose.position.y, good.pose.position.z = scene.palm_position_m
         good.pose.orientation.w = 1.0
-        for _ in range(5):
-            pub_wrist.publish(good)
-            time.sleep(0.05)
-        driver.wait_for_log("wrist target received", timeout_s=30)
+        wait_matched(pub_wrist, what="the driver's wrist target subscription")
+        # Depth 1 again: a foreign frame until it was dropped, then the good target until it was taken.
+        for msg, log_text in ((wrong, "dropped message (wrong_frame)"), (good, "wrist target received")):
+            deadline = time.monotonic() + 30
+            while log_text not in driver.output() and time.monotonic() < deadline:
+                pub_wrist.publish(msg)
+                time.sleep(0.05)
+            assert log_text in driver.output(), driver.output()[-3000:]
         assert driver.interrupt() == 0
     finally:
         driver.kill()
         probe.close()
     log = driver.stderr()
-    assert "first joint command" in log
-    assert "dropped message (non_finite)" in log and "dropped message (unknown_joint)" in log
-    assert "dropped message (wrong_frame)" in log
     assert "Traceback" not in log
