@@ -70,6 +70,12 @@ class ReferencePlayerNode(Node):
         if autostart:
             self._start_when_clock_runs(self.start_delay_s)
 
+    @property
+    def finished_at_s(self) -> float | None:
+        """Node-clock time the last playback ended (s); None while playing or before the first."""
+        ended = self.playback.finished_at_ns
+        return None if ended is None else ended * 1e-9
+
     def _ready(self) -> bool:
         """The clock runs (on sim time: a /clock message came) and enough subscriptions are matched."""
         return self._now_ns() != 0 and all(pub.get_subscription_count() >= self.min_subscribers
