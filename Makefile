@@ -21,6 +21,7 @@ demo: setup
 	$(VENV)/bin/reforce demo --out out/demo
 
 test: setup
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q tests
 
 bench: setup

@@ -211,8 +211,8 @@ def run() -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from reforce_core.paths import default_bag
     from reforce_core.hand import load_hand_spec
+    from reforce_core.paths import default_bag
     from reforce_msgs_py.topics import DEFAULT_TOPICS
 
     spec = load_hand_spec()

@@ -36,12 +36,25 @@ from std_msgs.msg import Float32MultiArray
 
 from reforce_core.sim.episode_script import ScriptedHandSim, release_time_s
 from reforce_core.sim.scene_file import load_scene, scene_for_family
-from reforce_msgs_py.conversions import (array_to_joint_state, force_array_to_msg, joint_state_to_array, ns_to_time,
-                                         pose_stamped_to_arrays)
+from reforce_msgs_py.conversions import (
+    array_to_joint_state,
+    force_array_to_msg,
+    joint_state_to_array,
+    ns_to_time,
+    pose_stamped_to_arrays,
+)
 from reforce_msgs_py.qos import clock_publisher_qos, command_subscription_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.common import (InputGate, TickStats, declare, declare_hand, main_guard, report_logger, resolved,
-                                run_nodes)
+from reforce_ros.common import (
+    InputGate,
+    TickStats,
+    declare,
+    declare_hand,
+    main_guard,
+    report_logger,
+    resolved,
+    run_nodes,
+)
 
 NODE_NAME = "sim_driver"
 

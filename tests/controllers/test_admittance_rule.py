@@ -2,8 +2,13 @@
 import numpy as np
 import pytest
 
-from reforce_core.controllers.admittance_rule import (AdmittanceGains, AdmittanceRule, damped_least_squares,
-                                                       flexion_normal, integrate_offset)
+from reforce_core.controllers.admittance_rule import (
+    AdmittanceGains,
+    AdmittanceRule,
+    damped_least_squares,
+    flexion_normal,
+    integrate_offset,
+)
 from reforce_core.kinematics import HandKinematics
 
 

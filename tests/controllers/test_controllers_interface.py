@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from reforce_core.controllers import (Observation, ObservationBatch, Reference, ReferenceBatch, make_controller)
+from reforce_core.controllers import Observation, ObservationBatch, Reference, ReferenceBatch, make_controller
 from reforce_core.controllers.admittance_rule import AdmittanceGains
 
 

@@ -5,8 +5,8 @@ import json
 
 import pytest
 import yaml
-
 from dataset_test_helpers import SHORT_CONFIG
+
 from reforce_core.cli import main
 from reforce_core.data.storage import DatasetReader, shard_file_name
 

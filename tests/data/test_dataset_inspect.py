@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from dataset_test_helpers import synthetic_episode
+
 from reforce_core.data.inspect import CONTACT_THRESHOLD_N, FORCE_BIN_N, inspect_dataset
 from reforce_core.data.storage import DatasetError, DatasetWriter, build_meta, write_dataset
 from reforce_core.hand import load_hand_spec
@@ -21,9 +21,12 @@ def test_statistics_match_hand_computed_values(tmp_path):
     spec = load_hand_spec()
     n_steps, fingers = 10, spec.n_fingers
     # Episode 0: finger 0 presses 2 N on every frame, the others never touch.
-    a = np.zeros((n_steps, fingers)); a[:, 0] = 2.0
+    a = np.zeros((n_steps, fingers))
+    a[:, 0] = 2.0
     # Episode 1: every finger touches on the last 4 frames with 1 N, finger 1 also 0.04 N (below threshold) elsewhere.
-    b = np.zeros((n_steps, fingers)); b[-4:, :] = 1.0; b[:-4, 1] = CONTACT_THRESHOLD_N * 0.8
+    b = np.zeros((n_steps, fingers))
+    b[-4:, :] = 1.0
+    b[:-4, 1] = CONTACT_THRESHOLD_N * 0.8
     # Episode 2 failed: its (huge) forces must not enter the statistics.
     c = np.full((n_steps, fingers), 50.0)
     write_dataset(tmp_path / "ds", [_episode(0, a), _episode(1, b), _episode(2, c, failed=True)], shard_size=2)

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from dataset_test_helpers import SHORT_CONFIG, assert_same_dataset, short_config
+
 from reforce_core.data.runner import generate_dataset
 from reforce_core.data.storage import DatasetReader, shard_count, sidecar_file_name
 

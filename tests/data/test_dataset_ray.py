@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import ray
-
 from dataset_test_helpers import assert_same_dataset, short_config
+
 from reforce_core.data.runner import generate_dataset
 from reforce_core.data.storage import DatasetReader
 

@@ -2,9 +2,14 @@
 from __future__ import annotations
 
 import pytest
+from dataset_test_helpers import (
+    assert_same_dataset,
+    assert_same_episode,
+    fake_generate_episode,
+    short_config,
+    slow_first_episode,
+)
 
-from dataset_test_helpers import (assert_same_dataset, assert_same_episode, fake_generate_episode, short_config,
-                                  slow_first_episode)
 from reforce_core.data.generator import generate_episode
 from reforce_core.data.runner import RunSettings, generate_dataset, plan_tasks
 from reforce_core.data.splits import split_of_family

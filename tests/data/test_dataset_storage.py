@@ -7,11 +7,19 @@ import os
 import h5py
 import numpy as np
 import pytest
-
 from dataset_test_helpers import assert_same_episode, synthetic_episode
+
 from reforce_core.data.episode import ARRAY_FIELDS
-from reforce_core.data.storage import (FORMAT_VERSION, DatasetError, DatasetReader, DatasetWriter, build_meta,
-                                       shard_file_name, sidecar_file_name, write_dataset)
+from reforce_core.data.storage import (
+    FORMAT_VERSION,
+    DatasetError,
+    DatasetReader,
+    DatasetWriter,
+    build_meta,
+    shard_file_name,
+    sidecar_file_name,
+    write_dataset,
+)
 from reforce_core.hand import load_hand_spec
 
 N_EPISODES = 13

@@ -10,9 +10,15 @@ from reforce_core.data.generator import episode_plan
 from reforce_core.evaluation.rollout import Trajectory
 from reforce_core.evaluation.scenarios import Perturbation, build_scenario
 from reforce_core.sim.hand_sim import SimConfig
-from reforce_core.tracker.closed_loop import (ClosedLoopConfig, ExpertConfig, check_plan_matches,
-                                              demonstrator_commands, generate_closed_loop_samples,
-                                              load_closed_loop_samples, relabel_rollout)
+from reforce_core.tracker.closed_loop import (
+    ClosedLoopConfig,
+    ExpertConfig,
+    check_plan_matches,
+    demonstrator_commands,
+    generate_closed_loop_samples,
+    load_closed_loop_samples,
+    relabel_rollout,
+)
 
 BASE_SEED = 3   # the eval_dataset fixture's
 

@@ -2,9 +2,16 @@
 import numpy as np
 import pytest
 
-from reforce_core.evaluation.metrics import (EpisodeOutcome, contact_fingers, force_tracking_error,
-                                             is_over_force, is_severe_missing_contact, per_finger_error,
-                                             score_episode, summarize)
+from reforce_core.evaluation.metrics import (
+    EpisodeOutcome,
+    contact_fingers,
+    force_tracking_error,
+    is_over_force,
+    is_severe_missing_contact,
+    per_finger_error,
+    score_episode,
+    summarize,
+)
 
 FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 

@@ -5,9 +5,9 @@ import sys
 
 import numpy as np
 import pytest
+from msgs_helpers import random_force, random_q
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from msgs_helpers import random_force, random_q
 from reforce_msgs_py import qos
 from reforce_msgs_py.bags import (
     SENSOR_OFFERED_QOS,

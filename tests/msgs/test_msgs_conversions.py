@@ -4,11 +4,11 @@ import array
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from msgs_helpers import random_force, random_q
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
-from msgs_helpers import random_force, random_q
 from reforce_msgs_py.bags import TYPESTORE
 from reforce_msgs_py.conversions import (
     FORCE_DIM_LABEL,

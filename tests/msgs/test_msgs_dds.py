@@ -9,12 +9,12 @@ import uuid
 import numpy as np
 import pytest
 import rclpy
+from msgs_helpers import random_q
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from msgs_helpers import random_q
 from reforce_msgs_py import qos
 from reforce_msgs_py.conversions import array_to_joint_state, joint_state_to_array
 

@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from test_msgs_bags import FA, FORCE_TOPIC, JOINT_TOPIC, JS, force_msg, joint_msg, write_raw_bag
 
 from reforce_msgs_py.bags import write_reference_bag
 from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.playback import FORCE, JOINTS, Playback, PlaybackItem, load_playback
 from reforce_msgs_py.validation import pose_stamped_to_arrays
-from test_msgs_bags import FA, FORCE_TOPIC, JOINT_TOPIC, JS, force_msg, joint_msg, write_raw_bag
 
 
 def pose(frame="world", xyz=(0.1, 0.2, 0.3), wxyz=(2.0, 0.0, 0.0, 0.0)) -> PoseStamped:

@@ -16,7 +16,6 @@ from reforce_core.evaluation.force_tracking import score_recording
 from reforce_core.hand import load_hand_spec
 from reforce_core.paths import default_bag
 from reforce_core.sim.scene_file import load_scene
-from reforce_msgs_py.topics import DEFAULT_TOPICS
 
 DOMAIN_REFORCE = 101
 DOMAIN_REPLAY = 102

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from ros_helpers import REPO, NodeProcess, Probe, Recorder, wait_until
 
-from reforce_core.paths import default_bag
 from reforce_core.hand import load_hand_spec
+from reforce_core.paths import default_bag
 
 DOMAIN = 106
 

@@ -8,13 +8,13 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
 from ros_helpers import NodeProcess, Probe, Recorder, wait_matched, wait_until
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from reforce_core.sim.scene_file import load_scene
-from reforce_core.paths import default_bag
 from reforce_core.hand import load_hand_spec
+from reforce_core.paths import default_bag
+from reforce_core.sim.scene_file import load_scene
 from reforce_msgs_py.conversions import array_to_joint_state
 from reforce_msgs_py.qos import command_publisher_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from reforce_core.paths import default_bag
-from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_core.sim.episode_script import EpisodeScript, ScriptedHandSim, release_time_s
+from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_core.sim.scene_file import SceneDescription, load_scene
 
 HOME_M = (0.1, 0.2, 0.3)

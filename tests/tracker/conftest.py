@@ -1,7 +1,6 @@
 """Tracker test fixtures: a tiny synthetic dataset and one short training run shared by the module."""
 import pytest
 import torch
-
 from tracker_synthetic import synthetic_records, tiny_config
 
 torch.set_num_threads(1)

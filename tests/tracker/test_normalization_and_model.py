@@ -4,15 +4,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tracker_synthetic import synthetic_episode
 
 from reforce_core.hand.spec import HandSpec
-from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, PolicyConfig, SampleConfig, TrackerConfigError
+from reforce_core.tracker.config import (
+    INPUT_VARIANTS,
+    NormalizationConfig,
+    PolicyConfig,
+    SampleConfig,
+    TrackerConfigError,
+)
 from reforce_core.tracker.layout import FingerLayout, input_dim
 from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
 from reforce_core.tracker.normalization import InputNormalizer, RunningMoments, compute_normalizer, log_force
 from reforce_core.tracker.numpy_policy import NumpyPolicy
 from reforce_core.tracker.samples import SampleBuilder
-from tracker_synthetic import synthetic_episode
 
 torch.set_num_threads(1)
 

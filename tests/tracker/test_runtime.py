@@ -73,9 +73,10 @@ def test_runtime_equals_torch_and_single_step_equals_batch(tiny_run, hand_spec):
 
 
 def test_command_lead_variant_runtime_equals_torch_in_both_paths(tiny_source, hand_spec, tmp_path):
+    from tracker_synthetic import tiny_config
+
     from reforce_core.tracker.config import PolicyConfig
     from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
 
     run = train_tracker(tiny_source, tmp_path / "lead", tiny_config(policy=PolicyConfig(
         input_variant="error_features_command")), progress=False)
@@ -96,9 +97,10 @@ def test_command_lead_variant_runtime_equals_torch_in_both_paths(tiny_source, ha
 
 @pytest.fixture(scope="module")
 def history_run(tiny_source, tmp_path_factory):
+    from tracker_synthetic import tiny_config
+
     from reforce_core.tracker.config import PolicyConfig, SampleConfig
     from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
 
     return train_tracker(tiny_source, tmp_path_factory.mktemp("history"), tiny_config(
         policy=PolicyConfig(input_variant="error_features_history"),
@@ -169,9 +171,10 @@ def assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, 
 
 @pytest.fixture(scope="module")
 def lead_run(tiny_source, tmp_path_factory):
+    from tracker_synthetic import tiny_config
+
     from reforce_core.tracker.config import SampleConfig
     from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
 
     return train_tracker(tiny_source, tmp_path_factory.mktemp("lead"), tiny_config(
         samples=SampleConfig(reference_history_frames=3, reference_lead_frames=4.5)), progress=False)

@@ -3,12 +3,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tracker_synthetic import synthetic_episode
 
 from reforce_core.tracker.config import FIVE_DEGREES_RAD, SampleConfig, TrackerConfigError
-from reforce_core.tracker.samples import (KIND_BASE, KIND_DRIFT, KIND_STALL, SampleBatch, SampleBuilder,
-                                          SampleStream, apply_observation_noise, apply_pose_drift,
-                                          apply_reference_stall, episode_targets)
-from tracker_synthetic import synthetic_episode
+from reforce_core.tracker.samples import (
+    KIND_BASE,
+    KIND_DRIFT,
+    KIND_STALL,
+    SampleBatch,
+    SampleBuilder,
+    SampleStream,
+    apply_observation_noise,
+    apply_pose_drift,
+    apply_reference_stall,
+    episode_targets,
+)
 
 QUIET = dict(joint_noise_std_rad=0.0, force_noise_std_n=0.0, force_dropout_prob=0.0)
 

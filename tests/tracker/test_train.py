@@ -5,6 +5,7 @@ import json
 
 import pytest
 import torch
+from tracker_synthetic import synthetic_records, tiny_config
 
 from reforce_core.cli import main as reforce_main
 from reforce_core.data.storage import DatasetReader, write_dataset
@@ -13,7 +14,6 @@ from reforce_core.tracker.cli import parse_mixture
 from reforce_core.tracker.config import PolicyConfig
 from reforce_core.tracker.runtime import ReForceTracker
 from reforce_core.tracker.train import train_tracker
-from tracker_synthetic import synthetic_records, tiny_config
 
 torch.set_num_threads(1)
 
