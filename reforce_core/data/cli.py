@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 from reforce_core.data.storage import META_FILE, DatasetError
+from reforce_core.parallel import add_parallel_arguments
 
 
 def load_config_file(path: Path | str) -> dict:
@@ -48,7 +49,7 @@ def _gen_data(args) -> int:
     shard_size = args.shard_size if args.shard_size is not None else (
         existing["shard_size"] if existing else DEFAULT_SHARD_SIZE)
     report = generate_dataset(out, episodes=args.episodes, base_seed=seed, config=config, workers=args.workers,
-                              backend=args.backend, ray_address=args.address, shard_size=shard_size,
+                              backend=args.backend, ray_address=args.ray_address, shard_size=shard_size,
                               progress=not args.quiet)
     print(f"{out}: {report['episodes_planned']} episodes "
           f"({report['episodes_on_disk_before']} were on disk, {report['episodes_generated']} generated; "
@@ -68,7 +69,7 @@ def _inspect_data(args) -> int:
 
 
 def register(sub) -> None:
-    from reforce_core.data.runner import BACKENDS, DEFAULT_SHARD_SIZE
+    from reforce_core.data.runner import DEFAULT_SHARD_SIZE
     from reforce_core.data.splits import SPLITS
 
     p = sub.add_parser("gen-data", help="generate (or continue) a simulated grasp dataset",
@@ -78,14 +79,12 @@ def register(sub) -> None:
                                    "in an existing --out; different values are refused.")
     p.add_argument("--episodes", type=int, required=True, help="total number of episodes in the dataset")
     p.add_argument("--out", required=True, help="dataset folder")
-    p.add_argument("--workers", type=int, default=1, help="parallel workers (processes or Ray tasks); default 1")
     p.add_argument("--seed", type=int, default=None, help="base seed (default: 0, or the one stored in --out)")
-    p.add_argument("--backend", choices=BACKENDS, default="process", help="process pool (default) or ray")
-    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     p.add_argument("--shard-size", type=int, default=None,
                    help=f"episodes per shard file (default: {DEFAULT_SHARD_SIZE}, or the one stored in --out)")
     p.add_argument("--config", default=None, help="generator config, YAML or JSON (fields of GeneratorConfig)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(p)
     p.set_defaults(func=_gen_data)
 
     p = sub.add_parser("inspect-data", help="statistics and plots of a dataset",

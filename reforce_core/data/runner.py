@@ -8,9 +8,9 @@ setting is refused, naming the field that differs.
 
 Work is split into tasks of consecutive episodes of one object family
 within one shard (so a worker synthesises each family's grasp once, and the
-generator's family cache hits), run on a local ``ProcessPoolExecutor``
-(spawn context: MuJoCo and fork do not mix) or on Ray (a remote task each,
-on a cluster at ``ray_address`` or a local Ray instance). Workers only
+generator's family cache hits), run by :mod:`reforce_core.parallel` (a
+spawn-context process pool, or a Ray task each, on a cluster at
+``ray_address`` or a local Ray instance). Workers only
 compute; the parent alone writes, a whole shard at a time, atomically (see
 :mod:`reforce_core.data.storage`), so workers need no shared file system and
 a killed run loses at most the shards it had in flight. The parent holds at
@@ -21,22 +21,21 @@ process (no pool).
 """
 from __future__ import annotations
 
-import concurrent.futures
-import multiprocessing
-import os
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from tqdm import tqdm
+
 from reforce_core.data.episode import EpisodeRecord
+from reforce_core.data.generator import GeneratorConfig, generate_episode
 from reforce_core.data.splits import DEFAULT_FRACTIONS
 from reforce_core.data.storage import (DatasetWriter, build_meta, shard_count, shard_episode_range,
                                        shard_of_episode)
-from reforce_core.hand import HandSpec
+from reforce_core.hand import HandSpec, load_hand_spec
+from reforce_core.parallel import ParallelConfig, TaskExecutor
 
-BACKENDS = ("process", "ray")
 DEFAULT_SHARD_SIZE = 64
 
 # (config, episode_index, base_seed) -> EpisodeRecord; must be picklable (a module-level function).
@@ -57,16 +56,17 @@ class RunSettings:
     progress: bool = True
 
     def __post_init__(self):
-        for name in ("episodes", "workers", "shard_size"):
+        for name in ("episodes", "shard_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"'{name}' must be a whole number of at least 1, got {value!r}")
         if isinstance(self.base_seed, bool) or int(self.base_seed) != self.base_seed or self.base_seed < 0:
             raise ValueError(f"'base_seed' must be a non-negative integer, got {self.base_seed!r}")
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend '{self.backend}'; valid backends: {', '.join(BACKENDS)}")
-        if self.ray_address is not None and self.backend != "ray":
-            raise ValueError("'ray_address' is only meaningful with backend 'ray'")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
+
+    @property
+    def parallel(self) -> ParallelConfig:
+        return ParallelConfig(self.backend, self.workers, self.ray_address)
 
     @property
     def max_in_flight(self) -> int:
@@ -78,16 +78,10 @@ class RunSettings:
         return self.shard_size + (self.max_in_flight + 1) * task_size
 
 
-def _default_episode_function():
-    from reforce_core.data.generator import generate_episode
-
-    return generate_episode
-
-
 def run_episodes(episode_fn: EpisodeFunction | None, config, episode_indices: list[int],
                  base_seed: int) -> list[EpisodeRecord]:
     """Worker entry point: some episodes (the real generator unless ``episode_fn`` is given)."""
-    fn = episode_fn if episode_fn is not None else _default_episode_function()
+    fn = episode_fn if episode_fn is not None else generate_episode
     records = []
     for episode_index in episode_indices:
         try:
@@ -113,115 +107,28 @@ def plan_tasks(episode_indices: list[int], shard_size: int, episodes_per_family:
     return tasks
 
 
-# ----------------------------------------------------------------- executors
-class _InlineExecutor:
-    """Runs tasks in this process, one at a time."""
+# ----------------------------------------------------------------- executor
+class _EpisodeExecutor:
+    """Episode tasks on ``parallel.TaskExecutor``: ``submit(task)``, ``next_done()`` -> its records
+    (among finished tasks, the one with the lowest first episode)."""
 
-    def __init__(self, episode_fn, config, base_seed):
-        self._call = lambda task: run_episodes(episode_fn, config, task, base_seed)
-        self._queue: list[list[int]] = []
-
-    def submit(self, task: list[int]) -> None:
-        self._queue.append(task)
-
-    def next_done(self) -> list[EpisodeRecord]:
-        return self._call(self._queue.pop(0))
-
-    def close(self) -> None:
-        self._queue.clear()
-
-
-PARENT_CHECK_INTERVAL_S = 1.0
-
-
-def _exit_when_parent_dies(parent_pid: int) -> None:
-    """Pool worker initializer: a killed parent (SIGKILL) must not leave workers behind."""
-    def watch():
-        while True:
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            time.sleep(PARENT_CHECK_INTERVAL_S)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-class _ProcessExecutor:
-    """A spawn-context process pool; one future per task."""
-
-    def __init__(self, episode_fn, config, base_seed, workers):
-        self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers,
-                                                            mp_context=multiprocessing.get_context("spawn"),
-                                                            initializer=_exit_when_parent_dies,
-                                                            initargs=(os.getpid(),))
-        self._episode_fn, self._config, self._base_seed = episode_fn, config, base_seed
-        self._futures: dict[concurrent.futures.Future, list[int]] = {}
-        self._done: list[concurrent.futures.Future] = []
+    def __init__(self, settings: RunSettings, episode_fn, config):
+        self._base_seed = settings.base_seed
+        self._executor = TaskExecutor(run_episodes, settings.parallel, shared=(episode_fn, config),
+                                      describe=lambda first_last: f"episodes {first_last[0]}..{first_last[1]}")
 
     def submit(self, task: list[int]) -> None:
-        future = self._pool.submit(run_episodes, self._episode_fn, self._config, task, self._base_seed)
-        self._futures[future] = task
+        self._executor.submit((task[0], task[-1]), task, self._base_seed)
 
     def next_done(self) -> list[EpisodeRecord]:
-        if not self._done:
-            done, _ = concurrent.futures.wait(list(self._futures), return_when=concurrent.futures.FIRST_COMPLETED)
-            self._done = sorted(done, key=lambda f: self._futures[f][0])
-        future = self._done.pop(0)
-        task = self._futures.pop(future)
-        try:
-            return future.result()
-        except RuntimeError:
-            raise
-        except Exception as err:  # e.g. BrokenProcessPool: a worker died
-            raise RuntimeError(f"a worker failed on episodes {task[0]}..{task[-1]}: {err!r}") from err
+        return self._executor.next_done()[1]
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._executor.close()
 
 
-class _RayExecutor:
-    """A Ray remote task per task; starts a local Ray instance unless one is running or an address is given."""
-
-    def __init__(self, episode_fn, config, base_seed, workers, address):
-        import ray
-
-        self._ray = ray
-        self._started_ray = False
-        if not ray.is_initialized():
-            if address is None:
-                ray.init(num_cpus=workers, include_dashboard=False)
-            else:
-                ray.init(address=address)
-            self._started_ray = True
-        self._remote = ray.remote(num_cpus=1)(run_episodes)
-        self._episode_fn, self._config, self._base_seed = episode_fn, ray.put(config), base_seed
-        self._refs: dict = {}
-
-    def submit(self, task: list[int]) -> None:
-        ref = self._remote.remote(self._episode_fn, self._config, task, self._base_seed)
-        self._refs[ref] = task
-
-    def next_done(self) -> list[EpisodeRecord]:
-        (ref,), _ = self._ray.wait(list(self._refs), num_returns=1)
-        task = self._refs.pop(ref)
-        try:
-            return self._ray.get(ref)
-        except Exception as err:
-            raise RuntimeError(f"a Ray task failed on episodes {task[0]}..{task[-1]}: {err}") from err
-
-    def close(self) -> None:
-        for ref in self._refs:
-            self._ray.cancel(ref, force=True)
-        self._refs.clear()
-        if self._started_ray:
-            self._ray.shutdown()
-
-
-def _make_executor(settings: RunSettings, episode_fn, config):
-    if settings.backend == "ray":
-        return _RayExecutor(episode_fn, config, settings.base_seed, settings.workers, settings.ray_address)
-    if settings.workers == 1:
-        return _InlineExecutor(episode_fn, config, settings.base_seed)
-    return _ProcessExecutor(episode_fn, config, settings.base_seed, settings.workers)
+def _make_executor(settings: RunSettings, episode_fn, config) -> _EpisodeExecutor:
+    return _EpisodeExecutor(settings, episode_fn, config)
 
 
 # ---------------------------------------------------------------------- run
@@ -254,11 +161,7 @@ def generate_dataset(out_dir: Path | str, episodes: int, base_seed: int = 0, con
     """
     settings = RunSettings(Path(out_dir), episodes, base_seed, workers, backend, ray_address, shard_size, progress)
     if config is None:
-        from reforce_core.data.generator import GeneratorConfig
-
         config = GeneratorConfig()
-    from reforce_core.hand import load_hand_spec
-
     hand_spec = load_hand_spec()  # the hand the generator simulates (its default HandSpec)
     meta = dataset_meta_for(config, hand_spec, settings)
     started = time.perf_counter()
@@ -284,8 +187,6 @@ def generate_dataset(out_dir: Path | str, episodes: int, base_seed: int = 0, con
 
 def _run_missing(settings: RunSettings, writer: DatasetWriter, config, episode_fn, todo: list[int],
                  report: dict) -> None:
-    from tqdm import tqdm
-
     episodes_per_family = int(getattr(config, "episodes_per_family", 1))
     tasks = plan_tasks(todo, settings.shard_size, episodes_per_family)
     max_pending = settings.max_pending(max(len(t) for t in tasks))

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.parallel import ParallelConfig
+
 MIXTURES = {
     "base": ("Base", (1.0, 0.0, 0.0)),
     "stall": ("Base + Reference-stall aug.", (0.8, 0.2, 0.0)),
@@ -56,6 +58,7 @@ class AblationConfig:
     eval_seed: int = 0
     workers: int = 1
     backend: str = "process"
+    ray_address: str | None = None
 
     def __post_init__(self):
         from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
@@ -69,6 +72,7 @@ class AblationConfig:
             raise ValueError("name at least one training seed")
         if self.split == "train":
             raise ValueError("the ablation evaluates on a held-out split (val or test), not on 'train'")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
 
 
 def format_markdown(cells: dict, config: AblationConfig) -> str:
@@ -118,7 +122,8 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
                 results = evaluate(EvalConfig(data=config.data, controllers=("reforce",), split=config.split,
                                               episodes=config.episodes, suite=config.suite, seed=config.eval_seed,
                                               checkpoint=str(checkpoint), workers=config.workers,
-                                              backend=config.backend), progress=False)
+                                              backend=config.backend, ray_address=config.ray_address),
+                                   progress=False)
                 s = results["controllers"]["reforce"]
                 runs.append({"mixture": m, "variant": v, "seed": seed, "checkpoint": str(checkpoint),
                              "e_f_n": s["e_f_n"], "sim_failed": s["sim_failed"],

@@ -6,6 +6,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from reforce_core.parallel import add_parallel_arguments
+
 
 def _eval(args) -> int:
     from reforce_core.evaluation.evaluate import EvalConfig, evaluate, format_table, format_timing, write_json
@@ -38,6 +40,7 @@ def _tune(args) -> int:
 
     config = TuningConfig(data=args.data, split=args.split, episodes=args.episodes, suite=args.suite,
                           trials=args.trials, seed=args.seed, workers=args.workers, backend=args.backend,
+                          ray_address=args.ray_address,
                           over_force_penalty_n=args.over_force_penalty)
     result = tune_admittance(config, progress=not args.quiet)
     best = result["best"]
@@ -54,7 +57,8 @@ def _ablation(args) -> int:
     config = AblationConfig(data=args.data, out_dir=args.out, mixtures=args.mixtures, variants=args.variants,
                             seeds=args.seeds, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
                             batch_size=args.batch_size, episodes=args.episodes, split=args.split, suite=args.suite,
-                            eval_seed=args.eval_seed, workers=args.workers, backend=args.backend)
+                            eval_seed=args.eval_seed, workers=args.workers, backend=args.backend,
+                            ray_address=args.ray_address)
     result = run_ablation(config, progress=not args.quiet)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}")
@@ -65,7 +69,6 @@ def register(sub) -> None:
     from reforce_core.controllers.admittance import default_gains_path
     from reforce_core.controllers.registry import CONTROLLER_NAMES
     from reforce_core.evaluation.ablation import MIXTURES
-    from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, REFERENCE_MODES, SUITES
     from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
 
@@ -82,9 +85,6 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the episode draw and perturbations (default 0)")
     p.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
     p.add_argument("--admittance-gains", default=None, help=f"admittance gains JSON (default {default_gains_path()})")
-    p.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
-    p.add_argument("--backend", default="process", help=f"{' | '.join(BACKENDS)} (default process)")
-    p.add_argument("--ray-address", default=None, help="connect to this Ray cluster instead of a local one")
     p.add_argument("--chunk-size", type=int, default=32, help="episodes stepped in lockstep per worker task (default 32): larger chunks share each batched controller call among more episodes")
     p.add_argument("--horizon", type=int, default=DEFAULT_HORIZON_FRAMES,
                    help=f"future-window frames of the reference (default {DEFAULT_HORIZON_FRAMES}, as in training)")
@@ -96,6 +96,7 @@ def register(sub) -> None:
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--plots", default=None, help="write figures into this folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(p)
     p.set_defaults(func=_eval)
 
     t = sub.add_parser("tune-admittance", help="random search of the admittance baseline's gains (val split)",
@@ -109,10 +110,9 @@ def register(sub) -> None:
     t.add_argument("--seed", type=int, default=0, help="seed of the search and the scenarios (default 0)")
     t.add_argument("--over-force-penalty", type=float, default=0.5,
                    help="objective = E_F + this (N) x over-force rate (default 0.5)")
-    t.add_argument("--workers", type=int, default=1)
-    t.add_argument("--backend", default="process", help=f"{' | '.join(BACKENDS)}")
     t.add_argument("--out", default=str(default_gains_path()), help=f"gains JSON (default {default_gains_path()})")
-    t.add_argument("--quiet", action="store_true")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(t)
     t.set_defaults(func=_tune)
 
     a = sub.add_parser("ablation", help="training mixture x input variant x seed ablation (paper Table 3)",
@@ -131,7 +131,6 @@ def register(sub) -> None:
     a.add_argument("--split", default="test", help="evaluation split (default test)")
     a.add_argument("--suite", default="nominal", help="evaluation suite (default nominal, as the paper's ablation)")
     a.add_argument("--eval-seed", type=int, default=0)
-    a.add_argument("--workers", type=int, default=1)
-    a.add_argument("--backend", default="process")
-    a.add_argument("--quiet", action="store_true")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(a)
     a.set_defaults(func=_ablation)

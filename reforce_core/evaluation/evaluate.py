@@ -10,8 +10,8 @@ models once, then every controller runs them in lockstep (``rollout_batch``),
 one controller after another: all the chunk's simulations advance together
 and the controller's ``step_batch`` is called once per control step, so
 ReForce's policy and the admittance law run one batched evaluation per step
-for the whole chunk. Chunks go to a process pool (``backend="process"``) or
-to Ray tasks (``backend="ray"``); results are put back in chunk order, so
+for the whole chunk. Chunks go to ``parallel.map_tasks``: a process pool
+(``backend="process"``) or Ray tasks (``backend="ray"``); results are put back in chunk order, so
 the outcome is the same whatever the backend or the number of workers.
 Nothing in a rollout depends on wall-clock time or on process identity: the
 results are a function of (dataset, controllers, suite, seed, options), except
@@ -22,8 +22,6 @@ preparing the chunks), and ``worker_physics_s``, the part of it spent inside
 from __future__ import annotations
 
 import json
-import os
-import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -35,8 +33,8 @@ from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_
     is_severe_missing_contact, summarize
 from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, ScenarioRef, build_scenario, \
     check_reference_mode, check_suite, suite_perturbation
+from reforce_core.parallel import ParallelConfig, map_tasks
 
-BACKENDS = ("process", "ray")
 PLOT_TRAJECTORIES = 1          # episodes whose force curves come back for plotting
 
 
@@ -73,13 +71,16 @@ class EvalConfig:
         check_split_name(self.split)
         check_suite(self.suite)
         check_reference_mode(self.reference_mode)
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend '{self.backend}'; valid backends: {', '.join(BACKENDS)}")
         if self.metric_force not in ("true", "measured"):
             raise ValueError(f"metric_force must be 'true' or 'measured', got {self.metric_force!r}")
-        for name in ("episodes", "workers", "chunk_size", "horizon_frames"):
+        for name in ("episodes", "chunk_size", "horizon_frames"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
+
+    @property
+    def parallel(self) -> ParallelConfig:
+        return ParallelConfig(self.backend, self.workers, self.ray_address)
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -210,63 +211,6 @@ def run_chunk(task: dict) -> dict:
             "physics_s": physics_s}
 
 
-def _single_thread_env() -> None:
-    # Workers share few cores: one BLAS / OpenMP / torch thread each.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
-def run_tasks(tasks: list[dict], workers: int, backend: str, progress: bool = True,
-              ray_address: str | None = None, worker=None, episodes_key: str = "scenarios",
-              desc: str = "eval") -> list[dict]:
-    """Run chunks inline (workers = 1, process backend), in a process pool or as Ray tasks; results in task order.
-
-    ``worker`` (a module-level function of one task dict, default ``run_chunk``) runs one chunk;
-    ``task[episodes_key]`` lists its episodes, for the progress bar.
-    """
-    from tqdm import tqdm
-
-    worker = worker or run_chunk
-    total = sum(len(t[episodes_key]) for t in tasks)
-    bar = tqdm(total=total, unit="episode", desc=desc, disable=not progress, file=sys.stderr)
-    results: list[dict | None] = [None] * len(tasks)
-    try:
-        if backend == "ray":
-            import ray
-
-            if not ray.is_initialized():
-                if ray_address:
-                    ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
-                else:
-                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            remote = ray.remote(num_cpus=1)(worker)
-            pending = {remote.remote(task): i for i, task in enumerate(tasks)}
-            while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
-                for ref in done:
-                    i = pending.pop(ref)
-                    results[i] = ray.get(ref)
-                    bar.update(len(tasks[i][episodes_key]))
-        elif workers == 1:
-            for i, task in enumerate(tasks):
-                results[i] = worker(task)
-                bar.update(len(task[episodes_key]))
-        else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            _single_thread_env()
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = {pool.submit(worker, task): i for i, task in enumerate(tasks)}
-                for future in as_completed(futures):
-                    i = futures[future]
-                    results[i] = future.result()
-                    bar.update(len(tasks[i][episodes_key]))
-    finally:
-        bar.close()
-    return results  # type: ignore[return-value]
-
-
 # ----------------------------------------------------------------------- results
 def demonstration_row(record) -> dict:
     """One demonstration's own safety figures (its force_true; E_F is 0 by definition)."""
@@ -366,7 +310,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
                                      "seed": r.seed} for r in chunk],
                       "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
                       "metric_force": config.metric_force, "keep": sorted(keep)})
-    chunk_results = run_tasks(tasks, config.workers, config.backend, progress, config.ray_address)
+    chunk_results = map_tasks(run_chunk, tasks, config.parallel, progress=progress, desc="eval", unit="episode",
+                              size=lambda task: len(task["scenarios"]))
     outcomes = [EpisodeOutcome.from_dict(o) for name in config.controllers
                 for r in chunk_results for o in r["outcomes"][name]]
     curves: dict = {}

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.controllers.admittance_rule import AdmittanceGains
+from reforce_core.parallel import ParallelConfig
 
 SEARCH_SPACE = {
     "k_p": (0.2, 5.0),
@@ -54,6 +55,7 @@ class TuningConfig:
     workers: int = 1
     backend: str = "process"
     over_force_penalty_n: float = 0.5
+    ray_address: str | None = None
 
     def __post_init__(self):
         from reforce_core.data.splits import check_split_name
@@ -65,6 +67,7 @@ class TuningConfig:
             raise ValueError("trials must be ≥ 0 and episodes ≥ 1")
         if self.over_force_penalty_n < 0:
             raise ValueError("over_force_penalty_n must be ≥ 0")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
 
 
 def sample_gains(rng: np.random.Generator, base: AdmittanceGains = AdmittanceGains()) -> AdmittanceGains:
@@ -95,7 +98,7 @@ def tune_admittance(config: TuningConfig, progress: bool = True) -> dict:
         results = evaluate(EvalConfig(data=config.data, controllers=("admittance",), split=config.split,
                                       episodes=config.episodes, suite=config.suite, seed=config.seed,
                                       admittance_gains=gains.to_dict(), workers=config.workers,
-                                      backend=config.backend), progress=False)
+                                      backend=config.backend, ray_address=config.ray_address), progress=False)
         summary = results["controllers"]["admittance"]
         trials.append({"trial": k, "gains": gains.to_dict(), "objective": objective(summary, config.over_force_penalty_n),
                        "e_f_n": summary["e_f_n"],

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from reforce_core.parallel import add_parallel_arguments
+
 
 def parse_mixture(text: str) -> tuple[float, float, float]:
     """"0.7,0.2,0.1" -> fractions of (Base, reference-stall, pose-drift) samples."""
@@ -56,7 +58,6 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
-    from reforce_core.evaluation.evaluate import BACKENDS
     from reforce_core.tracker.closed_loop import EXPERT_FORCE_TARGETS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
                                              LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES, PolicyConfig)
@@ -134,10 +135,6 @@ def register(sub) -> None:
     c.add_argument("--episodes", type=int, default=1000, help="training episodes to roll out (default 1000)")
     c.add_argument("--suite", default="default", help="perturbation suite (default: default)")
     c.add_argument("--seed", type=int, default=1, help="seed of the episode choice and perturbations (default 1)")
-    c.add_argument("--workers", type=int, default=1, help="parallel processes or Ray tasks (default 1)")
-    c.add_argument("--backend", choices=list(BACKENDS), default="process",
-                   help="process pool (default) or ray, as in reforce eval")
-    c.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     c.add_argument("--held-demos-only", action="store_true",
                    help="skip episodes whose demonstration dropped its object (their labels squeeze against a "
                         "zero force reference), as reforce train --held-demos-only does")
@@ -163,6 +160,7 @@ def register(sub) -> None:
                         "instantaneous force, the error metric's F_ref; both of the last two fall to 0 where a "
                         "demonstration dropped its object (not in the paper)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(c)
     c.set_defaults(func=_closed_loop_samples)
 
     g = sub.add_parser("tracker-gain", help="the tracker's implied force gain next to the demonstrator's",
@@ -200,7 +198,7 @@ def _closed_loop_samples(args) -> int:
 
     summary = generate_closed_loop_samples(
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,
-                         seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.address,
+                         seed=args.seed, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
                          reference_history_frames=args.reference_history_frames,
                          held_demos_only=args.held_demos_only, label_timing=args.label_timing,
                          expert=ExpertConfig(args.expert_gain_scale, args.expert_force_target,

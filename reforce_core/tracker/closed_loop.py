@@ -62,6 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES, LABEL_TIMING_LAG
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held, past_values
 
@@ -257,17 +258,15 @@ class ClosedLoopConfig:
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
     """Write the samples to ``out`` (.npz, atomically); returns the summary stored beside them."""
     from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import BACKENDS, check_checkpoint, hand_spec_for, run_tasks
+    from reforce_core.evaluation.evaluate import check_checkpoint, hand_spec_for
     from reforce_core.evaluation.scenarios import check_suite
 
     check_suite(config.suite)
-    if (config.episodes < 1 or config.chunk_size < 1 or config.workers < 1
-            or config.reference_history_frames < 1):
-        raise ValueError("episodes, chunk_size, workers and reference_history_frames must be at least 1")
+    if config.episodes < 1 or config.chunk_size < 1 or config.reference_history_frames < 1:
+        raise ValueError("episodes, chunk_size and reference_history_frames must be at least 1")
+    parallel = ParallelConfig(config.backend, config.workers, config.ray_address)
     if config.label_timing not in LABEL_TIMING_LAG:
         raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
-    if config.backend not in BACKENDS:
-        raise ValueError(f"unknown backend '{config.backend}'; valid backends: {', '.join(BACKENDS)}")
     reader = DatasetReader(config.data)
     hand_spec = hand_spec_for(reader)
     check_checkpoint(config.checkpoint, hand_spec)
@@ -280,8 +279,8 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                   reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
                   label_timing=config.label_timing, expert=asdict(config.expert), episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
-    parts = run_tasks(tasks, config.workers, config.backend, progress=progress, ray_address=config.ray_address,
-                      worker=closed_loop_chunk, episodes_key="episodes", desc="closed-loop rollouts")
+    parts = map_tasks(closed_loop_chunk, tasks, parallel, progress=progress, desc="closed-loop rollouts",
+                      unit="episode", size=lambda task: len(task["episodes"]))
     kept = [p for p in parts if p["episodes"]]
     skipped_dropped = int(sum(p["skipped_dropped"] for p in parts))
     if not kept:

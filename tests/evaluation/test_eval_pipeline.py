@@ -77,7 +77,7 @@ def test_a_checkpoint_for_another_hand_is_refused_before_any_rollout(eval_datase
     def no_rollouts(*args, **kwargs):
         raise AssertionError("a rollout started")
 
-    monkeypatch.setattr(evaluate_module, "run_tasks", no_rollouts)
+    monkeypatch.setattr(evaluate_module, "map_tasks", no_rollouts)
     with pytest.raises(HandSpecMismatch, match="other_hand"):
         evaluate(EvalConfig(data=str(eval_dataset), controllers=("replay", "reforce"), episodes=2,
                             checkpoint=str(path)), progress=False)
