@@ -22,8 +22,8 @@ import numpy as np
 
 from reforce_core.controllers.base import Controller, Observation, Reference
 from reforce_core.hand import HandSpec
+from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
-DEFAULT_MAX_STEP_RAD = 0.088
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.hand.spec import HandSpec, load_hand_spec
-from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene, scene_from_episode
+from reforce_core.data.scenes import scene_from_episode
+from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
 
 DEFAULT_BAG_NAME = "cylinder_offset"
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift

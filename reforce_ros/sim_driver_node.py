@@ -31,7 +31,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
-from reforce_core.sim.scene_file import SceneDescription, load_scene, scene_for_family
+from reforce_core.data.scenes import scene_for_family
+from reforce_core.sim.scene_file import SceneDescription, load_scene
 from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array, ns_to_time
 from reforce_msgs_py.qos import clock_publisher_qos, command_subscription_qos, sensor_qos

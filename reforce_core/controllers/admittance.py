@@ -17,9 +17,10 @@ import numpy as np
 from reforce_core.controllers.admittance_rule import AdmittanceGains, AdmittanceRule
 from reforce_core.controllers.base import Controller, Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.hand.spec import HandSpec
+from reforce_core.kinematics import HandKinematics
 from reforce_core.paths import models_dir
+from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
-DEFAULT_MAX_STEP_RAD = 0.088
 DEFAULT_GAINS_FILE = "admittance_gains.json"
 
 
@@ -45,8 +46,6 @@ class AdmittanceController(Controller):
         if not max_step_rad > 0:
             raise ValueError(f"max_step_rad must be positive, got {max_step_rad}")
         if kinematics is None:
-            from reforce_core.kinematics import HandKinematics
-
             kinematics = HandKinematics(spec)
         self.kinematics = kinematics
         self.gains = gains if gains is not None else load_default_gains()

@@ -21,7 +21,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from reforce_core.data.demonstrator import ForceRegulatedDemonstrator, ForceRegulatedPlan
 from reforce_core.data.episode import PHASES, EpisodeRecord
+from reforce_core.data.hold import hold_result
 from reforce_core.data.splits import DEFAULT_FRACTIONS, SPLITS, split_of_family
 from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.sim.hand_sim import HandSim, SimConfig, SimulationUnstable
@@ -32,12 +34,8 @@ from reforce_core.trajectory import min_jerk
 
 CONTACT_THRESHOLD_N = 0.05
 LIFT_DURATION_S = 0.5
-HOLD_SLIP_LIMIT_M = 0.02
 PHASE_ID = {name: i for i, name in enumerate(PHASES)}
 MOTION_MODES = ("force_regulated", "squeeze_depth")
-EARLY_CONTACT_N = 0.2          # measured force that stops a finger's approach before its planned contact time
-MAX_REGULATION_STEP_RAD = 0.02  # largest change of a finger's force-regulation coordinate per control step
-REGULATION_RANGE_RAD = (-0.4, 0.6)
 
 
 def _positive(name: str, value) -> None:
@@ -280,67 +278,6 @@ def _piecewise(times: np.ndarray, knots: list[tuple[float, float]]) -> np.ndarra
     return out
 
 
-@dataclass
-class ForceRegulatedPlan:
-    """What the force-regulated demonstrator needs, per control step t and finger i.
-
-    q_approach [T, J] (rad): the planned open -> contact path (held at the contact pose after it);
-    force_target [T, F] (N): the intended fingertip force; retreat [T, F] (rad): how far the finger
-    opens after the release; gain [F] (rad/(N·s)): the integral gain of each finger's force law;
-    contact_time_s [F]: when each finger switches from its approach to force regulation;
-    excess_gain [F] (rad/(N·s)) or None: the gain while the measured force exceeds the target
-    (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``);
-    max_step_rad: the largest change of a finger's regulation coordinate per control step
-    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it).
-    """
-
-    times: np.ndarray
-    q_approach: np.ndarray
-    force_target: np.ndarray
-    retreat: np.ndarray
-    gain: np.ndarray
-    contact_time_s: np.ndarray
-    excess_gain: np.ndarray | None = None
-    max_step_rad: float = MAX_REGULATION_STEP_RAD
-
-
-class ForceRegulatedDemonstrator:
-    """Turns a ForceRegulatedPlan into joint commands from the measured forces, step by step.
-
-    Each finger follows its approach path until its planned contact time, or stops advancing
-    earlier if its measured force exceeds EARLY_CONTACT_N. From then on a scalar coordinate s_i
-    along the finger's flexion joints integrates the force error:
-    s_i <- s_i + dt * gain_i * (F_target_i - F_measured_i), bounded per step; the command is
-    the approach pose + (s_i - retreat_i) along the flexion joints. A finger whose object is
-    farther than planned keeps closing until it feels the target force; one that touches early
-    stops, so the demonstrations contain force-driven corrections, not only a replayed path.
-    """
-
-    def __init__(self, plan: ForceRegulatedPlan, spec: HandSpec, control_dt_s: float):
-        self.plan = plan
-        self.spec = spec
-        self.dt = control_dt_s
-        self.regulation = np.zeros(spec.n_fingers)
-        self.engaged = np.zeros(spec.n_fingers, dtype=bool)
-        self.frozen_pose = plan.q_approach[0].copy()
-        self._joint_finger = spec.joint_finger
-        self._flexion = spec.flexion_mask.astype(float)
-
-    def command(self, t: int, measured_force: np.ndarray) -> np.ndarray:
-        """Joint command (rad) for control step ``t`` given this step's measured forces (N)."""
-        plan = self.plan
-        self.engaged |= (plan.times[t] >= plan.contact_time_s) | (measured_force > EARLY_CONTACT_N)
-        approaching = ~self.engaged[self._joint_finger]
-        self.frozen_pose[approaching] = plan.q_approach[t, approaching]
-        error = plan.force_target[t] - measured_force
-        gain = plan.gain if plan.excess_gain is None else np.where(error < 0, plan.excess_gain, plan.gain)
-        step = np.clip(self.dt * gain * error, -plan.max_step_rad, plan.max_step_rad)
-        regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
-        self.regulation = np.where(self.engaged, regulated, self.regulation)
-        offset = (self.regulation - plan.retreat[t])[self._joint_finger]
-        return self.spec.clip(self.frozen_pose + offset * self._flexion)
-
-
 def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Generator,
                  spec: HandSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, ForceRegulatedPlan]:
     """Open-loop commanded joints [T, J] (rad), phase ids [T], palm lift [T] (m), the drawn
@@ -524,14 +461,3 @@ def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int
         split=split_of_family(family_index, config.split_seed, config.split_fractions),
         control_rate_hz=config.control_rate_hz, phase=phase[:recorded], params=params,
         failed=failed, failure_reason=reason, **arrays)
-
-
-def hold_result(object_pose: np.ndarray, palm_pose: np.ndarray, timeline_s: dict, control_rate_hz: float,
-                slip_limit_m: float = HOLD_SLIP_LIMIT_M) -> dict:
-    """Did the object stay in the hand through the hold? Its displacement relative to the palm (m)
-    from the moment its support is removed (hold start) to the end of the hold."""
-    rel = object_pose[:, :3] - palm_pose[:, :3]
-    start = min(int(round(timeline_s["squeeze_end"] * control_rate_hz)), len(rel) - 1)
-    end = min(int(round(timeline_s["hold_end"] * control_rate_hz)), len(rel) - 1)
-    slip = float(np.linalg.norm(rel[end] - rel[start]))
-    return {"object_slip_m": slip, "slip_limit_m": slip_limit_m, "held": slip < slip_limit_m}

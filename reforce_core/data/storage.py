@@ -88,11 +88,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable, Iterator
 
+import h5py
 import numpy as np
 
 from reforce_core.data.episode import ARRAY_FIELDS, PHASES, EpisodeRecord
 from reforce_core.data.splits import DEFAULT_FRACTIONS, SPLITS, check_split_name, split_of_family
-from reforce_core.hand import HandSpec
+from reforce_core.hand import HandSpec, load_hand_spec
 
 FORMAT_NAME = "reforce-dataset"
 FORMAT_VERSION = 1
@@ -340,8 +341,6 @@ class DatasetWriter:
 
     def __init__(self, path: Path | str, meta: dict, compression: str | None = "gzip",
                  compression_level: int | None = 4, check_splits: bool = True):
-        import h5py  # noqa: F401  (fail early if missing)
-
         self.path = Path(path)
         self.shards_path = self.path / SHARDS_DIR
         self.compression = compression
@@ -453,8 +452,6 @@ class DatasetWriter:
         to a temporary name, fsync, rename; write the sidecar the same way.
         The sidecar appearing is the commit.
         """
-        import h5py
-
         records = sorted(records, key=lambda r: r.episode_index)
         self._check_records(shard_index, records)
         shard_path = self.shards_path / shard_file_name(shard_index)
@@ -502,8 +499,6 @@ def write_dataset(path: Path | str, records: Iterable[EpisodeRecord], meta_extra
     Record splits must agree with ``split_of_family(family, split_seed,
     split_fractions)`` unless ``check_splits`` is False.
     """
-    from reforce_core.hand import load_hand_spec
-
     records = list(records)
     if not records:
         raise DatasetError("write_dataset needs at least one episode")
@@ -594,8 +589,6 @@ class DatasetReader:
 
     # --------------------------------------------------------------- reads
     def _open_shard(self, shard_index: int):
-        import h5py
-
         shard_path = self.shards_path / shard_file_name(shard_index)
         index = self._shards[shard_index]
         try:

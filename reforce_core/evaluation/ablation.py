@@ -19,7 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.data.storage import DatasetReader
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
 from reforce_core.parallel import ParallelConfig
+from reforce_core.tracker.config import PAPER_INPUT_VARIANTS, PolicyConfig, SampleConfig, TrainConfig
+from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
 
 MIXTURES = {
     "base": ("Base", (1.0, 0.0, 0.0)),
@@ -61,8 +65,6 @@ class AblationConfig:
     ray_address: str | None = None
 
     def __post_init__(self):
-        from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
-
         self.mixtures = _names(self.mixtures, tuple(MIXTURES), "mixture")
         self.variants = _names(self.variants, PAPER_INPUT_VARIANTS, "input variant")
         if isinstance(self.seeds, str):
@@ -98,11 +100,6 @@ def format_markdown(cells: dict, config: AblationConfig) -> str:
 
 def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
     """Train and evaluate every (mixture, variant, seed); write ablation.md / ablation.json into out_dir."""
-    from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrainConfig
-    from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
-
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     reader = DatasetReader(config.data)

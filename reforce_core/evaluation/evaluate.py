@@ -22,18 +22,29 @@ preparing the chunks), and ``worker_physics_s``, the part of it spent inside
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, default_checkpoint_path
+from reforce_core.controllers.admittance import load_default_gains
+from reforce_core.controllers.admittance_rule import AdmittanceGains
+from reforce_core.controllers.registry import (CONTROLLER_NAMES, check_controller_name, default_checkpoint_path,
+                                               make_controller)
 from reforce_core.data.splits import check_split_name
+from reforce_core.data.storage import DatasetReader
 from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_over_force, \
     is_severe_missing_contact, summarize
-from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, ScenarioRef, build_scenario, \
+from reforce_core.evaluation.rollout import rollout_batch, scenario_model, score_rollout
+from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, Perturbation, ScenarioRef, build_scenario, \
     check_reference_mode, check_suite, suite_perturbation
+from reforce_core.hand import load_hand_spec
 from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.sim.hand_sim import SimConfig
+from reforce_core.sim.objects import ObjectParams
+from reforce_core.sim.sensors import ForceSensorConfig
+from reforce_core.tracker.checkpoint import load_checkpoint
 
 PLOT_TRAJECTORIES = 1          # episodes whose force curves come back for plotting
 
@@ -101,9 +112,6 @@ def select_episodes(reader, split: str, count: int, seed: int) -> tuple[list[int
 
 def sim_config_of(meta: dict):
     """The dataset's simulation settings (rates, sensor model) from its meta.json."""
-    from reforce_core.sim.hand_sim import SimConfig
-    from reforce_core.sim.sensors import ForceSensorConfig
-
     generator = meta.get("generator_config") or {}
     sensor = ForceSensorConfig(**generator["sensor"]) if "sensor" in generator else ForceSensorConfig()
     physics = meta.get("physics_rate_hz") or generator.get("physics_rate_hz") or 500.0
@@ -112,8 +120,6 @@ def sim_config_of(meta: dict):
 
 def hand_spec_for(reader):
     """The shipped HandSpec (with its URDF / MJCF paths) of the dataset's hand; refuses a mismatch."""
-    from reforce_core.hand import load_hand_spec
-
     spec = load_hand_spec(reader.hand_spec.name)
     spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
     return spec
@@ -121,8 +127,6 @@ def hand_spec_for(reader):
 
 def check_checkpoint(path: str | Path, hand_spec) -> dict:
     """Refuse (HandSpecMismatch, a ValueError) a checkpoint made for another hand; return its summary."""
-    from reforce_core.tracker.checkpoint import load_checkpoint
-
     payload = load_checkpoint(path)
     hand_spec.check_same_hand(payload["hand_spec"], what=f"checkpoint {path}")
     return {"path": str(path), "input_variant": payload.get("input_variant"), "epoch": payload.get("epoch"),
@@ -132,9 +136,6 @@ def check_checkpoint(path: str | Path, hand_spec) -> dict:
 def controller_options(name: str, config: EvalConfig, control_rate_hz: float) -> dict:
     """Keyword arguments of ``make_controller`` for ``name`` (plain types: they travel to workers)."""
     if name == "admittance":
-        from reforce_core.controllers.admittance import load_default_gains
-        from reforce_core.controllers.admittance_rule import AdmittanceGains
-
         if isinstance(config.admittance_gains, dict):
             gains = AdmittanceGains.from_dict(config.admittance_gains)
         elif config.admittance_gains:
@@ -166,13 +167,6 @@ def run_chunk(task: dict) -> dict:
     controllers. ``task``: data, controllers (a list of [name, options]), scenarios (ScenarioRef
     dicts), horizon_frames, reference_mode, metric_force, keep (episode indices whose curves to return).
     """
-    import time
-
-    from reforce_core.controllers.registry import make_controller
-    from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.rollout import rollout_batch, scenario_model, score_rollout
-    from reforce_core.evaluation.scenarios import Perturbation
-
     started = time.process_time()
     reader = _cached(("reader", task["data"]), lambda: DatasetReader(task["data"]))
     spec = _cached(("spec", task["data"]), lambda: hand_spec_for(reader))
@@ -214,8 +208,6 @@ def run_chunk(task: dict) -> dict:
 # ----------------------------------------------------------------------- results
 def demonstration_row(record) -> dict:
     """One demonstration's own safety figures (its force_true; E_F is 0 by definition)."""
-    from reforce_core.sim.objects import ObjectParams
-
     threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
     active = contact_fingers(record.force_true)
     over = is_over_force(record.force_true, threshold)
@@ -286,8 +278,6 @@ def paired_ratio_interval(outcomes: list[EpisodeOutcome], numerator: str, denomi
 
 def evaluate(config: EvalConfig, progress: bool = True) -> dict:
     """Run the evaluation; return the results dict (see module docstring)."""
-    from reforce_core.data.storage import DatasetReader
-
     reader = DatasetReader(config.data)
     spec = hand_spec_for(reader)
     checkpoint_info = None

@@ -14,7 +14,7 @@ yardstick. ``metric_force="measured"`` uses the sensor readings on both sides.
 Force-safe success (per episode) requires all of:
 
 - task completion: the object stays in the hand through the hold
-  (``data.generator.hold_result`` on the rollout's object and palm poses);
+  (``data.hold.hold_result`` on the rollout's object and palm poses);
 - max_t,i F_{t,i} below the object's threshold (1.0 N paper cup, 3.0 N rigid);
 - no severe missing contact: fewer than 3 fingers that never touch
   (contact: force_true > 0.05 N at some step).

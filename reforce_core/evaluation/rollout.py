@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reforce_core.controllers.base import Controller, ObservationBatch, ReferenceBatch
-from reforce_core.data.generator import hold_result
+from reforce_core.data.hold import hold_result
 from reforce_core.evaluation.metrics import EpisodeOutcome, score_episode
 from reforce_core.evaluation.scenarios import Scenario
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable, compile_scene

@@ -4,7 +4,7 @@ A scenario re-creates the demonstration's world from ``EpisodeRecord.params``
 (same object, placement, palm lift, support release at the hold start, sensor
 seed) and gives every controller the same reference stream:
 
-- q*_t, F*_t: as the tracker is trained (``tracker.samples.future_window_mean``):
+- q*_t, F*_t: as the tracker is trained (``data.reference.future_window_mean``):
   the mean of the demonstration's commanded joints ``q_cmd`` and measured
   forces ``force`` over frames t+1 … t+K_t, K_t = min(H, T−1−t), H = 16 by
   default; the last frame (no future) repeats its own values.
@@ -43,6 +43,8 @@ import numpy as np
 
 from reforce_core.data.episode import EpisodeRecord
 from reforce_core.data.generator import LIFT_DURATION_S
+from reforce_core.data.reference import future_mean_reference, past_values
+from reforce_core.tracker.config import reference_taken_back
 from reforce_core.sim.hand_sim import SimConfig
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import ScenePlacement
@@ -175,23 +177,9 @@ class Scenario:
         return int(self.q_ref.shape[0])
 
 
-def future_mean_reference(values: np.ndarray, horizon: int) -> np.ndarray:
-    """[T, D] → [T, D]: mean of frames t+1 … t+K_t (as in training); the last frame keeps its own value."""
-    from reforce_core.tracker.samples import future_window_mean
-
-    values = np.asarray(values, dtype=np.float64)
-    if values.shape[0] < 2:
-        return values.copy()
-    mean, _ = future_window_mean(values, horizon)
-    return np.concatenate([mean, values[-1:]], axis=0)
-
-
 def extrapolated_reference(values: np.ndarray, horizon: int, frames: int = EXTRAPOLATION_FRAMES) -> np.ndarray:
     """[T, D] → [T, D]: the future-mean reference r*_t taken back by its mean lead L = (horizon + 1)/2
     frames along its recent slope, r*_t − L·(r*_t − r*_{max(t−frames, 0)})/frames."""
-    from reforce_core.tracker.config import reference_taken_back
-    from reforce_core.tracker.samples import past_values
-
     mean = future_mean_reference(values, horizon)
     return reference_taken_back(mean, past_values(mean, frames), future_mean_lead_frames(horizon), frames)
 

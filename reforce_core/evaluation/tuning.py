@@ -29,8 +29,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from reforce_core.controllers.admittance_rule import AdmittanceGains
+from reforce_core.data.splits import check_split_name
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
 from reforce_core.parallel import ParallelConfig
 
 SEARCH_SPACE = {
@@ -58,8 +61,6 @@ class TuningConfig:
     ray_address: str | None = None
 
     def __post_init__(self):
-        from reforce_core.data.splits import check_split_name
-
         check_split_name(self.split)
         if self.split == "test":
             raise ValueError("admittance gains are tuned on validation (or train) episodes, never on 'test'")
@@ -87,10 +88,6 @@ def objective(summary: dict, over_force_penalty_n: float) -> float:
 
 def tune_admittance(config: TuningConfig, progress: bool = True) -> dict:
     """Random search; returns {"gains", "best", "trials", "config", "episodes"}."""
-    from tqdm import tqdm
-
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-
     rng = np.random.default_rng([config.seed, 31])
     candidates = [AdmittanceGains()] + [sample_gains(rng) for _ in range(config.trials)]
     trials = []

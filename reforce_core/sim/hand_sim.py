@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 import mujoco
 import numpy as np
 
-from reforce_core.hand import HandSpec
+from reforce_core.hand import HandSpec, facts
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import OBJECT_BODY, OBJECT_SUPPORT, ScenePlacement, build_scene_xml
 from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
@@ -228,8 +228,6 @@ class ArmIK:
     """Damped least-squares inverse kinematics for the xArm7 joints carrying the hand."""
 
     def __init__(self, model: mujoco.MjModel, damping: float = 1e-3, iterations: int = 30):
-        from reforce_core.hand import facts
-
         self.model = model
         self.joint_names = tuple(j.name for j in facts.XARM_JOINTS)
         self.home = np.array(facts.XARM_HOME, dtype=float)

@@ -1,7 +1,7 @@
 """The scene file that travels with a reference bag (``scene.json``): a simulation world as data.
 
 Everything the simulation driver needs to re-create a demonstration's world,
-written from a generator episode's ``params``: the object, the palm and object
+written from a generator episode's ``params`` (``data.scenes``): the object, the palm and object
 placement, the initial joints (by name), when the object's support is released
 and how the palm is lifted (s after the first joint command), the sensor model
 and seed, plus the demonstration's instantaneous fingertip forces (N, control
@@ -17,6 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.hand.spec import HandSpec
+from reforce_core.sim.hand_sim import HandSim, SimConfig
+from reforce_core.sim.objects import ObjectParams
+from reforce_core.sim.scene import ScenePlacement
+from reforce_core.trajectory import min_jerk
 
 SCENE_FILE = "scene.json"
 SCENE_FORMAT = "reforce-scene"
@@ -45,20 +49,14 @@ class SceneDescription:
     episode_params: dict | None = None
 
     # ---------------------------------------------------------------- builders
-    def object_params(self):
-        from reforce_core.sim.objects import ObjectParams
-
+    def object_params(self) -> ObjectParams:
         return ObjectParams.from_dict(self.object)
 
-    def placement(self):
-        from reforce_core.sim.scene import ScenePlacement
-
+    def placement(self) -> ScenePlacement:
         return ScenePlacement(tuple(self.palm_position_m), tuple(self.object_in_base_m))
 
-    def simulation_config(self, control_rate_hz: float | None = None):
+    def simulation_config(self, control_rate_hz: float | None = None) -> SimConfig:
         """The SimConfig of the scene, optionally at another control rate (Hz)."""
-        from reforce_core.sim.hand_sim import SimConfig
-
         config = SimConfig.from_dict(self.sim_config) if self.sim_config else SimConfig()
         if control_rate_hz is not None and control_rate_hz != config.control_rate_hz:
             config = replace(config, control_rate_hz=float(control_rate_hz))
@@ -72,10 +70,8 @@ class SceneDescription:
         q = np.array([float(self.initial_joint_positions_rad.get(n, 0.0)) for n in spec.joint_names])
         return spec.clip(q)
 
-    def build_sim(self, spec: HandSpec, control_rate_hz: float | None = None, sensor_seed: int | None = None):
+    def build_sim(self, spec: HandSpec, control_rate_hz: float | None = None, sensor_seed: int | None = None) -> HandSim:
         """A HandSim of this scene, reset to the initial joints."""
-        from reforce_core.sim.hand_sim import HandSim
-
         sim = HandSim(spec, self.object_params(), self.placement(), self.simulation_config(control_rate_hz),
                       sensor_seed=self.sensor_seed if sensor_seed is None else sensor_seed)
         sim.reset(self.initial_q(spec))
@@ -83,8 +79,6 @@ class SceneDescription:
 
     def palm_lift_m(self, seconds_after_first_command: float) -> float:
         """Palm height above its home (m): minimum-jerk rise from the support release over the lift duration."""
-        from reforce_core.trajectory import min_jerk
-
         if self.release_support_after_s is None or self.palm_lift_height_m == 0.0:
             return 0.0
         elapsed = seconds_after_first_command - self.release_support_after_s
@@ -155,38 +149,3 @@ def load_scene(path: Path | str) -> SceneDescription:
     except json.JSONDecodeError as err:
         raise ValueError(f"scene file {path} is not valid JSON: {err}") from None
     return SceneDescription.from_dict(data)
-
-
-def scene_from_episode(record, spec: HandSpec, generator_config=None, source: dict | None = None) -> SceneDescription:
-    """The scene of a generator episode (``EpisodeRecord``): its world, release time, lift and forces."""
-    from reforce_core.data.generator import LIFT_DURATION_S, GeneratorConfig
-
-    config = generator_config or GeneratorConfig()
-    family = record.params["family"]
-    plan = record.params["plan"]
-    q0 = np.asarray(record.q_cmd[0], dtype=float)
-    return SceneDescription(
-        hand=spec.name, object=dict(family["object"]), palm_position_m=tuple(family["palm_position_m"]),
-        object_in_base_m=tuple(family["object_in_base_m"]),
-        initial_joint_positions_rad={n: float(v) for n, v in zip(spec.joint_names, q0)},
-        release_support_after_s=float(plan["timeline_s"]["squeeze_end"]),
-        palm_lift_height_m=float(plan["lift_height_m"]), palm_lift_duration_s=float(LIFT_DURATION_S),
-        sim_config=config.sim_config.to_dict(), sensor_seed=int(record.params["sensor_seed"]),
-        control_rate_hz=float(record.control_rate_hz),
-        demo_force_n=np.asarray(record.force, dtype=float),
-        demo_force_true_n=np.asarray(record.force_true, dtype=float),
-        source=source, episode_params=record.params)
-
-
-def scene_for_family(family: str, seed: int, spec: HandSpec) -> SceneDescription:
-    """A scene with one object of ``family`` (drawn with ``seed``), fingers open, support never released."""
-    from reforce_core.data.generator import GeneratorConfig, synthesise_family
-
-    config = GeneratorConfig(object_families=(family,))
-    grasp = synthesise_family(config, 0, seed, spec)
-    return SceneDescription(
-        hand=spec.name, object=grasp.obj.to_dict(), palm_position_m=tuple(grasp.placement.palm_position_m),
-        object_in_base_m=tuple(grasp.placement.object_in_base_m),
-        initial_joint_positions_rad={n: float(v) for n, v in zip(spec.joint_names, grasp.q_open)},
-        sim_config=config.sim_config.to_dict(), sensor_seed=seed,
-        source={"object_family": family, "seed": seed})

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -92,9 +94,6 @@ def save_checkpoint(path: Path | str, payload: dict) -> Path:
 
 def load_checkpoint(path: Path | str) -> dict:
     """Read and check a checkpoint; CheckpointError (a ValueError) unless it is a sound ReForce one."""
-    import pickle
-    import zipfile
-
     import torch
 
     path = Path(path)

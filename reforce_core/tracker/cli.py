@@ -57,7 +57,7 @@ def _train(args) -> int:
 
 
 def register(sub) -> None:
-    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.data.demonstrator import MAX_REGULATION_STEP_RAD
     from reforce_core.tracker.closed_loop import EXPERT_FORCE_TARGETS
     from reforce_core.tracker.config import (DEFAULT_INPUT_VARIANT, DEFAULT_REFERENCE_HISTORY_FRAMES, INPUT_VARIANTS,
                                              LABEL_JOINT_SOURCES, LABEL_TIMINGS, LR_SCHEDULES, PolicyConfig)
@@ -194,7 +194,8 @@ def _tracker_gain(args) -> int:
 
 
 def _closed_loop_samples(args) -> int:
-    from reforce_core.tracker.closed_loop import ClosedLoopConfig, ExpertConfig, generate_closed_loop_samples
+    from reforce_core.evaluation.closed_loop_samples import ClosedLoopConfig, generate_closed_loop_samples
+    from reforce_core.tracker.closed_loop import ExpertConfig
 
     summary = generate_closed_loop_samples(
         ClosedLoopConfig(data=args.data, checkpoint=args.checkpoint, episodes=args.episodes, suite=args.suite,

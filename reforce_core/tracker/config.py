@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
+
 # Policy input layouts, by name (paper, "Simulation Ablation", policy inputs).
 # Each names the blocks it concatenates, in order:
 #   q      observed joints q_t^obs                     (rad, J)
@@ -267,7 +269,7 @@ class PolicyConfig:
     trunk_widths: tuple[int, ...] = (128, 128)
     head_widths: tuple[int, ...] = (64,)
     own_trunk_fingers: tuple[str, ...] = ("thumb",)
-    max_joint_update_rad: float = 0.088
+    max_joint_update_rad: float = DEFAULT_MAX_STEP_RAD
 
     def __post_init__(self):
         self.trunk_widths = tuple(int(w) for w in self.trunk_widths)

@@ -69,7 +69,9 @@ from typing import Callable, Iterable, Iterator, Protocol
 
 import numpy as np
 
+from reforce_core.data.demonstrator import EARLY_CONTACT_N, MAX_REGULATION_STEP_RAD
 from reforce_core.data.episode import EpisodeRecord
+from reforce_core.data.reference import future_window_mean, past_values
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.config import LABEL_TIMING_LAG, SampleConfig
 
@@ -87,13 +89,6 @@ SAMPLE_FIELDS: dict[str, str] = {
     "q_star_past": "J",      # the joint reference d steps before, q*_{max(t−d, 0)} (rad)
     "force_star_past": "F",  # the force reference d steps before, F*_{max(t−d, 0)} (N)
 }
-
-
-def past_values(values: np.ndarray, frames: int) -> np.ndarray:
-    """[T, D] → [T, D]: row t is values[max(t − frames, 0)] (the stream ``frames`` steps back; its first
-    value before that), as the runtime's reference history gives it."""
-    index = np.maximum(np.arange(values.shape[0]) - frames, 0)
-    return values[index]
 
 
 class EpisodeSource(Protocol):
@@ -179,19 +174,6 @@ class EpisodeTargets:
         return int(self.q_obs.shape[0])
 
 
-def future_window_mean(values: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    """Mean of ``values[t+1 : t+1+K_t]`` for t = 0 … T−2, K_t = min(horizon, T−1−t).
-
-    ``values`` is [T, D]; returns ([T−1, D], K [T−1]).
-    """
-    n_frames = values.shape[0]
-    t = np.arange(n_frames - 1)
-    window = np.minimum(horizon, n_frames - 1 - t)
-    cumulative = np.concatenate([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0, dtype=np.float64)])
-    total = cumulative[t + 1 + window] - cumulative[t + 1]
-    return total / window[:, None], window
-
-
 def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleConfig) -> EpisodeTargets | None:
     """Post-hoc targets and labels of one episode; None when it has fewer than 2 frames.
 
@@ -244,8 +226,6 @@ def demonstrator_force_gain_step(record: EpisodeRecord, hand_spec: HandSpec) -> 
     the generator's EARLY_CONTACT_N, whichever comes first (``ForceRegulatedDemonstrator``).
     Raises ValueError for episodes that were not made by that demonstrator.
     """
-    from reforce_core.data.generator import EARLY_CONTACT_N
-
     plan = (record.params or {}).get("plan", {})
     fingers = plan.get("fingers", [])
     if plan.get("motion_mode") != "force_regulated" or len(fingers) != hand_spec.n_fingers \
@@ -331,8 +311,6 @@ def apply_force_offsets(batch: SampleBatch, config: SampleConfig, rng: np.random
     with probability ``force_offset_prob``, F + δ, δ ~ U(−F, force_offset_max_n) N; its flexion
     labels move by clip(−gain·δ, ±MAX_REGULATION_STEP_RAD), the force law's answer to that reading.
     """
-    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
-
     n, n_fingers = batch.force.shape
     chosen = (rng.random((n, n_fingers)) < config.force_offset_prob) & (force_gain_step > 0)
     reading = batch.force

@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from reforce_core.hand.spec import HandSpec
+from reforce_core.tracker.closed_loop import load_closed_loop_samples
 from reforce_core.tracker.checkpoint import checkpoint_payload, load_checkpoint, save_checkpoint
 from reforce_core.tracker.config import SampleConfig, TrainConfig, policy_reference
 from reforce_core.tracker.layout import FingerLayout, input_dim
@@ -141,8 +143,6 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
     configuration must match, apart from a larger ``epochs``). Without it a
     ``run_dir`` that already holds checkpoints is refused.
     """
-    from tqdm import tqdm
-
     config = config or TrainConfig()
     run_dir = Path(run_dir)
     hand_spec = source.hand_spec
@@ -193,8 +193,6 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
 
     closed_loop = None
     if config.closed_loop_samples:
-        from reforce_core.tracker.closed_loop import load_closed_loop_samples
-
         loaded = [load_closed_loop_samples(path, hand_spec, config.samples.reference_history_frames,
                                            config.samples.label_timing) for path in config.closed_loop_samples]
         closed_loop = {name: np.concatenate([arrays[name] for arrays, _ in loaded]) for name in loaded[0][0]}

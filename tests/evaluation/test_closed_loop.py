@@ -10,8 +10,8 @@ from reforce_core.data.generator import episode_plan
 from reforce_core.evaluation.rollout import Trajectory
 from reforce_core.evaluation.scenarios import Perturbation, build_scenario
 from reforce_core.sim.hand_sim import SimConfig
-from reforce_core.tracker.closed_loop import (ClosedLoopConfig, ExpertConfig, check_plan_matches,
-                                              demonstrator_commands, generate_closed_loop_samples,
+from reforce_core.evaluation.closed_loop_samples import ClosedLoopConfig, generate_closed_loop_samples
+from reforce_core.tracker.closed_loop import (ExpertConfig, check_plan_matches, demonstrator_commands,
                                               load_closed_loop_samples, relabel_rollout)
 
 BASE_SEED = 3   # the eval_dataset fixture's
@@ -138,7 +138,7 @@ def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eva
 
 
 def test_an_expert_with_a_larger_step_bound_backs_off_a_large_excess_faster(eval_records, short_config, hand_spec):
-    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.data.demonstrator import MAX_REGULATION_STEP_RAD
 
     record = eval_records[1]
     plan = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec).regulated

@@ -5,7 +5,7 @@ import numpy as np
 
 from reforce_core.sim.scene_file import SCENE_FILE, load_scene
 from reforce_ros.demo import make_bag
-from reforce_core.evaluation.scenarios import future_mean_reference
+from reforce_core.data.reference import future_mean_reference
 from reforce_core.hand import load_hand_spec
 from reforce_core.paths import bags_dir
 from reforce_msgs_py.bags import read_reference_bag

@@ -9,7 +9,7 @@ import reforce_core
 from reforce_core.controllers.base import Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.hand.spec import HandSpec, HandSpecMismatch
 from reforce_core.tracker.checkpoint import CHECKPOINT_FORMAT_VERSION, load_checkpoint, save_checkpoint
-from reforce_core.tracker.controller import ReForceController
+from reforce_core.controllers.reforce import ReForceController
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.runtime import BatchedReForceTracker, InvalidInput, ReForceTracker
@@ -115,7 +115,7 @@ def reference_stream(hand, steps, seed=7):
 
 
 def test_reference_history_variant_runtime_equals_torch_in_all_paths(history_run, hand_spec):
-    from reforce_core.tracker.samples import past_values
+    from reforce_core.data.reference import past_values
 
     payload = load_checkpoint(history_run.final_checkpoint)
     assert payload["model_config"]["reference_history_frames"] == 3
@@ -178,7 +178,7 @@ def lead_run(tiny_source, tmp_path_factory):
 
 
 def test_a_lead_checkpoint_sees_the_reference_taken_back_in_all_paths(lead_run, hand_spec):
-    from reforce_core.tracker.samples import past_values
+    from reforce_core.data.reference import past_values
 
     payload = load_checkpoint(lead_run.final_checkpoint)
     assert payload["model_config"]["reference_lead_frames"] == 4.5

@@ -256,7 +256,7 @@ def test_force_response_labels_engage_early_on_measured_contact_and_refuse_other
 
 
 def test_force_offsets_give_the_force_laws_bounded_answer_on_engaged_fingers_only(hand_spec):
-    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.data.demonstrator import MAX_REGULATION_STEP_RAD
     from reforce_core.tracker.samples import apply_force_offsets
 
     record = synthetic_episode(hand_spec, 7, n_steps=400)
