@@ -34,8 +34,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
+from reforce_core.data.scenes import scene_for_family
 from reforce_core.sim.episode_script import ScriptedHandSim, release_time_s
-from reforce_core.sim.scene_file import load_scene, scene_for_family
+from reforce_core.sim.scene_file import load_scene
 from reforce_msgs_py.conversions import (
     array_to_joint_state,
     force_array_to_msg,

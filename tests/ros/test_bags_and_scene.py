@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reforce_core.evaluation.scenarios import future_mean_reference
+from reforce_core.data.reference import future_mean_reference
 from reforce_core.hand import load_hand_spec
 from reforce_core.paths import bags_dir
 from reforce_core.sim.scene_file import SCENE_FILE, load_scene
