@@ -21,14 +21,17 @@ BAD_LAYOUT = "bad_layout"
 """A MultiArray layout is not the one the contract names (label, stride, offset, dims)."""
 MISMATCHED_LENGTHS = "mismatched_lengths"
 """JointState name/position/velocity/effort arrays disagree in length."""
+
+OUT_OF_RANGE = "out_of_range"
+"""A value lies outside the range its field allows (e.g. FSR counts beyond the 12-bit ADC)."""
+BAD_QUATERNION = "bad_quaternion"
+"""An orientation is not a unit quaternion."""
 WRONG_FRAME = "wrong_frame"
-"""A stamped message is in another frame than the one the receiver works in."""
-BAD_ROTATION = "bad_rotation"
-"""An orientation quaternion has (near) zero length, so it is no rotation."""
+"""A stamped message names another ``header.frame_id`` than the contract's."""
 
 REJECT_REASONS = frozenset({
     NON_FINITE, WRONG_SIZE, UNKNOWN_JOINT, MISSING_JOINT, DUPLICATE_JOINT, BAD_LAYOUT, MISMATCHED_LENGTHS,
-    WRONG_FRAME, BAD_ROTATION,
+    OUT_OF_RANGE, BAD_QUATERNION, WRONG_FRAME,
 })
 """Every value ``MessageRejected.reason`` can take."""
 

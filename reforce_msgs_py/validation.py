@@ -28,7 +28,7 @@ import numpy as np
 from reforce_core.hand.spec import HandSpec
 from reforce_msgs_py.errors import (
     BAD_LAYOUT,
-    BAD_ROTATION,
+    BAD_QUATERNION,
     DUPLICATE_JOINT,
     MISMATCHED_LENGTHS,
     MISSING_JOINT,
@@ -228,7 +228,7 @@ def pose_stamped_to_arrays(msg, frame_id: str) -> PoseArrays:
 
     An empty ``header.frame_id`` is taken as ``frame_id``. Rejects (``MessageRejected``):
     another frame (``wrong_frame``), a NaN or inf (``non_finite``), a quaternion shorter
-    than ``MIN_QUATERNION_NORM`` (``bad_rotation``).
+    than ``MIN_QUATERNION_NORM`` (``bad_quaternion``; any longer one is normalised).
     """
     if msg.header.frame_id not in ("", frame_id):
         raise MessageRejected(WRONG_FRAME, f"frame_id {msg.header.frame_id!r}, expected {frame_id!r}")
@@ -239,5 +239,5 @@ def pose_stamped_to_arrays(msg, frame_id: str) -> PoseArrays:
         raise MessageRejected(NON_FINITE, "pose position or orientation is not finite")
     norm = float(np.linalg.norm(quat))
     if norm < MIN_QUATERNION_NORM:
-        raise MessageRejected(BAD_ROTATION, f"orientation quaternion has length {norm:.3g}")
+        raise MessageRejected(BAD_QUATERNION, f"orientation quaternion has length {norm:.3g}")
     return PoseArrays(position, quat / norm)

@@ -268,7 +268,7 @@ def test_force_builder_rejections(spec, rng, value, reason):
 
 def test_rejection_reasons_are_a_closed_set():
     assert REJECT_REASONS == {"non_finite", "wrong_size", "unknown_joint", "missing_joint", "duplicate_joint",
-                              "bad_layout", "mismatched_lengths", "wrong_frame", "bad_rotation"}
+                              "bad_layout", "mismatched_lengths", "out_of_range", "bad_quaternion", "wrong_frame"}
     with pytest.raises(ValueError):
         MessageRejected("something_else", "not a reason nodes can count")
 

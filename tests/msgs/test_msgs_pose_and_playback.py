@@ -33,7 +33,7 @@ def test_pose_in_the_expected_or_an_empty_frame_gives_position_and_a_unit_quater
     (pose("camera"), "wrong_frame"),
     (pose(xyz=(0.0, math.nan, 0.0)), "non_finite"),
     (pose(wxyz=(math.inf, 0.0, 0.0, 0.0)), "non_finite"),
-    (pose(wxyz=(0.0, 0.0, 0.0, 0.0)), "bad_rotation"),
+    (pose(wxyz=(0.0, 0.0, 0.0, 0.0)), "bad_quaternion"),
 ])
 def test_bad_poses_are_rejected_with_their_reason(msg, reason):
     with pytest.raises(MessageRejected) as info:
