@@ -1,81 +1,11 @@
-"""On-disk dataset format: a folder of HDF5 shards with a JSON description.
+"""On-disk dataset format: a folder of HDF5 shards (one group per episode) with a JSON description.
 
-Why HDF5 shards
----------------
-* **Crash safety.** Each shard is one self-contained file, written under a
-  temporary name, fsync'ed, then atomically renamed (``os.replace``) into
-  place; its small JSON index (the "sidecar") is renamed in last and is the
-  commit record. A writer killed at any moment leaves either a complete shard
-  or one that readers and the generator treat as absent; never a damaged one
-  that looks complete.
-* **Compression per array** (gzip with the shuffle filter by default; gzip
-  is in every HDF5 build, unlike lzf, so any HDF5 tool can read the files).
-* **Random access for training**: an episode is one HDF5 group; reading it
-  touches one file and one group, not the whole dataset.
-* **Readable anywhere**: h5py, h5dump, HDFView, MATLAB, Julia, ...
-* **Streaming**: readers go shard by shard and never hold the whole dataset.
-
-Layout
-------
-::
-
-    DIR/
-      meta.json                      what the dataset is (see below)
-      shards/
-        shard_000000.h5              episodes [0, shard_size)
-        shard_000000.index.json      the shard's index; present only once the .h5 is complete
-        shard_000001.h5              episodes [shard_size, 2*shard_size)
-        shard_000001.index.json
-        ...
-      .lock                          held (flock) by a writer while it writes
-
-Shard ``k`` holds episodes ``[k * shard_size, (k + 1) * shard_size)`` (the
-last one fewer when the planned total is not a multiple of ``shard_size``).
-
-``meta.json`` keys: ``format`` ("reforce-dataset"), ``format_version``,
-``created_at`` (UTC, ISO 8601), ``hand_spec`` (HandSpec.to_dict()),
-``hand_spec_hash``, ``joint_names``, ``finger_names``, ``control_rate_hz``,
-``physics_rate_hz``, ``arrays`` (per array: ``unit``, ``trailing_shape``
-and ``description``; ``J`` = number of joints, ``F`` = number of fingers),
-``phases`` (names of the ``phase`` enum values), ``generator_config``
-(the generator's config dict), ``base_seed``, ``shard_size``,
-``total_episodes`` (planned), ``split_seed``, ``split_fractions``, and any
-extra keys the writer was given.
-
-Each shard file ``shard_NNNNNN.h5`` holds:
-
-* root attributes ``format``, ``format_version``, ``shard_index``,
-  ``shard_token`` (a random id, also in the sidecar: a mismatch means an
-  interrupted rewrite) and ``index_json`` (the same index as the sidecar);
-* one group per episode, ``episode_0000123`` (7 digits, zero padded), with
-  datasets ``q_obs`` [T, J] rad, ``q_cmd`` [T, J] rad, ``force`` [T, F] N
-  (as the sensor reports it), ``force_true`` [T, F] N (contact solver),
-  ``palm_pose`` [T, 7] and ``object_pose`` [T, 7] (m, quaternion wxyz),
-  ``phase`` [T] (index into ``meta.json``'s ``phases``); each dataset has a
-  ``unit`` attribute. Group attributes: ``episode_index``,
-  ``family_index``, ``seed``, ``split``, ``control_rate_hz``, ``params``
-  (JSON string), ``failed`` (bool), ``failure_reason`` (str). ``T`` is the
-  number of control steps at ``control_rate_hz``; joints are in
-  ``joint_names`` order, fingertips in ``finger_names`` order.
-
-The sidecar ``shard_NNNNNN.index.json`` lists, for the shard, its
-``shard_token``, the ``.h5`` size in bytes and per episode
-``episode_index``, ``family_index``, ``seed``, ``split``, ``n_steps`` and
-``failed``. Opening a dataset reads only ``meta.json`` and the sidecars, so
-``episode_indices(split)`` and ``summary()`` cost no HDF5 access.
-
-Reading with plain h5py::
-
-    import h5py, json
-    meta = json.load(open("DIR/meta.json"))
-    with h5py.File("DIR/shards/shard_000000.h5", "r") as f:
-        episode = f["episode_0000000"]
-        force = episode["force_true"][()]          # [T, F] newtons
-        params = json.loads(episode.attrs["params"])
-
-Splits: every episode of one object family shares a split
-(:func:`reforce_core.data.splits.split_of_family`); the writer checks each
-episode's split against ``split_seed`` and ``split_fractions`` in meta.json.
+``DIR/meta.json`` says what the dataset is (HandSpec and hash, rates in Hz,
+array units, generator config, seeds, splits); ``DIR/shards/shard_NNNNNN.h5``
+holds the episodes, each with ``q_obs`` / ``q_cmd`` [T, J] rad, ``force`` /
+``force_true`` [T, F] N, ``palm_pose`` / ``object_pose`` [T, 7] (m, quaternion
+w x y z) and ``phase`` [T]; ``shard_NNNNNN.index.json`` beside each shard is its
+index and its commit record. The full format is docs/dataset_format.md.
 """
 from __future__ import annotations
 

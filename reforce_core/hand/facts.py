@@ -1,4 +1,4 @@
-"""XHand (right) kinematic facts, transcribed once from shared/hardware-facts.md.
+"""XHand (right) and xArm7 kinematic facts, transcribed once from the vendors' descriptions (docs/hardware.md).
 
 This table is the only place the vendor's numbers are typed in. The model
 author (``reforce_core.hand.authoring``) writes models/xhand_right.urdf and

@@ -9,7 +9,7 @@ from reforce_core.hand.spec import HandSpec
 from reforce_core.kinematics import HandKinematics
 from reforce_core.paths import models_dir
 
-# Straight from shared/hardware-facts.md (the test oracle, typed independently of facts.py).
+# Straight from docs/hardware.md (the test oracle, typed independently of facts.py).
 FACTS_LIMITS = {
     "right_hand_thumb_bend_joint": (0, 1.83, 1.1, 8.63),
     "right_hand_thumb_rota_joint1": (-1.05, 1.57, 1.1, 8.63),

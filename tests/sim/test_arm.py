@@ -8,7 +8,7 @@ from reforce_core.sim import HandSim
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import ScenePlacement
 
-# From shared/hardware-facts.md.
+# From docs/hardware.md.
 XARM_RANGES = {"joint1": (-6.28319, 6.28319), "joint2": (-2.059, 2.0944), "joint3": (-6.28319, 6.28319),
                "joint4": (-0.19198, 3.927), "joint5": (-6.28319, 6.28319), "joint6": (-1.69297, 3.14159),
                "joint7": (-6.28319, 6.28319)}
