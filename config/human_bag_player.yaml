@@ -8,4 +8,5 @@ human_bag_player:
     start_delay_s: 1.0                # s before an autostarted playback begins
     loop: false
     autostart: true
+    min_subscribers: 0                # autostart waits until /manus/skeleton has this many subscribers
     fsr_device_link: ""               # symlink to create to the FSR pty (e.g. /tmp/reforce_fsr); fsr_node opens it

@@ -166,7 +166,7 @@ class HumanBagSchedule:
     """Plays a ``HumanBag`` against any clock: which messages are due, in record order.
 
     ``start(now_ns)`` makes the bag's first message due at ``now_ns``; ``due(now_ns)`` returns the
-    events (kind, index into the bag's arrays, the record-time offset from the first message, ns)
+    events (kind, index into the bag's arrays, the time it was due on the caller's clock, ns)
     whose time has come since the last call, and ``next_due_ns()`` when the next one is (None when
     finished). With ``loop`` the bag starts over one median message gap after its last message.
     """
@@ -208,7 +208,7 @@ class HumanBagSchedule:
         out = []
         while self.playing and self.t0_ns + int(self.offsets_ns[self.position]) <= now_ns:
             k = self.position
-            out.append((int(self.kinds[k]), int(self.indices[k]), int(self.offsets_ns[k])))
+            out.append((int(self.kinds[k]), int(self.indices[k]), self.t0_ns + int(self.offsets_ns[k])))
             self.position += 1
             if self.position >= len(self) and self.loop:
                 self.t0_ns += int(self.offsets_ns[-1]) + self.loop_gap_ns

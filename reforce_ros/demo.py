@@ -15,7 +15,7 @@ player + controller node) once per controller, each in its own process on its
 own DDS domain (``python -m reforce_ros.graph_runner --sim-time``: the driver
 publishes /clock, so a loaded machine slows the graph instead of
 desynchronising it), then scores the
-measured forces against the demonstration's. It lives in reforce_ros because
+measured forces against the demonstration's (``reforce_core.evaluation.force_tracking``). It lives in reforce_ros because
 it writes bags through the wire contract and runs the nodes; it imports no
 rclpy itself: the graph runs in a child process and hands back an ``.npz``
 recording.
@@ -32,10 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.data.scenes import scene_from_episode
+from reforce_core.evaluation.force_tracking import aligned_force, error_ratios, plot_force_tracking, score_recording
 from reforce_core.hand.spec import HandSpec, load_hand_spec
-from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene, scene_from_episode
+from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
+from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
 
-DEFAULT_BAG_NAME = "cylinder_offset"
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift
 DEFAULT_EPISODE_SEED = 0
 DEFAULT_PERTURBATION = "nominal"
@@ -47,6 +49,7 @@ DEMO_TAIL_S = 0.3
 DEMO_WALL_CAP_FACTOR = 10.0    # a starved machine may run the graph this much slower than real time
 DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-out episode 45
 TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
+HUMAN_REFERENCE_LABEL = "F* from the glove FSRs"
 
 
 # =================================================================== make-bag
@@ -105,12 +108,6 @@ def _make_bag_command(args) -> int:
 
 
 # =================================================================== demo
-def default_bag() -> Path:
-    from reforce_core.paths import bags_dir
-
-    return bags_dir() / DEFAULT_BAG_NAME
-
-
 def default_human_bag() -> Path:
     from reforce_core.paths import bags_dir
 
@@ -140,62 +137,6 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
     return record_path
 
 
-def aligned_measured_force(recording: dict, n_frames: int, rate_hz: float) -> np.ndarray:
-    """[n_frames, F] N: the measured force at each demonstration frame time (zero-order hold).
-
-    Frame k is at ``k / rate_hz`` s after the first reference message arrived
-    (bag time 0); before the first force message the first one is used.
-    """
-    t_force = recording["force_t_s"] - float(recording["reference_start_s"])
-    force = recording["force_n"]
-    frame_t = np.arange(n_frames) / rate_hz
-    index = np.clip(np.searchsorted(t_force, frame_t, side="right") - 1, 0, len(t_force) - 1)
-    return force[index]
-
-
-def score_recording(recording: dict, scene: SceneDescription) -> dict:
-    """E_F (N) of one run against the demonstration's instantaneous measured force, per finger too."""
-    from reforce_core.evaluation.metrics import force_tracking_error, per_finger_error
-
-    reference = scene.demo_force_n
-    measured = aligned_measured_force(recording, reference.shape[0], scene.control_rate_hz)
-    return {"e_f_n": force_tracking_error(measured, reference),
-            "per_finger_e_f_n": [float(v) for v in per_finger_error(measured, reference)],
-            "measured": measured}
-
-
-def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: HandSpec, e_f: dict,
-                     title: str = "fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag",
-                     human_reference: np.ndarray | None = None) -> Path:
-    """Per-finger force curves: the demonstration's (reference) and each controller's measured force."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fingers = spec.finger_names
-    times = np.arange(scene.demo_force_n.shape[0]) / scene.control_rate_hz
-    figure = Figure(figsize=(10, 2.0 * len(fingers)))
-    FigureCanvasAgg(figure)
-    colours = {"reforce": "tab:red", "replay": "tab:blue", "admittance": "tab:green"}
-    for i, finger in enumerate(fingers):
-        axes = figure.add_subplot(len(fingers), 1, i + 1)
-        axes.plot(times, scene.demo_force_n[:, i], color="black", linewidth=2, label="reference (demonstration)")
-        if human_reference is not None:
-            axes.plot(times, human_reference[:, i], color="grey", linewidth=1, linestyle="--",
-                      label="F* from the glove FSRs (retarget_node)")
-        for name, force in measured.items():
-            axes.plot(times, force[:, i], color=colours.get(name), linewidth=1,
-                      label=f"{name} (E_F {e_f[name]:.3f} N)")
-        axes.set_ylabel(f"{finger} (N)")
-        axes.grid(True, alpha=0.3)
-        if i == 0:
-            axes.legend(loc="upper right", fontsize=7)
-    axes.set_xlabel("time since the reference started (s)")
-    figure.suptitle(title)
-    figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    return path
-
-
 def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CONTROLLERS,
              checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print,
              human: bool = False) -> dict:
@@ -223,28 +164,31 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
                                    log_path=out / f"{prefix}{name}_graph.log", human=human)
         with np.load(recording_path) as data:
             recording = {key: data[key] for key in data.files}
-        score = score_recording(recording, scene)
+        score = score_recording(recording, scene.demo_force_n, scene.control_rate_hz)
         if human and human_reference is None and recording.get("reference_force_n", np.zeros(0)).size:
-            human_reference = aligned_measured_force(
-                {"force_t_s": recording["reference_force_t_s"], "force_n": recording["reference_force_n"],
-                 "reference_start_s": recording["reference_start_s"]}, scene.demo_force_n.shape[0],
-                scene.control_rate_hz)
+            human_reference = aligned_force(recording["reference_force_t_s"], recording["reference_force_n"],
+                                            float(recording["reference_start_s"]), scene.demo_force_n.shape[0],
+                                            scene.control_rate_hz)
         measured[name] = score.pop("measured")
         score["commands"] = int(recording["command_t_s"].size)
         score["wall_s"] = time.perf_counter() - started
         results[name] = score
         echo(f"  {name:<11s} E_F = {score['e_f_n']:.4f} N   ({score['commands']} commands, {score['wall_s']:.1f} s)")
     e_f = {name: r["e_f_n"] for name, r in results.items()}
-    title = ("teleoperation: glove + FSR bag -> glove_node, fsr_node (pty), retarget_node -> controller -> sim"
-             if human else "fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
-    plot = write_force_plot(out / f"{prefix}force_tracking.png", scene, measured, spec, e_f, title=title,
-                            human_reference=human_reference)
+    curves, errors = dict(measured), dict(e_f)
+    if human_reference is not None:   # the operator's force as retarget_node passed it on (F*), for comparison
+        curves[HUMAN_REFERENCE_LABEL] = human_reference
+        errors[HUMAN_REFERENCE_LABEL] = float(np.mean(np.abs(human_reference - scene.demo_force_n)))
+    plot = plot_force_tracking(out / f"{prefix}force_tracking.png", scene.demo_force_n, scene.control_rate_hz,
+                               curves, errors, spec.finger_names)
     summary = {"bag": str(bag), "path": "teleoperation" if human else "reference bag", "controllers": results,
                "plot": str(plot),
                "metric": "E_F = mean |F - F_ref| over time and fingertips (N); F: measured force on "
                          "/xhand/fingertip_force, F_ref: the demonstration's measured force at the same time"}
+    if human_reference is not None:
+        summary["human_reference_error_n"] = errors[HUMAN_REFERENCE_LABEL]
     if "reforce" in e_f:
-        summary["ratios"] = {f"reforce/{n}": e_f["reforce"] / e_f[n] for n in e_f if n != "reforce" and e_f[n] > 0}
+        summary["ratios"] = error_ratios(e_f, "reforce")
     (out / f"{prefix}summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

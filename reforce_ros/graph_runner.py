@@ -30,31 +30,34 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
 from reforce_core.controllers.registry import CONTROLLER_NAMES
+from reforce_core.paths import default_bag
+from reforce_core.sim.scene_file import SCENE_FILE
 from reforce_msgs_py.conversions import force_msg_to_array, joint_state_to_array
 from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.qos import command_subscription_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import declare_hand, main_guard, now_s, run_nodes
+from reforce_ros.controller_node import ControllerNode
+from reforce_ros.fsr_node import FsrNode
+from reforce_ros.glove_node import GloveNode
+from reforce_ros.human_bag_player_node import HumanBagPlayerNode
 from reforce_ros.reference_player_node import ReferencePlayerNode
+from reforce_ros.retarget_node import RetargetNode
+from reforce_ros.sim_driver_node import SimDriverNode
 
 RECORDER_NAME = "graph_recorder"
 HUMAN_CALIBRATION_FILE = "fsr_calibration.yaml"   # beside a human bag (make-human-bag)
 HUMAN_RETARGET_FILE = "retarget.yaml"
 
 
-def _events_executor():
-    from rclpy.experimental import EventsExecutor
-
-    return EventsExecutor()
-
-
-EXECUTORS = {"single": SingleThreadedExecutor, "events": _events_executor}
+EXECUTORS = {"single": SingleThreadedExecutor, "events": EventsExecutor}
 """Executors ``--executor`` chooses from (rclpy's EventsExecutor is experimental in Jazzy)."""
 
 
@@ -129,11 +132,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def make_graph(opts) -> list[Node]:
     """The nodes for ``opts`` (parsed ``build_parser`` options), with their parameter overrides."""
-    from reforce_core.sim.scene_file import SCENE_FILE
-    from reforce_ros.demo import default_bag
-    from reforce_ros.controller_node import ControllerNode
-    from reforce_ros.sim_driver_node import SimDriverNode
-
     bag = Path(opts.bag) if opts.bag else default_bag()
     human_bag = Path(opts.human_bag) if opts.human_bag else None
     nodes: list[Node] = []
@@ -152,7 +150,8 @@ def make_graph(opts) -> list[Node]:
     if human_bag is not None:
         nodes.extend(human_side(human_bag, opts, sim_time))
     elif not opts.no_player:
-        player_params = [Parameter("bag", value=str(bag)), *sim_time]
+        # The controller subscribes to both reference topics: the playback waits until it is matched.
+        player_params = [Parameter("bag", value=str(bag)), Parameter("min_subscribers", value=1), *sim_time]
         if opts.start_delay is not None:
             player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
         if opts.loop:
@@ -165,12 +164,8 @@ def make_graph(opts) -> list[Node]:
 
 def human_side(human_bag: Path, opts, sim_time: list) -> list[Node]:
     """human_bag_player, glove_node, fsr_node (on the player's pty) and retarget_node for ``human_bag``."""
-    from reforce_ros.fsr_node import FsrNode
-    from reforce_ros.glove_node import GloveNode
-    from reforce_ros.human_bag_player_node import HumanBagPlayerNode
-    from reforce_ros.retarget_node import RetargetNode
-
-    player_params = [Parameter("bag", value=str(human_bag)), *sim_time]
+    # glove_node subscribes to the skeleton: the playback waits until it is matched.
+    player_params = [Parameter("bag", value=str(human_bag)), Parameter("min_subscribers", value=1), *sim_time]
     if opts.start_delay is not None:
         player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
     if opts.loop:
@@ -188,8 +183,6 @@ def human_side(human_bag: Path, opts, sim_time: list) -> list[Node]:
 
 def finished_player(nodes: list[Node]):
     """The reference or human bag player among ``nodes`` (None without one)."""
-    from reforce_ros.human_bag_player_node import HumanBagPlayerNode
-
     return next((n for n in nodes if isinstance(n, (ReferencePlayerNode, HumanBagPlayerNode))), None)
 
 

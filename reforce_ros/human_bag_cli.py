@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.data.scenes import scene_from_episode
 from reforce_core.hand.spec import load_hand_spec
-from reforce_core.sim.scene_file import SCENE_FILE, scene_from_episode
+from reforce_core.sim.scene_file import SCENE_FILE
 
 BAG_START_NS = 1_797_379_200 * 1_000_000_000
 """Record time of a made bag's first glove sample: 2026-12-16 00:00:00 UTC (a fixed date, so bags are

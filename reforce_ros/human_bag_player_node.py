@@ -1,7 +1,7 @@
 """human_bag_player_node: plays a human bag as the glove and the FSR board would produce it.
 
 - ``/manus/skeleton`` (geometry_msgs/PoseArray, 25 nodes, sensor QoS), stamped with the node-clock
-  time it is sent (the bag's stamps are the record times, so the stamp-to-send offset is kept);
+  time the sample is due (its record time on this clock, plus the bag's stamp-to-record offset);
 - the FSR counts as the serial line protocol (``reforce_core.human.fsr_protocol``) written into a
   pseudo-terminal (``reforce_core.human.pty_serial.PtySerialDevice``), whose device path fsr_node
   opens like any serial port. Parameter ``fsr_device_link``: a symlink created to that device
@@ -9,7 +9,8 @@
 
 Messages keep the bag's order and recorded spacing (record timestamps) on the node clock
 (``use_sim_time:=true`` plays on /clock). ``autostart``, ``start_delay_s``, ``loop`` and the
-``~/start`` / ``~/stop`` services work as for reference_player_node.
+``~/start`` / ``~/stop`` services work as for reference_player_node; with ``min_subscribers`` an
+autostarted playback waits until /manus/skeleton has that many matched subscriptions.
 """
 from __future__ import annotations
 
@@ -48,6 +49,8 @@ class HumanBagPlayerNode(Node):
         loop = bool(declare(self, "loop", False, "start over after the last message"))
         autostart = declare(self, "autostart", True, "start start_delay_s after start-up (else call ~/start)",
                             read_only=True)
+        self.min_subscribers = int(declare(self, "min_subscribers", 0, "a playback (autostart) begins only once "
+                                           "/manus/skeleton has this many matched subscriptions (0: at once)"))
         link = declare(self, "fsr_device_link", "", "symlink to create to the FSR pty device (empty: none; "
                        "the device path is logged)", read_only=True)
         self.bag_path = str(bag) if bag else default_human_bag()
@@ -57,6 +60,8 @@ class HumanBagPlayerNode(Node):
         self.frame_id = GLOVE_FRAME_ID
         # The bag's stamp - record time per skeleton (0 for bags written by make-human-bag), kept on replay.
         self.stamp_offsets_ns = self.bag.skeleton_stamp_ns - self.bag.skeleton_ns
+        # Built once: a PoseArray of 25 poses costs ~0.3 ms of Python to construct, and only the stamp changes.
+        self.messages = [skeleton_to_pose_array(p, None, self.frame_id) for p in self.bag.skeleton_m]
         self.skeleton_pub = self.create_publisher(PoseArray, DEFAULT_TOPICS.glove_skeleton, sensor_qos())
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
@@ -82,6 +87,8 @@ class HumanBagPlayerNode(Node):
     def _try_autostart(self) -> None:
         now = self._now_ns()
         if now == 0:   # sim time before the first /clock
+            return
+        if self.skeleton_pub.get_subscription_count() < self.min_subscribers:
             return
         self.destroy_timer(self._pending)
         self._pending = None
@@ -114,10 +121,12 @@ class HumanBagPlayerNode(Node):
 
     def _tick(self) -> None:
         now = self._now_ns()
-        for kind, index, _ in self.schedule.due(now):
+        for kind, index, due_ns in self.schedule.due(now):
             if kind == SKELETON:
-                stamp = ns_to_time(max(0, now + int(self.stamp_offsets_ns[index])))
-                self.skeleton_pub.publish(skeleton_to_pose_array(self.bag.skeleton_m[index], stamp, self.frame_id))
+                msg = self.messages[index]
+                # The sample's own time on this clock (as recorded), even when a late tick sends several.
+                msg.header.stamp = ns_to_time(max(0, due_ns + int(self.stamp_offsets_ns[index])))
+                self.skeleton_pub.publish(msg)
                 self.published["skeleton"] += 1
             elif kind == FSR:
                 self.fsr_device.write_counts(self.bag.fsr_counts[index])

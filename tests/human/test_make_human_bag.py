@@ -68,7 +68,7 @@ def test_schedule_plays_in_record_order_and_loops(made, hand_spec):
     schedule = HumanBagSchedule(bag, loop=True)
     schedule.start(1_000)
     first = schedule.due(1_000)
-    assert first and first[0][2] == 0
+    assert first and first[0][2] == 1_000
     length = int(max(bag.skeleton_ns[-1], bag.fsr_ns[-1]) - bag.start_ns)
     events = schedule.due(1_000 + length)
     kinds = [k for k, _, _ in first + events]

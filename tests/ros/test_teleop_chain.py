@@ -15,10 +15,10 @@ import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 from std_srvs.srv import Trigger
 
+from reforce_core.evaluation.force_tracking import score_recording
 from reforce_core.hand import load_hand_spec
 from reforce_core.sim.scene_file import load_scene
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.demo import score_recording
 from reforce_ros.human_bag_player_node import default_human_bag
 
 DOMAINS = {"reforce": 142, "replay": 143}
@@ -43,7 +43,9 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
         driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True})
         control = NodeProcess(module, domain, log_dir, {**params, "use_sim_time": True}, args=args)
         # autostart:=false reaches the player only (no other node declares it): the test starts the bag.
-        teleop = NodeProcess("graph_runner", domain, log_dir, {"autostart": False},
+        human_logs = log_dir / f"human_{controller}"
+        human_logs.mkdir(exist_ok=True)
+        teleop = NodeProcess("graph_runner", domain, human_logs, {"autostart": False},
                              args=["--human-bag", str(bag), "--no-controller", "--no-driver", "--sim-time"])
         processes += [driver, control, teleop]
         driver.wait_for_log("simulating")
@@ -91,7 +93,7 @@ def test_the_chain_runs_over_dds_and_commands_stay_in_limits(runs):
 
 def test_reforce_tracks_the_human_force_better_than_replay(runs):
     scene = load_scene(default_human_bag())
-    e = {name: score_recording(run, scene)["e_f_n"] for name, (run, _, _) in runs.items()}
+    e = {name: score_recording(run, scene.demo_force_n, scene.control_rate_hz)["e_f_n"] for name, (run, _, _) in runs.items()}
     print(f"teleoperation E_F reforce {e['reforce']:.4f} N, replay {e['replay']:.4f} N, "
           f"ratio {e['reforce'] / e['replay']:.3f}")
     assert e["reforce"] < e["replay"], (e, runs["reforce"][2])

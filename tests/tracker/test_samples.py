@@ -3,12 +3,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tracker_synthetic import synthetic_episode
 
 from reforce_core.tracker.config import FIVE_DEGREES_RAD, SampleConfig, TrackerConfigError
-from reforce_core.tracker.samples import (KIND_BASE, KIND_DRIFT, KIND_STALL, SampleBatch, SampleBuilder,
-                                          SampleStream, apply_observation_noise, apply_pose_drift,
-                                          apply_reference_stall, episode_targets)
-from tracker_synthetic import synthetic_episode
+from reforce_core.tracker.samples import (
+    KIND_BASE,
+    KIND_DRIFT,
+    KIND_STALL,
+    SampleBatch,
+    SampleBuilder,
+    SampleStream,
+    apply_observation_noise,
+    apply_pose_drift,
+    apply_reference_stall,
+    episode_targets,
+)
 
 QUIET = dict(joint_noise_std_rad=0.0, force_noise_std_n=0.0, force_dropout_prob=0.0)
 
@@ -256,7 +265,7 @@ def test_force_response_labels_engage_early_on_measured_contact_and_refuse_other
 
 
 def test_force_offsets_give_the_force_laws_bounded_answer_on_engaged_fingers_only(hand_spec):
-    from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
+    from reforce_core.data.demonstrator import MAX_REGULATION_STEP_RAD
     from reforce_core.tracker.samples import apply_force_offsets
 
     record = synthetic_episode(hand_spec, 7, n_steps=400)
