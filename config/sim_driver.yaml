@@ -13,3 +13,4 @@ sim_driver:
     world_frame: world                # frame_id of /xarm/wrist_target (simulation world, z up, m)
     publish_force: true               # false = a dead tactile sensor (tests the tracker's hold)
     sensor_seed: -1                   # force sensor noise seed; negative = the scene's
+    real_time_factor: 1.0             # simulated s per wall s; < 1 slows the sim (a loaded machine on sim time)

@@ -6,7 +6,8 @@ Subscribes
                          simulation's world frame (parameter ``world_frame``, default "world":
                          z up, metres, unit quaternion x y z w). It moves the mocap palm directly
                          (no arm dynamics); once a target arrived the scripted palm lift stops.
-Publishes, every control period (``control_rate_hz``, paced to real time by a steady-clock timer)
+Publishes, every control period (``control_rate_hz``, paced to real time by a steady-clock timer,
+or ``real_time_factor`` times real time)
   /xhand/joint_states    sensor_msgs/JointState: q (rad), stamped with the measurement time
   /xhand/fingertip_force std_msgs/Float32MultiArray: normal force per fingertip (N) through the
                          sensor model (noise, bias, latency of the scene's SimConfig)
@@ -87,6 +88,11 @@ class SimDriverNode(Node):
                                      "at run time to simulate a dead tactile sensor)")
         sensor_seed = declare(self, "sensor_seed", -1, "seed of the force sensor noise; negative: the scene's",
                               read_only=True)
+        real_time_factor = float(declare(self, "real_time_factor", 1.0, "simulated seconds per wall-clock second "
+                                         "(< 1 slows the simulation, e.g. so that a loaded machine keeps up on sim "
+                                         "time; the physics step is unchanged)", read_only=True))
+        if not 0.01 <= real_time_factor <= 100.0:
+            raise ValueError(f"real_time_factor must be in 0.01..100, got {real_time_factor}")
 
         scene = load_scene(scene_file) if scene_file else scene_for_family(family, int(scene_seed), self.spec)
         self.hand = ScriptedHandSim(scene, self.spec, control_rate_hz=float(rate_hz),
@@ -106,7 +112,7 @@ class SimDriverNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, topics.clock, clock_publisher_qos()) \
             if self.publish_clock else None
         self.add_on_set_parameters_callback(self._on_parameters)
-        period_s = self.hand.control_dt_s
+        period_s = self.hand.control_dt_s / real_time_factor   # wall-clock period of one simulation step
         self.stats = TickStats(period_s)
         self.timer = self.create_timer(period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         release = self.hand.script.release_support_after_s

@@ -22,6 +22,10 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.human_bag_player_node import default_human_bag
 
 DOMAINS = {"reforce": 142, "replay": 143}
+# The simulation runs at a quarter of real time: seven processes' worth of nodes (the human side alone is
+# four, with a retargeting solve per glove frame) share CI's two loaded cores, and on sim time a slower
+# clock gives every node the CPU its control period needs instead of starving the chain.
+REAL_TIME_FACTOR = 0.25
 # Each controller in its own process, as in the reference-bag closed-loop test.
 CONTROLLERS = {"reforce": ("tracker_node", {}, []),
                "replay": ("graph_runner", {}, ["--controller", "replay", "--no-driver", "--no-player"])}
@@ -40,7 +44,8 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
         params = {**params, "checkpoint": str(checkpoint)}
     processes = []
     try:
-        driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True})
+        driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True,
+                                                                  "real_time_factor": REAL_TIME_FACTOR})
         control = NodeProcess(module, domain, log_dir, {**params, "use_sim_time": True}, args=args)
         # autostart:=false reaches the player only (no other node declares it): the test starts the bag.
         human_logs = log_dir / f"human_{controller}"
