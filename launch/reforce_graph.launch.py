@@ -7,6 +7,17 @@ and the controller node (tracker_node or admittance_node), each with its YAML fr
 share/reforce_ros/config. Arguments: bag, scene_file (default: <bag>/scene.json), controller,
 checkpoint, use_sim_time (true also makes the driver publish /clock).
 
+Teleoperation: ``teleop:=true`` replaces reference_player_node with the human side:
+human_bag_player_node (``human_bag``, default the shipped bags/cylinder_human: the glove skeleton
+on /manus/skeleton and the FSR lines on a pseudo-terminal linked at ``fsr_device``), glove_node,
+fsr_node (reading ``fsr_device``, with the bag's fsr_calibration.yaml) and retarget_node (the
+bag's retarget.yaml); the driver then simulates the human bag's scene. With a real glove and FSR
+board, leave the player out (``human_bag:=none``) and point ``fsr_device`` at the board
+(e.g. /dev/ttyACM0)::
+
+    ros2 launch reforce_ros reforce_graph.launch.py teleop:=true
+    ros2 launch reforce_ros reforce_graph.launch.py teleop:=true human_bag:=none fsr_device:=/dev/ttyACM0
+
 This file needs the ``launch`` / ``launch_ros`` packages, which are not on machines that have
 rclpy from the Python index only; there, use ``graph_runner`` (same graph, one process).
 """
@@ -30,10 +41,27 @@ def generate_launch_description():
     scene = LaunchConfiguration("scene_file")
     controller = LaunchConfiguration("controller")
     use_sim_time = LaunchConfiguration("use_sim_time")
+    teleop = LaunchConfiguration("teleop")
+    human_bag = LaunchConfiguration("human_bag")
+    fsr_device = LaunchConfiguration("fsr_device")
+    default_human_bag = os.path.join(share, "bags", "cylinder_human")
+    def beside_human_bag(name):   # a file the human bag carries; '' (the node's default) without a bag
+        return PythonExpression(["'' if '", human_bag, "' == 'none' else '",
+                                 PathJoinSubstitution([human_bag, name]), "'"])
+
+    plays_human_bag = PythonExpression(["'", teleop, "' == 'true' and '", human_bag, "' != 'none'"])
     is_tracker = PythonExpression(["'", controller, "' == 'tracker_node'"])
     return LaunchDescription([
         DeclareLaunchArgument("bag", default_value=default_bag, description="reference bag directory"),
-        DeclareLaunchArgument("scene_file", default_value=PathJoinSubstitution([bag, "scene.json"]),
+        DeclareLaunchArgument("teleop", default_value="false",
+                              description="true: the human side (glove_node, fsr_node, retarget_node) makes the reference"),
+        DeclareLaunchArgument("human_bag", default_value=default_human_bag,
+                              description="human bag the player replays in teleop mode; 'none': a live glove and FSR board"),
+        DeclareLaunchArgument("fsr_device", default_value="/tmp/reforce_fsr",
+                              description="serial device fsr_node reads (the player's pty link, or the board)"),
+        DeclareLaunchArgument("scene_file", default_value=PythonExpression([
+            "'", PathJoinSubstitution([human_bag, "scene.json"]), "' if '", teleop, "' == 'true' and '", human_bag,
+            "' != 'none' else '", PathJoinSubstitution([bag, "scene.json"]), "'"]),
                               description="scene for the simulation driver"),
         DeclareLaunchArgument("controller", default_value="tracker_node",
                               description="tracker_node (ReForce) or admittance_node"),
@@ -44,8 +72,25 @@ def generate_launch_description():
              parameters=[os.path.join(config, "sim_driver.yaml"),
                          {"scene_file": scene, "publish_clock": use_sim_time}]),
         Node(package=PACKAGE, executable="reference_player_node", name="reference_player", output="screen",
+             condition=UnlessCondition(teleop),
              parameters=[os.path.join(config, "reference_player.yaml"),
                          {"bag": bag, "use_sim_time": use_sim_time}]),
+        Node(package=PACKAGE, executable="human_bag_player_node", name="human_bag_player", output="screen",
+             condition=IfCondition(plays_human_bag),
+             parameters=[os.path.join(config, "human_bag_player.yaml"),
+                         {"bag": human_bag, "fsr_device_link": fsr_device, "min_subscribers": 1,
+                          "use_sim_time": use_sim_time}]),
+        Node(package=PACKAGE, executable="glove_node", name="glove_node", output="screen",
+             condition=IfCondition(teleop), parameters=[{"use_sim_time": use_sim_time}]),
+        Node(package=PACKAGE, executable="fsr_node", name="fsr_node", output="screen",
+             condition=IfCondition(teleop),
+             parameters=[{"port": fsr_device, "use_sim_time": use_sim_time,
+                          "calibration_file": beside_human_bag("fsr_calibration.yaml")}]),
+        Node(package=PACKAGE, executable="retarget_node", name="retarget", output="screen",
+             condition=IfCondition(teleop),
+             parameters=[os.path.join(config, "retarget_node.yaml"),
+                         {"retarget_config": beside_human_bag("retarget.yaml"),
+                          "use_sim_time": use_sim_time}]),
         Node(package=PACKAGE, executable="tracker_node", name="tracker", output="screen",
              condition=IfCondition(is_tracker),
              parameters=[os.path.join(config, "tracker.yaml"),

@@ -50,6 +50,7 @@ DEMO_WALL_CAP_FACTOR = 10.0    # a starved machine may run the graph this much s
 DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-out episode 45
 TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
 HUMAN_REFERENCE_LABEL = "F* from the glove FSRs"
+TELEOP_REAL_TIME_FACTOR = 0.5
 
 
 # =================================================================== make-bag
@@ -116,14 +117,15 @@ def default_human_bag() -> Path:
 
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
               checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0,
-              human: bool = False) -> Path:
+              human: bool = False, real_time_factor: float = 1.0) -> Path:
     """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording.
 
     ``human``: ``bag`` is a human bag, played through the teleoperation chain (``--human-bag``)."""
     cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--human-bag" if human else "--bag", str(bag),
            "--controller", controller,
            "--sim-time", "--until-bag-end", f"{DEMO_TAIL_S}", "--duration", f"{duration_s:.3f}",
-           "--start-delay", f"{DEMO_START_DELAY_S}", "--record", str(record_path)]
+           "--start-delay", f"{DEMO_START_DELAY_S}", "--record", str(record_path),
+           "--real-time-factor", f"{real_time_factor:g}"]
     if checkpoint:
         cmd += ["--checkpoint", str(checkpoint)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -139,7 +141,7 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
 
 def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CONTROLLERS,
              checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print,
-             human: bool = False) -> dict:
+             human: bool = False, real_time_factor: float = 1.0) -> dict:
     """Run the graph once per controller on ``bag``, score E_F, write ``summary.json`` and ``force_tracking.png``.
 
     ``human``: ``bag`` is a human bag driving the teleoperation chain (glove_node, fsr_node on a
@@ -153,7 +155,7 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
         raise ValueError(f"scene file of {bag} holds no demonstration force to score against")
     bag_length_s = (scene.demo_force_n.shape[0] - 1) / scene.control_rate_hz
     # The graph runs on simulation time and stops after the bag; this is only a wall-clock cap.
-    duration = DEMO_WALL_CAP_FACTOR * (DEMO_START_DELAY_S + bag_length_s + DEMO_TAIL_S)
+    duration = DEMO_WALL_CAP_FACTOR * (DEMO_START_DELAY_S + bag_length_s + DEMO_TAIL_S) / real_time_factor
     results, measured = {}, {}
     prefix = "teleop_" if human else ""
     human_reference = None
@@ -161,7 +163,8 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
         started = time.perf_counter()
         recording_path = run_graph(bag, name, out / f"{prefix}{name}_recording.npz", domain_base + k, duration,
                                    checkpoint=checkpoint if name == "reforce" else None,
-                                   log_path=out / f"{prefix}{name}_graph.log", human=human)
+                                   log_path=out / f"{prefix}{name}_graph.log", human=human,
+                                   real_time_factor=real_time_factor, timeout_s=max(120.0, 2 * duration))
         with np.load(recording_path) as data:
             recording = {key: data[key] for key in data.files}
         score = score_recording(recording, scene.demo_force_n, scene.control_rate_hz)
@@ -219,7 +222,8 @@ def _demo_command(args) -> int:
         return 0
     print(f"\nTeleoperation: human bag {human_bag} -> human_bag_player (glove skeleton, FSR lines on a pty) -> "
           "glove_node, fsr_node -> retarget_node -> controller -> sim_driver")
-    teleop = run_demo(args.out, human_bag, controllers, checkpoint, domain_base=TELEOP_DOMAIN_BASE, human=True)
+    teleop = run_demo(args.out, human_bag, controllers, checkpoint, domain_base=TELEOP_DOMAIN_BASE, human=True,
+                      real_time_factor=args.teleop_real_time_factor)
     print()
     print(f"{'path':<20s}{'controller':<12s}{'E_F (N)':>10s}")
     for path, result in (("reference bag", summary), ("teleoperation", teleop)):
@@ -259,4 +263,8 @@ def register(sub) -> None:
     d.add_argument("--human-bag", default=None,
                    help=f"human bag for the teleoperation runs (default bags/{DEFAULT_HUMAN_BAG_NAME})")
     d.add_argument("--no-teleop", action="store_true", help="skip the teleoperation runs")
+    d.add_argument("--teleop-real-time-factor", type=float, default=TELEOP_REAL_TIME_FACTOR,
+                   help="simulated s per wall s of the teleoperation runs (default "
+                        f"{TELEOP_REAL_TIME_FACTOR:g}: its seven nodes share one process, so the simulation runs "
+                        "slower than real time and every node keeps its period on a 2-core machine)")
     d.set_defaults(func=_demo_command)

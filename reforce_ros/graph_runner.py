@@ -119,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run on simulation time: the driver publishes /clock and every other node sets "
                         "use_sim_time, so a CPU-starved machine slows the whole graph down instead of "
                         "desynchronising it (the driver still paces itself to real time)")
+    p.add_argument("--real-time-factor", type=float, default=1.0,
+                   help="the driver's simulated s per wall s (< 1: slower than real time, for a loaded machine)")
     p.add_argument("--no-driver", action="store_true", help="leave out sim_driver (a real hand drives the topics)")
     p.add_argument("--no-player", action="store_true", help="leave out reference_player (a live reference)")
     p.add_argument("--human-bag", default="", help="teleoperation: drive the graph from this human bag through "
@@ -139,7 +141,9 @@ def make_graph(opts) -> list[Node]:
     if not opts.no_driver:
         scene = opts.scene or str((human_bag or bag) / SCENE_FILE)
         nodes.append(SimDriverNode(parameter_overrides=[Parameter("scene_file", value=scene),
-                                                        Parameter("publish_clock", value=bool(opts.sim_time))]))
+                                                        Parameter("publish_clock", value=bool(opts.sim_time)),
+                                                        Parameter("real_time_factor",
+                                                                  value=float(opts.real_time_factor))]))
     controller_params = list(sim_time)
     if opts.controller == "reforce" and opts.checkpoint:
         controller_params.append(Parameter("checkpoint", value=opts.checkpoint))
