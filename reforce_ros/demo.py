@@ -33,7 +33,13 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.data.scenes import scene_from_episode
-from reforce_core.evaluation.force_tracking import aligned_force, error_ratios, plot_force_tracking, score_recording
+from reforce_core.evaluation.force_tracking import (
+    DEFAULT_PLOT_TITLE,
+    aligned_force,
+    error_ratios,
+    plot_force_tracking,
+    score_recording,
+)
 from reforce_core.hand.spec import HandSpec, load_hand_spec
 from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
@@ -51,6 +57,8 @@ DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-ou
 TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
 HUMAN_REFERENCE_LABEL = "F* from the glove FSRs"
 TELEOP_REAL_TIME_FACTOR = 0.5
+TELEOP_PLOT_TITLE = ("teleoperation: human bag -> glove_node, fsr_node (pty), retarget_node -> controller -> "
+                     "sim_driver; fingertip force vs the demonstration's")
 
 
 # =================================================================== make-bag
@@ -183,7 +191,9 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
         curves[HUMAN_REFERENCE_LABEL] = human_reference
         errors[HUMAN_REFERENCE_LABEL] = float(np.mean(np.abs(human_reference - scene.demo_force_n)))
     plot = plot_force_tracking(out / f"{prefix}force_tracking.png", scene.demo_force_n, scene.control_rate_hz,
-                               curves, errors, spec.finger_names)
+                               curves, errors, spec.finger_names, title=TELEOP_PLOT_TITLE if human else
+                               DEFAULT_PLOT_TITLE,
+                               styles={HUMAN_REFERENCE_LABEL: {"color": "grey", "linestyle": "--"}})
     summary = {"bag": str(bag), "path": "teleoperation" if human else "reference bag", "controllers": results,
                "plot": str(plot),
                "metric": "E_F = mean |F - F_ref| over time and fingertips (N); F: measured force on "

@@ -15,6 +15,7 @@ import numpy as np
 from reforce_core.evaluation.metrics import force_tracking_error, per_finger_error
 
 CONTROLLER_COLOURS = {"reforce": "tab:red", "replay": "tab:blue", "admittance": "tab:green"}
+DEFAULT_PLOT_TITLE = "fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag"
 
 
 def aligned_force(force_t_s: np.ndarray, force_n: np.ndarray, start_s: float, n_frames: int,
@@ -57,8 +58,11 @@ def error_ratios(e_f_n: dict[str, float], subject: str = "reforce") -> dict[str,
 
 
 def plot_force_tracking(path: Path | str, reference_force_n: np.ndarray, rate_hz: float,
-                        measured_n: dict[str, np.ndarray], e_f_n: dict[str, float], finger_names) -> Path:
-    """Per-finger force curves (N over s): the reference and each controller's aligned measured force."""
+                        measured_n: dict[str, np.ndarray], e_f_n: dict[str, float], finger_names,
+                        title: str = DEFAULT_PLOT_TITLE, styles: dict[str, dict] | None = None) -> Path:
+    """Per-finger force curves (N over s): the reference and each controller's aligned measured force.
+
+    ``styles``: matplotlib line options per curve name (default: the controller colours)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -71,15 +75,15 @@ def plot_force_tracking(path: Path | str, reference_force_n: np.ndarray, rate_hz
         axes = figure.add_subplot(len(finger_names), 1, i + 1)
         axes.plot(times, reference[:, i], color="black", linewidth=2, label="reference (demonstration)")
         for name, force in measured_n.items():
-            axes.plot(times, force[:, i], color=CONTROLLER_COLOURS.get(name), linewidth=1,
-                      label=f"{name} (E_F {e_f_n[name]:.3f} N)")
+            style = {"color": CONTROLLER_COLOURS.get(name), "linewidth": 1, **(styles or {}).get(name, {})}
+            axes.plot(times, force[:, i], label=f"{name} (E_F {e_f_n[name]:.3f} N)", **style)
         axes.set_ylabel(f"{finger} (N)")
         axes.grid(True, alpha=0.3)
         if i == 0:
             axes.legend(loc="upper right", fontsize=7)
     if axes is not None:
         axes.set_xlabel("time since the reference started (s)")
-    figure.suptitle("fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
+    figure.suptitle(title)
     figure.tight_layout()
     path = Path(path)
     figure.savefig(path, dpi=90)
