@@ -58,27 +58,46 @@ class HandKinematics:
         no joint moves (the palm frame, say); raise ValueError for a frame on a moving link."""
         frame = self.model.frames[self.frame_id(name)]
         if frame.parentJoint != 0:
-            raise ValueError(f"frame '{name}' moves with joint {self.model.names[frame.parentJoint]}; not a fixed frame")
+            raise ValueError(f"frame '{name}' moves with joint {self.model.names[frame.parentJoint]}; "
+                             "not a fixed frame")
         # Frames on the universe joint are placed relative to the base: their placement is absolute.
         return np.array(frame.placement.rotation), np.array(frame.placement.translation)
 
     def frame_positions(self, q: np.ndarray, frame_ids) -> np.ndarray:
         """Positions ``[K, 3]`` (m, base frame) of the frames ``frame_ids`` for joints ``q`` (rad)."""
         pin.framesForwardKinematics(self.model, self.data, self._pin_q(q))
-        return np.array([self.data.oMf[int(fid)].translation for fid in frame_ids]).reshape(-1, 3)
+        placements = self.data.oMf
+        return np.array([placements[int(fid)].translation for fid in frame_ids]).reshape(-1, 3)
 
-    def frame_positions_and_jacobians(self, q: np.ndarray, frame_ids) -> tuple[np.ndarray, np.ndarray]:
-        """Positions ``[K, 3]`` (m) and linear Jacobians ``[K, 3, n_joints]`` (m/rad, HandSpec joint
-        order) of the frames ``frame_ids``, both in the base frame, from one kinematics pass."""
-        pin.computeJointJacobians(self.model, self.data, self._pin_q(q))
+    def frame_positions_and_jacobians(self, q: np.ndarray, frame_ids, *,
+                                      pinocchio_order: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``[K, 3]`` (m) and linear Jacobians ``[K, 3, n_joints]`` (m/rad) of the frames
+        ``frame_ids``, both in the base frame, from one kinematics pass. Joints and Jacobian columns
+        are in HandSpec order, or in Pinocchio's own order with ``pinocchio_order`` (no remapping:
+        for solvers that iterate; see ``to_pinocchio_order``)."""
+        pin_q = q if pinocchio_order else self._pin_q(q)
+        pin.computeJointJacobians(self.model, self.data, pin_q)
         pin.updateFramePlacements(self.model, self.data)
-        positions = np.empty((len(frame_ids), 3))
-        jacobians = np.empty((len(frame_ids), 3, self.spec.n_joints))
+        placements = self.data.oMf                  # bind once: each attribute access builds a wrapper
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for k, fid in enumerate(map(int, frame_ids)):
-            positions[k] = self.data.oMf[fid].translation
-            jacobians[k] = pin.getFrameJacobian(self.model, self.data, fid, world)[:3, self._v_index]
-        return positions, jacobians
+        frame_ids = frame_ids if isinstance(frame_ids, list) else [int(fid) for fid in frame_ids]
+        positions = np.array([placements[fid].translation for fid in frame_ids]).reshape(-1, 3)
+        jacobians = np.array([pin.getFrameJacobian(self.model, self.data, fid, world) for fid in frame_ids])
+        jacobians = jacobians.reshape(-1, 6, self.model.nv)[:, :3]
+        return positions, (jacobians if pinocchio_order else jacobians[..., self._v_index])
+
+    @property
+    def joints_in_pinocchio_order(self) -> np.ndarray:
+        """For each Pinocchio configuration slot, the HandSpec index of its joint, when the hand has
+        only one-coordinate joints (revolute, prismatic); ValueError otherwise."""
+        if not (self.model.nq == self.model.nv == self.spec.n_joints):
+            raise ValueError(f"hand {self.spec.name} has joints with several coordinates (nq={self.model.nq}, "
+                             f"nv={self.model.nv}, {self.spec.n_joints} joints)")
+        return np.argsort(self._q_index)
+
+    def to_pinocchio_order(self, q: np.ndarray) -> np.ndarray:
+        """Joints in HandSpec order -> Pinocchio's configuration order (one-coordinate joints)."""
+        return np.asarray(q, dtype=float)[..., self.joints_in_pinocchio_order]
 
     def _pin_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)

@@ -45,6 +45,7 @@ def test_colcon_install_layout(tmp_path):
     for name in ("sim_driver", "tracker", "admittance", "reference_player"):
         assert (share / "config" / f"{name}.yaml").is_file()
     assert (share / "config" / "datasets" / "heldout_test.yaml").is_file()
+    assert (share / "config" / "retarget" / "xhand_right.yaml").is_file()
     for bag in (REPO / "bags").iterdir():
         if bag.is_dir():
             for item in bag.iterdir():

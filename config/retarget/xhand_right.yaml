@@ -14,8 +14,10 @@ operator_to_hand_rotation:
 - [0.0, 0.0, 1.0]
 max_iterations: 50                # most Levenberg-Marquardt trial steps per frame
 tolerance_rad: 1.0e-05            # stop when an accepted step moves no joint more than this
+cost_tolerance: 0.01              # stop when an accepted step lowers the objective by less than this fraction
 damping: 1.0e-06                  # Levenberg-Marquardt damping floor, m^2
 regularization: 1.0e-06           # weight of |q - q_previous|^2, m^2/rad^2 (pull toward the last frame)
+restart_error_m: 0.005            # vector error (m) above which a frame is also solved from the cold-start pose
 filter_cutoff_hz: null            # first-order low-pass cutoff on the output (Hz); null: off
 filter_rate_hz: 100.0             # call rate, for the filter (Hz)
 # DexPilot only (objective: dexpilot):

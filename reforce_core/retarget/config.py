@@ -49,10 +49,15 @@ class RetargetConfig:
     """Most solver trial steps per frame (>= 1)."""
     tolerance_rad: float = 1e-5
     """Stop when an accepted step moves no joint more than this (rad)."""
+    cost_tolerance: float = 1e-2
+    """Stop when an accepted step lowers the objective by less than this fraction of it."""
     damping: float = 1e-6
     """Levenberg-Marquardt damping floor (m^2), added to the normal equations' diagonal."""
     regularization: float = 1e-6
     """Weight (m^2/rad^2) of |q - q_previous_frame|^2: pulls toward the last solution, keeps redundant joints still."""
+    restart_error_m: float = 0.005
+    """When a warm-started frame ends with a vector error above this (m), it is solved again from
+    the cold-start pose and the lower-cost answer kept (escapes local minima on joint bounds)."""
     filter_cutoff_hz: float | None = None
     """First-order low-pass cutoff on the output joints (Hz); None: no filter."""
     filter_rate_hz: float = 100.0
@@ -104,7 +109,8 @@ class RetargetConfig:
         object.__setattr__(self, "operator_to_hand_rotation", tuple(tuple(float(v) for v in row) for row in rotation))
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             fail("max_iterations", f"must be an integer >= 1, got {self.max_iterations!r}")
-        for name, allow_zero in (("tolerance_rad", False), ("damping", False), ("regularization", True),
+        for name, allow_zero in (("tolerance_rad", False), ("cost_tolerance", True), ("damping", False),
+                                 ("regularization", True), ("restart_error_m", False),
                                  ("filter_rate_hz", False), ("pinch_distance_m", False),
                                  ("release_distance_m", False), ("pinch_target_m", True),
                                  ("finger_pair_target_m", True), ("pinch_weight", True),

@@ -42,7 +42,8 @@ class Retargeter:
                 finger_pair_weight=config.finger_pair_weight, wrist_weight=config.wrist_weight)
         self.solver = BoxLevenbergMarquardt(
             self.model, self.objective.origins, self.objective.tasks, max_iterations=config.max_iterations,
-            tolerance_rad=config.tolerance_rad, damping=config.damping, regularization=config.regularization)
+            tolerance_rad=config.tolerance_rad, cost_tolerance=config.cost_tolerance, damping=config.damping,
+            regularization=config.regularization)
         self.filter = (LowPassFilter(config.filter_cutoff_hz, config.filter_rate_hz)
                        if config.filter_cutoff_hz is not None else None)
         self.initial_q = 0.5 * (spec.lower + spec.upper)
@@ -102,9 +103,17 @@ class Retargeter:
         targets_base = targets @ self.model.palm_rotation.T          # vectors: hand frame -> URDF base frame
         previous = self.initial_q if self._previous is None else self._previous
         result = self.solver.solve(targets_base, weights, previous, previous)
+        iterations = result.iterations
+        if self._previous is not None and result.worst_error_m > self.config.restart_error_m:
+            # The warm start may sit in a local minimum on a joint bound (a finger folded the wrong way after
+            # a bad frame): try the cold start too and keep whichever reaches the lower cost.
+            cold = self.solver.solve(targets_base, weights, self.initial_q, previous)
+            iterations += cold.iterations
+            if cold.cost < result.cost:
+                result = cold
         q = result.q if np.all(np.isfinite(result.q)) else previous
         self._previous = q
-        self.last_iterations = result.iterations
+        self.last_iterations = iterations
         self.last_cost = result.cost
         out = self.filter(q) if self.filter is not None else q
         return self.spec.clip(out)

@@ -41,7 +41,7 @@ class RobotKeypointModel:
         rotation, translation = self.kinematics.fixed_frame_transform(spec.palm_frame)
         self.palm_rotation = rotation                   # palm axes in the base frame
         self.palm_origin = translation                  # palm origin in the base frame, m
-        self.frame_ids = np.empty(N_KEYPOINTS, dtype=np.int64)
+        self.frame_ids: list[int] = [0] * N_KEYPOINTS     # Pinocchio frame id of each keypoint
         self.frame_names: list[str] = [spec.palm_frame] * N_KEYPOINTS
         self.frame_ids[WRIST] = self.kinematics.frame_id(spec.palm_frame)
         for finger, joints in enumerate(spec.finger_joint_names):
@@ -97,7 +97,8 @@ class RobotKeypointModel:
     def positions_and_jacobians(self, q: np.ndarray, keypoint_indices) -> tuple[np.ndarray, np.ndarray]:
         """Positions ``[K, 3]`` (m) and Jacobians ``[K, 3, n_joints]`` (m/rad) of the keypoints
         ``keypoint_indices``, in the hand frame, from one kinematics pass."""
-        positions, jacobians = self.kinematics.frame_positions_and_jacobians(q, [self.frame_ids[k] for k in keypoint_indices])
+        frame_ids = [self.frame_ids[k] for k in keypoint_indices]
+        positions, jacobians = self.kinematics.frame_positions_and_jacobians(q, frame_ids)
         rotation_t = self.palm_rotation.T
         return self.to_hand_frame(positions), np.einsum("ij,kjn->kin", rotation_t, jacobians)
 

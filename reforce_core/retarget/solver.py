@@ -4,16 +4,28 @@ Minimises ``sum_k w_k |v_k(q) - t_k|^2 + mu |q - q_prev|^2`` over joints ``q`` (
 joint limits, where ``v_k(q) = p_task_k(q) - p_origin_k(q)`` are robot keypoint vectors (m) from
 Pinocchio forward kinematics and their analytic frame Jacobians. Each iteration solves the damped
 normal equations on the free joints (a joint at a bound whose gradient pushes outward is held:
-the active set), projects the step onto the box, and accepts it only if the cost falls (else the
-damping grows tenfold). Every iterate is inside the limits, so the result always is.
+the active set), projects the step onto the box, and accepts it only if the cost does not rise
+(else the damping grows tenfold; after an accepted step it shrinks threefold, down to its floor).
+Every iterate is inside the limits, so the result always is.
+
+For speed the loop runs in Pinocchio's joint order (no remapping per iteration), keypoints on
+links no joint moves (the wrist) enter as constants, and the residual and its Jacobian come from
+one matrix product each with a signed selection matrix (+1 task, -1 origin) that carries the
+square-root weights.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 
 from reforce_core.retarget.robot_keypoints import RobotKeypointModel
+
+# numpy's own LAPACK gesv kernel, without np.linalg.solve's argument checks and error-state context
+# (a third of the cost on a 12x12 system). The system here is symmetric positive definite (damping
+# > 0), so the singular-matrix error it would skip cannot arise; a NaN step is caught below.
+_solve_kernel = getattr(_umath_linalg, "solve1", None) or np.linalg.solve
 
 MAX_DAMPING = 1e6
 """Damping (m^2) beyond which no step can lower the cost: the solver stops."""
@@ -22,72 +34,125 @@ MAX_DAMPING = 1e6
 @dataclass
 class SolveResult:
     q: np.ndarray              # joints, rad, HandSpec order, inside the limits
-    iterations: int            # kinematics passes after the first one (one per trial step)
+    iterations: int            # trial steps (one kinematics pass each)
     cost: float                # weighted squared vector error plus regulariser, m^2
+    worst_error_m: float       # the largest single vector error, m (unweighted)
 
 
 class BoxLevenbergMarquardt:
-    """Solver for one objective's vector set (origins/tasks: keypoint indices)."""
+    """Solver for one objective's vector set (``origins`` / ``tasks``: keypoint indices, one per vector)."""
 
     def __init__(self, model: RobotKeypointModel, origins: np.ndarray, tasks: np.ndarray, *, max_iterations: int,
-                 tolerance_rad: float, damping: float, regularization: float):
+                 tolerance_rad: float, cost_tolerance: float, damping: float, regularization: float):
         self.model = model
-        self.lower = model.spec.lower
-        self.upper = model.spec.upper
+        kinematics = model.kinematics
+        self._spec_of_slot = kinematics.joints_in_pinocchio_order      # Pinocchio slot -> HandSpec index
+        self._slot_of_spec = np.argsort(self._spec_of_slot)             # HandSpec index -> Pinocchio slot
+        self.lower = model.spec.lower[self._spec_of_slot]
+        self.upper = model.spec.upper[self._spec_of_slot]
+        frames = kinematics.model.frames
         used = sorted(set(int(i) for i in origins) | set(int(i) for i in tasks))
-        slot = {keypoint: k for k, keypoint in enumerate(used)}
-        self.frame_ids = [int(model.frame_ids[k]) for k in used]
-        self.origin_slots = np.array([slot[int(i)] for i in origins])
-        self.task_slots = np.array([slot[int(i)] for i in tasks])
+        moving = [k for k in used if frames[model.frame_ids[k]].parentJoint != 0]
+        fixed = [k for k in used if frames[model.frame_ids[k]].parentJoint == 0]
+        self.frame_ids = [model.frame_ids[k] for k in moving]
+        n_vectors = len(origins)
+        self._select_moving = np.zeros((n_vectors, len(moving)))
+        self._select_fixed = np.zeros((n_vectors, len(fixed)))
+        for row, (origin, task) in enumerate(zip(origins, tasks)):
+            for keypoint, sign in ((int(task), 1.0), (int(origin), -1.0)):
+                if keypoint in moving:
+                    self._select_moving[row, moving.index(keypoint)] += sign
+                else:
+                    self._select_fixed[row, fixed.index(keypoint)] += sign
+        # Frames on the universe joint: their placement is their base-frame pose, whatever q.
+        self._fixed_positions = np.array([frames[model.frame_ids[k]].placement.translation
+                                          for k in fixed]).reshape(-1, 3)
         self.max_iterations = max_iterations
         self.tolerance_rad = tolerance_rad
+        self.cost_tolerance = cost_tolerance
         self.damping = damping
         self.regularization = regularization
-        self._identity = np.eye(model.spec.n_joints)
-
-    def _linearise(self, q, targets_base, sqrt_weights):
-        positions, jacobians = self.model.kinematics.frame_positions_and_jacobians(q, self.frame_ids)
-        residual = positions[self.task_slots] - positions[self.origin_slots] - targets_base
-        jac = jacobians[self.task_slots] - jacobians[self.origin_slots]
-        b = (residual * sqrt_weights[:, None]).reshape(-1)
-        a = (jac * sqrt_weights[:, None, None]).reshape(b.size, -1)
-        return a, b
+        self._last_pass: tuple = (None, None)     # (q, (positions, jacobians)) of the last solution, Pinocchio order
+        self._diagonal = np.arange(model.spec.n_joints) * (model.spec.n_joints + 1)
 
     def solve(self, targets_base: np.ndarray, weights: np.ndarray, q_start: np.ndarray,
               q_previous: np.ndarray) -> SolveResult:
-        """Solve from ``q_start`` (rad); targets ``[K, 3]`` (m) are in the URDF base frame."""
-        lower, upper, mu = self.lower, self.upper, self.regularization
-        sqrt_weights = np.sqrt(weights)
-        q = np.minimum(np.maximum(q_start, lower), upper)
-        a, b = self._linearise(q, targets_base, sqrt_weights)
+        """Solve from ``q_start`` (rad, HandSpec order) with the regulariser pulling toward
+        ``q_previous``; targets ``[K, 3]`` (m) are in the URDF base frame.
+
+        Stops when a step (proposed or accepted) moves no joint more than ``tolerance_rad`` (an
+        accepted one: ``10 * tolerance_rad``, the next would be about ten times smaller), when a
+        step would lower the cost (Gauss-Newton's prediction ``gradient . step``, or an accepted
+        step's actual decrease; only while the damping is near its floor) by less than
+        ``cost_tolerance`` of it, after
+        ``max_iterations`` trial steps, or when the damping needed exceeds ``MAX_DAMPING``."""
+        lower, upper, mu, tolerance = self.lower, self.upper, self.regularization, self.tolerance_rad
+        cost_tolerance = self.cost_tolerance
+        diagonal = self._diagonal
+        kinematics = self.model.kinematics
+        frame_ids, n_moving = self.frame_ids, len(self.frame_ids)
+        sqrt_weights = np.sqrt(weights)[:, None]
+        inverse_weights = np.divide(1.0, weights, out=np.zeros_like(weights), where=weights > 0)
+        select = sqrt_weights * self._select_moving
+        offset_targets = sqrt_weights * targets_base
+        if self._fixed_positions.size:
+            offset_targets = offset_targets - (sqrt_weights * self._select_fixed) @ self._fixed_positions
+        n_joints = lower.size
+
+        def linearise(q, kinematics_pass=None):
+            positions, jacobians = kinematics_pass or kinematics.frame_positions_and_jacobians(
+                q, frame_ids, pinocchio_order=True)
+            a = (select @ jacobians.reshape(n_moving, -1)).reshape(-1, n_joints)
+            b = (select @ positions - offset_targets).reshape(-1)
+            return a, b, (positions, jacobians)
+
+        q_previous = q_previous[self._spec_of_slot]
+        q = np.minimum(np.maximum(q_start[self._spec_of_slot], lower), upper)
+        # A warm start from the last solution reuses that point's kinematics pass (only the targets changed).
+        cached_q, cached_pass = self._last_pass
+        a, b, kinematics_pass = linearise(q, cached_pass if np.array_equal(q, cached_q) else None)
         offset = q - q_previous
         cost = float(b @ b + mu * (offset @ offset))
         damping = self.damping
         iterations = 0
+        gradient = hessian = None
         while iterations < self.max_iterations and damping < MAX_DAMPING:
-            gradient = a.T @ b + mu * offset
-            hessian = a.T @ a
-            blocked = ((q <= lower) & (gradient > 0.0)) | ((q >= upper) & (gradient < 0.0))
-            free = ~blocked
-            step = np.zeros_like(q)
-            system = hessian[np.ix_(free, free)] + (mu + damping) * self._identity[:free.sum(), :free.sum()]
-            try:
-                step[free] = -np.linalg.solve(system, gradient[free])
-            except np.linalg.LinAlgError:
+            if gradient is None:                       # after an accepted step (or at the start)
+                gradient = a.T @ b + mu * offset
+                hessian = a.T @ a
+                hessian.flat[diagonal] += mu
+                blocked = ((q <= lower) & (gradient > 0.0)) | ((q >= upper) & (gradient < 0.0))
+                if blocked.any():                      # hold the joints pushed against their bounds
+                    gradient[blocked] = 0.0
+                    hessian[blocked, :] = 0.0
+                    hessian[:, blocked] = 0.0
+                    hessian[blocked, blocked] = 1.0
+            system = hessian.copy()
+            system.flat[diagonal] += damping
+            step = _solve_kernel(system, gradient)
+            # Gauss-Newton's predicted decrease of the cost is gradient . step: when even that is below
+            # the tolerance, the point is converged and the trial pass is not worth its kinematics.
+            near_gauss_newton = damping <= 10.0 * self.damping   # a heavily damped step predicts too little
+            if near_gauss_newton and gradient @ step <= cost_tolerance * cost:
                 break
-            if not np.all(np.isfinite(step)):
+            q_trial = np.minimum(np.maximum(q - step, lower), upper)
+            moved = float(np.abs(q_trial - q).max())
+            if not moved >= tolerance:                 # converged (or a NaN step: keep q)
                 break
-            q_trial = np.minimum(np.maximum(q + step, lower), upper)
             iterations += 1
-            a_trial, b_trial = self._linearise(q_trial, targets_base, sqrt_weights)
+            a_trial, b_trial, pass_trial = linearise(q_trial)
             offset_trial = q_trial - q_previous
             cost_trial = float(b_trial @ b_trial + mu * (offset_trial @ offset_trial))
             if cost_trial <= cost:
-                moved = float(np.max(np.abs(q_trial - q)))
+                decrease = cost - cost_trial
                 q, a, b, offset, cost = q_trial, a_trial, b_trial, offset_trial, cost_trial
+                kinematics_pass = pass_trial
                 damping = max(damping / 3.0, self.damping)
-                if moved < self.tolerance_rad:
+                gradient = None
+                if moved < 10.0 * tolerance or (near_gauss_newton and decrease <= cost_tolerance * (cost + decrease)):
                     break
             else:
                 damping *= 10.0
-        return SolveResult(q=q, iterations=iterations, cost=cost)
+        self._last_pass = (q, kinematics_pass)
+        return SolveResult(q=q[self._slot_of_spec], iterations=iterations, cost=cost,
+                           worst_error_m=float(np.sqrt(((b * b).reshape(-1, 3).sum(1) * inverse_weights).max())))
