@@ -30,6 +30,7 @@ class Retargeter:
         self.spec = spec
         self.model = RobotKeypointModel(spec)
         self.operator_to_hand = np.array(config.operator_to_hand_rotation)
+        self._identity_rotation = bool(np.array_equal(self.operator_to_hand, np.eye(3)))
         self._finger_scaling = np.array(config.finger_scaling)
         weights = np.array(config.finger_weights)
         if config.objective == "vector":
@@ -92,7 +93,7 @@ class Retargeter:
 
     # ---------------------------------------------------------------- retarget
     def _to_hand_frame(self, keypoints: np.ndarray) -> np.ndarray:
-        return keypoints @ self.operator_to_hand.T
+        return keypoints if self._identity_rotation else keypoints @ self.operator_to_hand.T
 
     def retarget(self, keypoints: np.ndarray) -> np.ndarray:
         """Joints ``[n_joints]`` (rad, HandSpec order, inside the limits) for ``keypoints`` ``[21, 3]``
@@ -104,7 +105,11 @@ class Retargeter:
         previous = self.initial_q if self._previous is None else self._previous
         result = self.solver.solve(targets_base, weights, previous, previous)
         iterations = result.iterations
-        if self._previous is not None and result.worst_error_m > self.config.restart_error_m:
+        restart = self.config.restart_error_m
+        positive = weights[weights > 0]
+        # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
+        if self._previous is not None and result.error_cost > restart * restart * positive.min() \
+                and result.worst_error_m > restart:
             # The warm start may sit in a local minimum on a joint bound (a finger folded the wrong way after
             # a bad frame): try the cold start too and keep whichever reaches the lower cost.
             cold = self.solver.solve(targets_base, weights, self.initial_q, previous)

@@ -36,7 +36,16 @@ class SolveResult:
     q: np.ndarray              # joints, rad, HandSpec order, inside the limits
     iterations: int            # trial steps (one kinematics pass each)
     cost: float                # weighted squared vector error plus regulariser, m^2
-    worst_error_m: float       # the largest single vector error, m (unweighted)
+    error_cost: float          # the weighted squared vector error alone, m^2
+    residual: np.ndarray       # weighted residual [3K] at q (sqrt(w_k) (v_k - t_k)), m
+    weights: np.ndarray        # the vector weights w_k
+
+    @property
+    def worst_error_m(self) -> float:
+        """The largest single vector error |v_k - t_k| (m) among vectors of positive weight."""
+        positive = self.weights > 0
+        squared = (self.residual * self.residual).reshape(-1, 3).sum(1)[positive] / self.weights[positive]
+        return float(np.sqrt(squared.max())) if squared.size else 0.0
 
 
 class BoxLevenbergMarquardt:
@@ -92,7 +101,6 @@ class BoxLevenbergMarquardt:
         kinematics = self.model.kinematics
         frame_ids, n_moving = self.frame_ids, len(self.frame_ids)
         sqrt_weights = np.sqrt(weights)[:, None]
-        inverse_weights = np.divide(1.0, weights, out=np.zeros_like(weights), where=weights > 0)
         select = sqrt_weights * self._select_moving
         offset_targets = sqrt_weights * targets_base
         if self._fixed_positions.size:
@@ -110,7 +118,8 @@ class BoxLevenbergMarquardt:
         q = np.minimum(np.maximum(q_start[self._spec_of_slot], lower), upper)
         # A warm start from the last solution reuses that point's kinematics pass (only the targets changed).
         cached_q, cached_pass = self._last_pass
-        a, b, kinematics_pass = linearise(q, cached_pass if np.array_equal(q, cached_q) else None)
+        warm = cached_q is not None and bool((q == cached_q).all())
+        a, b, kinematics_pass = linearise(q, cached_pass if warm else None)
         offset = q - q_previous
         cost = float(b @ b + mu * (offset @ offset))
         damping = self.damping
@@ -154,5 +163,5 @@ class BoxLevenbergMarquardt:
             else:
                 damping *= 10.0
         self._last_pass = (q, kinematics_pass)
-        return SolveResult(q=q[self._slot_of_spec], iterations=iterations, cost=cost,
-                           worst_error_m=float(np.sqrt(((b * b).reshape(-1, 3).sum(1) * inverse_weights).max())))
+        return SolveResult(q=q[self._slot_of_spec], iterations=iterations, cost=cost, error_cost=float(b @ b),
+                           residual=b, weights=weights)
