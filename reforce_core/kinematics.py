@@ -76,14 +76,16 @@ class HandKinematics:
         are in HandSpec order, or in Pinocchio's own order with ``pinocchio_order`` (no remapping:
         for solvers that iterate; see ``to_pinocchio_order``)."""
         pin_q = q if pinocchio_order else self._pin_q(q)
-        pin.computeJointJacobians(self.model, self.data, pin_q)
-        pin.updateFramePlacements(self.model, self.data)
-        placements = self.data.oMf                  # bind once: each attribute access builds a wrapper
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, pin_q)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         frame_ids = frame_ids if isinstance(frame_ids, list) else [int(fid) for fid in frame_ids]
-        positions = np.array([placements[fid].translation for fid in frame_ids]).reshape(-1, 3)
-        jacobians = np.array([pin.getFrameJacobian(self.model, self.data, fid, world) for fid in frame_ids])
-        jacobians = jacobians.reshape(-1, 6, self.model.nv)[:, :3]
+        # Only the requested frames are placed (updateFramePlacement each), not all of the model's;
+        # getFrameJacobian places its frame from the joint placements itself.
+        positions = np.array([pin.updateFramePlacement(model, data, fid).translation
+                              for fid in frame_ids]).reshape(-1, 3)
+        jacobians = np.array([pin.getFrameJacobian(model, data, fid, world) for fid in frame_ids])
+        jacobians = jacobians.reshape(-1, 6, model.nv)[:, :3]
         return positions, (jacobians if pinocchio_order else jacobians[..., self._v_index])
 
     @property
