@@ -89,12 +89,12 @@ class BoxLevenbergMarquardt:
         """Solve from ``q_start`` (rad, HandSpec order) with the regulariser pulling toward
         ``q_previous``; targets ``[K, 3]`` (m) are in the URDF base frame.
 
-        Stops when a step (proposed or accepted) moves no joint more than ``tolerance_rad`` (an
-        accepted one: ``10 * tolerance_rad``, the next would be about ten times smaller), when a
-        step would lower the cost (Gauss-Newton's prediction ``gradient . step``, or an accepted
-        step's actual decrease; only while the damping is near its floor) by less than
-        ``cost_tolerance`` of it, after
-        ``max_iterations`` trial steps, or when the damping needed exceeds ``MAX_DAMPING``."""
+        While the damping is near its floor (so a step is close to Gauss-Newton's), it stops when a
+        step moves no joint more than ``tolerance_rad`` (an accepted one: ``10 * tolerance_rad``,
+        the next would be about ten times smaller) or would lower the cost (the prediction
+        ``gradient . step``, or an accepted step's actual decrease) by less than ``cost_tolerance``
+        of it. It also stops after ``max_iterations`` trial steps, or when the damping needed
+        exceeds ``MAX_DAMPING``."""
         lower, upper, mu, tolerance = self.lower, self.upper, self.regularization, self.tolerance_rad
         cost_tolerance = self.cost_tolerance
         diagonal = self._diagonal
@@ -125,6 +125,7 @@ class BoxLevenbergMarquardt:
         damping = self.damping
         iterations = 0
         gradient = hessian = None
+        rejected = False                               # the last trial step raised the cost
         while iterations < self.max_iterations and damping < MAX_DAMPING:
             if gradient is None:                       # after an accepted step (or at the start)
                 gradient = a.T @ b + mu * offset
@@ -146,8 +147,13 @@ class BoxLevenbergMarquardt:
                 break
             q_trial = np.minimum(np.maximum(q - step, lower), upper)
             moved = float(np.abs(q_trial - q).max())
-            if not moved >= tolerance:                 # converged (or a NaN step: keep q)
-                break
+            if not moved >= tolerance:
+                # Converged (or a NaN step: keep q). A tiny step under heavy damping is no proof, unless the
+                # larger step of a lower damping has just failed.
+                if near_gauss_newton or moved != moved or rejected:
+                    break
+                damping = max(damping / 10.0, self.damping)
+                continue
             iterations += 1
             a_trial, b_trial, pass_trial = linearise(q_trial)
             offset_trial = q_trial - q_previous
@@ -156,11 +162,13 @@ class BoxLevenbergMarquardt:
                 decrease = cost - cost_trial
                 q, a, b, offset, cost = q_trial, a_trial, b_trial, offset_trial, cost_trial
                 kinematics_pass = pass_trial
+                rejected = False
                 damping = max(damping / 3.0, self.damping)
                 gradient = None
-                if moved < 10.0 * tolerance or (near_gauss_newton and decrease <= cost_tolerance * (cost + decrease)):
+                if near_gauss_newton and (moved < 10.0 * tolerance or decrease <= cost_tolerance * (cost + decrease)):
                     break
             else:
+                rejected = True
                 damping *= 10.0
         self._last_pass = (q, kinematics_pass)
         return SolveResult(q=q[self._slot_of_spec], iterations=iterations, cost=cost, error_cost=float(b @ b),
