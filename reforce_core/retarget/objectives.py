@@ -31,6 +31,11 @@ class VectorObjective:
         self.tasks = np.array(FINGERTIPS)
         self.vector_scaling = np.asarray(finger_scaling, dtype=float)
         self.base_weights = np.asarray(finger_weights, dtype=float)
+        self._all_vectors = np.ones(len(FINGERTIPS), dtype=bool)
+
+    def restart_vectors(self) -> np.ndarray:
+        """Mask of the vectors a restart is judged on (all of them)."""
+        return self._all_vectors
 
     def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
         self.vector_scaling = np.asarray(finger_scaling, dtype=float)
@@ -66,6 +71,7 @@ class DexPilotObjective:
         self.tasks = np.concatenate([tips[pair_a], tips])
         self._pair_a, self._pair_b = pair_a, pair_b
         self.n_pairs = len(self.pairs)
+        self._wrist_vectors = np.arange(self.n_pairs + n_fingers) >= self.n_pairs
         self.pinch_distance_m = pinch_distance_m
         self.release_distance_m = release_distance_m
         self.pinch_target_m = pinch_target_m
@@ -81,6 +87,16 @@ class DexPilotObjective:
         scaling = np.asarray(finger_scaling, dtype=float)
         # A pair vector spans two fingers: it takes the mean of their scales.
         self.vector_scaling = np.concatenate([0.5 * (scaling[self._pair_a] + scaling[self._pair_b]), scaling])
+
+    def restart_vectors(self) -> np.ndarray:
+        """Mask of the vectors a restart is judged on: the wrist-to-tip vectors of fingers in no pinch
+        (a pinch pulls its tips off their wrist vectors on purpose)."""
+        in_pinch = np.zeros(len(FINGERTIPS), dtype=bool)
+        in_pinch[self._pair_a[self.pinching]] = True
+        in_pinch[self._pair_b[self.pinching]] = True
+        mask = self._wrist_vectors.copy()
+        mask[self.n_pairs:] &= ~in_pinch
+        return mask
 
     def reset(self) -> None:
         """Forget the pinch hysteresis state."""

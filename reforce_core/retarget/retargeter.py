@@ -109,7 +109,7 @@ class Retargeter:
         positive = weights[weights > 0]
         # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
         if self._previous is not None and result.error_cost > restart * restart * positive.min() \
-                and result.worst_error_m > restart:
+                and result.worst_error_m(self.objective.restart_vectors()) > restart:
             # The warm start may sit in a local minimum on a joint bound (a finger folded the wrong way after
             # a bad frame): try the cold start too and keep whichever reaches the lower cost.
             cold = self.solver.solve(targets_base, weights, self.initial_q, previous)

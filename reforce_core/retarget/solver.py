@@ -40,11 +40,10 @@ class SolveResult:
     residual: np.ndarray       # weighted residual [3K] at q (sqrt(w_k) (v_k - t_k)), m
     weights: np.ndarray        # the vector weights w_k
 
-    @property
-    def worst_error_m(self) -> float:
-        """The largest single vector error |v_k - t_k| (m) among vectors of positive weight."""
-        positive = self.weights > 0
-        squared = (self.residual * self.residual).reshape(-1, 3).sum(1)[positive] / self.weights[positive]
+    def worst_error_m(self, vectors: np.ndarray) -> float:
+        """The largest vector error |v_k - t_k| (m) among the ``vectors`` (bool mask) of positive weight."""
+        chosen = vectors & (self.weights > 0)
+        squared = (self.residual * self.residual).reshape(-1, 3).sum(1)[chosen] / self.weights[chosen]
         return float(np.sqrt(squared.max())) if squared.size else 0.0
 
 
@@ -131,6 +130,8 @@ class BoxLevenbergMarquardt:
                 gradient = a.T @ b + mu * offset
                 hessian = a.T @ a
                 hessian.flat[diagonal] += mu
+                # Damping below this leaves the step close to Gauss-Newton's (curvature, m^2).
+                gauss_newton_damping = max(10.0 * self.damping, 1e-3 * float(hessian.trace()) / n_joints)
                 blocked = ((q <= lower) & (gradient > 0.0)) | ((q >= upper) & (gradient < 0.0))
                 if blocked.any():                      # hold the joints pushed against their bounds
                     gradient[blocked] = 0.0
@@ -142,7 +143,7 @@ class BoxLevenbergMarquardt:
             step = _solve_kernel(system, gradient)
             # Gauss-Newton's predicted decrease of the cost is gradient . step: when even that is below
             # the tolerance, the point is converged and the trial pass is not worth its kinematics.
-            near_gauss_newton = damping <= 10.0 * self.damping   # a heavily damped step predicts too little
+            near_gauss_newton = damping <= gauss_newton_damping   # a heavily damped step predicts too little
             if near_gauss_newton and gradient @ step <= cost_tolerance * cost:
                 break
             q_trial = np.minimum(np.maximum(q - step, lower), upper)
