@@ -17,7 +17,7 @@ tolerance_rad: 1.0e-05            # stop when an accepted step moves no joint mo
 cost_tolerance: 0.01              # stop when an accepted step lowers the objective by less than this fraction
 damping: 1.0e-06                  # Levenberg-Marquardt damping floor, m^2
 regularization: 1.0e-06           # weight of |q - q_previous|^2, m^2/rad^2 (pull toward the last frame)
-restart_error_m: 0.005            # vector error (m) above which a frame is also solved from the cold-start pose
+restart_error_m: 0.005            # wrist-to-tip vector error (m) above which a frame is solved again from other starts
 filter_cutoff_hz: null            # first-order low-pass cutoff on the output (Hz); null: off
 filter_rate_hz: 100.0             # call rate, for the filter (Hz)
 # DexPilot only (objective: dexpilot):

@@ -56,8 +56,9 @@ class RetargetConfig:
     regularization: float = 1e-6
     """Weight (m^2/rad^2) of |q - q_previous_frame|^2: pulls toward the last solution, keeps redundant joints still."""
     restart_error_m: float = 0.005
-    """When a warm-started frame ends with a vector error above this (m), it is solved again from
-    the cold-start pose and the lower-cost answer kept (escapes local minima on joint bounds)."""
+    """When a frame ends with a wrist-to-tip vector error above this (m), it is solved again from the
+    cold-start pose (mid-range), then from 15 % and 85 % of the range, while the error stays above it,
+    keeping the lowest-cost answer (escapes local minima on joint bounds and the thumb's other branch)."""
     filter_cutoff_hz: float | None = None
     """First-order low-pass cutoff on the output joints (Hz); None: no filter."""
     filter_rate_hz: float = 100.0

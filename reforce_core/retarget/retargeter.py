@@ -49,6 +49,9 @@ class Retargeter:
                        if config.filter_cutoff_hz is not None else None)
         self.initial_q = 0.5 * (spec.lower + spec.upper)
         """Cold-start joints (rad): the middle of the limits, away from the straight-finger singularity."""
+        self.restart_poses = [self.initial_q] + [spec.lower + fraction * (spec.upper - spec.lower)
+                                                  for fraction in (0.15, 0.85)]
+        """Starts tried, in order, while a frame's error stays above ``restart_error_m`` (rad)."""
         self.flat_q = spec.clip(np.zeros(spec.n_joints))
         """The robot's flat hand (rad): every joint at zero (clipped into the limits)."""
         self._previous: np.ndarray | None = None
@@ -106,16 +109,19 @@ class Retargeter:
         result = self.solver.solve(targets_base, weights, previous, previous)
         iterations = result.iterations
         restart = self.config.restart_error_m
-        positive = weights[weights > 0]
-        # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
-        if self._previous is not None and result.error_cost > restart * restart * positive.min() \
-                and result.worst_error_m(self.objective.restart_vectors()) > restart:
-            # The warm start may sit in a local minimum on a joint bound (a finger folded the wrong way after
-            # a bad frame): try the cold start too and keep whichever reaches the lower cost.
-            cold = self.solver.solve(targets_base, weights, self.initial_q, previous)
-            iterations += cold.iterations
-            if cold.cost < result.cost:
-                result = cold
+        smallest_weight = weights[weights > 0].min()
+        starts = self.restart_poses if self._previous is not None else self.restart_poses[1:]
+        for start in starts:
+            # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
+            if result.error_cost <= restart * restart * smallest_weight \
+                    or result.worst_error_m(self.objective.restart_vectors()) <= restart:
+                break
+            # A local minimum, typically on a joint bound (a finger folded the wrong way after a bad frame,
+            # the thumb's other branch): try another start and keep whichever reaches the lower cost.
+            other = self.solver.solve(targets_base, weights, start, previous)
+            iterations += other.iterations
+            if other.cost < result.cost:
+                result = other
         q = result.q if np.all(np.isfinite(result.q)) else previous
         self._previous = q
         self.last_iterations = iterations
