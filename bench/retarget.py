@@ -23,7 +23,7 @@ pip touch torch or numpy: ``pip install --no-deps dex-retargeting==0.5.0 nlopt p
 modules used here need only those besides torch and pin; its URDF loader, which would need lxml,
 anytree and six, is not used). The script does this itself when the import fails, and says so.
 
-Usage: ``.venv/bin/python bench/retarget.py [--frames 1000] [--scale 1.2] [--noise-mm 1.0]``
+Usage: ``.venv/bin/python bench/retarget.py [--frames 1000] [--scale 1.2] [--noise-mm 1.0] [--plot retarget.png]``
 """
 from __future__ import annotations
 
@@ -104,6 +104,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--scale", type=float, default=1.2, help="robot/human hand scale, both retargeters")
     parser.add_argument("--noise-mm", type=float, default=1.0, help="glove noise on each keypoint, mm")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--plot", type=str, default=None,
+                        help="write a PNG of both latency distributions and residuals per frame to this path")
     args = parser.parse_args(argv)
 
     VectorOptimizer, RobotWrapper, SeqRetargeting = import_dex_retargeting()
@@ -185,8 +187,37 @@ def main(argv=None) -> dict:
     print(f"speedup p50 {figures['p50_speedup_vs_dex_retargeting']}x (goal >= 10), "
           f"p99 {figures['p99_speedup_vs_dex_retargeting']}x (goal >= 5); residual ratio "
           f"{figures['residual_ratio_vs_dex_retargeting']} (goal <= 1)")
+    if args.plot:
+        plot(args.plot, wall, cpu, residual_ours, residual_dex)
+        print(f"plot: {args.plot}")
     print(json.dumps(figures))
     return figures
+
+
+def plot(path: str, wall: dict, cpu: dict, residual_ours: np.ndarray, residual_dex: np.ndarray) -> None:
+    """Latency distributions (wall and thread CPU time, log scale) and the residual per frame."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (latency_axis, residual_axis) = plt.subplots(1, 2, figsize=(11, 4))
+    for name, label, colour in (("ours", "reforce_core.retarget", "tab:blue"), ("dex", "dex-retargeting", "tab:red")):
+        for times, style, kind in ((wall[name], "-", "wall"), (cpu[name], "--", "cpu")):
+            values = np.sort(np.asarray(times) * 1e6)
+            latency_axis.plot(values, np.linspace(0, 1, len(values)), style, color=colour, label=f"{label} ({kind})")
+    latency_axis.set_xscale("log")
+    latency_axis.set_xlabel("latency per frame (us)")
+    latency_axis.set_ylabel("fraction of frames")
+    latency_axis.legend(fontsize=8)
+    residual_axis.plot(residual_ours * 1e3, color="tab:blue", label="reforce_core.retarget")
+    residual_axis.plot(residual_dex * 1e3, color="tab:red", alpha=0.7, label="dex-retargeting")
+    residual_axis.set_xlabel("frame")
+    residual_axis.set_ylabel("mean |v_robot - s v_human| (mm)")
+    residual_axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
 
 
 if __name__ == "__main__":

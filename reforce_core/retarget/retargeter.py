@@ -7,6 +7,7 @@ with a small pull toward it; an optional first-order low-pass filter smooths the
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -93,6 +94,11 @@ class Retargeter:
             raise ValueError(f"flat-hand keypoints put the {', '.join(short)} tip on the wrist; cannot calibrate")
         self.set_finger_scaling(robot_length / human_length)
         return self.finger_scaling
+
+    def calibrated_config(self) -> "RetargetConfig":
+        """The config with the finger scaling in use (after ``calibrate_hand_scale``): save it with
+        ``to_yaml`` to keep an operator's calibration."""
+        return dataclasses.replace(self.config, finger_scaling=tuple(float(v) for v in self._finger_scaling))
 
     # ---------------------------------------------------------------- retarget
     def _to_hand_frame(self, keypoints: np.ndarray) -> np.ndarray:

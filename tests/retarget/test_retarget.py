@@ -148,9 +148,11 @@ def test_flat_hand_calibration_recovers_a_known_per_finger_scale(hand_spec):
     for _ in range(3):
         q = retargeter.retarget(human)
     assert np.linalg.norm(robot_keypoints(hand_spec, q)[TIPS] - robot[TIPS], axis=1).mean() < 0.5e-3
-    # A reset keeps the calibration.
+    # A reset keeps the calibration, and the calibrated config carries it.
     retargeter.reset()
     assert np.allclose(retargeter.finger_scaling, scale)
+    assert np.allclose(retargeter.calibrated_config().finger_scaling, scale)
+    assert retargeter.calibrated_config().objective == retargeter.config.objective
     with pytest.raises(ValueError, match="tip on the wrist"):
         retargeter.calibrate_hand_scale(np.zeros((N_KEYPOINTS, 3)))
 
