@@ -81,7 +81,7 @@ class BoxLevenbergMarquardt:
         self.damping = damping
         self.regularization = regularization
         self._last_pass: tuple = (None, None)     # (q, (positions, jacobians)) of the last solution, Pinocchio order
-        self._diagonal = np.arange(model.spec.n_joints) * (model.spec.n_joints + 1)
+        self._identity = np.eye(model.spec.n_joints)
 
     def solve(self, targets_base: np.ndarray, weights: np.ndarray, q_start: np.ndarray,
               q_previous: np.ndarray) -> SolveResult:
@@ -96,7 +96,8 @@ class BoxLevenbergMarquardt:
         exceeds ``MAX_DAMPING``."""
         lower, upper, mu, tolerance = self.lower, self.upper, self.regularization, self.tolerance_rad
         cost_tolerance = self.cost_tolerance
-        diagonal = self._diagonal
+        identity = self._identity
+        regularizer = mu * identity
         kinematics = self.model.kinematics
         frame_ids, n_moving = self.frame_ids, len(self.frame_ids)
         sqrt_weights = np.sqrt(weights)[:, None]
@@ -125,28 +126,30 @@ class BoxLevenbergMarquardt:
         iterations = 0
         gradient = hessian = None
         rejected = False                               # the last trial step raised the cost
+        on_bound = True                                # some joint may sit on a bound (unknown at the start)
         while iterations < self.max_iterations and damping < MAX_DAMPING:
             if gradient is None:                       # after an accepted step (or at the start)
                 gradient = a.T @ b + mu * offset
-                hessian = a.T @ a
-                hessian.flat[diagonal] += mu
+                hessian = a.T @ a + regularizer
                 # Damping below this leaves the step close to Gauss-Newton's (curvature, m^2).
                 gauss_newton_damping = max(10.0 * self.damping, 1e-3 * float(hessian.trace()) / n_joints)
-                blocked = ((q <= lower) & (gradient > 0.0)) | ((q >= upper) & (gradient < 0.0))
-                if blocked.any():                      # hold the joints pushed against their bounds
-                    gradient[blocked] = 0.0
-                    hessian[blocked, :] = 0.0
-                    hessian[:, blocked] = 0.0
-                    hessian[blocked, blocked] = 1.0
-            system = hessian.copy()
-            system.flat[diagonal] += damping
-            step = _solve_kernel(system, gradient)
+                held = False
+                if on_bound:
+                    blocked = ((q <= lower) & (gradient > 0.0)) | ((q >= upper) & (gradient < 0.0))
+                    held = bool(blocked.any())
+                    if held:                           # hold the joints pushed against their bounds
+                        gradient[blocked] = 0.0
+                        hessian[blocked, :] = 0.0
+                        hessian[:, blocked] = 0.0
+                        hessian[blocked, blocked] = 1.0
+            step = _solve_kernel(hessian + damping * identity, gradient)
             # Gauss-Newton's predicted decrease of the cost is gradient . step: when even that is below
             # the tolerance, the point is converged and the trial pass is not worth its kinematics.
             near_gauss_newton = damping <= gauss_newton_damping   # a heavily damped step predicts too little
             if near_gauss_newton and gradient @ step <= cost_tolerance * cost:
                 break
-            q_trial = np.minimum(np.maximum(q - step, lower), upper)
+            q_free = q - step
+            q_trial = np.minimum(np.maximum(q_free, lower), upper)
             moved = float(np.abs(q_trial - q).max())
             if not moved >= tolerance:
                 # Converged (or a NaN step: keep q). A tiny step under heavy damping is no proof, unless the
@@ -163,6 +166,8 @@ class BoxLevenbergMarquardt:
                 decrease = cost - cost_trial
                 q, a, b, offset, cost = q_trial, a_trial, b_trial, offset_trial, cost_trial
                 kinematics_pass = pass_trial
+                # A joint is on a bound if the projection put it there or it was held there.
+                on_bound = held or bool((q_free != q_trial).any())
                 rejected = False
                 damping = max(damping / 3.0, self.damping)
                 gradient = None
