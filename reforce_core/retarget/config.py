@@ -10,10 +10,13 @@ import numpy as np
 import yaml
 
 from reforce_core.hand import HandSpec, load_hand_spec
+from reforce_core.paths import ShippedFileNotFound, shipped_dir
 from reforce_core.retarget.keypoints import FINGER_ORDER
 from reforce_core.retarget.retargeter import Retargeter
 
 OBJECTIVES = ("vector", "dexpilot")
+SHIPPED_CONFIG_FOLDER = "retarget"
+"""Folder of the shipped per-hand configs inside config/ (``config/retarget/<hand>.yaml``)."""
 
 
 class RetargetConfigError(ValueError):
@@ -164,12 +167,25 @@ class RetargetConfig:
                                       f"known: {', '.join(sorted(known))}")
         return cls(**data)
 
+    @classmethod
+    def shipped(cls, hand: str = "xhand_right") -> "RetargetConfig":
+        """The shipped config of ``hand``: config/retarget/<hand>.yaml."""
+        return cls.from_yaml(shipped_dir("config") / SHIPPED_CONFIG_FOLDER / f"{hand}.yaml")
+
     def to_yaml(self, path: str | Path) -> None:
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "RetargetConfig":
+        """Load and validate ``path``; a relative path that does not exist is also looked up in the
+        shipped config folder (so ``retarget/xhand_right.yaml`` works from any directory)."""
         path = Path(path)
+        if not path.exists() and not path.is_absolute():
+            try:
+                shipped = shipped_dir("config") / path
+            except ShippedFileNotFound:
+                shipped = path
+            path = shipped if shipped.exists() else path
         try:
             data = yaml.safe_load(path.read_text())
         except (OSError, yaml.YAMLError) as err:

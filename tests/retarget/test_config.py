@@ -80,6 +80,14 @@ def test_shipped_config_loads_and_builds_for_the_shipped_hand():
         assert f"\n{field.name}:" in text, f"{field.name} missing from {path}"
 
 
+def test_shipped_config_is_found_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert RetargetConfig.from_yaml(SHIPPED) == RetargetConfig.from_yaml(shipped_dir("config") / SHIPPED)
+    assert RetargetConfig.shipped("xhand_right") == RetargetConfig.from_yaml(SHIPPED)
+    with pytest.raises(RetargetConfigError, match="cannot read"):
+        RetargetConfig.shipped("no_such_hand")
+
+
 def test_build_refuses_another_hand_or_a_wrong_finger_count(hand_spec):
     other = dataclasses.replace(hand_spec, name="other_hand")
     with pytest.raises(RetargetConfigError, match="'xhand_right'.*'other_hand'"):
