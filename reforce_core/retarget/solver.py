@@ -91,8 +91,8 @@ class BoxLevenbergMarquardt:
         While the damping is near its floor (so a step is close to Gauss-Newton's), it stops when a
         step moves no joint more than ``tolerance_rad`` (an accepted one: ``10 * tolerance_rad``,
         the next would be about ten times smaller) or would lower the cost (the prediction
-        ``gradient . step``, or an accepted step's actual decrease) by less than ``cost_tolerance``
-        of it. It also stops after ``max_iterations`` trial steps, or when the damping needed
+        ``gradient . step``, or the next decrease extrapolated from the last two accepted ones) by
+        less than ``cost_tolerance`` of it. It also stops after ``max_iterations`` trial steps, or when the damping needed
         exceeds ``MAX_DAMPING``."""
         lower, upper, mu, tolerance = self.lower, self.upper, self.regularization, self.tolerance_rad
         cost_tolerance = self.cost_tolerance
@@ -126,6 +126,7 @@ class BoxLevenbergMarquardt:
         iterations = 0
         gradient = hessian = None
         rejected = False                               # the last trial step raised the cost
+        last_decrease = 0.0                            # the previous accepted step's decrease (0: none yet)
         on_bound = True                                # some joint may sit on a bound (unknown at the start)
         while iterations < self.max_iterations and damping < MAX_DAMPING:
             if gradient is None:                       # after an accepted step (or at the start)
@@ -171,8 +172,17 @@ class BoxLevenbergMarquardt:
                 rejected = False
                 damping = max(damping / 3.0, self.damping)
                 gradient = None
-                if near_gauss_newton and (moved < 10.0 * tolerance or decrease <= cost_tolerance * (cost + decrease)):
-                    break
+                if near_gauss_newton:
+                    # The next decrease, extrapolated from the rate of the last two (linear convergence at
+                    # worst), would be below the tolerance: stop without paying for another solve.
+                    # Only from a warm start (a small change since the last frame); far from the answer the
+                    # rate is no guide.
+                    extrapolated = decrease * decrease / last_decrease if warm and last_decrease > 0.0 else decrease
+                    if moved < 10.0 * tolerance or extrapolated <= cost_tolerance * (cost + decrease):
+                        break
+                    last_decrease = decrease
+                else:
+                    last_decrease = 0.0
             else:
                 rejected = True
                 damping *= 10.0
