@@ -72,9 +72,11 @@ class BoxLevenbergMarquardt:
                     self._select_moving[row, moving.index(keypoint)] += sign
                 else:
                     self._select_fixed[row, fixed.index(keypoint)] += sign
-        # Frames on the universe joint: their placement is their base-frame pose, whatever q.
-        self._fixed_positions = np.array([frames[model.frame_ids[k]].placement.translation
-                                          for k in fixed]).reshape(-1, 3)
+        # Frames on the universe joint: their placement is their base-frame pose, whatever q. Their share
+        # of each vector is a constant [K, 3] (zero for the wrist at the base origin).
+        fixed_positions = np.array([frames[model.frame_ids[k]].placement.translation for k in fixed]).reshape(-1, 3)
+        self._fixed_share = self._select_fixed @ fixed_positions
+        self._has_fixed_share = bool(np.any(self._fixed_share != 0.0))
         self.max_iterations = max_iterations
         self.tolerance_rad = tolerance_rad
         self.cost_tolerance = cost_tolerance
@@ -102,9 +104,9 @@ class BoxLevenbergMarquardt:
         frame_ids, n_moving = self.frame_ids, len(self.frame_ids)
         sqrt_weights = np.sqrt(weights)[:, None]
         select = sqrt_weights * self._select_moving
+        if self._has_fixed_share:
+            targets_base = targets_base - self._fixed_share
         offset_targets = sqrt_weights * targets_base
-        if self._fixed_positions.size:
-            offset_targets = offset_targets - (sqrt_weights * self._select_fixed) @ self._fixed_positions
         n_joints = lower.size
 
         def linearise(q, kinematics_pass=None):
