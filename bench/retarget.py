@@ -10,7 +10,9 @@ its optimiser computes task-minus-origin vectors; ours takes them in the hand fr
 Figures (one run, frames timed interleaved so both see the same machine load):
 
 - latency per frame, p50 and p99, by wall clock and by thread CPU time (``cpu_*``), which
-  descheduling on a shared machine does not inflate; ``load_average_1min`` says how shared it was;
+  descheduling on a shared machine does not inflate; ``load_average_1min`` says how shared it was
+  and ``*_descheduled_fraction`` how many frames the OS interrupted for over 1 ms (once that passes
+  1 %, the wall-clock p99 measures the scheduler, not the retargeter);
 - the objective residual each reaches, evaluated by ONE function on both outputs: the mean over
   frames and fingers of |v_robot(q) - scale * v_human| (mm), with the robot vectors from Pinocchio
   forward kinematics of the URDF;
@@ -90,6 +92,11 @@ def vector_residual_m(spec, q: np.ndarray, keypoints: np.ndarray, scale: float) 
     robot_vectors = robot[:, tips] - robot[:, [WRIST]]
     human_vectors = keypoints[:, tips] - keypoints[:, [WRIST]]
     return np.linalg.norm(robot_vectors - scale * human_vectors, axis=-1).mean(-1)
+
+
+def descheduled_fraction(wall_s: list[float], cpu_s: list[float], threshold_s: float = 1e-3) -> float:
+    """Fraction of frames whose wall time exceeds their thread CPU time by more than ``threshold_s``."""
+    return float(np.mean(np.asarray(wall_s) - np.asarray(cpu_s) > threshold_s))
 
 
 def percentiles_us(seconds: list[float]) -> tuple[float, float]:
@@ -175,10 +182,15 @@ def main(argv=None) -> dict:
         "ours_iterations_mean": round(float(np.mean(iterations)), 2),
         "ours_limit_violation_rad": limit_violation(q_ours),
         "dex_retargeting_limit_violation_rad": limit_violation(q_dex),
+        # Frames whose wall time exceeds their CPU time by over 1 ms: the OS ran something else meanwhile.
+        "ours_descheduled_fraction": round(descheduled_fraction(wall["ours"], cpu["ours"]), 4),
+        "dex_retargeting_descheduled_fraction": round(descheduled_fraction(wall["dex"], cpu["dex"]), 4),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }
     print(f"frames {args.frames}, scale {args.scale}, noise {args.noise_mm} mm, "
-          f"load average {figures['load_average_1min']}")
+          f"load average {figures['load_average_1min']}; frames descheduled > 1 ms: ours "
+          f"{figures['ours_descheduled_fraction']:.1%}, dex-retargeting "
+          f"{figures['dex_retargeting_descheduled_fraction']:.1%} (wall-clock tails then measure the machine)")
     print(f"ours:            p50 {p50_ours:8.1f} us  p99 {p99_ours:8.1f} us  (cpu p50 {cpu_p50_ours:.1f}, "
           f"p99 {cpu_p99_ours:.1f})  residual {figures['ours_residual_mm']:.4f} mm  "
           f"iterations {figures['ours_iterations_mean']}")
