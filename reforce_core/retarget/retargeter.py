@@ -75,6 +75,7 @@ class Retargeter:
         return self._finger_scaling.copy()
 
     def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
+        """Use ``finger_scaling`` (robot/human length ratio per finger, > 0) from the next frame on."""
         scaling = np.asarray(finger_scaling, dtype=float)
         if scaling.shape != (self.spec.n_fingers,) or not np.all(np.isfinite(scaling)) or np.any(scaling <= 0):
             raise ValueError(f"finger scaling must be {self.spec.n_fingers} positive finite values, got {scaling}")
