@@ -56,6 +56,7 @@ NODE_NAME = "fsr_node"
 SATURATION_POLICIES = ("clamp", "drop")
 SATURATED = "saturated"
 DISCONNECTED = "disconnected"
+UNAVAILABLE = "unavailable"
 LOST = "lost_samples"
 
 
@@ -99,7 +100,7 @@ class FsrNode(Node):
         self.saturated_pub = self.create_publisher(UInt8MultiArray, "~/saturated", sensor_qos())
         self.create_service(Trigger, "~/tare", self._on_tare)
         self.drops = DropCounter(DROP_WARN_PERIOD_S)      # bad lines and dropped samples, by reason
-        self.events = DropCounter(DROP_WARN_PERIOD_S)     # saturation, disconnects, lost samples
+        self.events = DropCounter(DROP_WARN_PERIOD_S)     # saturation, disconnects, reopen failures, lost samples
         self.samples = 0
         self.forces_published = 0
         self.connects = 0
@@ -118,7 +119,7 @@ class FsrNode(Node):
             try:
                 device = serial.Serial(self.port, self.baud, timeout=self.read_timeout_s)
             except (serial.SerialException, OSError, ValueError) as err:
-                self._event(DISCONNECTED, f"cannot open {self.port} ({err}); retrying in {delay:.2g} s")
+                self._event(UNAVAILABLE, f"cannot open {self.port} ({err}); retrying in {delay:.2g} s")
                 self._stop.wait(delay)
                 delay = min(2.0 * delay, self.reconnect_max_s)
                 continue
@@ -206,7 +207,8 @@ class FsrNode(Node):
         self._reader.join(timeout=2.0 + self.read_timeout_s)
         report_logger(self).info(
             f"{self.samples} samples, {self.forces_published} forces published, {self.connects} connections, "
-            f"{self.lost_samples} lost; line drops: {self.drops.summary()}; events: {self.events.summary()}")
+            f"{self.lost_samples} lost; line drops: {self.drops.summary()}; events: "
+            f"{', '.join(f'{k}={v}' for k, v in sorted(self.events.counts.items())) or 'none'}")
 
 
 @main_guard
