@@ -26,6 +26,8 @@ NODES = [
     "admittance_node",
     "reference_player_node",
     "graph_runner",
+    "glove_node",
+    "fsr_node",
 ]
 
 setup(

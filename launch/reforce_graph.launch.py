@@ -6,6 +6,8 @@ Starts sim_driver_node (the scene from the bag's scene.json), reference_player_n
 and the controller node (tracker_node or admittance_node), each with its YAML from
 share/reforce_ros/config. Arguments: bag, scene_file (default: <bag>/scene.json), controller,
 checkpoint, use_sim_time (true also makes the driver publish /clock).
+The human side is optional: glove:=true adds glove_node (/manus/skeleton -> /human/hand_keypoints,
+/human/wrist_pose); fsr:=true adds fsr_node on fsr_port with fsr_calibration (-> /human/fingertip_force).
 
 This file needs the ``launch`` / ``launch_ros`` packages, which are not on machines that have
 rclpy from the Python index only; there, use ``graph_runner`` (same graph, one process).
@@ -31,6 +33,8 @@ def generate_launch_description():
     controller = LaunchConfiguration("controller")
     use_sim_time = LaunchConfiguration("use_sim_time")
     is_tracker = PythonExpression(["'", controller, "' == 'tracker_node'"])
+    fsr_port = LaunchConfiguration("fsr_port")
+    fsr_calibration = LaunchConfiguration("fsr_calibration")
     return LaunchDescription([
         DeclareLaunchArgument("bag", default_value=default_bag, description="reference bag directory"),
         DeclareLaunchArgument("scene_file", default_value=PathJoinSubstitution([bag, "scene.json"]),
@@ -40,6 +44,11 @@ def generate_launch_description():
         DeclareLaunchArgument("checkpoint", default_value="", description="ReForce checkpoint; empty: shipped"),
         DeclareLaunchArgument("use_sim_time", default_value="false",
                               description="run on the driver's /clock (the driver then publishes it)"),
+        DeclareLaunchArgument("glove", default_value="false", description="start glove_node (Manus skeleton in)"),
+        DeclareLaunchArgument("fsr", default_value="false", description="start fsr_node (fingertip FSRs, serial)"),
+        DeclareLaunchArgument("fsr_port", default_value="/dev/ttyACM0", description="fsr_node's serial device"),
+        DeclareLaunchArgument("fsr_calibration", default_value="",
+                              description="fsr_node's calibration YAML (reforce calibrate-fsr); empty: raw counts"),
         Node(package=PACKAGE, executable="sim_driver_node", name="sim_driver", output="screen",
              parameters=[os.path.join(config, "sim_driver.yaml"),
                          {"scene_file": scene, "publish_clock": use_sim_time}]),
@@ -53,4 +62,11 @@ def generate_launch_description():
         Node(package=PACKAGE, executable="admittance_node", name="admittance", output="screen",
              condition=UnlessCondition(is_tracker),
              parameters=[os.path.join(config, "admittance.yaml"), {"use_sim_time": use_sim_time}]),
+        Node(package=PACKAGE, executable="glove_node", name="glove_node", output="screen",
+             condition=IfCondition(LaunchConfiguration("glove")),
+             parameters=[os.path.join(config, "glove.yaml"), {"use_sim_time": use_sim_time}]),
+        Node(package=PACKAGE, executable="fsr_node", name="fsr_node", output="screen",
+             condition=IfCondition(LaunchConfiguration("fsr")),
+             parameters=[os.path.join(config, "fsr.yaml"),
+                         {"port": fsr_port, "calibration_file": fsr_calibration, "use_sim_time": use_sim_time}]),
     ])

@@ -14,7 +14,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "reforce_ros"
-NODES = ("sim_driver_node", "tracker_node", "admittance_node", "reference_player_node", "graph_runner")
+NODES = ("sim_driver_node", "tracker_node", "admittance_node", "reference_player_node", "graph_runner",
+         "glove_node", "fsr_node")
 
 
 def test_colcon_install_layout(tmp_path):
@@ -42,7 +43,7 @@ def test_colcon_install_layout(tmp_path):
         assert os.access(exe, os.X_OK), f"{exe} is not executable"
     share = prefix / "share" / PACKAGE
     assert (share / "launch" / "reforce_graph.launch.py").is_file()
-    for name in ("sim_driver", "tracker", "admittance", "reference_player"):
+    for name in ("sim_driver", "tracker", "admittance", "reference_player", "glove", "fsr"):
         assert (share / "config" / f"{name}.yaml").is_file()
     assert (share / "config" / "datasets" / "heldout_test.yaml").is_file()
     for bag in (REPO / "bags").iterdir():

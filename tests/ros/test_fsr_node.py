@@ -11,7 +11,7 @@ import tty
 from pathlib import Path
 
 import numpy as np
-from ros_helpers import NodeProcess, Probe, wait_until
+from ros_helpers import REPO, NodeProcess, Probe, wait_until
 from std_msgs.msg import Float32MultiArray, Int32MultiArray, UInt8MultiArray
 from std_srvs.srv import Trigger
 
@@ -150,9 +150,9 @@ def _start(tmp_path, domain, **params):
     board = PtyBoard(tmp_path / "fsr_port")
     probe = Probe(domain)
     streams = Streams(probe, spec)
-    node = NodeProcess("fsr_node", domain, tmp_path, {
-        "port": str(board.link), "calibration_file": str(calibration_file), "tare_samples": 10,
-        "reconnect_initial_s": 0.05, "reconnect_max_s": 0.4, **params})
+    node = NodeProcess("fsr_node", domain, tmp_path, ros_args=["--params-file", str(REPO / "config" / "fsr.yaml")],
+                       params={"port": str(board.link), "calibration_file": str(calibration_file),
+                               "tare_samples": 10, "reconnect_initial_s": 0.05, "reconnect_max_s": 0.4, **params})
     return spec, calibration, board, probe, streams, node
 
 

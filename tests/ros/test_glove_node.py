@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
-from ros_helpers import NodeProcess, Probe, wait_until
+from ros_helpers import REPO, NodeProcess, Probe, wait_until
 
 from reforce_core.human.glove_skeleton import GloveSkeletonConfig, keypoints_to_skeleton
 from reforce_msgs_py.conversions import ns_to_time
@@ -59,7 +59,7 @@ def test_glove_node_publishes_keypoints_and_drops_hostile_skeletons(log_dir):
     probe = Probe(DOMAIN)
     received = Received(probe)
     publisher = probe.node.create_publisher(PoseArray, DEFAULT_TOPICS.glove_skeleton, sensor_qos())
-    node = NodeProcess("glove_node", DOMAIN, log_dir)
+    node = NodeProcess("glove_node", DOMAIN, log_dir, ros_args=["--params-file", str(REPO / "config" / "glove.yaml")])
     try:
         node.wait_for_log("glove_node:")
         wait_until(lambda: publisher.get_subscription_count() > 0, WAIT_S, "glove_node's skeleton subscription")
