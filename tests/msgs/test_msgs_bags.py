@@ -261,3 +261,15 @@ def test_bag_helpers_need_no_ros_install():
             "loaded = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'sensor_msgs', 'std_msgs')]; "
             "assert not loaded, loaded")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_bag_force_with_an_empty_layout_is_read_in_finger_order(tmp_path, spec, rng):
+    """Interop: a recorded plain ``Float32MultiArray(data=[one per finger])`` is a valid force."""
+    types = TYPESTORE.types
+    f = random_force(spec, rng).astype(np.float32)
+    plain = types["std_msgs/msg/Float32MultiArray"](
+        layout=types["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0), data=f)
+    path = write_raw_bag(tmp_path / "plain_force", [
+        (FORCE_TOPIC, FA, 10, plain), (JOINT_TOPIC, JS, 10, joint_msg(spec.joint_names, random_q(spec, rng), 10)),
+    ])
+    np.testing.assert_array_equal(read_reference_bag(path, spec).force_ref[0], f)
