@@ -116,3 +116,19 @@ def test_glove_node_publishes_keypoints_and_drops_hostile_skeletons(log_dir):
     assert "Traceback" not in log
     assert "skeleton is a left hand" in log  # the clear one-line reason
     assert "accepted" in log and "wrong_hand=" in log  # the shutdown drop summary
+
+
+def test_bad_parameters_stop_the_node_with_one_clear_line(log_dir):
+    bad_matrix = [2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    node = NodeProcess("glove_node", DOMAIN, log_dir, {"frame_change": bad_matrix})
+    try:
+        assert node.proc.wait(timeout=WAIT_S) == 1
+    finally:
+        node.kill()
+    assert "frame_change must be orthonormal" in node.stderr() and "Traceback" not in node.output()
+    node = NodeProcess("fsr_node", DOMAIN, log_dir)  # no port
+    try:
+        assert node.proc.wait(timeout=WAIT_S) == 1
+    finally:
+        node.kill()
+    assert "needs the serial device" in node.stderr() and "Traceback" not in node.output()
