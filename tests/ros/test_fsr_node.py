@@ -228,7 +228,7 @@ def test_fsr_node_reads_a_pty_tares_and_survives_hostile_serial_input(tmp_path):
         streams.latest_force_for(loaded, calibration)
         board.vanish()
         node.wait_for_log(f"lost {board.link}")
-        time.sleep(0.5)  # let a few reopen attempts fail (backoff), not a synchronisation
+        node.wait_for_log(f"cannot open {board.link}")  # the reopen attempts fail while it is unplugged
         assert node.proc.poll() is None, "fsr_node exited when its device vanished"
         board.replug()
         wait_until(lambda: node.output().count(f"connected to {board.link}") >= 2, WAIT_S, "the reconnect")
@@ -243,7 +243,6 @@ def test_fsr_node_reads_a_pty_tares_and_survives_hostile_serial_input(tmp_path):
         probe.close()
     log = node.output()
     assert "Traceback" not in log
-    assert "cannot open" in log  # the reopen attempts while unplugged
     for reason in ("malformed", "bad_checksum", "wrong_size", "out_of_range", "too_long"):
         assert f"{reason}=" in log, f"{reason} missing from the shutdown summary"
 
