@@ -10,15 +10,16 @@ checks rclpy messages (live topics) and rosbags' deserialized messages (bags):
 - ``std_msgs/Float32MultiArray`` of fingertip normal forces, N: one dimension
   labelled ``FORCE_DIM_LABEL`` with size = stride = number of fingers,
   ``data_offset`` 0, data in ``HandSpec.finger_names`` order. Negative values
-  (sensor noise after taring) are allowed; NaN and inf are not. For interop
-  with plain scripts (``Float32MultiArray(data=[...])``), an *empty* layout (no
-  dimensions, data_offset 0) with exactly as many values as the hand has
-  fingers is read in finger order too; a layout that is present but
-  contradicts the contract is still rejected. Builders always write the
-  labelled layout.
+  (sensor noise after taring) are allowed; NaN and inf are not.
 
 Validation never modifies the message; results are fresh float64 arrays.
 Sizes come from the HandSpec, never from constants.
+
+Interop: a force message with an *empty* layout (no dimensions, data_offset 0)
+and exactly as many values as the hand has fingers, as plain scripts send
+(``Float32MultiArray(data=[...])``), is read in finger order; a layout that is
+present but contradicts the contract is still rejected. Builders always write
+the labelled layout.
 """
 from __future__ import annotations
 
