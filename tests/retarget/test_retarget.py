@@ -125,7 +125,7 @@ def test_low_pass_filter_follows_the_first_order_step_response(hand_spec):
     for n in range(8, len(frames)):
         assert np.allclose(smooth[n] - settled, (1 - alpha) ** (n - 7) * (start - settled), atol=1e-8)
     assert all(_in_limits(hand_spec, q) for q in smooth)
-    # Halfway on the step after about ln(2) / (2 pi f_c) s: a slower filter lags more.
+    # Two frames into the step the 4 Hz filter has covered 1 - (1 - alpha)^2 = 40 % of it: it lags.
     assert np.all(np.abs(smooth[6] - raw[6]) > 0.5 * np.abs(raw[6] - raw[4]) - 1e-9)
 
 
