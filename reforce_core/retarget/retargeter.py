@@ -129,7 +129,7 @@ class Retargeter:
             iterations += other.iterations
             if other.cost < result.cost:
                 result = other
-        q = result.q if np.all(np.isfinite(result.q)) else previous
+        q = result.q if np.isfinite(result.q).all() else previous
         self._previous = q
         self.last_iterations = iterations
         self.last_cost = result.cost
