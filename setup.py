@@ -28,6 +28,8 @@ NODES = [
     "graph_runner",
     "retarget_node",
     "human_bag_player_node",
+    "glove_node",
+    "fsr_node",
 ]
 
 setup(

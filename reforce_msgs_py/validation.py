@@ -22,6 +22,12 @@ checks rclpy messages (live topics) and rosbags' deserialized messages (bags):
 
 Validation never modifies the message; results are fresh float64 arrays.
 Sizes come from the HandSpec, never from constants.
+
+Interop: a force message with an *empty* layout (no dimensions, data_offset 0)
+and exactly as many values as the hand has fingers, as plain scripts send
+(``Float32MultiArray(data=[...])``), is read in finger order; a layout that is
+present but contradicts the contract is still rejected. Builders always write
+the labelled layout.
 """
 from __future__ import annotations
 

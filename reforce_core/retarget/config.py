@@ -10,10 +10,13 @@ import numpy as np
 import yaml
 
 from reforce_core.hand import HandSpec, load_hand_spec
+from reforce_core.paths import ShippedFileNotFound, shipped_dir
 from reforce_core.retarget.keypoints import FINGER_ORDER
 from reforce_core.retarget.retargeter import Retargeter
 
 OBJECTIVES = ("vector", "dexpilot")
+SHIPPED_CONFIG_FOLDER = "retarget"
+"""Folder of the shipped per-hand configs inside config/ (``config/retarget/<hand>.yaml``)."""
 
 
 class RetargetConfigError(ValueError):
@@ -49,10 +52,16 @@ class RetargetConfig:
     """Most solver trial steps per frame (>= 1)."""
     tolerance_rad: float = 1e-5
     """Stop when an accepted step moves no joint more than this (rad)."""
+    cost_tolerance: float = 1e-2
+    """Stop when an accepted step lowers the objective by less than this fraction of it."""
     damping: float = 1e-6
     """Levenberg-Marquardt damping floor (m^2), added to the normal equations' diagonal."""
     regularization: float = 1e-6
     """Weight (m^2/rad^2) of |q - q_previous_frame|^2: pulls toward the last solution, keeps redundant joints still."""
+    restart_error_m: float = 0.005
+    """When a frame ends with a wrist-to-tip vector error above this (m), it is solved again from the
+    cold-start pose (mid-range), then from 15 % and 85 % of the range, while the error stays above it,
+    keeping the lowest-cost answer (escapes local minima on joint bounds and the thumb's other branch)."""
     filter_cutoff_hz: float | None = None
     """First-order low-pass cutoff on the output joints (Hz); None: no filter."""
     filter_rate_hz: float = 100.0
@@ -104,7 +113,8 @@ class RetargetConfig:
         object.__setattr__(self, "operator_to_hand_rotation", tuple(tuple(float(v) for v in row) for row in rotation))
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             fail("max_iterations", f"must be an integer >= 1, got {self.max_iterations!r}")
-        for name, allow_zero in (("tolerance_rad", False), ("damping", False), ("regularization", True),
+        for name, allow_zero in (("tolerance_rad", False), ("cost_tolerance", True), ("damping", False),
+                                 ("regularization", True), ("restart_error_m", False),
                                  ("filter_rate_hz", False), ("pinch_distance_m", False),
                                  ("release_distance_m", False), ("pinch_target_m", True),
                                  ("finger_pair_target_m", True), ("pinch_weight", True),
@@ -157,12 +167,25 @@ class RetargetConfig:
                                       f"known: {', '.join(sorted(known))}")
         return cls(**data)
 
+    @classmethod
+    def shipped(cls, hand: str = "xhand_right") -> "RetargetConfig":
+        """The shipped config of ``hand``: config/retarget/<hand>.yaml."""
+        return cls.from_yaml(shipped_dir("config") / SHIPPED_CONFIG_FOLDER / f"{hand}.yaml")
+
     def to_yaml(self, path: str | Path) -> None:
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "RetargetConfig":
+        """Load and validate ``path``; a relative path that does not exist is also looked up in the
+        shipped config folder (so ``retarget/xhand_right.yaml`` works from any directory)."""
         path = Path(path)
+        if not path.exists() and not path.is_absolute():
+            try:
+                shipped = shipped_dir("config") / path
+            except ShippedFileNotFound:
+                shipped = path
+            path = shipped if shipped.exists() else path
         try:
             data = yaml.safe_load(path.read_text())
         except (OSError, yaml.YAMLError) as err:

@@ -7,6 +7,7 @@ with a small pull toward it; an optional first-order low-pass filter smooths the
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,6 +31,7 @@ class Retargeter:
         self.spec = spec
         self.model = RobotKeypointModel(spec)
         self.operator_to_hand = np.array(config.operator_to_hand_rotation)
+        self._identity_rotation = bool(np.array_equal(self.operator_to_hand, np.eye(3)))
         self._finger_scaling = np.array(config.finger_scaling)
         weights = np.array(config.finger_weights)
         if config.objective == "vector":
@@ -42,11 +44,15 @@ class Retargeter:
                 finger_pair_weight=config.finger_pair_weight, wrist_weight=config.wrist_weight)
         self.solver = BoxLevenbergMarquardt(
             self.model, self.objective.origins, self.objective.tasks, max_iterations=config.max_iterations,
-            tolerance_rad=config.tolerance_rad, damping=config.damping, regularization=config.regularization)
+            tolerance_rad=config.tolerance_rad, cost_tolerance=config.cost_tolerance, damping=config.damping,
+            regularization=config.regularization)
         self.filter = (LowPassFilter(config.filter_cutoff_hz, config.filter_rate_hz)
                        if config.filter_cutoff_hz is not None else None)
         self.initial_q = 0.5 * (spec.lower + spec.upper)
         """Cold-start joints (rad): the middle of the limits, away from the straight-finger singularity."""
+        self.restart_poses = [self.initial_q] + [spec.lower + fraction * (spec.upper - spec.lower)
+                                                  for fraction in (0.15, 0.85)]
+        """Starts tried, in order, while a frame's error stays above ``restart_error_m`` (rad)."""
         self.flat_q = spec.clip(np.zeros(spec.n_joints))
         """The robot's flat hand (rad): every joint at zero (clipped into the limits)."""
         self._previous: np.ndarray | None = None
@@ -69,6 +75,7 @@ class Retargeter:
         return self._finger_scaling.copy()
 
     def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
+        """Use ``finger_scaling`` (robot/human length ratio per finger, > 0) from the next frame on."""
         scaling = np.asarray(finger_scaling, dtype=float)
         if scaling.shape != (self.spec.n_fingers,) or not np.all(np.isfinite(scaling)) or np.any(scaling <= 0):
             raise ValueError(f"finger scaling must be {self.spec.n_fingers} positive finite values, got {scaling}")
@@ -89,9 +96,14 @@ class Retargeter:
         self.set_finger_scaling(robot_length / human_length)
         return self.finger_scaling
 
+    def calibrated_config(self) -> "RetargetConfig":
+        """The config with the finger scaling in use (after ``calibrate_hand_scale``): save it with
+        ``to_yaml`` to keep an operator's calibration."""
+        return dataclasses.replace(self.config, finger_scaling=tuple(float(v) for v in self._finger_scaling))
+
     # ---------------------------------------------------------------- retarget
     def _to_hand_frame(self, keypoints: np.ndarray) -> np.ndarray:
-        return keypoints @ self.operator_to_hand.T
+        return keypoints if self._identity_rotation else keypoints @ self.operator_to_hand.T
 
     def retarget(self, keypoints: np.ndarray) -> np.ndarray:
         """Joints ``[n_joints]`` (rad, HandSpec order, inside the limits) for ``keypoints`` ``[21, 3]``
@@ -102,9 +114,24 @@ class Retargeter:
         targets_base = targets @ self.model.palm_rotation.T          # vectors: hand frame -> URDF base frame
         previous = self.initial_q if self._previous is None else self._previous
         result = self.solver.solve(targets_base, weights, previous, previous)
-        q = result.q if np.all(np.isfinite(result.q)) else previous
+        iterations = result.iterations
+        restart = self.config.restart_error_m
+        smallest_weight = weights[weights > 0].min()
+        starts = self.restart_poses if self._previous is not None else self.restart_poses[1:]
+        for start in starts:
+            # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
+            if result.error_cost <= restart * restart * smallest_weight \
+                    or result.worst_error_m(self.objective.restart_vectors()) <= restart:
+                break
+            # A local minimum, typically on a joint bound (a finger folded the wrong way after a bad frame,
+            # the thumb's other branch): try another start and keep whichever reaches the lower cost.
+            other = self.solver.solve(targets_base, weights, start, previous)
+            iterations += other.iterations
+            if other.cost < result.cost:
+                result = other
+        q = result.q if np.isfinite(result.q).all() else previous
         self._previous = q
-        self.last_iterations = result.iterations
+        self.last_iterations = iterations
         self.last_cost = result.cost
         out = self.filter(q) if self.filter is not None else q
         return self.spec.clip(out)
