@@ -11,14 +11,15 @@ The human side is optional: glove:=true adds glove_node (/manus/skeleton -> /hum
 
 Teleoperation: ``teleop:=true`` replaces reference_player_node with the human side:
 human_bag_player_node (``human_bag``, default the shipped bags/cylinder_human: the glove skeleton
-on /manus/skeleton and the FSR lines on a pseudo-terminal linked at ``fsr_device``), glove_node,
-fsr_node (reading ``fsr_device``, with the bag's fsr_calibration.yaml) and retarget_node (the
-bag's retarget.yaml); the driver then simulates the human bag's scene. With a real glove and FSR
-board, leave the player out (``human_bag:=none``) and point ``fsr_device`` at the board
-(e.g. /dev/ttyACM0)::
+on /manus/skeleton and the FSR lines on a pseudo-terminal linked at /tmp/reforce_fsr), glove_node,
+fsr_node (reading that pty, with the bag's fsr_calibration.yaml) and retarget_node (the bag's
+retarget.yaml); the driver then simulates the human bag's scene. With a real glove and FSR board,
+leave the player out (``human_bag:=none``): fsr_node then reads ``fsr_port`` with
+``fsr_calibration``::
 
     ros2 launch reforce_ros reforce_graph.launch.py teleop:=true
-    ros2 launch reforce_ros reforce_graph.launch.py teleop:=true human_bag:=none fsr_device:=/dev/ttyACM0
+    ros2 launch reforce_ros reforce_graph.launch.py teleop:=true human_bag:=none fsr_port:=/dev/ttyACM0 \
+        fsr_calibration:=/path/to/fsr_calibration.yaml
 
 This file needs the ``launch`` / ``launch_ros`` packages, which are not on machines that have
 rclpy from the Python index only; there, use ``graph_runner`` (same graph, one process).
@@ -33,6 +34,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, Pyth
 from launch_ros.actions import Node
 
 PACKAGE = "reforce_ros"
+PTY_LINK = "/tmp/reforce_fsr"   # where human_bag_player_node links its FSR pseudo-terminal in teleop mode
 
 
 def generate_launch_description():
@@ -45,7 +47,6 @@ def generate_launch_description():
     use_sim_time = LaunchConfiguration("use_sim_time")
     teleop = LaunchConfiguration("teleop")
     human_bag = LaunchConfiguration("human_bag")
-    fsr_device = LaunchConfiguration("fsr_device")
     default_human_bag = os.path.join(share, "bags", "cylinder_human")
     def beside_human_bag(name):   # a file the human bag carries; '' (the node's default) without a bag
         return PythonExpression(["'' if '", human_bag, "' == 'none' else '",
@@ -61,8 +62,6 @@ def generate_launch_description():
                               description="true: the human side (glove_node, fsr_node, retarget_node) makes the reference"),
         DeclareLaunchArgument("human_bag", default_value=default_human_bag,
                               description="human bag the player replays in teleop mode; 'none': a live glove and FSR board"),
-        DeclareLaunchArgument("fsr_device", default_value="/tmp/reforce_fsr",
-                              description="serial device fsr_node reads (the player's pty link, or the board)"),
         DeclareLaunchArgument("scene_file", default_value=PythonExpression([
             "'", PathJoinSubstitution([human_bag, "scene.json"]), "' if '", teleop, "' == 'true' and '", human_bag,
             "' != 'none' else '", PathJoinSubstitution([bag, "scene.json"]), "'"]),
@@ -87,14 +86,8 @@ def generate_launch_description():
         Node(package=PACKAGE, executable="human_bag_player_node", name="human_bag_player", output="screen",
              condition=IfCondition(plays_human_bag),
              parameters=[os.path.join(config, "human_bag_player.yaml"),
-                         {"bag": human_bag, "fsr_device_link": fsr_device, "min_subscribers": 1,
+                         {"bag": human_bag, "fsr_device_link": PTY_LINK, "min_subscribers": 1,
                           "use_sim_time": use_sim_time}]),
-        Node(package=PACKAGE, executable="glove_node", name="glove_node", output="screen",
-             condition=IfCondition(teleop), parameters=[{"use_sim_time": use_sim_time}]),
-        Node(package=PACKAGE, executable="fsr_node", name="fsr_node", output="screen",
-             condition=IfCondition(teleop),
-             parameters=[{"port": fsr_device, "use_sim_time": use_sim_time,
-                          "calibration_file": beside_human_bag("fsr_calibration.yaml")}]),
         Node(package=PACKAGE, executable="retarget_node", name="retarget", output="screen",
              condition=IfCondition(teleop),
              parameters=[os.path.join(config, "retarget_node.yaml"),
@@ -108,10 +101,16 @@ def generate_launch_description():
              condition=UnlessCondition(is_tracker),
              parameters=[os.path.join(config, "admittance.yaml"), {"use_sim_time": use_sim_time}]),
         Node(package=PACKAGE, executable="glove_node", name="glove_node", output="screen",
-             condition=IfCondition(LaunchConfiguration("glove")),
+             condition=IfCondition(PythonExpression(["'", LaunchConfiguration("glove"), "' == 'true' or '",
+                                                     teleop, "' == 'true'"])),
              parameters=[os.path.join(config, "glove.yaml"), {"use_sim_time": use_sim_time}]),
         Node(package=PACKAGE, executable="fsr_node", name="fsr_node", output="screen",
-             condition=IfCondition(LaunchConfiguration("fsr")),
+             condition=IfCondition(PythonExpression(["'", LaunchConfiguration("fsr"), "' == 'true' or '",
+                                                     teleop, "' == 'true'"])),
              parameters=[os.path.join(config, "fsr.yaml"),
-                         {"port": fsr_port, "calibration_file": fsr_calibration, "use_sim_time": use_sim_time}]),
+                         {"port": PythonExpression(["'", PTY_LINK, "' if ", plays_human_bag, " else '", fsr_port, "'"]),
+                          "calibration_file": PythonExpression(["'", beside_human_bag("fsr_calibration.yaml"),
+                                                                "' if ", plays_human_bag, " else '",
+                                                                fsr_calibration, "'"]),
+                          "use_sim_time": use_sim_time}]),
     ])

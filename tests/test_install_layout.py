@@ -15,7 +15,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "reforce_ros"
 NODES = ("sim_driver_node", "tracker_node", "admittance_node", "reference_player_node", "graph_runner",
-         "glove_node", "fsr_node")
+         "glove_node", "fsr_node", "retarget_node", "human_bag_player_node")
 
 
 def test_colcon_install_layout(tmp_path):
