@@ -6,7 +6,8 @@
 The full teleoperation graph, one process per node: sim_driver (the human bag's scene),
 human_bag_player (bags/cylinder_human, looping; FSR lines into a pty), glove_node, fsr_node (on
 the pty), retarget_node and tracker_node. Alongside it, the raw hop: a plain rclpy relay process
-(PoseArray in -> PoseArray out, no ReForce code) fed by a plain rclpy publisher at the glove rate.
+(PoseArray in -> PoseArray out, no ReForce code, ``rclpy.spin``) fed by a plain rclpy publisher at
+the glove rate.
 
 A probe process (this one) records the arrival of every message on the chain's topics and measures,
 per glove sample (matched by its header stamp):
@@ -48,7 +49,8 @@ sys.path.insert(0, str(REPO))
 DOMAINS = {"single": 231, "events": 232}
 RAW_IN, RAW_OUT = "/bench/raw_in", "/bench/raw_out"
 GLOVE_RATE_HZ = 90.0
-WARMUP_S = 8.0
+WARMUP_S = 5.0
+STARTUP_TIMEOUT_S = 180.0
 NODE_CLASSES = {
     "sim_driver": "reforce_ros.sim_driver_node:SimDriverNode",
     "human_bag_player": "reforce_ros.human_bag_player_node:HumanBagPlayerNode",
@@ -88,8 +90,8 @@ def node_main(target: str, executor: str, argv: list[str]) -> int:
     return run_nodes(build, [sys.argv[0], *argv], executor_factory=executor_factory(executor))
 
 
-def relay_main(executor: str) -> int:
-    """The raw hop: PoseArray in, the same PoseArray out, plain rclpy."""
+def relay_main() -> int:
+    """The raw hop: PoseArray in, the same PoseArray out, plain rclpy (``rclpy.spin``)."""
     import rclpy
     from geometry_msgs.msg import PoseArray
     from rclpy.executors import ExternalShutdownException
@@ -100,10 +102,8 @@ def relay_main(executor: str) -> int:
     node = rclpy.create_node("bench_raw_relay")
     pub = node.create_publisher(PoseArray, RAW_OUT, sensor_qos())
     node.create_subscription(PoseArray, RAW_IN, pub.publish, sensor_qos())
-    spinner = executor_factory(executor)()
-    spinner.add_node(node)
     try:
-        spinner.spin()
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     node.destroy_node()
@@ -137,7 +137,11 @@ def source_main() -> int:
 
 # ------------------------------------------------------------------ probe
 class Arrivals:
-    """Arrival times (perf_counter s) of each topic's messages, with their header stamps (ns, or None)."""
+    """Arrival times (s) of each topic's messages, with their header stamps (ns).
+
+    The arrival time is the middleware's reception timestamp of the sample (``received_timestamp``
+    of the message info, system clock), taken when DDS received it rather than when this probe's
+    Python callback ran: a busy probe then delays its own bookkeeping, not the figures."""
 
     def __init__(self, node):
         from geometry_msgs.msg import PoseArray
@@ -155,10 +159,11 @@ class Arrivals:
                   "raw_in": (PoseArray, RAW_IN), "raw_out": (PoseArray, RAW_OUT)}
         for key, (msg_type, topic) in topics.items():
             self.rows[key] = []
-            node.create_subscription(msg_type, topic, lambda m, k=key: self._on(k, m), recording_qos())
+            node.create_subscription(msg_type, topic, lambda m, info, k=key: self._on(k, m, info), recording_qos())
 
-    def _on(self, key, msg) -> None:
-        t = time.perf_counter()
+    def _on(self, key, msg, info) -> None:
+        received_ns = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
+        t = received_ns * 1e-9 if received_ns else time.time()
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
             self.rows[key].append((t, stamp))
@@ -272,7 +277,7 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
                 time.sleep(0.1)
         procs[name] = start(["--node", name, "--executor", executor, "--ros-args", *params[name]], logs[name],
                             domain)
-    procs["raw_relay"] = start(["--relay", "--executor", executor], logs["raw_relay"], domain)
+    procs["raw_relay"] = start(["--relay"], logs["raw_relay"], domain)
     procs["raw_source"] = start(["--source"], logs["raw_source"], domain)
 
     context = rclpy.Context()
@@ -291,7 +296,12 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
-        time.sleep(WARMUP_S)   # start-up, discovery and the player's start delay are not part of the run
+        # Start-up (imports, model loading), discovery and the player's start delay are not part of the
+        # run: it starts once commands have flowed for WARMUP_S.
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while time.monotonic() < deadline and not arrivals.snapshot()["command"][0].size:
+            time.sleep(0.5)
+        time.sleep(WARMUP_S)
         handles = {name: psutil.Process(p.pid) for name, p in procs.items()}
         memory_start = {name: h.memory_info().rss / 2**20 for name, h in handles.items()}
         for h in handles.values():
@@ -353,7 +363,7 @@ def main() -> int:
     if opts.node:
         return node_main(opts.node, opts.executor, ros_args)
     if opts.relay:
-        return relay_main(opts.executor)
+        return relay_main()
     if opts.source:
         return source_main()
 
