@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from reforce_core.data.generator import GeneratorConfig, generate_episode
+from reforce_core.data.storage import write_dataset
 from reforce_core.human.glove_skeleton import GloveSkeletonConfig, skeleton_to_keypoints
 from reforce_core.retarget.keypoints import FINGERTIPS
 from reforce_core.sim.scene_file import load_scene
@@ -74,3 +76,15 @@ def test_schedule_plays_in_record_order_and_loops(made, hand_spec):
     kinds = [k for k, _, _ in first + events]
     assert kinds.count(SKELETON) == bag.skeleton_ns.size and kinds.count(FSR) == bag.fsr_ns.size
     assert schedule.playing and schedule.plays == 2
+
+
+def test_from_a_dataset_folder_checks_the_split(tmp_path, hand_spec):
+    config = GeneratorConfig()
+    record = generate_episode(config, 45, 0, hand_spec)
+    write_dataset(tmp_path / "data", [record], hand_spec=hand_spec, generator_config=config.to_dict(),
+                  check_splits=False)
+    summary = make_human_bag(tmp_path / "bag", data=str(tmp_path / "data"), split="test", episode_index=45)
+    assert summary["episode_index"] == 45 and summary["split"] == "test"
+    assert load_scene(tmp_path / "bag").source["dataset"] == str(tmp_path / "data")
+    with pytest.raises(ValueError, match="in the test split, not train"):
+        make_human_bag(tmp_path / "bag2", data=str(tmp_path / "data"), split="train", episode_index=45)
