@@ -87,7 +87,10 @@ def node_main(target: str, executor: str, argv: list[str]) -> int:
     module, cls = NODE_CLASSES[target].split(":")
     node_cls = getattr(importlib.import_module(module), cls)
     build = (lambda: [node_cls("reforce")]) if target == "tracker" else (lambda: [node_cls()])
-    return run_nodes(build, [sys.argv[0], *argv], executor_factory=executor_factory(executor))
+    # spin_once in a loop (should_stop given): rclpy's EventsExecutor.spin() here neither runs this
+    # process's timers nor returns on shutdown; spin_once(timeout) does both, for either executor.
+    return run_nodes(build, [sys.argv[0], *argv], executor_factory=executor_factory(executor),
+                     should_stop=lambda: False, spin_period_s=0.1)
 
 
 def relay_main() -> int:
