@@ -391,13 +391,17 @@ def main() -> int:
     result["load_average_1min"] = os.getloadavg()[0]
     runs = result["runs"]
     if len(runs) == 2:
-        best = min(runs, key=lambda k: runs[k]["hops"]["glove_to_command"]["p99_ms"])
+        # Judged by the ratio to each run's own raw hop: the two runs are minutes apart and a shared
+        # machine's load moves the raw hop itself (ratios cancel that; absolute figures are also given).
+        key = "glove_to_command_p99_ratio_to_raw_hop"
+        best = min(runs, key=lambda k: runs[k][key])
         other = next(k for k in runs if k != best)
         result["better_executor"] = best
-        result["glove_to_command_p99_ratio_other_to_best"] = (
-            runs[other]["hops"]["glove_to_command"]["p99_ms"] / runs[best]["hops"]["glove_to_command"]["p99_ms"])
-        print(f"better executor by glove->command p99: {best} ({other} is "
-              f"{result['glove_to_command_p99_ratio_other_to_best']:.2f}x); logs in {work}")
+        result["better_executor_by"] = key
+        result["glove_to_command_p99_ratio_other_to_best"] = runs[other][key] / runs[best][key]
+        print(f"better executor by glove->command p99 / raw-hop p99: {best} ({runs[best][key]:.2f} against "
+              f"{other}'s {runs[other][key]:.2f}; absolute p99 {runs[best]['hops']['glove_to_command']['p99_ms']:.1f} "
+              f"vs {runs[other]['hops']['glove_to_command']['p99_ms']:.1f} ms); logs in {work}")
     print(json.dumps(result))
     return 0
 
