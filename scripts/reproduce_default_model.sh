@@ -1,45 +1,36 @@
 #!/usr/bin/env bash
-# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then two
-# DAgger rounds (docs/RESULTS.md, "How the shipped model was made and chosen"). About 25 minutes
-# on 2 cores once the dataset exists (gen-data adds about 15).
-# Each step is skipped when its output exists, so a killed run continues where it stopped.
-# Usage: scripts/reproduce_default_model.sh [DATA_DIR] [RUNS_DIR] [CLOSED_LOOP_DIR]
+# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then two DAgger
+# rounds. Every setting lives in the recipe files of config/recipes/default_model/; this script only
+# runs them in order. About 25 minutes on 2 cores once the dataset exists (gen-data adds about 15).
+# Each stage is skipped when its output exists (a training run cut off is resumed), so a killed run
+# continues where it stopped.
+# Usage: scripts/reproduce_default_model.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 make setup
 REFORCE=.venv/bin/reforce
-DATA=${1:-data/sim_v2}
-RUNS=${2:-runs}
-LOOPS=${3:-data/closed_loop}
-mkdir -p "$RUNS" "$LOOPS"
+RECIPES=config/recipes/default_model
+WORKERS=2
 
-# Sample augmentations and training flags shared by every stage (all chosen on the val split).
-FLAGS=(--stall-offset 0.2 --mixture 0.5,0.4,0.1 --force-dropout 0 --force-response-labels
-       --force-offset-prob 0.2 --force-offset-max 10 --held-demos-only --label-timing response)
-
-train() {  # train OUT [extra flags...]: one training run, skipped when OUT/tracker.pt exists
-  local out=$1; shift
-  [ -f "$out/tracker.pt" ] || $REFORCE train --data "$DATA" --out "$out" "${FLAGS[@]}" "$@" \
-    $([ -d "$out/checkpoints" ] && echo --resume)
+output_of() {  # output_of RECIPE: the recipe's out (its extends included)
+  .venv/bin/python -c 'import sys; from reforce_core.recipes import load_recipe; print(load_recipe(sys.argv[1])["out"])' "$1"
 }
 
-rollouts() {  # rollouts CHECKPOINT OUT EPISODES SEED: one DAgger round's closed-loop samples
-  # The expert: the re-created demonstrator with twice its force gain (four times while the force
-  # exceeds the target), regulating toward the rollout's force reference (so rollouts of
-  # demonstrations that dropped their object stay in), and allowed to move a finger by up to the
-  # tracker's own bound per step, 0.088 rad, instead of the demonstrator's 0.02.
-  [ -f "$2" ] || $REFORCE closed-loop-samples --data "$DATA" --checkpoint "$1" --out "$2" \
-    --episodes "$3" --seed "$4" --workers 2 --label-timing response \
-    --expert-gain-scale 2 --expert-excess-gain-scale 4 --expert-max-step 0.088 --expert-force-target reference
+train() {  # train RECIPE: one training run
+  local out; out=$(output_of "$1")
+  [ -f "$out/tracker.pt" ] || $REFORCE train --config "$1" $([ -d "$out/checkpoints" ] && echo --resume)
 }
 
-$REFORCE gen-data --episodes 6000 --out "$DATA" --workers 2 --seed 0
+rollouts() {  # rollouts RECIPE: one DAgger round's closed-loop samples
+  local out; out=$(output_of "$1")
+  [ -f "$out" ] || $REFORCE closed-loop-samples --config "$1" --workers "$WORKERS"
+}
 
-train "$RUNS/r1_bc"                                                # behaviour cloning
-rollouts "$RUNS/r1_bc/tracker.pt" "$LOOPS/m9_1.npz" 1500 1
-train "$RUNS/m9_r2" --lr-schedule cosine --closed-loop-samples "$LOOPS/m9_1.npz"
-rollouts "$RUNS/m9_r2/tracker.pt" "$LOOPS/m9_2.npz" 1500 2
-# The last stage was trained with seeds 0 and 1 and the better on the validation split ships (seed 1).
-train "$RUNS/m9_r3_seed1" --seed 1 --lr-schedule cosine --closed-loop-fraction 0.4 \
-  --closed-loop-samples "$LOOPS/m9_1.npz" "$LOOPS/m9_2.npz"
-echo "done: $RUNS/m9_r3_seed1/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+$REFORCE gen-data --episodes 6000 --out data/sim_v2 --workers "$WORKERS" --seed 0   # the dataset
+
+train    "$RECIPES/behaviour_cloning.yaml"
+rollouts "$RECIPES/dagger_round_1_rollouts.yaml"
+train    "$RECIPES/dagger_round_1.yaml"
+rollouts "$RECIPES/dagger_round_2_rollouts.yaml"
+train    "$RECIPES/dagger_round_2.yaml"
+echo "done: $(output_of "$RECIPES/dagger_round_2.yaml")/tracker.pt (copy it to models/reforce_default.pt to ship it)"

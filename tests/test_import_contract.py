@@ -21,7 +21,7 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1] / PACKAGE
 # Lowest first. A module belongs to the layer of the longest entry that is it or a package above it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("reforce_core", "reforce_core.paths", "reforce_core.trajectory", "reforce_core.step_bound",
-     "reforce_core.parallel"),
+     "reforce_core.parallel", "reforce_core.recipes"),
     ("reforce_core.hand",),
     ("reforce_core.kinematics",),
     ("reforce_core.sim",),

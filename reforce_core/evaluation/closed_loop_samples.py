@@ -7,7 +7,7 @@ batch. The validation and test splits are never touched.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +19,10 @@ from reforce_core.evaluation.evaluate import _cached, check_checkpoint, hand_spe
 from reforce_core.evaluation.rollout import rollout_batch
 from reforce_core.evaluation.scenarios import build_scenario, check_suite, suite_perturbation
 from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.recipes import apply_overrides, check_keys, load_recipe
+from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.closed_loop import (FORMAT, FORMAT_VERSION, ExpertConfig, check_plan_matches,
-                                              relabel_rollout, write_closed_loop_samples)
-from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES, LABEL_TIMING_LAG
+                                              checkpoint_sample_settings, relabel_rollout, write_closed_loop_samples)
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held
 
 
@@ -68,13 +69,14 @@ def closed_loop_chunk(task: dict) -> dict:
 @dataclass
 class ClosedLoopConfig:
     """Which rollouts make the samples: ``episodes`` training-split episodes (the first ones of a
-    seeded shuffle), perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size`` on
-    ``workers`` processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``).
-    ``reference_history_frames``: d of the stored past reference (as ``SampleConfig``'s; training
-    refuses a file made with another). ``held_demos_only``: skip episodes whose demonstration
-    dropped its object (as ``SampleConfig.held_demos_only``). ``label_timing``: as
-    ``SampleConfig.label_timing`` (training refuses a file made with another). ``expert``: the
-    relabelling demonstrator's changes (``ExpertConfig``; default: none)."""
+    seeded shuffle) of the dataset ``data``, rolled out with the tracker ``checkpoint`` under
+    perturbations of ``suite`` drawn with ``seed``, in chunks of ``chunk_size`` on ``workers``
+    processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``).
+    ``held_demos_only``: skip episodes whose demonstration dropped its object (as
+    ``SampleConfig.held_demos_only``). ``expert``: the relabelling demonstrator's changes
+    (``ExpertConfig`` or a dict of its fields; default: none). The label timing and the
+    reference history are the checkpoint's own (its training configuration), so the samples
+    always match the run they continue."""
 
     data: str
     checkpoint: str
@@ -85,31 +87,63 @@ class ClosedLoopConfig:
     workers: int = 1
     backend: str = "process"
     ray_address: str | None = None
-    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
     held_demos_only: bool = False
-    label_timing: str = "next_command"
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+
+    def __post_init__(self):
+        if isinstance(self.expert, dict):
+            unknown = sorted(set(self.expert) - {f.name for f in fields(ExpertConfig)})
+            if unknown:
+                raise ValueError(f"closed_loop.expert: unknown fields {', '.join(unknown)}; valid: "
+                                 f"{', '.join(f.name for f in fields(ExpertConfig))}")
+            self.expert = ExpertConfig(**self.expert)
+        check_suite(self.suite)
+        if self.episodes < 1 or self.chunk_size < 1:
+            raise ValueError("episodes and chunk_size must be at least 1")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
+
+
+CLOSED_LOOP_RECIPE_KEYS = ("description", "data", "checkpoint", "out", "closed_loop")
+# Fields of ClosedLoopConfig a recipe's ``closed_loop`` section may set (where the work runs is the
+# command line's: it does not change the samples).
+CLOSED_LOOP_SECTION_KEYS = ("episodes", "suite", "seed", "chunk_size", "held_demos_only", "expert")
+
+
+def load_closed_loop_recipe(path: Path | str | None, overrides=(), *, data: str | None = None,
+                            checkpoint: str | None = None, out: str | None = None,
+                            parallel: ParallelConfig = ParallelConfig()) -> tuple[ClosedLoopConfig, Path]:
+    """(config, output .npz) of a closed-loop samples recipe (None: the defaults) with ``dotted.key=value``
+    overrides; ``data``, ``checkpoint`` and ``out`` given here replace the recipe's."""
+    what = f"closed-loop samples recipe {path or '(defaults)'}"
+    recipe = apply_overrides(load_recipe(path) if path is not None else {}, overrides)
+    check_keys(recipe, CLOSED_LOOP_RECIPE_KEYS, what)
+    section = recipe.get("closed_loop") or {}
+    check_keys(section, CLOSED_LOOP_SECTION_KEYS, f"{what}, section closed_loop")
+    chosen = {"data": data or recipe.get("data"), "checkpoint": checkpoint or recipe.get("checkpoint"),
+              "out": out or recipe.get("out")}
+    missing = [name for name, value in chosen.items() if not value]
+    if missing:
+        raise ValueError(f"{what}: name {', '.join(missing)} (in the recipe or as --{' / --'.join(missing)})")
+    config = ClosedLoopConfig(data=str(chosen["data"]), checkpoint=str(chosen["checkpoint"]), **section,
+                              workers=parallel.workers, backend=parallel.backend, ray_address=parallel.ray_address)
+    return config, Path(chosen["out"])
 
 
 def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, progress: bool = True) -> dict:
     """Write the samples to ``out`` (.npz, atomically); returns the summary stored beside them."""
-    check_suite(config.suite)
-    if config.episodes < 1 or config.chunk_size < 1 or config.reference_history_frames < 1:
-        raise ValueError("episodes, chunk_size and reference_history_frames must be at least 1")
     parallel = ParallelConfig(config.backend, config.workers, config.ray_address)
-    if config.label_timing not in LABEL_TIMING_LAG:
-        raise ValueError(f"unknown label timing '{config.label_timing}'; valid: {', '.join(LABEL_TIMING_LAG)}")
     reader = DatasetReader(config.data)
     hand_spec = hand_spec_for(reader)
     check_checkpoint(config.checkpoint, hand_spec)
+    label_timing, reference_history_frames = checkpoint_sample_settings(load_checkpoint(config.checkpoint))
     train = reader.episode_indices("train")
     if not train:
         raise ValueError(f"{config.data} has no training-split episodes")
     order = np.random.default_rng(config.seed).permutation(len(train))
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
-                  reference_history_frames=config.reference_history_frames, held_demos_only=config.held_demos_only,
-                  label_timing=config.label_timing, expert=asdict(config.expert), episodes=chosen[i:i + config.chunk_size])
+                  reference_history_frames=reference_history_frames, held_demos_only=config.held_demos_only,
+                  label_timing=label_timing, expert=asdict(config.expert), episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = map_tasks(closed_loop_chunk, tasks, parallel, progress=progress, desc="closed-loop rollouts",
                       unit="episode", size=lambda task: len(task["episodes"]))
@@ -125,7 +159,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
-                   reference_history_frames=config.reference_history_frames, label_timing=config.label_timing,
+                   reference_history_frames=reference_history_frames, label_timing=label_timing,
                    expert=asdict(config.expert))
     write_closed_loop_samples(out, arrays, summary)
     return summary

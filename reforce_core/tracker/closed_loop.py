@@ -178,6 +178,17 @@ def check_plan_matches(record, drawn) -> None:
                          "(the dataset was made by another generator version); regenerate the dataset")
 
 
+def checkpoint_sample_settings(payload: dict) -> tuple[str, int]:
+    """(label timing, reference history frames d) a tracker checkpoint was trained with: closed-loop
+    samples for a run that continues it are made the same way."""
+    samples = (payload.get("training_config") or {}).get("samples") or {}
+    label_timing = samples.get("label_timing", "next_command")
+    frames = samples.get("reference_history_frames", DEFAULT_REFERENCE_HISTORY_FRAMES)
+    if label_timing not in LABEL_TIMING_LAG:
+        raise ValueError(f"the checkpoint's label timing {label_timing!r} is not one of {', '.join(LABEL_TIMING_LAG)}")
+    return label_timing, int(frames)
+
+
 def write_closed_loop_samples(out: Path | str, arrays: dict[str, np.ndarray], summary: dict) -> Path:
     """Write closed-loop samples (arrays by ``SAMPLE_FIELDS`` name, and the summary stored beside them,
     which names ``FORMAT`` and ``FORMAT_VERSION``) to ``out`` (.npz), atomically."""
@@ -214,11 +225,11 @@ def load_closed_loop_samples(path: Path | str, hand_spec,
         raise ValueError(f"{path} was made for another hand (HandSpec hash {summary['hand_spec_hash']})")
     if summary.get("reference_history_frames") != reference_history_frames:
         raise ValueError(f"{path} holds the reference {summary.get('reference_history_frames')} steps back, training "
-                         f"asks for {reference_history_frames} (--reference-history-frames); make it again with "
-                         "the same value")
+                         f"asks for {reference_history_frames} (train.samples.reference_history_frames); make it "
+                         "again from a checkpoint trained that way")
     if summary.get("label_timing", "next_command") != label_timing:
         raise ValueError(f"{path} has labels timed '{summary.get('label_timing')}', training asks for "
-                         f"'{label_timing}' (--label-timing); make it again with the same value")
+                         f"'{label_timing}' (train.samples.label_timing); make it again from a checkpoint trained that way")
     width = {"J": hand_spec.n_joints, "F": hand_spec.n_fingers}
     rows = arrays["q_obs"].shape[0]
     for name, w in SAMPLE_FIELDS.items():

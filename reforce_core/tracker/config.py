@@ -284,6 +284,16 @@ class PolicyConfig:
                  "max_joint_update_rad", f"must be finite and > 0, got {self.max_joint_update_rad!r}")
 
 
+def _section(cls, value, name: str):
+    """``value`` as a ``cls``: a dict of its fields (unknown ones refused, naming them) or one already."""
+    if not isinstance(value, dict):
+        return value
+    unknown = sorted(set(value) - {f.name for f in fields(cls)})
+    _require(not unknown, name,
+             f"unknown fields {', '.join(unknown)}; valid: {', '.join(f.name for f in fields(cls))}")
+    return cls(**value)
+
+
 @dataclass
 class TrainConfig:
     """Behaviour-cloning optimisation (paper: AdamW, lr 1e-3, wd 1e-5, batch 1024, 20 × 500 steps).
@@ -323,12 +333,9 @@ class TrainConfig:
     normalization: NormalizationConfig = field(default_factory=NormalizationConfig)
 
     def __post_init__(self):
-        if isinstance(self.samples, dict):
-            self.samples = SampleConfig(**self.samples)
-        if isinstance(self.policy, dict):
-            self.policy = PolicyConfig(**self.policy)
-        if isinstance(self.normalization, dict):
-            self.normalization = NormalizationConfig(**self.normalization)
+        self.samples = _section(SampleConfig, self.samples, "samples")
+        self.policy = _section(PolicyConfig, self.policy, "policy")
+        self.normalization = _section(NormalizationConfig, self.normalization, "normalization")
         if self.closed_loop_samples is None:
             self.closed_loop_samples = ()
         elif isinstance(self.closed_loop_samples, (str, Path)):
@@ -366,7 +373,8 @@ class TrainConfig:
     def from_dict(cls, data: dict) -> "TrainConfig":
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
-        _require(not unknown, "TrainConfig", f"unknown fields {sorted(unknown)}")
+        _require(not unknown, "train",
+                 f"unknown fields {', '.join(sorted(unknown))}; valid: {', '.join(sorted(known))}")
         return cls(**data)
 
     def learning_rate_at(self, step: int) -> float:

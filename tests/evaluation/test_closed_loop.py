@@ -11,6 +11,7 @@ from reforce_core.evaluation.rollout import Trajectory
 from reforce_core.evaluation.scenarios import Perturbation, build_scenario
 from reforce_core.sim.hand_sim import SimConfig
 from reforce_core.evaluation.closed_loop_samples import ClosedLoopConfig, generate_closed_loop_samples
+from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.closed_loop import (ExpertConfig, check_plan_matches, demonstrator_commands,
                                               load_closed_loop_samples, relabel_rollout)
 
@@ -196,9 +197,9 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
         load_closed_loop_samples(tmp_path / "missing.npz", hand_spec)
     # Samples whose past reference looks back another number of steps than training's are refused.
     assert summary["reference_history_frames"] == config.samples.reference_history_frames
-    with pytest.raises(ValueError, match="--reference-history-frames"):
+    with pytest.raises(ValueError, match="train.samples.reference_history_frames"):
         load_closed_loop_samples(out, hand_spec, reference_history_frames=summary["reference_history_frames"] + 1)
-    with pytest.raises(ValueError, match="--label-timing"):
+    with pytest.raises(ValueError, match="train.samples.label_timing"):
         load_closed_loop_samples(out, hand_spec, label_timing="response")
     # The expert's settings are recorded with the samples; bad ones are refused before any rollout.
     assert summary["expert"] == {"gain_scale": 1.0, "force_target": "plan", "excess_gain_scale": None,
@@ -261,19 +262,26 @@ def test_held_demos_only_skips_rollouts_of_demonstrations_that_dropped_their_obj
     assert summaries[True]["samples"] == summaries[False]["samples"] - (train[0].n_steps - 1)
 
 
-def test_closed_loop_samples_cli_passes_the_expert_flags_through(eval_dataset, tiny_checkpoint, hand_spec,
-                                                                 tmp_path, capsys):
+def test_closed_loop_samples_cli_reads_a_recipe_with_overrides(eval_dataset, tiny_checkpoint, hand_spec,
+                                                               tmp_path, capsys):
     from reforce_core.cli import main
 
     out = tmp_path / "cli.npz"
-    assert main(["closed-loop-samples", "--data", str(eval_dataset), "--checkpoint", str(tiny_checkpoint),
-                 "--out", str(out), "--episodes", "1", "--expert-gain-scale", "2", "--expert-excess-gain-scale",
-                 "4", "--expert-max-step", "0.088", "--expert-force-target", "reference", "--quiet"]) == 0
+    recipe = tmp_path / "rollouts.yaml"
+    recipe.write_text(f"data: {eval_dataset}\ncheckpoint: {tiny_checkpoint}\nout: {out}\n"
+                      "closed_loop:\n  episodes: 5\n  expert: {gain_scale: 2.0, excess_gain_scale: 4.0, "
+                      "max_step_rad: 0.088, force_target: reference}\n")
+    assert main(["closed-loop-samples", "--config", str(recipe), "--set", "closed_loop.episodes=1", "--quiet"]) == 0
     _, summary = load_closed_loop_samples(out, hand_spec)
+    assert summary["episodes_requested"] == 1
     assert summary["expert"] == {"gain_scale": 2.0, "force_target": "reference", "excess_gain_scale": 4.0,
                                  "max_step_rad": 0.088}
+    # The label timing is the checkpoint's, not a flag.
+    assert summary["label_timing"] == load_checkpoint(tiny_checkpoint)["training_config"]["samples"]["label_timing"]
     capsys.readouterr()
-    assert main(["closed-loop-samples", "--data", str(eval_dataset), "--checkpoint", str(tiny_checkpoint),
-                 "--out", str(tmp_path / "bad.npz"), "--episodes", "1", "--expert-max-step", "0", "--quiet"]) == 2
+    assert main(["closed-loop-samples", "--config", str(recipe), "--out", str(tmp_path / "bad.npz"),
+                 "--set", "closed_loop.expert.max_step_rad=0", "--quiet"]) == 2
     assert "max_step_rad" in capsys.readouterr().err
+    assert main(["closed-loop-samples", "--config", str(recipe), "--set", "closed_loop.workerz=2", "--quiet"]) == 2
+    assert "unknown keys workerz" in capsys.readouterr().err
     assert not (tmp_path / "bad.npz").exists()

@@ -9,7 +9,6 @@ import torch
 from reforce_core.cli import main as reforce_main
 from reforce_core.data.storage import DatasetReader, write_dataset
 from reforce_core.tracker.checkpoint import load_checkpoint
-from reforce_core.tracker.cli import parse_mixture
 from reforce_core.tracker.config import PolicyConfig
 from reforce_core.tracker.runtime import ReForceTracker
 from reforce_core.tracker.train import train_tracker
@@ -84,31 +83,58 @@ def test_input_variant_changes_the_model_input(tiny_source, tmp_path, hand_spec)
     assert tracker.policy.input_dim == hand_spec.n_joints + 2 * hand_spec.n_fingers
 
 
-def test_reforce_train_reads_a_dataset_folder(hand_spec, tmp_path, capsys):
+def test_reforce_train_reads_a_recipe_with_overrides(hand_spec, tmp_path, capsys):
     records = synthetic_records(hand_spec, 20, n_steps=25)
     records[3].failed = True
     write_dataset(tmp_path / "data", records, shard_size=8, hand_spec=hand_spec)
     assert len(DatasetReader(tmp_path / "data")) == 20
-    argv = ["train", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"), "--epochs", "1",
-            "--steps-per-epoch", "3", "--batch-size", "32", "--seed", "2", "--mixture", "0.5,0.3,0.2",
-            "--input-variant", "pose_reference", "--shuffle-buffer", "300", "--quiet"]
+    base = tmp_path / "base.yaml"
+    base.write_text("train:\n  batch_size: 32\n  shuffle_buffer_samples: 300\n  samples:\n"
+                    "    mixture: [0.5, 0.3, 0.2]\n")
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(f"extends: base.yaml\ndata: {tmp_path / 'data'}\nout: {tmp_path / 'run'}\n"
+                      "train:\n  epochs: 1\n  steps_per_epoch: 3\n  policy: {input_variant: pose_reference}\n")
+    argv = ["train", "--config", str(recipe), "--set", "train.seed=2", "--quiet"]
     assert reforce_main(argv) == 0
     assert "tracker.pt" in capsys.readouterr().out
     payload = load_checkpoint(tmp_path / "run" / "tracker.pt")
     assert payload["training_config"]["samples"]["mixture"] == [0.5, 0.3, 0.2]
+    assert payload["training_config"]["batch_size"] == 32 and payload["training_config"]["steps_per_epoch"] == 3
     assert payload["training_config"]["seed"] == 2 and payload["input_variant"] == "pose_reference"
     assert payload["dataset_summary"]["episodes"] == 20 and payload["dataset_summary"]["failed"] == 1
     # Resume to a second epoch through the CLI.
-    argv[argv.index("--epochs") + 1] = "2"
-    assert reforce_main(argv + ["--resume"]) == 0
+    assert reforce_main(argv + ["--set", "train.epochs=2", "--resume"]) == 0
     assert load_checkpoint(tmp_path / "run" / "tracker.pt")["epoch"] == 2
     # A user error is one line and exit status 2.
     assert reforce_main(["train", "--data", str(tmp_path / "absent"), "--out", str(tmp_path / "x")]) == 2
-    assert reforce_main(argv[:-1] + ["--quiet", "--mixture", "0.5,0.5"]) == 2
-    assert "base,stall,drift" in capsys.readouterr().err
+    assert reforce_main(["train", "--config", str(recipe), "--out", str(tmp_path / "y"),
+                         "--set", "train.samples.mixture=[0.5,0.5]"]) == 2
+    assert "base, stall, drift" in capsys.readouterr().err
+    assert reforce_main(["train", "--config", str(recipe), "--set", "train.sampels.mixture=[1,0,0]"]) == 2
+    assert "unknown fields sampels" in capsys.readouterr().err
+    assert reforce_main(["train", "--config", str(recipe), "--set", "seed"]) == 2
+    assert "dotted.key=value" in capsys.readouterr().err
+    assert reforce_main(["train", "--out", str(tmp_path / "z")]) == 2
+    assert "--data" in capsys.readouterr().err
 
 
-def test_parse_mixture():
-    assert parse_mixture("0.7,0.2,0.1") == (0.7, 0.2, 0.1)
-    with pytest.raises(ValueError):
-        parse_mixture("a,b,c")
+def test_the_recipe_path_gives_the_weights_of_the_same_explicit_config(tiny_source, tmp_path):
+    """A recipe file (with extends and an override) trains exactly the run its explicit TrainConfig does."""
+    from reforce_core.tracker.config import SampleConfig, TrainConfig
+    from reforce_core.tracker.recipe import load_train_recipe
+
+    (tmp_path / "base.yaml").write_text(
+        "train:\n  samples:\n    mixture: [0.5, 0.4, 0.1]\n    stall_offset_max_rad: 0.2\n"
+        "    force_dropout_prob: 0.0\n    label_timing: response\n")
+    (tmp_path / "stage.yaml").write_text(
+        "extends: base.yaml\ntrain:\n  epochs: 1\n  steps_per_epoch: 4\n  batch_size: 64\n"
+        "  shuffle_buffer_samples: 400\n  lr_schedule: cosine\n")
+    recipe = load_train_recipe(tmp_path / "stage.yaml", ["train.seed=3"])
+    explicit = TrainConfig(epochs=1, steps_per_epoch=4, batch_size=64, shuffle_buffer_samples=400, seed=3,
+                           lr_schedule="cosine",
+                           samples=SampleConfig(mixture=(0.5, 0.4, 0.1), stall_offset_max_rad=0.2,
+                                                force_dropout_prob=0.0, label_timing="response"))
+    assert recipe.train == explicit
+    from_recipe = train_tracker(tiny_source, tmp_path / "recipe_run", recipe.train, progress=False)
+    from_config = train_tracker(tiny_source, tmp_path / "config_run", explicit, progress=False)
+    assert same_weights(from_recipe.final_checkpoint, from_config.final_checkpoint)

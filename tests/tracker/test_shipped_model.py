@@ -1,0 +1,46 @@
+"""The shipped model (models/reforce_default.pt) loads and gives exactly the actions it gave when it shipped.
+
+``data/shipped_model_actions.npz`` holds a fixed input stream (4 streams x 60 steps: joints inside the
+limits, forces 0-3 N with 10 % missing readings, references near the joints) and the commands and
+updates the runtime computed from it at commit c790c2f, the code the model was trained with, with one
+BLAS thread as every test process runs (tests/conftest.py; a batched matrix product split over more
+threads rounds differently in the last bit). Any
+change to the runtime, the checkpoint reader or the controller adapter that moves an action by even
+one float32 ulp fails here.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from reforce_core.controllers.base import ObservationBatch, ReferenceBatch
+from reforce_core.controllers.reforce import ReForceController
+from reforce_core.controllers.registry import default_checkpoint_path
+from reforce_core.tracker.runtime import ReForceTracker
+
+GOLDEN = Path(__file__).parent / "data" / "shipped_model_actions.npz"
+
+
+def test_the_shipped_model_gives_the_actions_it_shipped_with(hand_spec):
+    golden = np.load(GOLDEN)
+    q_obs, force, q_ref, force_ref = golden["q_obs"], golden["force"], golden["q_ref"], golden["force_ref"]
+    steps, batch = q_obs.shape[:2]
+    tracker = ReForceTracker.from_checkpoint(default_checkpoint_path(), hand_spec=hand_spec)
+    assert tracker.input_variant == "error_features"
+
+    tracker.reset(q_obs[0, 0])
+    single = np.stack([tracker.step(q_obs[t, 0], force[t, 0], q_ref[t, 0], force_ref[t, 0]) for t in range(steps)])
+    np.testing.assert_array_equal(single, golden["single_step_commands"])
+
+    update = tracker.predict_update(q_obs.reshape(-1, hand_spec.n_joints), force.reshape(-1, hand_spec.n_fingers),
+                                    q_ref.reshape(-1, hand_spec.n_joints), force_ref.reshape(-1, hand_spec.n_fingers))
+    np.testing.assert_array_equal(update, golden["predicted_updates"])
+
+    controller = ReForceController.from_checkpoint(default_checkpoint_path(), spec=hand_spec)
+    controller.reset_batch(q_obs[0])
+    batched = np.stack([controller.step_batch(ObservationBatch(q=q_obs[t], force=force[t],
+                                                               stamp_s=np.full(batch, 0.01 * t)),
+                                              ReferenceBatch(q=q_ref[t], force=force_ref[t])) for t in range(steps)])
+    np.testing.assert_array_equal(batched, golden["batched_commands"])
+    assert np.abs(golden["predicted_updates"]).max() > 0.01   # the stream exercises the policy, not just zeros
