@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
 
 # Modules that contribute subcommands, in help order.
@@ -25,21 +24,12 @@ class CommandError(Exception):
     """An error the user can fix: printed as one line, exit status 2."""
 
 
-def _module_exists(dotted: str) -> bool:
-    parent, _, _ = dotted.rpartition(".")
-    if parent and not _module_exists(parent):
-        return False
-    return importlib.util.find_spec(dotted) is not None
-
-
 def build_parser(extra_modules: tuple[str, ...] = ()) -> argparse.ArgumentParser:
     """The parser of the core subcommands plus those of ``extra_modules`` (layers above may add theirs)."""
     parser = argparse.ArgumentParser(prog="reforce", description="ReForce: force-aware retargeting for dexterous hands.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module_name in SUBCOMMAND_MODULES + tuple(extra_modules):
-        if not _module_exists(module_name):
-            continue  # an area not built yet
         importlib.import_module(module_name).register(sub)
     return parser
 

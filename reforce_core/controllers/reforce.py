@@ -16,7 +16,7 @@ import numpy as np
 
 from reforce_core.controllers.base import Controller, Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.hand.spec import HandSpec
-from reforce_core.tracker.runtime import ReferenceHistory, ReForceTracker
+from reforce_core.tracker.runtime import ReForceTracker
 
 
 class ReForceController(Controller):
@@ -30,8 +30,6 @@ class ReForceController(Controller):
         super().__init__(spec or tracker.hand_spec)
         self.tracker = tracker
         self._batch_cmd: np.ndarray | None = None
-        # The batch's past references, for variants with the reference changes.
-        self._batch_history = ReferenceHistory(tracker.reference_history_frames or 1)
 
     @classmethod
     def from_checkpoint(cls, path: Path | str, spec: HandSpec | None = None) -> "ReForceController":
@@ -49,7 +47,6 @@ class ReForceController(Controller):
         if q_initial.ndim != 2 or q_initial.shape[1] != self.spec.n_joints:
             raise ValueError(f"q_initial must be [B, {self.spec.n_joints}], got {q_initial.shape}")
         self._batch_cmd = self.spec.clip(q_initial.copy())
-        self._batch_history.reset()
 
     def step_batch(self, observations: ObservationBatch, references: ReferenceBatch,
                    active: np.ndarray | None = None) -> np.ndarray:
@@ -59,15 +56,10 @@ class ReForceController(Controller):
         rows = np.arange(len(observations)) if active is None else np.flatnonzero(np.asarray(active, dtype=bool))
         out = self.spec.clip(np.asarray(observations.q, dtype=float).copy())
         q_ref, force_ref = np.asarray(references.q, dtype=float), np.asarray(references.force, dtype=float)
-        uses_history = self.tracker.uses_reference_history
         if len(rows):
             force = np.asarray(observations.force, dtype=float)[rows]
-            pasts = ([past[rows] for past in self._batch_history.past(q_ref, force_ref)] if uses_history
-                     else [None, None])
             stepped = self.tracker.step_batch(np.asarray(observations.q, dtype=float)[rows], force,
-                                              q_ref[rows], force_ref[rows], self._batch_cmd[rows], *pasts)
+                                              q_ref[rows], force_ref[rows], self._batch_cmd[rows])
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
-        if uses_history:
-            self._batch_history.push(q_ref, force_ref)
         return out

@@ -631,12 +631,6 @@ class DatasetReader:
         with h5file:
             return next(self._read_from(h5file, shard_path, [episode_index]))
 
-    def read_shard(self, shard_index: int, split: str | None = None) -> list[EpisodeRecord]:
-        """All episodes of one committed shard (optionally of one split), in episode order."""
-        if shard_index not in self._shards:
-            raise DatasetError(f"shard {shard_index} is not on disk in {self.path}")
-        return list(self._iter_shard(shard_index, split, None))
-
     def _iter_shard(self, shard_index: int, split: str | None, rng: np.random.Generator | None):
         wanted = [int(e["episode_index"]) for e in self._shards[shard_index]["episodes"]
                   if split is None or e["split"] == split]

@@ -89,8 +89,7 @@ def register(sub) -> None:
     p.add_argument("--horizon", type=int, default=DEFAULT_HORIZON_FRAMES,
                    help=f"future-window frames of the reference (default {DEFAULT_HORIZON_FRAMES}, as in training)")
     p.add_argument("--reference-mode", default="future_mean", choices=list(REFERENCE_MODES),
-                   help="future_mean (as trained), instant (q*_t = demo q_cmd_t) or extrapolated (the future mean "
-                        "taken back by its mean lead along its slope over the last 6 steps; not in the paper)")
+                   help="future_mean (as trained, the default) or instant (q*_t = demo q_cmd_t, F*_t = demo F_t)")
     p.add_argument("--metric-force", default="true", choices=["true", "measured"],
                    help="forces of E_F: contact solver (default) or sensor readings")
     p.add_argument("--json", default=None, help="write the results here")

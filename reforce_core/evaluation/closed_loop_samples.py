@@ -22,7 +22,7 @@ from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.recipes import apply_overrides, check_keys, load_recipe
 from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.closed_loop import (FORMAT, FORMAT_VERSION, ExpertConfig, check_plan_matches,
-                                              checkpoint_sample_settings, relabel_rollout, write_closed_loop_samples)
+                                              checkpoint_label_timing, relabel_rollout, write_closed_loop_samples)
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held
 
 
@@ -54,8 +54,8 @@ def closed_loop_chunk(task: dict) -> dict:
     for scenario, trajectory, plan in zip(scenarios, rollout_batch(controller, scenarios, spec), plans):
         if trajectory.failed:
             continue
-        samples = relabel_rollout(scenario, trajectory, plan, spec, task["reference_history_frames"],
-                                  task["label_timing"], ExpertConfig(**task["expert"]))
+        samples = relabel_rollout(scenario, trajectory, plan, spec, task["label_timing"],
+                                  ExpertConfig(**task["expert"]))
         if samples is not None:
             batches.append(samples)
     if not batches:
@@ -74,9 +74,9 @@ class ClosedLoopConfig:
     processes (``backend`` "process") or Ray tasks (``backend`` "ray", ``ray_address``).
     ``held_demos_only``: skip episodes whose demonstration dropped its object (as
     ``SampleConfig.held_demos_only``). ``expert``: the relabelling demonstrator's changes
-    (``ExpertConfig`` or a dict of its fields; default: none). The label timing and the
-    reference history are the checkpoint's own (its training configuration), so the samples
-    always match the run they continue."""
+    (``ExpertConfig`` or a dict of its fields; default: none). The label timing is the
+    checkpoint's own (its training configuration), so the samples always match the run they
+    continue."""
 
     data: str
     checkpoint: str
@@ -135,14 +135,14 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
     reader = DatasetReader(config.data)
     hand_spec = hand_spec_for(reader)
     check_checkpoint(config.checkpoint, hand_spec)
-    label_timing, reference_history_frames = checkpoint_sample_settings(load_checkpoint(config.checkpoint))
+    label_timing = checkpoint_label_timing(load_checkpoint(config.checkpoint))
     train = reader.episode_indices("train")
     if not train:
         raise ValueError(f"{config.data} has no training-split episodes")
     order = np.random.default_rng(config.seed).permutation(len(train))
     chosen = sorted(int(train[i]) for i in order[:config.episodes])
     tasks = [dict(data=str(config.data), checkpoint=str(config.checkpoint), suite=config.suite, seed=config.seed,
-                  reference_history_frames=reference_history_frames, held_demos_only=config.held_demos_only,
+                  held_demos_only=config.held_demos_only,
                   label_timing=label_timing, expert=asdict(config.expert), episodes=chosen[i:i + config.chunk_size])
              for i in range(0, len(chosen), config.chunk_size)]
     parts = map_tasks(closed_loop_chunk, tasks, parallel, progress=progress, desc="closed-loop rollouts",
@@ -159,7 +159,7 @@ def generate_closed_loop_samples(config: ClosedLoopConfig, out: Path | str, prog
                    episodes_requested=len(chosen), episodes_kept=int(sum(p["episodes"] for p in kept)),
                    held_demos_only=config.held_demos_only, skipped_dropped_demos=skipped_dropped,
                    samples=int(arrays["q_obs"].shape[0]), hand_spec_hash=hand_spec.hash,
-                   reference_history_frames=reference_history_frames, label_timing=label_timing,
+                   label_timing=label_timing,
                    expert=asdict(config.expert))
     write_closed_loop_samples(out, arrays, summary)
     return summary

@@ -10,10 +10,6 @@ seed) and gives every controller the same reference stream:
   default; the last frame (no future) repeats its own values.
   ``reference_mode="instant"`` uses q*_t = q_cmd_t and F*_t = force_t instead
   (replay then re-creates the demonstration exactly; used by tests).
-  ``reference_mode="extrapolated"`` (not in the paper) takes the future mean
-  back to the present from its own past: r̂_t = r*_t − L·(r*_t − r*_{t−d})/d,
-  L = (H + 1)/2 frames (the window's mean lead), d = EXTRAPOLATION_FRAMES;
-  it uses no future beyond r*_t, so any controller can be given it online.
 - F_ref for the metric: the demonstration's instantaneous force at frame t
   (``force_true`` by default; see ``evaluation.metrics``).
 
@@ -43,8 +39,7 @@ import numpy as np
 
 from reforce_core.data.episode import EpisodeRecord
 from reforce_core.data.generator import LIFT_DURATION_S
-from reforce_core.data.reference import future_mean_reference, past_values
-from reforce_core.tracker.config import reference_taken_back
+from reforce_core.data.reference import future_mean_reference
 from reforce_core.sim.hand_sim import SimConfig
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import ScenePlacement
@@ -53,9 +48,8 @@ from reforce_core.trajectory import min_jerk
 
 FAMILIES = ("nominal", "joint_offset", "object_shift", "stiffness", "sensor")
 SUITES = FAMILIES + ("default",)
-REFERENCE_MODES = ("future_mean", "instant", "extrapolated")
+REFERENCE_MODES = ("future_mean", "instant")
 DEFAULT_HORIZON_FRAMES = 16
-EXTRAPOLATION_FRAMES = 6   # d of reference_mode "extrapolated"
 PALM_CLEARANCE_M = 0.009   # the palm surface's offset from the base frame along x (generator placement)
 MIN_GAP_M = 0.001
 
@@ -177,18 +171,6 @@ class Scenario:
         return int(self.q_ref.shape[0])
 
 
-def extrapolated_reference(values: np.ndarray, horizon: int, frames: int = EXTRAPOLATION_FRAMES) -> np.ndarray:
-    """[T, D] → [T, D]: the future-mean reference r*_t taken back by its mean lead L = (horizon + 1)/2
-    frames along its recent slope, r*_t − L·(r*_t − r*_{max(t−frames, 0)})/frames."""
-    mean = future_mean_reference(values, horizon)
-    return reference_taken_back(mean, past_values(mean, frames), future_mean_lead_frames(horizon), frames)
-
-
-def future_mean_lead_frames(horizon: int) -> float:
-    """How many frames a mean over the next ``horizon`` frames runs ahead of the stream: (horizon + 1)/2."""
-    return (horizon + 1) / 2.0
-
-
 def palm_lift_profile(n_steps: int, control_rate_hz: float, hold_start_s: float, lift_height_m: float) -> np.ndarray:
     """Palm height above home per step (m): minimum-jerk rise over LIFT_DURATION_S from the hold start."""
     times = np.arange(n_steps) / control_rate_hz
@@ -226,9 +208,6 @@ def build_scenario(record: EpisodeRecord, perturbation: Perturbation, sim_config
     force = np.asarray(record.force, dtype=np.float64)
     if reference_mode == "future_mean":
         q_ref, force_ref = future_mean_reference(q_cmd, horizon_frames), future_mean_reference(force, horizon_frames)
-    elif reference_mode == "extrapolated":
-        q_ref = spec.clip(extrapolated_reference(q_cmd, horizon_frames))
-        force_ref = np.maximum(extrapolated_reference(force, horizon_frames), 0.0)
     else:
         q_ref, force_ref = q_cmd.copy(), force.copy()
     if perturbation.finger_offset_rad:

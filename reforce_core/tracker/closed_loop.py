@@ -15,9 +15,7 @@ of DAgger (Ross, Gordon and Bagnell, 2011) closes that gap with the simulator:
    seed) and run it on the forces the rollout measured. Its command
    increments c_{t+1} − c_t are the label: before a finger engages, the
    planned path's increment; after, dt·g·(F_target − F) on its flexion joints;
-3. keep (q_obs_t, F_t, q*_t, F*_t) of the rollout, the command in force and
-   the reference d steps back (q*_{t−d}, F*_{t−d}; ``reference_history_frames``)
-   with that label.
+3. keep (q_obs_t, F_t, q*_t, F*_t) of the rollout with that label.
 
 With ``held_demos_only`` the episodes whose demonstration dropped its object
 are not rolled out: after the drop their F* falls to 0 while the re-created
@@ -37,19 +35,16 @@ target to a few tenths of a newton, so for a demonstration that held its
 object the two nearly agree; for one that dropped it F* falls to 0 after
 the drop and the expert opens the fingers where the planned target would
 keep squeezing, so such rollouts can be kept (no ``held_demos_only``) and
-teach the policy to let go when the reference does. With "demonstration" it
-regulates toward the demonstration's instantaneous contact force instead, the
-F_ref that the error metric measures against: F* is a mean over the next
-frames and runs ahead of it, so an expert chasing F* presses early on a
-rising force.
+teach the policy to let go when the reference does.
 
 The label is the demonstrator's *increment*, not "go to the demonstrator's
 pose": the demonstrator never drove the rollout, so its absolute command
 carries an integrator state built from forces it did not cause.
 
-``reforce closed-loop-samples`` writes them to an ``.npz``; ``reforce train
---closed-loop-samples PATH`` mixes them into every batch. The validation
-and test splits are never touched.
+``reforce closed-loop-samples`` (``evaluation.closed_loop_samples``, which runs
+the rollouts) writes them to an ``.npz``; a training recipe's
+``train.closed_loop_samples`` mixes them into every batch. The validation and
+test splits are never touched.
 """
 from __future__ import annotations
 
@@ -63,16 +58,15 @@ from pathlib import Path
 import numpy as np
 
 from reforce_core.data.demonstrator import ForceRegulatedDemonstrator
-from reforce_core.data.reference import past_values
 from reforce_core.data.storage import normalise_json
-from reforce_core.tracker.config import DEFAULT_REFERENCE_HISTORY_FRAMES, LABEL_TIMING_LAG
+from reforce_core.tracker.config import LABEL_TIMING_LAG
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch
 
 FORMAT = "reforce-closed-loop-samples"
-FORMAT_VERSION = 3   # 2: with q_cmd, the command in force; 3: with the reference d steps back
-# What the relabelling demonstrator regulates toward: its planned target profile, the rollout's F*,
-# or the demonstration's own instantaneous force (the error metric's F_ref).
-EXPERT_FORCE_TARGETS = ("plan", "reference", "demonstration")
+FORMAT_VERSION = 4   # 4: the samples' fields only (3 also held the command in force and the past reference)
+READABLE_FORMAT_VERSIONS = (3, 4)   # a version-3 file's extra arrays are not read
+# What the relabelling demonstrator regulates toward: its planned target profile or the rollout's F*.
+EXPERT_FORCE_TARGETS = ("plan", "reference")
 
 
 @dataclass(frozen=True)
@@ -81,9 +75,8 @@ class ExpertConfig:
 
     - ``gain_scale``: k, its integral force gain is k times the demonstrator's (1: its own);
     - ``force_target``: what it regulates toward, "plan" (the demonstrator's planned target
-      profile), "reference" (the force reference F* the rollout was given: the future-window
-      mean, which runs ahead of the demonstration by about half its window) or "demonstration"
-      (the demonstration's instantaneous contact force, the F_ref the error metric compares with);
+      profile) or "reference" (the force reference F* the rollout was given: the future-window
+      mean, which runs ahead of the demonstration by about half its window);
     - ``excess_gain_scale``: the gain's scale while the measured force exceeds the target
       (None: ``gain_scale`` both ways);
     - ``max_step_rad``: the largest change of a finger's regulation coordinate per control step
@@ -107,11 +100,9 @@ class ExpertConfig:
             raise ValueError(f"unknown expert force target '{self.force_target}'; "
                              f"valid: {', '.join(EXPERT_FORCE_TARGETS)}")
 
-    def plan_for(self, plan, force_reference: np.ndarray, demonstration_force: np.ndarray | None = None):
+    def plan_for(self, plan, force_reference: np.ndarray | None):
         """The demonstrator's ``plan`` as this expert runs it. ``force_reference`` [T, F] (N) is the
-        rollout's F*, the target for ``force_target`` "reference"; ``demonstration_force`` [T, F] (N)
-        the demonstration's instantaneous force, the target for "demonstration" (over their first T
-        steps)."""
+        rollout's F*, the target for ``force_target`` "reference" (over its first T steps)."""
         own_gain = np.asarray(plan.gain, dtype=np.float64)
         if self.excess_gain_scale is not None and self.excess_gain_scale != self.gain_scale:
             plan = replace(plan, excess_gain=own_gain * self.excess_gain_scale)
@@ -119,8 +110,8 @@ class ExpertConfig:
             plan = replace(plan, gain=own_gain * self.gain_scale)
         if self.max_step_rad is not None:
             plan = replace(plan, max_step_rad=float(self.max_step_rad))
-        if self.force_target != "plan":
-            wanted = force_reference if self.force_target == "reference" else demonstration_force
+        if self.force_target == "reference":
+            wanted = force_reference
             if wanted is None:
                 raise ValueError(f"an expert with force target '{self.force_target}' needs that force profile")
             target = np.array(plan.force_target, dtype=np.float64)
@@ -137,9 +128,8 @@ def demonstrator_commands(plan, spec, control_dt_s: float, measured_force: np.nd
     return np.stack([demonstrator.command(t, measured_force[t]) for t in range(steps)])
 
 
-def relabel_rollout(scenario, trajectory, plan, spec,
-                    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
-                    label_timing: str = "next_command", expert: ExpertConfig = ExpertConfig()) -> SampleBatch | None:
+def relabel_rollout(scenario, trajectory, plan, spec, label_timing: str = "next_command",
+                    expert: ExpertConfig = ExpertConfig()) -> SampleBatch | None:
     """Samples of one rollout: its inputs and the demonstrator's increments as labels.
 
     ``label_timing`` as ``SampleConfig.label_timing``: "next_command" gives states t = 0 … T−2 the
@@ -151,23 +141,17 @@ def relabel_rollout(scenario, trajectory, plan, spec,
     force = np.asarray(trajectory.force, dtype=np.float64)
     if force.shape[0] < 2:
         return None
-    expert_plan = expert.plan_for(plan, np.asarray(scenario.force_ref, dtype=np.float64),
-                                  np.asarray(scenario.force_metric_ref, dtype=np.float64))
+    expert_plan = expert.plan_for(plan, np.asarray(scenario.force_ref, dtype=np.float64))
     commands = demonstrator_commands(expert_plan, spec, 1.0 / scenario.control_rate_hz, force)
     n = commands.shape[0] - 1
     if n < 1 + lag:
         return None
     states = np.arange(lag, n)
     q_obs = np.asarray(trajectory.q_obs[:n], dtype=np.float64)
-    # The command in force at step t: the rollout's command of t−1 (the controller starts from q_obs[0]).
-    in_force = np.concatenate([q_obs[:1], np.asarray(trajectory.q_cmd[:n - 1], dtype=np.float64)])
     q_ref = np.asarray(scenario.q_ref[:n], dtype=np.float64)
     force_ref = np.asarray(scenario.force_ref[:n], dtype=np.float64)
     return SampleBatch(q_obs=q_obs[states], force=force[states].copy(), q_star=q_ref[states],
                        force_star=force_ref[states], delta_q=commands[states + 1 - lag] - commands[states - lag],
-                       q_cmd=in_force[states],
-                       q_star_past=past_values(q_ref, reference_history_frames)[states],
-                       force_star_past=past_values(force_ref, reference_history_frames)[states],
                        kind=np.full(len(states), -1, dtype=np.int8), frame=states.astype(np.int32))
 
 
@@ -178,15 +162,14 @@ def check_plan_matches(record, drawn) -> None:
                          "(the dataset was made by another generator version); regenerate the dataset")
 
 
-def checkpoint_sample_settings(payload: dict) -> tuple[str, int]:
-    """(label timing, reference history frames d) a tracker checkpoint was trained with: closed-loop
-    samples for a run that continues it are made the same way."""
+def checkpoint_label_timing(payload: dict) -> str:
+    """The label timing a tracker checkpoint was trained with: closed-loop samples for a run that
+    continues it are labelled the same way."""
     samples = (payload.get("training_config") or {}).get("samples") or {}
     label_timing = samples.get("label_timing", "next_command")
-    frames = samples.get("reference_history_frames", DEFAULT_REFERENCE_HISTORY_FRAMES)
     if label_timing not in LABEL_TIMING_LAG:
         raise ValueError(f"the checkpoint's label timing {label_timing!r} is not one of {', '.join(LABEL_TIMING_LAG)}")
-    return label_timing, int(frames)
+    return label_timing
 
 
 def write_closed_loop_samples(out: Path | str, arrays: dict[str, np.ndarray], summary: dict) -> Path:
@@ -203,10 +186,9 @@ def write_closed_loop_samples(out: Path | str, arrays: dict[str, np.ndarray], su
 
 
 def load_closed_loop_samples(path: Path | str, hand_spec,
-                             reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES,
                              label_timing: str = "next_command") -> tuple[dict[str, np.ndarray], dict]:
     """(arrays by field, summary) of a closed-loop samples file; clear errors for foreign or bad files,
-    and for one whose past reference looks another number of steps back than ``reference_history_frames``."""
+    and for one labelled with another ``label_timing`` than training's."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"closed-loop samples {path} do not exist (make them with reforce closed-loop-samples)")
@@ -215,7 +197,7 @@ def load_closed_loop_samples(path: Path | str, hand_spec,
             summary = json.loads(str(data["summary"]))
             if summary.get("format") != FORMAT:
                 raise ValueError(f"{path} is not a closed-loop samples file (format {summary.get('format')!r})")
-            if summary.get("format_version") != FORMAT_VERSION:
+            if summary.get("format_version") not in READABLE_FORMAT_VERSIONS:
                 raise ValueError(f"{path} is closed-loop samples format {summary.get('format_version')}, this "
                                  f"version reads {FORMAT_VERSION}; make it again with reforce closed-loop-samples")
             arrays = {name: np.asarray(data[name], dtype=np.float32) for name in SAMPLE_FIELDS}
@@ -223,10 +205,6 @@ def load_closed_loop_samples(path: Path | str, hand_spec,
         raise ValueError(f"{path} is not a closed-loop samples file: {err}") from None
     if summary.get("hand_spec_hash") != hand_spec.hash:
         raise ValueError(f"{path} was made for another hand (HandSpec hash {summary['hand_spec_hash']})")
-    if summary.get("reference_history_frames") != reference_history_frames:
-        raise ValueError(f"{path} holds the reference {summary.get('reference_history_frames')} steps back, training "
-                         f"asks for {reference_history_frames} (train.samples.reference_history_frames); make it "
-                         "again from a checkpoint trained that way")
     if summary.get("label_timing", "next_command") != label_timing:
         raise ValueError(f"{path} has labels timed '{summary.get('label_timing')}', training asks for "
                          f"'{label_timing}' (train.samples.label_timing); make it again from a checkpoint trained that way")

@@ -14,8 +14,6 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-import numpy as np
-
 from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 # Policy input layouts, by name (paper, "Simulation Ablation", policy inputs).
@@ -26,52 +24,18 @@ from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 #   F_ref  force reference F_t^*                        (N, F)
 #   q_err  joint error q_t^* - q_t^obs                  (rad, J)
 #   F_err  force error F_t^* - F_t                      (N, F)
-#   q_lead the tracker's command in force minus the observed joints,
-#          q_{t-1}^cmd - q_t^obs                        (rad, J; not in the paper)
-#   q_ref_change  the joint reference's change over the last d control steps,
-#          q_t^* - q_{t-d}^*                            (rad, J; not in the paper)
-#   F_ref_change  the force reference's change over the last d control steps,
-#          F_t^* - F_{t-d}^*                            (N, F; not in the paper)
-# (d = SampleConfig.reference_history_frames; before step d the reference's first value stands in.)
 INPUT_VARIANTS: dict[str, tuple[str, ...]] = {
     "state_force_target": ("q", "F", "F_ref"),
     "pose_reference": ("q", "F", "q_ref", "F_ref"),
     "error_features": ("q", "F", "q_ref", "F_ref", "q_err", "F_err"),
-    "error_features_command": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "q_lead"),
-    "error_features_history": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "q_ref_change", "F_ref_change"),
-    "error_features_force_history": ("q", "F", "q_ref", "F_ref", "q_err", "F_err", "F_ref_change"),
 }
-# Blocks that need the reference's past (q_{t-d}^*, F_{t-d}^*).
-REFERENCE_HISTORY_BLOCKS = ("q_ref_change", "F_ref_change")
-DEFAULT_REFERENCE_HISTORY_FRAMES = 6
-# The paper's three (its ablation's columns).
-PAPER_INPUT_VARIANTS = ("state_force_target", "pose_reference", "error_features")
+# The paper's three (its ablation's columns): all there are.
+PAPER_INPUT_VARIANTS = tuple(INPUT_VARIANTS)
 DEFAULT_INPUT_VARIANT = "error_features"
+# SampleConfig fields of removed experiments that checkpoints made before their removal still hold,
+# with the value that means "off"; reading such a config drops them (None: any value).
+RETIRED_SAMPLE_FIELDS = {"reference_history_frames": None, "reference_lead_frames": 0.0}
 
-
-def uses_reference_history(variant: str) -> bool:
-    """Whether ``variant``'s input needs the reference d steps back."""
-    return any(block in REFERENCE_HISTORY_BLOCKS for block in INPUT_VARIANTS[variant])
-
-
-def reference_taken_back(reference, reference_past, lead_frames: float, history_frames: int):
-    """The reference r_t taken back ``lead_frames`` control steps along its slope over the last
-    ``history_frames``: r_t − L·(r_t − r_{t−d})/d (same units as r; arrays broadcast).
-
-    A future-window mean of H frames runs (H + 1)/2 frames ahead of the stream it averages; with
-    L = (H + 1)/2 this estimates the present value from the reference alone (causal: no future used).
-    """
-    return reference - (lead_frames / history_frames) * (reference - reference_past)
-
-
-def policy_reference(q_ref, force_ref, q_ref_past, force_ref_past, lead_frames: float, history_frames: int):
-    """The (joint [..., J] rad, force [..., F] N) reference the policy sees: as given for
-    ``lead_frames`` 0, else both taken back by ``reference_taken_back`` and the force clipped at 0 N."""
-    if lead_frames <= 0:
-        return q_ref, force_ref
-    force = reference_taken_back(force_ref, force_ref_past, lead_frames, history_frames)
-    return (reference_taken_back(q_ref, q_ref_past, lead_frames, history_frames),
-            np.maximum(force, 0.0))
 
 LABEL_JOINT_SOURCES = ("commanded", "observed")
 # How many steps the label's end command trails q^demo_{t+1}: "next_command" (the paper's Δq_t = q_{t+1} − q_t)
@@ -139,22 +103,6 @@ class SampleConfig:
       After a drop the demonstrator's force law keeps closing the fingers on
       air, and a policy cloned from that squeezes hard when it has not
       dropped the object. Not in the paper.
-    - ``reference_history_frames``: d, how many control steps back the
-      reference-change blocks look (q*_t − q*_{t−d}, F*_t − F*_{t−d}; input
-      variant ``error_features_history``; not in the paper). F* and q* are
-      means over the next 16 frames, so they run about 8.5 frames ahead of
-      the instantaneous force the metric scores; their recent change tells
-      the policy how fast the reference moves, and so where the present
-      force lies (on data/sim_v2's val split, F*_t − 8.5·(F*_t − F*_{t−6})/6
-      is 0.044 N from the instantaneous force, F*_t itself 0.107 N).
-    - ``reference_lead_frames``: L; when > 0 the policy sees the reference
-      taken back L control steps along its slope over the last d
-      (``reference_taken_back``; forces then clipped at 0 N) in place of
-      (q*, F*), in training and at run time alike, so that it tracks the
-      present demonstration rather than one 8.5 frames ahead. L = (H + 1)/2
-      = 8.5 undoes the lead of the 16-frame future mean. 0 (default, the
-      paper's): the reference as given. Not with the reference-change
-      variants. Not in the paper.
     - ``force_active_threshold_n``: a finger with F*_i ≥ this is force-active
       (stall-eligible), below it low-force (drift-eligible) (paper: 0.1 N).
     - ``stall_max_lag_frames``: a stalled reference holds q* from k frames
@@ -182,8 +130,6 @@ class SampleConfig:
     force_offset_prob: float = 0.0
     force_offset_max_n: float = 3.0
     held_demos_only: bool = False
-    reference_history_frames: int = DEFAULT_REFERENCE_HISTORY_FRAMES
-    reference_lead_frames: float = 0.0
     force_active_threshold_n: float = 0.1
     stall_max_lag_frames: int = 16
     stall_offset_max_rad: float = 0.0
@@ -208,10 +154,6 @@ class SampleConfig:
                  f"must be finite and > 0, got {self.force_offset_max_n!r}")
         _require(0.0 <= self.force_dropout_prob <= 1.0, "force_dropout_prob",
                  f"must lie in [0, 1], got {self.force_dropout_prob!r}")
-        _require(isinstance(self.reference_history_frames, int) and self.reference_history_frames >= 1,
-                 "reference_history_frames", f"must be an integer ≥ 1, got {self.reference_history_frames!r}")
-        _require(math.isfinite(self.reference_lead_frames) and self.reference_lead_frames >= 0,
-                 "reference_lead_frames", f"must be finite and ≥ 0, got {self.reference_lead_frames!r}")
         _require(isinstance(self.stall_max_lag_frames, int) and self.stall_max_lag_frames >= 1,
                  "stall_max_lag_frames", f"must be an integer ≥ 1, got {self.stall_max_lag_frames!r}")
         _require(0.0 < self.drift_max_fraction <= 1.0, "drift_max_fraction",
@@ -223,10 +165,6 @@ class SampleConfig:
                  f"fractions must be finite and ≥ 0, got {self.mixture}")
         _require(abs(sum(self.mixture) - 1.0) < 1e-6, "mixture",
                  f"fractions must sum to 1, got {self.mixture} (sum {sum(self.mixture):.6g})")
-
-    @property
-    def augments_observations(self) -> bool:
-        return self.joint_noise_std_rad > 0 or self.force_noise_std_n > 0 or self.force_dropout_prob > 0
 
     @property
     def needs_demonstrator_gains(self) -> bool:
@@ -288,6 +226,9 @@ def _section(cls, value, name: str):
     """``value`` as a ``cls``: a dict of its fields (unknown ones refused, naming them) or one already."""
     if not isinstance(value, dict):
         return value
+    if cls is SampleConfig:
+        value = {k: v for k, v in value.items()
+                 if not (k in RETIRED_SAMPLE_FIELDS and RETIRED_SAMPLE_FIELDS[k] in (None, v))}
     unknown = sorted(set(value) - {f.name for f in fields(cls)})
     _require(not unknown, name,
              f"unknown fields {', '.join(unknown)}; valid: {', '.join(f.name for f in fields(cls))}")
@@ -342,9 +283,6 @@ class TrainConfig:
             self.closed_loop_samples = (str(self.closed_loop_samples),)
         else:
             self.closed_loop_samples = tuple(str(p) for p in self.closed_loop_samples)
-        _require(not (self.samples.reference_lead_frames > 0 and uses_reference_history(self.policy.input_variant)),
-                 "samples.reference_lead_frames", f"input variant '{self.policy.input_variant}' already takes the "
-                 "reference's change; a taken-back reference goes with the variants without it")
         for name in ("epochs", "steps_per_epoch", "batch_size", "shuffle_buffer_samples",
                      "val_max_samples", "val_batch_size"):
             value = getattr(self, name)

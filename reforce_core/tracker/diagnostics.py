@@ -39,8 +39,7 @@ def force_gain_report(reader, tracker, split: str = "val", episodes: int = 60, p
         raise ValueError(f"no usable '{split}' episodes to measure the force gain on")
     batch = inputs[0].concatenate(inputs)
     gain = np.concatenate(gains)
-    base = tracker.predict_update(batch.q_obs, batch.force, batch.q_star, batch.force_star, batch.q_cmd,
-                                    batch.q_star_past, batch.force_star_past)
+    base = tracker.predict_update(batch.q_obs, batch.force, batch.q_star, batch.force_star)
     rows = {}
     for finger, name in enumerate(spec.finger_names):
         flexion = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
@@ -50,8 +49,7 @@ def force_gain_report(reader, tracker, split: str = "val", episodes: int = 60, p
             continue
         probed = batch.force.copy()
         probed[:, finger] += probe_n
-        update = tracker.predict_update(batch.q_obs, probed, batch.q_star, batch.force_star, batch.q_cmd,
-                                    batch.q_star_past, batch.force_star_past)
+        update = tracker.predict_update(batch.q_obs, probed, batch.q_star, batch.force_star)
         implied = -(update[:, flexion].mean(axis=1) - base[:, flexion].mean(axis=1)) / probe_n
         rows[name] = {"samples": int(regulating.sum()),
                       "policy_median_rad_per_n_step": float(np.median(implied[regulating])),

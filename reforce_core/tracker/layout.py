@@ -49,6 +49,5 @@ class FingerLayout:
 def input_dim(variant: str, hand_spec: HandSpec) -> int:
     """Width of the policy input for ``variant``: J per joint block, F per force block."""
     width = {"q": hand_spec.n_joints, "q_ref": hand_spec.n_joints, "q_err": hand_spec.n_joints,
-             "F": hand_spec.n_fingers, "F_ref": hand_spec.n_fingers, "F_err": hand_spec.n_fingers,
-             "q_lead": hand_spec.n_joints, "q_ref_change": hand_spec.n_joints, "F_ref_change": hand_spec.n_fingers}
+             "F": hand_spec.n_fingers, "F_ref": hand_spec.n_fingers, "F_err": hand_spec.n_fingers}
     return sum(width[b] for b in INPUT_VARIANTS[check_input_variant(variant)])

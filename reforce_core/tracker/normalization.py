@@ -9,13 +9,12 @@ Errors:  each error block has its own statistics, from the Base (unperturbed)
          training samples: q* − q (rad) is standardised directly; the force
          error F* − F (N), long-tailed and signed, first goes through the signed
          log sign(e)·log(1 + |e|/s_F). Own statistics keep the errors at unit
-         scale; divided by σ_q they would be about a hundredth of it. The
-         command lead q^cmd − q (variant ``error_features_command``) likewise,
-         and the reference changes q*_t − q*_{t−d} (rad) and, signed-log,
-         F*_t − F*_{t−d} (N) (variant ``error_features_history``).
+         scale; divided by σ_q they would be about a hundredth of it.
 
 Statistics are computed streaming (Chan's parallel moments, float64) in one
 pass over the training split, and travel in the checkpoint (``to_dict``).
+Checkpoints made before the removed experimental inputs may hold more
+statistics than ``STAT_NAMES``; they are kept and not used.
 """
 from __future__ import annotations
 
@@ -25,12 +24,10 @@ from typing import Iterable
 import numpy as np
 
 from reforce_core.data.episode import EpisodeRecord
-from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, check_input_variant, policy_reference
+from reforce_core.tracker.config import INPUT_VARIANTS, NormalizationConfig, check_input_variant
 
 # Which statistic standardises each input block, and whether it is a force (log) block.
-BLOCK_STAT = {"q": "q", "q_ref": "q", "q_err": "q_err", "F": "F", "F_ref": "F", "F_err": "F_err",
-              "q_lead": "q_lead", "q_ref_change": "q_ref_change", "F_ref_change": "F_ref_change"}
-# Always present; "q_lead", "q_ref_change" and "F_ref_change" only in checkpoints made since they exist.
+BLOCK_STAT = {"q": "q", "q_ref": "q", "q_err": "q_err", "F": "F", "F_ref": "F", "F_err": "F_err"}
 STAT_NAMES = ("q", "F", "q_err", "F_err")
 
 
@@ -105,56 +102,27 @@ class InputNormalizer:
         mean, std = self.stats["F"]
         return self.force_log_scale_n * np.expm1(force_bar * std + mean)
 
-    def raw_blocks(self, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None,
-                   force_ref_past=None) -> dict[str, np.ndarray]:
-        """The input blocks before standardisation (force blocks log-transformed); ``q_lead`` only
-        with ``q_cmd``, the command in force (rad); the reference changes only with the reference d
-        steps back, ``q_ref_past`` (rad) and ``force_ref_past`` (N)."""
+    def raw_blocks(self, q_obs, force, q_ref, force_ref) -> dict[str, np.ndarray]:
+        """The input blocks before standardisation (force blocks log-transformed)."""
         s = self.force_log_scale_n
-        blocks = {"q": q_obs, "F": log_force(force, s), "q_ref": q_ref, "F_ref": log_force(force_ref, s),
-                  "q_err": q_ref - q_obs, "F_err": signed_log_force(force_ref - force, s)}
-        if q_cmd is not None:
-            blocks["q_lead"] = q_cmd - q_obs
-        if q_ref_past is not None:
-            blocks["q_ref_change"] = q_ref - q_ref_past
-        if force_ref_past is not None:
-            blocks["F_ref_change"] = signed_log_force(force_ref - force_ref_past, s)
-        return blocks
+        return {"q": q_obs, "F": log_force(force, s), "q_ref": q_ref, "F_ref": log_force(force_ref, s),
+                "q_err": q_ref - q_obs, "F_err": signed_log_force(force_ref - force, s)}
 
     def feature_affine(self, variant: str) -> tuple[np.ndarray, np.ndarray]:
         """(mean, std) vectors of the concatenated raw features of ``variant``."""
         blocks = INPUT_VARIANTS[check_input_variant(variant)]
-        missing = sorted({BLOCK_STAT[b] for b in blocks} - set(self.stats))
-        if missing:
-            raise ValueError(f"input variant '{variant}' needs normalisation statistics {', '.join(missing)}, "
-                             "which these statistics lack")
         return (np.concatenate([self.stats[BLOCK_STAT[b]][0] for b in blocks]),
                 np.concatenate([self.stats[BLOCK_STAT[b]][1] for b in blocks]))
 
-    def raw_features(self, variant: str, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None,
-                     force_ref_past=None) -> np.ndarray:
+    def raw_features(self, variant: str, q_obs, force, q_ref, force_ref) -> np.ndarray:
         blocks = INPUT_VARIANTS[check_input_variant(variant)]
-        if "q_lead" in blocks and q_cmd is None:
-            raise ValueError(f"input variant '{variant}' needs the command in force (q_cmd)")
-        if ("q_ref_change" in blocks and q_ref_past is None) or ("F_ref_change" in blocks and force_ref_past is None):
-            raise ValueError(f"input variant '{variant}' needs the reference d steps back "
-                             "(q_ref_past and force_ref_past)")
-
-        def array(value):
-            return None if value is None else np.asarray(value, dtype=np.float64)
-
-        raw = self.raw_blocks(array(q_obs), array(force), array(q_ref), array(force_ref), array(q_cmd),
-                              array(q_ref_past), array(force_ref_past))
+        raw = self.raw_blocks(*(np.asarray(v, dtype=np.float64) for v in (q_obs, force, q_ref, force_ref)))
         return np.concatenate([raw[b] for b in blocks], axis=-1)
 
-    def features(self, variant: str, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None,
-                 force_ref_past=None) -> np.ndarray:
-        """Standardised policy input [..., D_in] for joints (rad) and forces (N); ``q_cmd`` (rad, the
-        command in force) for variants with ``q_lead``; ``q_ref_past`` (rad), ``force_ref_past`` (N),
-        the reference d steps back, for variants with the reference changes."""
+    def features(self, variant: str, q_obs, force, q_ref, force_ref) -> np.ndarray:
+        """Standardised policy input [..., D_in] for joints (rad) and forces (N)."""
         mean, std = self.feature_affine(variant)
-        return (self.raw_features(variant, q_obs, force, q_ref, force_ref, q_cmd, q_ref_past, force_ref_past)
-                - mean) / std
+        return (self.raw_features(variant, q_obs, force, q_ref, force_ref) - mean) / std
 
     # --------------------------------------------------------------- storage
     def to_dict(self) -> dict:
@@ -173,18 +141,14 @@ class InputNormalizer:
 
 
 def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: NormalizationConfig,
-                       n_joints: int, n_fingers: int, reference_lead_frames: float = 0.0,
-                       reference_history_frames: int = 1) -> tuple[InputNormalizer, int]:
+                       n_joints: int, n_fingers: int) -> tuple[InputNormalizer, int]:
     """Stream the training split once; returns the normaliser and the number of frames used.
 
     ``targets_of(record)`` returns the record's ``EpisodeTargets`` (or None).
-    Failed records are skipped. The error statistics are of the reference the policy sees
-    (``policy_reference`` with ``reference_lead_frames`` L and ``reference_history_frames`` d).
+    Failed records are skipped.
     """
     moments = {"q": RunningMoments(n_joints), "F": RunningMoments(n_fingers),
-               "q_err": RunningMoments(n_joints), "F_err": RunningMoments(n_fingers),
-               "q_lead": RunningMoments(n_joints), "q_ref_change": RunningMoments(n_joints),
-               "F_ref_change": RunningMoments(n_fingers)}
+               "q_err": RunningMoments(n_joints), "F_err": RunningMoments(n_fingers)}
     s = config.force_log_scale_n
     for record in episodes:
         if getattr(record, "failed", False):
@@ -194,13 +158,8 @@ def compute_normalizer(episodes: Iterable[EpisodeRecord], targets_of, config: No
             continue
         moments["q"].update(record.q_obs)
         moments["F"].update(log_force(np.asarray(record.force, dtype=np.float64), s))
-        q_ref, force_ref = policy_reference(targets.q_star, targets.force_star, targets.q_star_past,
-                                            targets.force_star_past, reference_lead_frames, reference_history_frames)
-        moments["q_err"].update(q_ref - targets.q_obs)
-        moments["F_err"].update(signed_log_force(force_ref - targets.force, s))
-        moments["q_lead"].update(targets.q_cmd - targets.q_obs)
-        moments["q_ref_change"].update(targets.q_star - targets.q_star_past)
-        moments["F_ref_change"].update(signed_log_force(targets.force_star - targets.force_star_past, s))
+        moments["q_err"].update(targets.q_star - targets.q_obs)
+        moments["F_err"].update(signed_log_force(targets.force_star - targets.force, s))
     if moments["q"].count == 0:
         raise ValueError("no usable training episodes to compute normalisation statistics from")
     stats = {}

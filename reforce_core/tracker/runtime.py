@@ -20,17 +20,6 @@ allocation but the returned command) and runs the regrouped dense layers of
 ``NumpyPolicy`` with the input standardisation folded into the first layer;
 it equals the torch model to float32 precision (tests: 1e-5 rad). One
 tracker serves one control loop: ``step`` is not thread-safe.
-
-Variants with the reference changes (``error_features_history``) also need
-the reference d control steps back (d from the checkpoint). ``step`` keeps
-it itself (``reset`` clears it; until step d the first reference stands in,
-as in training); the batched calls take it as ``q_ref_past``/``force_ref_past``
-(``ReferenceHistory`` keeps it for B streams).
-
-A checkpoint trained with ``reference_lead_frames`` L > 0 sees the reference
-taken back L steps along its slope over the last d
-(``config.policy_reference``); it needs the reference d steps back in the
-same way, and ``uses_reference_history`` says so for both.
 """
 from __future__ import annotations
 
@@ -41,57 +30,22 @@ import numpy as np
 
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import CheckpointError, checkpoint_hand_spec, load_checkpoint
-from reforce_core.tracker.config import INPUT_VARIANTS, policy_reference, uses_reference_history
+from reforce_core.tracker.config import INPUT_VARIANTS
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.numpy_policy import NumpyPolicy
 
 # Layout of the runtime's full feature vector; a variant's unused blocks get zero weights.
-# Raw inputs first (q, q_ref, F, F_ref), then F_err and F_ref_change right after the forces so one log1p
-# covers all four; the joint blocks that are differences (q_err, q_lead, q_ref_change) last.
-_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "F_ref_change", "q_err", "q_lead", "q_ref_change")
+# Raw inputs first (q, q_ref, F, F_ref), then F_err right after the forces so one log1p covers all
+# three; the joint error q_err last. The blocks named "zeros_*" always hold 0 (inputs of removed
+# experiments sat there): they keep every block at the offset, and the vector at the width, the
+# shipped model's actions were computed with, because BLAS sums a dot product in an order that
+# depends on both, and without them every action would move by float32 rounding.
+_FULL_BLOCKS = ("q", "q_ref", "F", "F_ref", "F_err", "zeros_F", "q_err", "zeros_J", "zeros_J2")
 
 
 class InvalidInput(ValueError):
     """A tracker input is non-finite (beyond a missing force reading) or has the wrong shape."""
-
-
-class ReferenceHistory:
-    """The last ``frames`` references (q* [..., J] rad, F* [..., F] N) of one stream or of B in lockstep.
-
-    ``past(q_ref, force_ref)`` gives the reference ``frames`` pushes back (the first one pushed until
-    there are that many; the given one when none was), as views into the history that stay valid until
-    the next ``push``; ``push`` records the current one once the step it fed has succeeded. After the
-    first push neither allocates (the single-step path relies on it).
-    """
-
-    def __init__(self, frames: int):
-        if frames < 1:
-            raise ValueError(f"reference history needs at least 1 frame, got {frames}")
-        self.frames = int(frames)
-        self.reset()
-
-    def reset(self) -> None:
-        self._q: np.ndarray | None = None
-        self._force: np.ndarray | None = None
-        self._pushed = 0
-
-    def past(self, q_ref, force_ref) -> tuple[np.ndarray, np.ndarray]:
-        if self._q is None:
-            return np.array(q_ref, dtype=np.float64), np.array(force_ref, dtype=np.float64)
-        slot = self._pushed % self.frames
-        return self._q[slot], self._force[slot]
-
-    def push(self, q_ref, force_ref) -> None:
-        if self._q is None or self._q.shape[1:] != np.shape(q_ref) or self._force.shape[1:] != np.shape(force_ref):
-            # Every slot starts as the first reference, so until ``frames`` pushes it is the one returned.
-            self._q = np.repeat(np.asarray(q_ref, dtype=np.float64)[None], self.frames, axis=0)
-            self._force = np.repeat(np.asarray(force_ref, dtype=np.float64)[None], self.frames, axis=0)
-            self._pushed = 0
-        slot = self._pushed % self.frames
-        self._q[slot] = q_ref
-        self._force[slot] = force_ref
-        self._pushed += 1
 
 
 class ReForceTracker:
@@ -103,24 +57,8 @@ class ReForceTracker:
     """
 
     def __init__(self, hand_spec: HandSpec, normalizer: InputNormalizer, policy: NumpyPolicy, input_variant: str,
-                 metadata: dict | None = None, reference_history_frames: int | None = None,
-                 reference_lead_frames: float = 0.0):
+                 metadata: dict | None = None):
         self.hand_spec = hand_spec
-        self._uses_change_blocks = uses_reference_history(input_variant)
-        if not (isinstance(reference_lead_frames, (int, float)) and math.isfinite(reference_lead_frames)
-                and reference_lead_frames >= 0):
-            raise CheckpointError(f"reference_lead_frames must be a finite number ≥ 0, got {reference_lead_frames!r}")
-        if self._uses_change_blocks and reference_lead_frames > 0:
-            raise CheckpointError(f"input variant '{input_variant}' takes the reference's change; it cannot also "
-                                  "take the reference back (reference_lead_frames > 0)")
-        self.reference_lead_frames = float(reference_lead_frames)
-        # Whether the caller must give (batched) or the tracker keeps (step) the reference d steps back.
-        self.uses_reference_history = self._uses_change_blocks or self.reference_lead_frames > 0
-        if self.uses_reference_history and (reference_history_frames is None or reference_history_frames < 1):
-            raise CheckpointError(f"input variant '{input_variant}' (reference_lead_frames "
-                                  f"{reference_lead_frames:g}) needs reference_history_frames ≥ 1, "
-                                  f"got {reference_history_frames!r}")
-        self.reference_history_frames = reference_history_frames
         self.normalizer = normalizer
         self.input_variant = input_variant
         self.policy = policy  # takes standardised features of ``input_variant``
@@ -129,8 +67,8 @@ class ReForceTracker:
         self.upper = np.asarray(hand_spec.upper, dtype=np.float64)
         n_j, n_f = hand_spec.n_joints, hand_spec.n_fingers
         self._n_joints, self._n_fingers = n_j, n_f
-        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f, "q_lead": n_j,
-                  "q_ref_change": n_j, "F_ref_change": n_f}
+        widths = {"q": n_j, "q_ref": n_j, "q_err": n_j, "F": n_f, "F_ref": n_f, "F_err": n_f,
+                  "zeros_F": n_f, "zeros_J": n_j, "zeros_J2": n_j}
         offsets = np.cumsum([0] + [widths[b] for b in _FULL_BLOCKS])
         self._slices = {b: slice(int(offsets[i]), int(offsets[i + 1])) for i, b in enumerate(_FULL_BLOCKS)}
         self._n_raw = 2 * n_j + 2 * n_f                      # q, q_ref, F, F_ref: what the caller gives
@@ -143,18 +81,10 @@ class ReForceTracker:
         self._v_raw = x[:self._n_raw]
         self._v_q, self._v_q_ref, self._v_q_err = x[sl["q"]], x[sl["q_ref"]], x[sl["q_err"]]
         self._v_f, self._v_f_ref, self._v_f_err = x[sl["F"]], x[sl["F_ref"]], x[sl["F_err"]]
-        self._v_q_lead = x[sl["q_lead"]]
-        self._v_q_ref_change, self._v_f_ref_change = x[sl["q_ref_change"]], x[sl["F_ref_change"]]
-        self._uses_q_lead = "q_lead" in INPUT_VARIANTS[input_variant]
         self._v_f_pos = x[sl["F"].start:sl["F_ref"].stop]           # F, F_ref: max(·, 0)
-        self._v_f_log = x[sl["F"].start:sl["F_ref_change"].stop]    # F, F_ref, |F_err|, |F_ref_change|: log1p
+        self._v_f_log = x[sl["F"].start:sl["F_err"].stop]           # F, F_ref, |F_err|: log1p
         self._force_error = np.zeros(n_f, dtype=dtype)
-        self._force_ref_change = np.zeros(n_f, dtype=dtype)
-        self._q_ref_slope = np.zeros(n_j, dtype=dtype)
-        self._lead_factor = dtype.type(self.reference_lead_frames / (reference_history_frames or 1))
-        self._history = ReferenceHistory(reference_history_frames if self.uses_reference_history else 1)
         self._zeros_f2 = np.zeros(2 * n_f, dtype=dtype)
-        self._zeros_f = self._zeros_f2[:n_f]
         self._log_scale_inv = dtype.type(1.0 / self.normalizer.force_log_scale_n)
         self._unit_scale = self.normalizer.force_log_scale_n == 1.0
         self._q_cmd: np.ndarray | None = None
@@ -194,17 +124,11 @@ class ReForceTracker:
                                   f"{model['input_dim']}")
         metadata = {k: payload.get(k) for k in ("format_version", "package_version", "dataset_summary",
                                                 "training_config", "history", "epoch")}
-        frames = model.get("reference_history_frames")
-        lead = model.get("reference_lead_frames", 0.0)   # absent in checkpoints made before it existed
-        if (uses_reference_history(variant) or (isinstance(lead, (int, float)) and lead > 0)) and not (
-                isinstance(frames, int) and frames >= 1):
-            raise CheckpointError(f"{source}: input variant '{variant}' needs model_config.reference_history_frames "
-                                  f"(an integer ≥ 1), got {frames!r}")
-        try:
-            return cls(spec, normalizer, policy, variant, metadata, reference_history_frames=frames,
-                       reference_lead_frames=lead)
-        except CheckpointError as err:
-            raise CheckpointError(f"{source}: {err}") from None
+        lead = model.get("reference_lead_frames", 0.0)   # a setting of a removed experiment
+        if lead not in (0, 0.0, None):
+            raise CheckpointError(f"{source}: trained with reference_lead_frames {lead!r}, a removed experiment "
+                                  "(the policy would need the reference taken back); retrain it without")
+        return cls(spec, normalizer, policy, variant, metadata)
 
     def _full_feature_policy(self, policy: NumpyPolicy) -> NumpyPolicy:
         """``policy`` re-expressed on the full raw feature vector ``_FULL_BLOCKS``.
@@ -245,7 +169,6 @@ class ReForceTracker:
             raise InvalidInput(f"q_cmd_initial must be {self._n_joints} finite joint angles (rad), "
                                f"got shape {q.shape}")
         self._q_cmd = np.clip(q, self.lower, self.upper)
-        self._history.reset()
 
     def step(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
         """One control step: q_obs [J] rad, force [F] N (None/NaN = no reading), q_ref [J], force_ref [F].
@@ -271,10 +194,6 @@ class ReForceTracker:
             f[np.isnan(f)] = 0.0  # a missing reading is dropout: 0 N
             if not np.isfinite(self._v_raw).all():
                 raise InvalidInput(self._non_finite_message(q_obs, force, q_ref, force_ref))
-        if self._uses_change_blocks:
-            self._reference_changes()
-        elif self.uses_reference_history:
-            self._take_reference_back()
         error = self._force_error
         np.subtract(self._v_f_ref, self._v_f, out=error)
         np.abs(error, out=self._v_f_err)
@@ -283,39 +202,13 @@ class ReForceTracker:
             self._v_f_log *= self._log_scale_inv
         np.log1p(self._v_f_log, out=self._v_f_log)
         np.copysign(self._v_f_err, error, out=self._v_f_err)      # signed log of F* − F
-        if self._uses_change_blocks:
-            np.copysign(self._v_f_ref_change, self._force_ref_change, out=self._v_f_ref_change)
         np.subtract(self._v_q_ref, self._v_q, out=self._v_q_err)
-        if self._uses_q_lead:
-            np.subtract(self._q_cmd, self._v_q, out=self._v_q_lead)
         q_next = self._fast_policy(self._features)
         q_next += self._q_cmd
         np.maximum(q_next, self.lower, out=q_next)
         np.minimum(q_next, self.upper, out=q_next)
         self._q_cmd = q_next
         return q_next.copy()
-
-    def _reference_changes(self) -> None:
-        """Fill q* − q*_{t−d} and |F* − F*_{t−d}| (raw, N) from the history, then record this step's
-        reference (called once the step's input is known to be valid)."""
-        q_past, force_past = self._history.past(self._v_q_ref, self._v_f_ref)
-        np.subtract(self._v_q_ref, q_past, out=self._v_q_ref_change)
-        np.subtract(self._v_f_ref, force_past, out=self._force_ref_change)
-        np.abs(self._force_ref_change, out=self._v_f_ref_change)
-        self._history.push(self._v_q_ref, self._v_f_ref)
-
-    def _take_reference_back(self) -> None:
-        """Replace the reference in the feature buffer by the one taken back L steps along its slope
-        (forces clipped at 0 N), after recording the reference as given in the history."""
-        q_past, force_past = self._history.past(self._v_q_ref, self._v_f_ref)
-        np.subtract(self._v_q_ref, q_past, out=self._q_ref_slope)
-        np.subtract(self._v_f_ref, force_past, out=self._force_ref_change)
-        self._history.push(self._v_q_ref, self._v_f_ref)
-        self._q_ref_slope *= self._lead_factor
-        self._force_ref_change *= self._lead_factor
-        self._v_q_ref -= self._q_ref_slope
-        self._v_f_ref -= self._force_ref_change
-        np.maximum(self._v_f_ref, self._zeros_f, out=self._v_f_ref)
 
     # --------------------------------------------------------------- batched
     def _batch_inputs(self, q_obs, force, q_ref, force_ref):
@@ -341,38 +234,11 @@ class ReForceTracker:
                                    "nothing was updated")
         return q_obs, force, q_ref, force_ref
 
-    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None,
-                       force_ref_past=None) -> np.ndarray:
-        """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``.
-        ``q_cmd`` [..., J] (rad): the command in force, needed by variants with ``q_lead``;
-        ``q_ref_past`` [..., J] (rad) and ``force_ref_past`` [..., F] (N): the reference d steps back,
-        needed when ``uses_reference_history`` (reference-change variants, or a lead L > 0)."""
+    def predict_update(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
+        """Δq [..., J] (rad) for inputs with matching leading dims; same input rules as ``step``."""
         q_obs, force, q_ref, force_ref = self._batch_inputs(q_obs, force, q_ref, force_ref)
         sl = self._slices
-        x = np.empty(q_obs.shape[:-1] + self._features.shape, dtype=self._features.dtype)
-        force_ref_change = np.zeros_like(force_ref)
-        if self.uses_reference_history:
-            if q_ref_past is None or force_ref_past is None:
-                raise InvalidInput(f"input variant '{self.input_variant}' needs q_ref_past and force_ref_past, "
-                                   f"the reference {self.reference_history_frames} steps back")
-            q_ref_past, force_ref_past = (np.asarray(v, dtype=np.float64) for v in (q_ref_past, force_ref_past))
-            for name, past, now in (("q_ref_past", q_ref_past, q_ref), ("force_ref_past", force_ref_past, force_ref)):
-                if past.shape != now.shape or not np.all(np.isfinite(past)):
-                    raise InvalidInput(f"{name} must be finite with shape {now.shape}, got {past.shape}")
-        if self._uses_change_blocks:
-            x[..., sl["q_ref_change"]] = q_ref - q_ref_past
-            force_ref_change = force_ref - force_ref_past
-        else:
-            x[..., sl["q_ref_change"]] = 0.0
-            if self.uses_reference_history:
-                q_ref, force_ref = policy_reference(q_ref, force_ref, q_ref_past, force_ref_past,
-                                                    self.reference_lead_frames, self.reference_history_frames)
-        if self._uses_q_lead:
-            if q_cmd is None:
-                raise InvalidInput(f"input variant '{self.input_variant}' needs q_cmd, the command in force")
-            x[..., sl["q_lead"]] = np.asarray(q_cmd, dtype=np.float64) - q_obs
-        else:
-            x[..., sl["q_lead"]] = 0.0
+        x = np.zeros(q_obs.shape[:-1] + self._features.shape, dtype=self._features.dtype)
         x[..., sl["q"]] = q_obs
         x[..., sl["q_ref"]] = q_ref
         x[..., sl["q_err"]] = q_ref - q_obs
@@ -380,21 +246,18 @@ class ReForceTracker:
         x[..., sl["F"]] = np.maximum(force, 0.0)
         x[..., sl["F_ref"]] = np.maximum(force_ref, 0.0)
         x[..., sl["F_err"]] = np.abs(error)
-        x[..., sl["F_ref_change"]] = np.abs(force_ref_change)
-        logs = x[..., sl["F"].start:sl["F_ref_change"].stop]
+        logs = x[..., sl["F"].start:sl["F_err"].stop]
         logs *= self._log_scale_inv
         np.log1p(logs, out=logs)
         x[..., sl["F_err"]] = np.copysign(x[..., sl["F_err"]], error)
-        x[..., sl["F_ref_change"]] = np.copysign(x[..., sl["F_ref_change"]], force_ref_change)
         return self._fast_policy(x).astype(np.float64, copy=False)
 
-    def step_batch(self, q_obs, force, q_ref, force_ref, q_cmd, q_ref_past=None, force_ref_past=None) -> np.ndarray:
-        """Stateless batched step: clip(q_cmd + Δq, lower, upper), all [B, J] (rad) / [B, F] (N);
-        the reference d steps back as in ``predict_update``."""
+    def step_batch(self, q_obs, force, q_ref, force_ref, q_cmd) -> np.ndarray:
+        """Stateless batched step: clip(q_cmd + Δq, lower, upper), all [B, J] (rad) / [B, F] (N)."""
         q_cmd = np.asarray(q_cmd, dtype=np.float64)
         if q_cmd.shape != np.shape(q_obs) or not np.all(np.isfinite(q_cmd)):
             raise InvalidInput(f"q_cmd must be finite with the shape of q_obs {np.shape(q_obs)}, got {q_cmd.shape}")
-        update = self.predict_update(q_obs, force, q_ref, force_ref, q_cmd, q_ref_past, force_ref_past)
+        update = self.predict_update(q_obs, force, q_ref, force_ref)
         return np.clip(q_cmd + update, self.lower, self.upper)
 
     # -------------------------------------------------------------- messages
@@ -418,32 +281,3 @@ class ReForceTracker:
         if not bad:
             return "input values beyond the float32 range; the command is unchanged"
         return f"non-finite input {', '.join(bad)}; the command is unchanged"
-
-
-class BatchedReForceTracker:
-    """B independent trackers sharing one policy, each with its own command [B, J] (rad)."""
-
-    def __init__(self, tracker: ReForceTracker):
-        self.tracker = tracker
-        self._q_cmd: np.ndarray | None = None
-        self._history = ReferenceHistory(tracker.reference_history_frames or 1)
-
-    @property
-    def q_cmd(self) -> np.ndarray | None:
-        return None if self._q_cmd is None else self._q_cmd.copy()
-
-    def reset(self, q_cmd_initial) -> None:
-        q = np.array(q_cmd_initial, dtype=np.float64)
-        if q.ndim != 2 or q.shape[1] != self.tracker.hand_spec.n_joints or not np.all(np.isfinite(q)):
-            raise InvalidInput(f"q_cmd_initial must be finite [B, {self.tracker.hand_spec.n_joints}], got {q.shape}")
-        self._q_cmd = np.clip(q, self.tracker.lower, self.tracker.upper)
-        self._history.reset()
-
-    def step(self, q_obs, force, q_ref, force_ref) -> np.ndarray:
-        if self._q_cmd is None:
-            raise RuntimeError("call reset(q_cmd_initial) before step()")
-        past = self._history.past(q_ref, force_ref) if self.tracker.uses_reference_history else (None, None)
-        self._q_cmd = self.tracker.step_batch(q_obs, force, q_ref, force_ref, self._q_cmd, *past)
-        if self.tracker.uses_reference_history:
-            self._history.push(q_ref, force_ref)
-        return self._q_cmd.copy()

@@ -28,10 +28,6 @@ the same window. K_t = min(H, T−1−t) with H = ``future_horizon_frames``
 (paper: 16); the last frame has no future and gives no sample, so an episode
 of T frames gives T−1 samples (t = 0 … T−2).
 
-Every sample also carries the reference d steps back, q*_{max(t−d, 0)} and
-F*_{max(t−d, 0)} (d = ``SampleConfig.reference_history_frames``), which the
-input variant ``error_features_history`` turns into the reference changes.
-
 Sample kinds (``SampleConfig.mixture``, default 70 / 20 / 10 %)
 ----------------------------------------------------------------
 - Base: the demonstrated state, targets and label.
@@ -71,7 +67,7 @@ import numpy as np
 
 from reforce_core.data.demonstrator import EARLY_CONTACT_N, MAX_REGULATION_STEP_RAD
 from reforce_core.data.episode import EpisodeRecord
-from reforce_core.data.reference import future_window_mean, past_values
+from reforce_core.data.reference import future_window_mean
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.config import LABEL_TIMING_LAG, SampleConfig
 
@@ -85,9 +81,6 @@ SAMPLE_FIELDS: dict[str, str] = {
     "q_star": "J",      # post-hoc joint target (rad)
     "force_star": "F",  # post-hoc force target (N)
     "delta_q": "J",     # action label (rad)
-    "q_cmd": "J",       # the command in force at the state (rad): q^demo_t, or a rollout's last command
-    "q_star_past": "J",      # the joint reference d steps before, q*_{max(t−d, 0)} (rad)
-    "force_star_past": "F",  # the force reference d steps before, F*_{max(t−d, 0)} (N)
 }
 
 
@@ -136,9 +129,6 @@ class SampleBatch:
     q_star: np.ndarray
     force_star: np.ndarray
     delta_q: np.ndarray
-    q_cmd: np.ndarray
-    q_star_past: np.ndarray
-    force_star_past: np.ndarray
     kind: np.ndarray
     frame: np.ndarray
 
@@ -164,10 +154,7 @@ class EpisodeTargets:
     force_star: np.ndarray   # [N, F] N
     delta_q: np.ndarray      # [N, J] rad
     q_demo_next: np.ndarray  # [N, J] rad, q^demo_{t+1}
-    q_cmd: np.ndarray        # [N, J] rad, q^demo_t: the command in force (the runtime's accumulated command)
     window: np.ndarray       # [N] K_t, frames averaged
-    q_star_past: np.ndarray      # [N, J] rad, q*_{max(t−d, 0)}
-    force_star_past: np.ndarray  # [N, F] N, F*_{max(t−d, 0)}
     force_gain_step: np.ndarray | None = None  # [N, F] rad/N per control step of the demonstrator's force law
 
     def __len__(self) -> int:
@@ -199,16 +186,14 @@ def episode_targets(record: EpisodeRecord, hand_spec: HandSpec, config: SampleCo
         return None
     q_star, window = future_window_mean(q_demo, config.future_horizon_frames)
     force_star, _ = future_window_mean(force, config.future_horizon_frames)
-    d = config.reference_history_frames
     states = slice(lag, n_frames - 1)
     ends = slice(1, n_frames - lag)          # q^demo_{t+1−lag}
     starts = slice(0, n_frames - 1 - lag)    # q^demo_{t−lag}: the command in force when the label begins
     gain_step = (demonstrator_force_gain_step(record, hand_spec)[states] if config.needs_demonstrator_gains
                  else None)
     return EpisodeTargets(q_obs=q_obs[states], force=force[states], q_star=q_star[lag:], force_star=force_star[lag:],
-                          delta_q=q_demo[ends] - q_demo[starts], q_demo_next=q_demo[ends], q_cmd=q_demo[starts],
-                          window=window[lag:], q_star_past=past_values(q_star, d)[lag:],
-                          force_star_past=past_values(force_star, d)[lag:], force_gain_step=gain_step)
+                          delta_q=q_demo[ends] - q_demo[starts], q_demo_next=q_demo[ends], window=window[lag:],
+                          force_gain_step=gain_step)
 
 
 def demonstration_held(record: EpisodeRecord) -> bool:
@@ -251,7 +236,6 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     For each force-active finger (F*_i ≥ threshold) of the state, its flexion
     components of q* take the value q*_{max(t−k, 0)}, k ~ U{1 … stall_max_lag_frames},
     plus, when ``stall_offset_max_rad`` > 0, one offset per finger uniform in ± that value.
-    Their past reference is that of the lagged stream, q*_{max(t−k−d, 0)} plus the same offset.
     """
     if len(rows) == 0:
         return
@@ -260,14 +244,11 @@ def apply_reference_stall(batch: SampleBatch, targets: EpisodeTargets, rows: np.
     active_finger = targets.force_star[states] >= config.force_active_threshold_n   # [n, F]
     stalled = active_finger[:, hand_spec.joint_finger] & hand_spec.flexion_mask      # [n, J]
     stalled_q_star = targets.q_star[source]
-    stalled_q_star_past = targets.q_star_past[source]
     if config.stall_offset_max_rad > 0:
         finger_offset = rng.uniform(-config.stall_offset_max_rad, config.stall_offset_max_rad,
                                     size=(len(rows), hand_spec.n_fingers))
         stalled_q_star = stalled_q_star + finger_offset[:, hand_spec.joint_finger]
-        stalled_q_star_past = stalled_q_star_past + finger_offset[:, hand_spec.joint_finger]
     batch.q_star[rows] = np.where(stalled, stalled_q_star, targets.q_star[states])
-    batch.q_star_past[rows] = np.where(stalled, stalled_q_star_past, targets.q_star_past[states])
 
 
 def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarray, states: np.ndarray,
@@ -276,8 +257,7 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
 
     q̃ = q + α (limit − q) on each low-force finger's joints (limit = all lower
     or all upper limits of that finger, α ~ U(0, drift_max_fraction)); their
-    labels become clip(q^demo_{t+1} − q̃, ±drift_label_clip_rad), and their command in force moves
-    with them (q^cmd + q̃ − q).
+    labels become clip(q^demo_{t+1} − q̃, ±drift_label_clip_rad).
     """
     if len(rows) == 0:
         return
@@ -293,8 +273,6 @@ def apply_pose_drift(batch: SampleBatch, targets: EpisodeTargets, rows: np.ndarr
     recovery = np.clip(targets.q_demo_next[states] - q_drift, -config.drift_label_clip_rad, config.drift_label_clip_rad)
     batch.q_obs[rows] = np.where(drifting, q_drift, q)
     batch.delta_q[rows] = np.where(drifting, recovery, targets.delta_q[states])
-    # The command drifted with the pose (its lead over the joints is kept).
-    batch.q_cmd[rows] = np.where(drifting, targets.q_cmd[states] + (q_drift - q), targets.q_cmd[states])
 
 
 def flexion_label_shift(hand_spec: HandSpec, per_finger_rad: np.ndarray) -> np.ndarray:
@@ -396,10 +374,7 @@ class SampleBuilder:
                     states[chosen] = eligible[rng.integers(0, len(eligible), size=len(chosen))]
         batch = SampleBatch(q_obs=targets.q_obs[states].copy(), force=targets.force[states].copy(),
                             q_star=targets.q_star[states].copy(), force_star=targets.force_star[states].copy(),
-                            delta_q=targets.delta_q[states].copy(), q_cmd=targets.q_cmd[states].copy(),
-                            q_star_past=targets.q_star_past[states].copy(),
-                            force_star_past=targets.force_star_past[states].copy(), kind=kind,
-                            frame=states.astype(np.int32))
+                            delta_q=targets.delta_q[states].copy(), kind=kind, frame=states.astype(np.int32))
         if augment:
             for kind_id, apply in ((KIND_STALL, apply_reference_stall), (KIND_DRIFT, apply_pose_drift)):
                 rows = np.flatnonzero(kind == kind_id)

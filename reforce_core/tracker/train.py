@@ -31,7 +31,7 @@ from tqdm import tqdm
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.closed_loop import load_closed_loop_samples
 from reforce_core.tracker.checkpoint import checkpoint_payload, load_checkpoint, save_checkpoint
-from reforce_core.tracker.config import SampleConfig, TrainConfig, policy_reference
+from reforce_core.tracker.config import TrainConfig
 from reforce_core.tracker.layout import FingerLayout, input_dim
 from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
 from reforce_core.tracker.normalization import InputNormalizer, compute_normalizer
@@ -62,10 +62,6 @@ def model_config_dict(config: TrainConfig, hand_spec: HandSpec, layout: FingerLa
         "finger_names": list(layout.finger_names),
         "finger_joint_indices": [list(j) for j in layout.finger_joint_indices],
         "finger_trunk": list(layout.finger_trunk),
-        # d of the reference-change blocks: the runtime keeps this many past references.
-        "reference_history_frames": config.samples.reference_history_frames,
-        # L: the policy sees the reference taken back this many steps along its slope (0: as given).
-        "reference_lead_frames": config.samples.reference_lead_frames,
     }
 
 
@@ -78,16 +74,10 @@ def _stream_seed(seed: int, epoch: int, *more: int) -> np.random.SeedSequence:
     return np.random.SeedSequence([seed, epoch, *more])
 
 
-def _to_tensors(normalizer: InputNormalizer, variant: str, samples: SampleConfig,
-                batch) -> tuple[torch.Tensor, torch.Tensor]:
-    """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict.
-    The reference is the one the policy sees (``policy_reference`` with the samples' lead)."""
+def _to_tensors(normalizer: InputNormalizer, variant: str, batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """(standardised features, Δq label) as float32 tensors; ``batch`` is a SampleBatch or its field dict."""
     field = batch.__getitem__ if isinstance(batch, dict) else (lambda name: getattr(batch, name))
-    q_ref, force_ref = policy_reference(field("q_star"), field("force_star"), field("q_star_past"),
-                                        field("force_star_past"), samples.reference_lead_frames,
-                                        samples.reference_history_frames)
-    features = normalizer.features(variant, field("q_obs"), field("force"), q_ref, force_ref,
-                                   field("q_cmd"), field("q_star_past"), field("force_star_past"))
+    features = normalizer.features(variant, field("q_obs"), field("force"), field("q_star"), field("force_star"))
     return (torch.from_numpy(features.astype(np.float32)),
             torch.from_numpy(np.asarray(field("delta_q"), dtype=np.float32)))
 
@@ -187,20 +177,18 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
                              f"(--epochs {start_epoch} or more)")
     else:
         normalizer, _ = compute_normalizer(source.iter_episodes("train"), builder.targets, config.normalization,
-                                           hand_spec.n_joints, hand_spec.n_fingers,
-                                           reference_lead_frames=config.samples.reference_lead_frames,
-                                           reference_history_frames=config.samples.reference_history_frames)
+                                           hand_spec.n_joints, hand_spec.n_fingers)
 
     closed_loop = None
     if config.closed_loop_samples:
-        loaded = [load_closed_loop_samples(path, hand_spec, config.samples.reference_history_frames,
-                                           config.samples.label_timing) for path in config.closed_loop_samples]
+        loaded = [load_closed_loop_samples(path, hand_spec, config.samples.label_timing)
+                  for path in config.closed_loop_samples]
         closed_loop = {name: np.concatenate([arrays[name] for arrays, _ in loaded]) for name in loaded[0][0]}
         dataset_summary = {**dataset_summary, "closed_loop_samples": [summary for _, summary in loaded]}
     val = collect_samples(source.iter_episodes("val"), builder, config.val_max_samples, augment=False)
     if val is None:
         raise ValueError("the dataset has no usable 'val' episodes to validate on")
-    val_x, val_y = _to_tensors(normalizer, variant, config.samples, val)
+    val_x, val_y = _to_tensors(normalizer, variant, val)
     if history.get("initial_val_loss") is None:
         history["initial_val_loss"] = evaluate(policy, val_x, val_y, joint_weights, config.val_batch_size)
 
@@ -234,7 +222,7 @@ def train_tracker(source: EpisodeSource, run_dir: Path | str, config: TrainConfi
             if n_closed_loop:
                 rows = closed_loop_rng.integers(0, closed_loop["q_obs"].shape[0], size=n_closed_loop)
                 batch = {name: np.concatenate([batch[name], closed_loop[name][rows]]) for name in batch}
-            x, y = _to_tensors(normalizer, variant, config.samples, batch)
+            x, y = _to_tensors(normalizer, variant, batch)
             loss = finger_balanced_mse(policy(x), y, joint_weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

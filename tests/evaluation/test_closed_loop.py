@@ -44,18 +44,11 @@ def test_relabelling_the_demonstration_itself_gives_the_behaviour_cloning_labels
     np.testing.assert_allclose(samples.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0), atol=2e-5)
     np.testing.assert_array_equal(samples.q_star, scenario.q_ref[:-1])
     np.testing.assert_array_equal(samples.force, record.force[:-1])
-    # The reference d steps back, with the first value standing in before step d.
-    d = 4
-    with_history = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, reference_history_frames=d)
-    np.testing.assert_array_equal(with_history.q_star_past[:d + 1], np.repeat(scenario.q_ref[:1], d + 1, axis=0))
-    np.testing.assert_array_equal(with_history.q_star_past[d:], scenario.q_ref[:-1 - d])
-    np.testing.assert_array_equal(with_history.force_star_past[d:], scenario.force_ref[:-1 - d])
-    # Response timing: state t gets c_t − c_{t−1}, the answer to its own reading, with c_{t−1} in force.
+    # Response timing: state t gets c_t − c_{t−1}, the answer to its own reading.
     response = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec, label_timing="response")
     assert len(response) == record.n_steps - 2
     np.testing.assert_allclose(response.delta_q, np.diff(record.q_cmd.astype(np.float64), axis=0)[:-1], atol=2e-5)
     np.testing.assert_array_equal(response.q_obs, record.q_obs[1:-1])
-    np.testing.assert_array_equal(response.q_cmd, record.q_cmd[:-2])
     np.testing.assert_array_equal(response.q_star, scenario.q_ref[1:-1])
     # A rollout that reads 0.2 N more during the hold (every finger engaged): each finger's flexion
     # label is the demonstration's minus the force law's answer, gain · dt · 0.2 N.
@@ -102,21 +95,10 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
                                                      - target[start + 1:end, finger])
         np.testing.assert_allclose(reference_labels.delta_q[start:end - 1, j] - plan_labels.delta_q[start:end - 1, j],
                                    step, atol=1e-9)
-    with pytest.raises(ValueError, match="expert force target"):
-        ExpertConfig(force_target="planned")
-    # Toward the demonstration's own instantaneous force (the metric's F_ref) the same holds with that
-    # force in place of F*; it is not F*, which runs ahead of it.
-    demonstration_labels = relabel_rollout(scenario, as_rollout, drawn.regulated, hand_spec,
-                                           expert=ExpertConfig(force_target="demonstration"))
-    demo = scenario.force_metric_ref
-    assert np.abs(demo[start + 1:end] - scenario.force_ref[start + 1:end]).max() > 1e-3
-    for j in np.flatnonzero(hand_spec.flexion_mask):
-        finger = hand_spec.joint_finger[j]
-        step = drawn.regulated.gain[finger] * dt * (demo[start + 1:end, finger] - target[start + 1:end, finger])
-        np.testing.assert_allclose(demonstration_labels.delta_q[start:end - 1, j]
-                                   - plan_labels.delta_q[start:end - 1, j], step, atol=1e-9)
+    with pytest.raises(ValueError, match="valid: plan, reference"):
+        ExpertConfig(force_target="demonstration")    # a removed experiment
     with pytest.raises(ValueError, match="needs that force profile"):
-        ExpertConfig(force_target="demonstration").plan_for(drawn.regulated, scenario.force_ref)
+        ExpertConfig(force_target="reference").plan_for(drawn.regulated, None)
 
 
 def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eval_records, short_config,
@@ -189,16 +171,21 @@ def test_closed_loop_samples_file_and_training_on_it(eval_dataset, eval_records,
     result = train_tracker(DatasetReader(eval_dataset), tmp_path / "run", config, progress=False)
     assert load_checkpoint(result.final_checkpoint)["dataset_summary"]["closed_loop_samples"] == [summary]
 
+    # A file of the previous format (with the command in force and the past reference) still loads.
+    import json as json_module
+    previous = tmp_path / "v3.npz"
+    np.savez(previous, summary=np.array(json_module.dumps({**summary, "format_version": 3})), **arrays,
+             q_cmd=arrays["q_obs"], q_star_past=arrays["q_star"], force_star_past=arrays["force_star"])
+    old_arrays, _ = load_closed_loop_samples(previous, hand_spec)
+    assert sorted(old_arrays) == sorted(arrays) and all(np.array_equal(old_arrays[k], arrays[k]) for k in arrays)
+
     broken = tmp_path / "broken.npz"
     broken.write_bytes(out.read_bytes()[:200])
     with pytest.raises(ValueError, match="not a closed-loop samples file"):
         load_closed_loop_samples(broken, hand_spec)
     with pytest.raises(FileNotFoundError, match="closed-loop-samples"):
         load_closed_loop_samples(tmp_path / "missing.npz", hand_spec)
-    # Samples whose past reference looks back another number of steps than training's are refused.
-    assert summary["reference_history_frames"] == config.samples.reference_history_frames
-    with pytest.raises(ValueError, match="train.samples.reference_history_frames"):
-        load_closed_loop_samples(out, hand_spec, reference_history_frames=summary["reference_history_frames"] + 1)
+    # Samples labelled with another timing than training's are refused.
     with pytest.raises(ValueError, match="train.samples.label_timing"):
         load_closed_loop_samples(out, hand_spec, label_timing="response")
     # The expert's settings are recorded with the samples; bad ones are refused before any rollout.
@@ -218,7 +205,7 @@ class _LinearForceLaw:
         self.hand_spec = hand_spec
         self.gain = gain_rad_per_n_step
 
-    def predict_update(self, q_obs, force, q_ref, force_ref, q_cmd=None, q_ref_past=None, force_ref_past=None):
+    def predict_update(self, q_obs, force, q_ref, force_ref):
         per_joint = np.asarray(force)[:, self.hand_spec.joint_finger]
         return np.where(self.hand_spec.flexion_mask, -self.gain * per_joint, 0.0)
 

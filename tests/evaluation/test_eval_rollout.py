@@ -27,23 +27,17 @@ def test_replay_on_nominal_reproduces_the_demonstration(eval_records, short_conf
         assert 1e-3 < np.mean(np.abs(traj.q_obs - record.q_obs)) < 0.15
 
 
-def test_extrapolated_reference_by_hand_and_closer_to_the_present(eval_records, short_config, hand_spec):
-    from reforce_core.evaluation.scenarios import extrapolated_reference, future_mean_reference
+def test_the_future_mean_reference_by_hand(eval_records, short_config, hand_spec):
+    from reforce_core.data.reference import future_mean_reference
 
-    # A ramp r_t = t: the 16-frame future mean leads it by 8.5 frames; taken back along its slope
-    # (1 per frame once 6 frames of history exist) it is the ramp itself.
+    # A ramp r_t = t: the 16-frame future mean leads it by 8.5 frames; the last frame keeps its value.
     ramp = np.arange(40, dtype=float)[:, None]
     mean = future_mean_reference(ramp, 16)
     np.testing.assert_allclose(mean[:20, 0], np.arange(20) + 8.5)
-    np.testing.assert_allclose(extrapolated_reference(ramp, 16)[6:20, 0], np.arange(6, 20))
-    np.testing.assert_allclose(extrapolated_reference(ramp, 16)[0], mean[0])      # no history yet
-    # On demonstrations it is nearer the instantaneous force than the future mean is.
-    for record in eval_records[:3]:
-        lagged = build_scenario(record, Perturbation(), short_config.sim_config, hand_spec)
-        present = build_scenario(record, Perturbation(), short_config.sim_config, hand_spec,
-                                 reference_mode="extrapolated")
-        assert (np.abs(present.force_ref - record.force).mean() < np.abs(lagged.force_ref - record.force).mean())
-        assert np.all(present.force_ref >= 0) and np.array_equal(hand_spec.clip(present.q_ref), present.q_ref)
+    assert mean[-1, 0] == 39.0
+    with pytest.raises(ValueError, match="valid: future_mean, instant"):
+        build_scenario(eval_records[0], Perturbation(), short_config.sim_config, hand_spec,
+                       reference_mode="extrapolated")
 
 
 def test_suites_are_seeded_and_documented_families_differ(hand_spec):

@@ -87,53 +87,22 @@ def test_standardised_features_of_the_training_data_are_unit_scale(hand_spec):
 def test_input_variants_have_the_documented_width(hand_spec, variant):
     normalizer, records, _ = normalizer_of(hand_spec, n=2)
     r = records[0]
-    x = normalizer.features(variant, r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd, q_ref_past=r.q_cmd,
-                            force_ref_past=r.force)
+    x = normalizer.features(variant, r.q_obs, r.force, r.q_cmd, r.force)
     j, f = hand_spec.n_joints, hand_spec.n_fingers
     expected = {"state_force_target": j + 2 * f, "pose_reference": 2 * j + 2 * f,
-                "error_features": 3 * j + 3 * f, "error_features_command": 4 * j + 3 * f,
-                "error_features_history": 4 * j + 4 * f, "error_features_force_history": 3 * j + 4 * f}[variant]
+                "error_features": 3 * j + 3 * f}[variant]
     assert x.shape == (r.n_steps, expected) == (r.n_steps, input_dim(variant, hand_spec))
 
 
-def test_the_command_lead_variant_needs_the_command_and_its_statistics(hand_spec):
+def test_statistics_of_removed_inputs_in_an_old_checkpoint_are_kept_and_unused(hand_spec):
     normalizer, records, _ = normalizer_of(hand_spec, n=2)
     r = records[0]
-    with pytest.raises(ValueError, match="q_cmd"):
-        normalizer.features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force)
-    x = normalizer.raw_features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd + 0.1)
-    np.testing.assert_allclose(x[:, -hand_spec.n_joints:], r.q_cmd + 0.1 - r.q_obs)
-    del normalizer.stats["q_lead"]               # a checkpoint from before the variant existed
-    normalizer.features("error_features", r.q_obs, r.force, r.q_cmd, r.force)
-    with pytest.raises(ValueError, match="q_lead"):
-        normalizer.features("error_features_command", r.q_obs, r.force, r.q_cmd, r.force, q_cmd=r.q_cmd)
-
-
-def test_the_history_variant_takes_the_reference_changes_and_needs_their_statistics(hand_spec):
-    normalizer, records, _ = normalizer_of(hand_spec, n=2)
-    r = records[0]
-    j, f = hand_spec.n_joints, hand_spec.n_fingers
-    with pytest.raises(ValueError, match="q_ref_past"):
-        normalizer.features("error_features_history", r.q_obs, r.force, r.q_cmd, r.force)
-    force_ref = np.full_like(r.force, 0.5)
-    past_force = np.full_like(r.force, 2.0)
-    x = normalizer.raw_features("error_features_history", r.q_obs, r.force, r.q_cmd, force_ref,
-                                q_ref_past=r.q_cmd - 0.05, force_ref_past=past_force)
-    np.testing.assert_allclose(x[:, -(j + f):-f], 0.05)                     # q*_t − q*_{t−d} (rad)
-    np.testing.assert_allclose(x[:, -f:], -np.log1p(1.5))                   # signed log of 0.5 − 2.0 N
-    # Statistics of the changes come from the data: unit scale on the training targets.
-    builder = SampleBuilder(hand_spec, SampleConfig(reference_history_frames=4))
-    normalizer4, _ = compute_normalizer(iter(records), builder.targets, NormalizationConfig(), j, f)
-    t = [builder.targets(rec) for rec in records]
-    cat = lambda name: np.concatenate([getattr(x, name) for x in t])  # noqa: E731
-    z = normalizer4.features("error_features_history", cat("q_obs"), cat("force"), cat("q_star"), cat("force_star"),
-                             q_ref_past=cat("q_star_past"), force_ref_past=cat("force_star_past"))
-    moving = cat("q_star").std(0) > 1e-6
-    np.testing.assert_allclose(z[:, -(j + f):-f][:, moving].std(0), 1, atol=1e-6)
-    del normalizer.stats["q_ref_change"]          # a checkpoint from before the variant existed
-    with pytest.raises(ValueError, match="q_ref_change"):
-        normalizer.features("error_features_history", r.q_obs, r.force, r.q_cmd, r.force, q_ref_past=r.q_cmd,
-                            force_ref_past=r.force)
+    assert set(normalizer.stats) == {"q", "F", "q_err", "F_err"}
+    before = normalizer.features("error_features", r.q_obs, r.force, r.q_cmd, r.force)
+    old = normalizer.to_dict()
+    old["stats"]["q_lead"] = {"mean": [0.0] * hand_spec.n_joints, "std": [1.0] * hand_spec.n_joints}
+    np.testing.assert_array_equal(InputNormalizer.from_dict(old).features("error_features", r.q_obs, r.force,
+                                                                          r.q_cmd, r.force), before)
 
 
 def test_output_is_bounded_for_extreme_inputs(hand_spec):

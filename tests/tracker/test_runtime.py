@@ -12,7 +12,7 @@ from reforce_core.tracker.checkpoint import CHECKPOINT_FORMAT_VERSION, load_chec
 from reforce_core.controllers.reforce import ReForceController
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
-from reforce_core.tracker.runtime import BatchedReForceTracker, InvalidInput, ReForceTracker
+from reforce_core.tracker.runtime import InvalidInput, ReForceTracker
 from reforce_core.tracker.train import build_policy
 
 torch.set_num_threads(1)
@@ -28,7 +28,7 @@ def inputs(hand, n, seed=0):
     return q, force, q_ref, force_ref
 
 
-def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None, q_ref_past=None, force_ref_past=None):
+def torch_reference(payload, hand, q, force, q_ref, force_ref):
     """Δq from the torch model rebuilt from the checkpoint, on the training-time feature path."""
     model_config = payload["model_config"]
     layout = FingerLayout(tuple(model_config["finger_names"]),
@@ -37,7 +37,7 @@ def torch_reference(payload, hand, q, force, q_ref, force_ref, q_cmd=None, q_ref
     policy = build_policy(model_config, layout)
     policy.load_state_dict(payload["state_dict"])
     normalizer = InputNormalizer.from_dict(payload["normalization"])
-    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref, q_cmd, q_ref_past, force_ref_past)
+    x = normalizer.features(payload["input_variant"], q, force, q_ref, force_ref)
     with torch.no_grad():
         return policy(torch.tensor(x, dtype=torch.float32)).numpy()
 
@@ -50,8 +50,7 @@ def test_checkpoint_is_self_describing_and_loads_weights_only(tiny_run, tiny_sou
     assert payload["input_variant"] == "error_features"
     assert payload["training_config"]["samples"]["mixture"] == [0.7, 0.2, 0.1]
     assert payload["dataset_summary"]["episodes"] == len(tiny_source.records)
-    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err", "q_lead", "q_ref_change",
-                                                       "F_ref_change"}
+    assert set(payload["normalization"]["stats"]) == {"q", "F", "q_err", "F_err"}
     assert payload["model_config"]["finger_names"] == list(hand_spec.finger_names)
     assert len(payload["history"]["val_loss"]) == 2
 
@@ -72,161 +71,17 @@ def test_runtime_equals_torch_and_single_step_equals_batch(tiny_run, hand_spec):
         np.testing.assert_array_equal(tracker.q_cmd, single)
 
 
-def test_command_lead_variant_runtime_equals_torch_in_both_paths(tiny_source, hand_spec, tmp_path):
-    from reforce_core.tracker.config import PolicyConfig
-    from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
-
-    run = train_tracker(tiny_source, tmp_path / "lead", tiny_config(policy=PolicyConfig(
-        input_variant="error_features_command")), progress=False)
-    payload = load_checkpoint(run.final_checkpoint)
-    tracker = ReForceTracker.from_checkpoint(run.final_checkpoint, hand_spec)
-    q, force, q_ref, force_ref = inputs(hand_spec, 30, seed=5)
-    q_cmd = np.clip(q + 0.05, hand_spec.lower, hand_spec.upper)
-    expected = torch_reference(payload, hand_spec, q, force, q_ref, force_ref, q_cmd)
-    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_cmd), expected, atol=1e-5)
-    assert not np.allclose(tracker.predict_update(q, force, q_ref, force_ref, q), expected, atol=1e-5)
-    with pytest.raises(InvalidInput, match="q_cmd"):
-        tracker.predict_update(q, force, q_ref, force_ref)
-    batched = tracker.step_batch(q, force, q_ref, force_ref, q_cmd)
-    for b in range(len(q)):
-        tracker.reset(q_cmd[b])                   # the single-step path uses its own accumulated command
-        np.testing.assert_allclose(tracker.step(q[b], force[b], q_ref[b], force_ref[b]), batched[b], atol=1e-6)
-
-
-@pytest.fixture(scope="module")
-def history_run(tiny_source, tmp_path_factory):
-    from reforce_core.tracker.config import PolicyConfig, SampleConfig
-    from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
-
-    return train_tracker(tiny_source, tmp_path_factory.mktemp("history"), tiny_config(
-        policy=PolicyConfig(input_variant="error_features_history"),
-        samples=SampleConfig(reference_history_frames=3)), progress=False)
-
-
-def reference_stream(hand, steps, seed=7):
-    """A smoothly moving reference (q* rad, F* N) [T, ·] and observations along it."""
-    q, force, q_ref, force_ref = inputs(hand, 1, seed=seed)
-    t = np.arange(steps)[:, None]
-    q_refs = np.clip(q_ref + 0.02 * t, hand.lower, hand.upper)
-    force_refs = force_ref + 0.1 * t
-    return np.repeat(q, steps, 0), np.repeat(force, steps, 0), q_refs, force_refs
-
-
-def test_reference_history_variant_runtime_equals_torch_in_all_paths(history_run, hand_spec):
-    from reforce_core.data.reference import past_values
-
-    payload = load_checkpoint(history_run.final_checkpoint)
-    assert payload["model_config"]["reference_history_frames"] == 3
-    tracker = ReForceTracker.from_checkpoint(history_run.final_checkpoint, hand_spec)
-    q, force, q_ref, force_ref = reference_stream(hand_spec, 10)
-    q_past, force_past = past_values(q_ref, 3), past_values(force_ref, 3)
-    expected = torch_reference(payload, hand_spec, q, force, q_ref, force_ref, None, q_past, force_past)
-    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_past,
-                                                      force_ref_past=force_past), expected, atol=1e-5)
-    # The past matters: the same inputs with the present as the past give another update.
-    assert not np.allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_ref,
-                                                  force_ref_past=force_ref)[3:], expected[3:], atol=1e-5)
-    with pytest.raises(InvalidInput, match="q_ref_past"):
-        tracker.predict_update(q, force, q_ref, force_ref)
-    # A refused step leaves the history as it was; reset starts it again.
-    tracker.reset(q[0])
-    tracker.step(q[0], force[0], q_ref[0], force_ref[0])
-    with pytest.raises(InvalidInput):
-        tracker.step(q[0], force[0], q_ref[0] * np.nan, force_ref[0])
-    tracker.reset(q[0])
-    np.testing.assert_allclose(tracker.step(q[0], force[0], q_ref[0], force_ref[0]),
-                               np.clip(q[0] + expected[0], hand_spec.lower, hand_spec.upper), atol=1e-5)
-    # Every stateful path keeps the history itself: step t sees the reference of step max(t − 3, 0).
-    assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref)
-
-
-def assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref):
-    """The single-step path, the controller's batched path (one history per row) and
-    ``BatchedReForceTracker`` each accumulate the updates ``expected`` [T, J] over the stream."""
-    tracker.reset(q[0])
-    command = q[0].copy()
-    for t in range(len(q)):
-        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
-        np.testing.assert_allclose(tracker.step(q[t], force[t], q_ref[t], force_ref[t]), command, atol=1e-5)
-    controller = ReForceController(tracker, hand_spec)
-    controller.reset_batch(np.stack([q[0], q[0]]))
-    command = q[0].copy()
-    for t in range(len(q)):
-        out = controller.step_batch(ObservationBatch(np.stack([q[t]] * 2), np.stack([force[t]] * 2), np.zeros(2)),
-                                    ReferenceBatch(np.stack([q_ref[t]] * 2), np.stack([force_ref[t]] * 2)))
-        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
-        np.testing.assert_allclose(out, np.stack([command] * 2), atol=1e-5)
-    batched = BatchedReForceTracker(tracker)
-    batched.reset(q[:1])
-    command = q[0].copy()
-    for t in range(len(q)):
-        command = np.clip(command + expected[t], hand_spec.lower, hand_spec.upper)
-        np.testing.assert_allclose(batched.step(q[t:t + 1], force[t:t + 1], q_ref[t:t + 1], force_ref[t:t + 1])[0],
-                                   command, atol=1e-5)
-
-
-@pytest.fixture(scope="module")
-def lead_run(tiny_source, tmp_path_factory):
-    from reforce_core.tracker.config import SampleConfig
-    from reforce_core.tracker.train import train_tracker
-    from tracker_synthetic import tiny_config
-
-    return train_tracker(tiny_source, tmp_path_factory.mktemp("lead"), tiny_config(
-        samples=SampleConfig(reference_history_frames=3, reference_lead_frames=4.5)), progress=False)
-
-
-def test_a_lead_checkpoint_sees_the_reference_taken_back_in_all_paths(lead_run, hand_spec):
-    from reforce_core.data.reference import past_values
-
-    payload = load_checkpoint(lead_run.final_checkpoint)
-    assert payload["model_config"]["reference_lead_frames"] == 4.5
-    tracker = ReForceTracker.from_checkpoint(lead_run.final_checkpoint, hand_spec)
-    assert tracker.uses_reference_history
-    q, force, q_ref, force_ref = reference_stream(hand_spec, 10)
-    force_ref[:, 0] = np.linspace(0.0, 1.0, 10)   # a force rising from 0 N: taken back, it goes below 0 N
-    q_past, force_past = past_values(q_ref, 3), past_values(force_ref, 3)
-    # By hand: r − (4.5 / 3)·(r − r_{t−3}); forces clipped at 0 N.
-    q_seen = q_ref - 1.5 * (q_ref - q_past)
-    force_seen = np.maximum(force_ref - 1.5 * (force_ref - force_past), 0.0)
-    assert (force_ref[:, 0] - 1.5 * (force_ref[:, 0] - force_past[:, 0]) < 0).any()
-    expected = torch_reference(payload, hand_spec, q, force, q_seen, force_seen)
-    np.testing.assert_allclose(tracker.predict_update(q, force, q_ref, force_ref, q_ref_past=q_past,
-                                                      force_ref_past=force_past), expected, atol=1e-5)
-    # The lead changes the update wherever the reference moved over the last 3 steps.
-    plain = torch_reference(payload, hand_spec, q, force, q_ref, force_ref)
-    assert not np.allclose(plain[1:], expected[1:], atol=1e-5)
-    with pytest.raises(InvalidInput, match="q_ref_past"):
-        tracker.predict_update(q, force, q_ref, force_ref)
-    assert_stateful_paths_follow(tracker, hand_spec, expected, q, force, q_ref, force_ref)
-
-
-def test_a_lead_is_refused_with_the_reference_change_variants_and_when_malformed(lead_run, hand_spec):
-    from reforce_core.tracker.checkpoint import CheckpointError
-    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrackerConfigError, TrainConfig
-
-    with pytest.raises(TrackerConfigError, match="reference_lead_frames"):
-        TrainConfig(policy=PolicyConfig(input_variant="error_features_history"),
-                    samples=SampleConfig(reference_lead_frames=8.5))
-    with pytest.raises(TrackerConfigError, match="reference_lead_frames"):
-        SampleConfig(reference_lead_frames=-1.0)
-    payload = load_checkpoint(lead_run.final_checkpoint)
-    payload["model_config"]["reference_lead_frames"] = float("nan")
-    with pytest.raises(CheckpointError, match="reference_lead_frames"):
-        ReForceTracker.from_payload(payload, hand_spec)
-    payload["model_config"]["reference_lead_frames"] = 4.5
-    del payload["model_config"]["reference_history_frames"]
-    with pytest.raises(CheckpointError, match="reference_history_frames"):
-        ReForceTracker.from_payload(payload, hand_spec)
-
-
-def test_a_history_checkpoint_without_its_frame_count_is_refused(history_run, hand_spec):
+def test_a_checkpoint_of_a_removed_experiment_is_refused(tiny_run, hand_spec):
     from reforce_core.tracker.checkpoint import CheckpointError
 
-    payload = load_checkpoint(history_run.final_checkpoint)
-    del payload["model_config"]["reference_history_frames"]
-    with pytest.raises(CheckpointError, match="reference_history_frames"):
+    payload = load_checkpoint(tiny_run.final_checkpoint)
+    payload["model_config"]["reference_lead_frames"] = 4.5     # the removed reference-lead experiment
+    with pytest.raises(CheckpointError, match="reference_lead_frames 4.5, a removed experiment"):
+        ReForceTracker.from_payload(payload, hand_spec)
+    payload["model_config"]["reference_lead_frames"] = 0.0     # as the shipped model's config says: fine
+    ReForceTracker.from_payload(payload, hand_spec)
+    payload["input_variant"] = "error_features_history"        # a removed input variant
+    with pytest.raises(CheckpointError, match="unknown input variant"):
         ReForceTracker.from_payload(payload, hand_spec)
 
 
@@ -341,13 +196,13 @@ def test_corrupt_and_foreign_files_raise_clear_value_errors(tiny_run, tmp_path):
         ReForceTracker.from_checkpoint(tmp_path / "absent.pt")
 
 
-def test_batched_tracker_keeps_one_command_per_row(tiny_run, hand_spec):
+def test_the_controllers_batched_path_keeps_one_command_per_row(tiny_run, hand_spec):
     tracker = ReForceTracker.from_checkpoint(tiny_run.final_checkpoint, hand_spec)
+    controller = ReForceController(tracker, hand_spec)
     q, force, q_ref, force_ref = inputs(hand_spec, 4, seed=6)
-    batched = BatchedReForceTracker(tracker)
-    batched.reset(q)
+    controller.reset_batch(q)
     for _ in range(3):
-        out = batched.step(q, force, q_ref, force_ref)
+        out = controller.step_batch(ObservationBatch(q, force, np.zeros(4)), ReferenceBatch(q_ref, force_ref))
     for b in range(4):
         tracker.reset(q[b])
         for _ in range(3):

@@ -29,9 +29,7 @@ def base_batch(targets, rows=None):
     rows = np.arange(len(targets)) if rows is None else rows
     return SampleBatch(q_obs=targets.q_obs[rows].copy(), force=targets.force[rows].copy(),
                        q_star=targets.q_star[rows].copy(), force_star=targets.force_star[rows].copy(),
-                       delta_q=targets.delta_q[rows].copy(), q_cmd=targets.q_cmd[rows].copy(),
-                       q_star_past=targets.q_star_past[rows].copy(),
-                       force_star_past=targets.force_star_past[rows].copy(), kind=np.zeros(len(rows), np.int8),
+                       delta_q=targets.delta_q[rows].copy(), kind=np.zeros(len(rows), np.int8),
                        frame=rows.astype(np.int32))
 
 
@@ -55,10 +53,9 @@ def test_response_label_timing_pairs_each_state_with_the_answer_to_its_own_readi
     record, v, w = five_frame_episode(hand_spec)
     targets = episode_targets(record, hand_spec, SampleConfig(label_timing="response"))
     # States t = 1..3 (t = 0 has no command before it); Δq_t = q_cmd_t − q_cmd_{t−1} = (2t − 1) v,
-    # the command in force q_cmd_{t−1}; inputs and targets are those of state t.
+    # inputs and targets are those of state t.
     assert len(targets) == 3
     np.testing.assert_allclose(targets.delta_q, np.array([1.0, 3, 5])[:, None] * v, rtol=1e-12)
-    np.testing.assert_allclose(targets.q_cmd, record.q_cmd[0:3])
     np.testing.assert_allclose(targets.q_demo_next, record.q_cmd[1:4])
     np.testing.assert_allclose(targets.q_obs, record.q_obs[1:4])
     np.testing.assert_allclose(targets.force, record.force[1:4])
@@ -68,15 +65,6 @@ def test_response_label_timing_pairs_each_state_with_the_answer_to_its_own_readi
     short = synthetic_episode(hand_spec, 0, n_steps=2)
     assert episode_targets(short, hand_spec, SampleConfig(label_timing="response")) is None
     assert len(episode_targets(short, hand_spec, SampleConfig())) == 1
-
-
-def test_the_past_reference_looks_d_steps_back_with_the_first_value_before(hand_spec):
-    record, v, w = five_frame_episode(hand_spec)
-    targets = episode_targets(record, hand_spec, SampleConfig(reference_history_frames=2))
-    # q*_{max(t−2, 0)} for t = 0..3: q*_0, q*_0, q*_0, q*_1.
-    np.testing.assert_allclose(targets.q_star_past, np.array([7.5, 7.5, 7.5, 29 / 3])[:, None] * v, rtol=1e-12)
-    np.testing.assert_allclose(targets.force_star_past, np.array([1.625, 1.625, 1.625, 5.5 / 3])[:, None] * w,
-                               rtol=1e-12)
 
 
 def test_horizon_caps_the_window(hand_spec):
@@ -126,10 +114,6 @@ def test_reference_stall_changes_only_flexion_references_of_force_active_fingers
                    if np.array_equal(batch.q_star[row, cols], targets.q_star[s, cols])]
         assert matches, f"row {row}: stalled reference is not an earlier q*"
         np.testing.assert_array_equal(batch.q_star[row, ~cols], targets.q_star[t, ~cols])
-        # Its past reference is the lagged stream's own: d steps before that earlier frame.
-        lagged_past = [targets.q_star_past[s, cols] for s in matches]
-        assert any(np.array_equal(batch.q_star_past[row, cols], p) for p in lagged_past)
-        np.testing.assert_array_equal(batch.q_star_past[row, ~cols], targets.q_star_past[t, ~cols])
 
 
 def test_stall_offset_shifts_each_stalled_finger_by_one_bounded_offset(hand_spec):
@@ -145,8 +129,6 @@ def test_stall_offset_shifts_each_stalled_finger_by_one_bounded_offset(hand_spec
     for name in ("q_obs", "force", "force_star", "delta_q"):
         np.testing.assert_array_equal(getattr(shifted, name), getattr(targets, name)[states], err_msg=name)
     offset = shifted.q_star - stalled.q_star   # same lags (same generator draws first), plus the offsets
-    # The past reference moves with the same offset, so the reference's change is the lagged stream's.
-    np.testing.assert_allclose(shifted.q_star_past - stalled.q_star_past, offset, atol=1e-12)
     active = targets.force_star[states] >= 0.1
     may_change = active[:, hand_spec.joint_finger] & hand_spec.flexion_mask
     assert np.all(offset[~may_change] == 0.0)
@@ -188,9 +170,6 @@ def test_pose_drift_changes_only_low_force_fingers_observation_and_label(hand_sp
     recovery = np.clip(targets.q_demo_next - q_drift, -FIVE_DEGREES_RAD, FIVE_DEGREES_RAD)
     np.testing.assert_allclose(batch.delta_q[low], recovery[low], rtol=0, atol=1e-15)
     assert np.all(np.abs(batch.delta_q[low]) <= FIVE_DEGREES_RAD + 1e-15)
-    # The command in force drifts with the pose: its lead over the joints is unchanged.
-    np.testing.assert_allclose(batch.q_cmd - batch.q_obs, targets.q_cmd - targets.q_obs, atol=1e-12)
-    np.testing.assert_array_equal(batch.q_cmd[~low], targets.q_cmd[~low])
 
 
 def test_observation_noise_touches_only_measurements_and_dropout_reads_zero(hand_spec):
