@@ -25,7 +25,6 @@ from reforce_core.hand import HandSpec
 from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 
-
 @dataclass(frozen=True)
 class LiveLoopConfig:
     """staleness_timeout_s (s); max_step_rad (rad per tick); force_cap_n: None, one cap for every

@@ -105,7 +105,7 @@ class TaskExecutor:
         self._ray = None
         self._started_ray = False
         if config.backend == "ray":
-            import ray   # optional: only Ray runs need it
+            import ray  # optional: only Ray runs need it
 
             self._ray = ray
             if not ray.is_initialized():

@@ -6,8 +6,15 @@ import os
 
 import pytest
 
-from reforce_core.parallel import (BACKENDS, ParallelConfig, TaskExecutor, TaskFailed, add_parallel_arguments,
-                                   map_tasks, parallel_config_from_args)
+from reforce_core.parallel import (
+    BACKENDS,
+    ParallelConfig,
+    TaskExecutor,
+    TaskFailed,
+    add_parallel_arguments,
+    map_tasks,
+    parallel_config_from_args,
+)
 
 
 def square_with_pid(task: int) -> tuple[int, int]:

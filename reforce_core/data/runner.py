@@ -31,8 +31,7 @@ from tqdm import tqdm
 from reforce_core.data.episode import EpisodeRecord
 from reforce_core.data.generator import GeneratorConfig, generate_episode
 from reforce_core.data.splits import DEFAULT_FRACTIONS
-from reforce_core.data.storage import (DatasetWriter, build_meta, shard_count, shard_episode_range,
-                                       shard_of_episode)
+from reforce_core.data.storage import DatasetWriter, build_meta, shard_count, shard_episode_range, shard_of_episode
 from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.parallel import ParallelConfig, TaskExecutor
 

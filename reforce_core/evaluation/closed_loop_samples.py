@@ -21,8 +21,15 @@ from reforce_core.evaluation.scenarios import build_scenario, check_suite, suite
 from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.recipes import apply_overrides, check_keys, load_recipe
 from reforce_core.tracker.checkpoint import load_checkpoint
-from reforce_core.tracker.closed_loop import (FORMAT, FORMAT_VERSION, ExpertConfig, check_plan_matches,
-                                              checkpoint_label_timing, relabel_rollout, write_closed_loop_samples)
+from reforce_core.tracker.closed_loop import (
+    FORMAT,
+    FORMAT_VERSION,
+    ExpertConfig,
+    check_plan_matches,
+    checkpoint_label_timing,
+    relabel_rollout,
+    write_closed_loop_samples,
+)
 from reforce_core.tracker.samples import SAMPLE_FIELDS, SampleBatch, demonstration_held
 
 

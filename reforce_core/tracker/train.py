@@ -29,8 +29,8 @@ import torch
 from tqdm import tqdm
 
 from reforce_core.hand.spec import HandSpec
-from reforce_core.tracker.closed_loop import load_closed_loop_samples
 from reforce_core.tracker.checkpoint import checkpoint_payload, load_checkpoint, save_checkpoint
+from reforce_core.tracker.closed_loop import load_closed_loop_samples
 from reforce_core.tracker.config import TrainConfig
 from reforce_core.tracker.layout import FingerLayout, input_dim
 from reforce_core.tracker.model import ReForcePolicy, finger_balanced_mse, finger_joint_weights
