@@ -30,31 +30,15 @@ import numpy as np
 
 from reforce_core.controllers.admittance import load_default_gains
 from reforce_core.controllers.admittance_rule import AdmittanceGains
-from reforce_core.controllers.registry import (
-    CONTROLLER_NAMES,
-    check_controller_name,
-    default_checkpoint_path,
-    make_controller,
-)
+from reforce_core.controllers.registry import (CONTROLLER_NAMES, check_controller_name, default_checkpoint_path,
+                                               make_controller)
 from reforce_core.data.splits import check_split_name
 from reforce_core.data.storage import DatasetReader
-from reforce_core.evaluation.metrics import (
-    EpisodeOutcome,
-    contact_fingers,
-    is_over_force,
-    is_severe_missing_contact,
-    summarize,
-)
+from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_over_force, \
+    is_severe_missing_contact, summarize
 from reforce_core.evaluation.rollout import rollout_batch, scenario_model, score_rollout
-from reforce_core.evaluation.scenarios import (
-    DEFAULT_HORIZON_FRAMES,
-    Perturbation,
-    ScenarioRef,
-    build_scenario,
-    check_reference_mode,
-    check_suite,
-    suite_perturbation,
-)
+from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, Perturbation, ScenarioRef, build_scenario, \
+    check_reference_mode, check_suite, suite_perturbation
 from reforce_core.hand import load_hand_spec
 from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.sim.hand_sim import SimConfig
