@@ -46,14 +46,14 @@ PAPER_EPISODES = 14_605
 def main(argv=None) -> int:
     from reforce_core.controllers.registry import default_checkpoint_path
     from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+    from reforce_core.parallel import add_parallel_arguments
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True)
     parser.add_argument("--split", default="test")
     parser.add_argument("--episodes", type=int, default=128, help="N: the first timed run's episodes (then 2N)")
     parser.add_argument("--suite", default="default")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--backend", default="process")
+    add_parallel_arguments(parser, default_workers=2)
     parser.add_argument("--chunk-size", type=int, default=32)
     parser.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
     parser.add_argument("--controllers", default="replay,admittance,reforce")
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
 
     def timed_run(episodes: int) -> tuple[float, int, dict, dict]:
         config = EvalConfig(data=args.data, controllers=controllers, split=args.split, episodes=episodes,
-                            suite=args.suite, workers=args.workers, backend=args.backend,
+                            suite=args.suite, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
                             chunk_size=args.chunk_size, checkpoint=checkpoint if "reforce" in controllers else None)
         started = time.perf_counter()
         results = evaluate(config, progress=False)
