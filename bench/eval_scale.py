@@ -65,7 +65,8 @@ def main(argv=None) -> int:
     def timed_run(episodes: int) -> tuple[float, int, dict, dict]:
         config = EvalConfig(data=args.data, controllers=controllers, split=args.split, episodes=episodes,
                             suite=args.suite, workers=args.workers, backend=args.backend,
-                            ray_address=args.ray_address, chunk_size=args.chunk_size, checkpoint=checkpoint if "reforce" in controllers else None)
+                            ray_address=args.ray_address, chunk_size=args.chunk_size,
+                            checkpoint=checkpoint if "reforce" in controllers else None)
         started = time.perf_counter()
         results = evaluate(config, progress=False)
         return (time.perf_counter() - started, len(results["dataset"]["evaluated_episodes"]),
