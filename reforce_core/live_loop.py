@@ -22,8 +22,7 @@ import numpy as np
 
 from reforce_core.controllers.base import Controller, Observation, Reference
 from reforce_core.hand import HandSpec
-
-DEFAULT_MAX_STEP_RAD = 0.088
+from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 
 @dataclass(frozen=True)
