@@ -8,7 +8,6 @@ with a small pull toward it; an optional first-order low-pass filter smooths the
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,14 +18,12 @@ from reforce_core.retarget.objectives import DexPilotObjective, VectorObjective
 from reforce_core.retarget.robot_keypoints import RobotKeypointModel
 from reforce_core.retarget.solver import BoxLevenbergMarquardt
 
-if TYPE_CHECKING:
-    from reforce_core.retarget.config import RetargetConfig
-
 
 class Retargeter:
     """Stateful retargeter of one hand (warm start, filter, pinch state); not thread-safe."""
 
-    def __init__(self, config: "RetargetConfig", spec: HandSpec):
+    def __init__(self, config, spec: HandSpec):
+        # config: the RetargetConfig that builds this (not imported here: config.py imports this module)
         self.config = config
         self.spec = spec
         self.model = RobotKeypointModel(spec)
@@ -96,7 +93,7 @@ class Retargeter:
         self.set_finger_scaling(robot_length / human_length)
         return self.finger_scaling
 
-    def calibrated_config(self) -> "RetargetConfig":
+    def calibrated_config(self):
         """The config with the finger scaling in use (after ``calibrate_hand_scale``): save it with
         ``to_yaml`` to keep an operator's calibration."""
         return dataclasses.replace(self.config, finger_scaling=tuple(float(v) for v in self._finger_scaling))
