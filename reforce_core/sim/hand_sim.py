@@ -121,7 +121,10 @@ class HandSim:
         if not with_arm:   # a mocap palm; on the arm the palm is a body the arm carries
             self._palm_pos, self._palm_quat = self.data.mocap_pos[self._mocap_id], \
                 self.data.mocap_quat[self._mocap_id]
-        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        # MuJoCo resets the data itself on a bad qpos/qvel/qacc and only says so in these counters;
+        # without them a diverged scene would silently restart from its initial state.
+        self._divergence_warnings = tuple(self.data.warning[w] for w in (
+            mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS))
         self.reset()
 
     # ------------------------------------------------------------- control
@@ -155,7 +158,8 @@ class HandSim:
         self.physics_steps += self._substeps
         # A NaN or an overflow anywhere in the state makes these squared norms non-finite.
         qpos, qvel = self._qpos, self._qvel
-        if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or self._bad_qacc.number > 0:
+        if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or \
+                any(warning.number > 0 for warning in self._divergence_warnings):
             raise SimulationUnstable(f"simulation diverged at t = {self.data.time:.3f} s")
         self._last_reading = self.sensor.measure(self._sensordata[self._touch_index])
 

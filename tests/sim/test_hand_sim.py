@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from reforce_core.sim import HandSim, SimConfig
+from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_core.sim.objects import ObjectParams, sample_object
 from reforce_core.sim.scene import ScenePlacement, contact_attributes
 from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
@@ -128,3 +129,14 @@ def test_a_shared_compiled_model_gives_the_same_rollout(hand_spec):
             assert all(np.array_equal(g, w) for g, w in zip(got, want))
     with pytest.raises(ValueError, match="compile_scene"):
         HandSim(hand_spec, own.obj, own.placement, SimConfig(physics_rate_hz=1000.0), model=model)
+
+
+@pytest.mark.parametrize("field", ["qvel", "qpos"])
+def test_a_state_mujoco_resets_itself_is_reported_as_divergence(hand_spec, field):
+    """MuJoCo silently restores the initial state on a NaN qpos/qvel; the sim must not carry on as if
+    nothing happened (the restarted scene is finite, so only its warning counters tell)."""
+    sim = _sim(hand_spec)
+    sim.step(np.zeros(hand_spec.n_joints))
+    getattr(sim.data, field)[0] = np.nan
+    with pytest.raises(SimulationUnstable, match="diverged"):
+        sim.step(np.zeros(hand_spec.n_joints))
