@@ -27,11 +27,12 @@ rclpy from the Python index only; there, use ``graph_runner`` (same graph, one p
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 PACKAGE = "reforce_ros"
 PTY_LINK = "/tmp/reforce_fsr"   # where human_bag_player_node links its FSR pseudo-terminal in teleop mode
