@@ -57,8 +57,7 @@ DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-ou
 TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
 HUMAN_REFERENCE_LABEL = "F* from the glove FSRs"
 TELEOP_REAL_TIME_FACTOR = 0.5
-TELEOP_PLOT_TITLE = ("teleoperation: human bag -> glove_node, fsr_node (pty), retarget_node -> controller -> "
-                     "sim_driver; fingertip force vs the demonstration's")
+TELEOP_PLOT_TITLE = "teleoperation (human bag -> glove, FSR pty, retarget nodes): force vs the demonstration's"
 
 
 # =================================================================== make-bag
