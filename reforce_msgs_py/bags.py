@@ -5,11 +5,15 @@ No ROS install is needed: messages are built and read with the
 so joint states are mapped by name exactly as on a live topic.
 
 Time: Float32MultiArray has no header, so both topics are timed by their
-record timestamps (ns). ``write_reference_bag`` uses ``round(t * 1e9)`` for
-the record time and also for the JointState header stamp.
+record (log) timestamps (ns). ``write_reference_bag`` records sample t at
+``start_ns + round(t * 1e9)`` and stamps the JointState header with the same
+time, so a tool that aligns by header and one that aligns by log time agree.
+``start_ns`` defaults to the wall clock when the bag is written (a real
+epoch time, as a live recording has), never 1970.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
@@ -67,13 +71,15 @@ class BagMessage(NamedTuple):
 class ReferenceTrack:
     """A reference sampled at the joint-state times.
 
-    ``times_s`` [T] s (record time), ``q_ref`` [T, J] rad in HandSpec joint
+    ``times_s`` [T] s since ``start_ns`` (the record time of the bag's first
+    message, ns since the epoch), ``q_ref`` [T, J] rad in HandSpec joint
     order, ``force_ref`` [T, F] N in finger order.
     """
 
     times_s: np.ndarray
     q_ref: np.ndarray
     force_ref: np.ndarray
+    start_ns: int = 0
 
     def __post_init__(self):
         t = self.times_s
@@ -86,8 +92,8 @@ class ReferenceTrack:
 
     @property
     def times_ns(self) -> np.ndarray:
-        """Record times as int64 nanoseconds (exact for bags read by ``read_reference_bag``)."""
-        return np.round(self.times_s * NS_PER_S).astype(np.int64)
+        """Record times as int64 nanoseconds since the epoch (exact for bags read by ``read_reference_bag``)."""
+        return int(self.start_ns) + np.round(self.times_s * NS_PER_S).astype(np.int64)
 
 
 # ---------------------------------------------------------------- writing
@@ -112,15 +118,23 @@ def seconds_to_ns(times_s) -> np.ndarray:
     return np.round(np.asarray(times_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
 
 
+def default_start_ns() -> int:
+    """The start time of a bag written now: the wall clock, ns since the epoch."""
+    return time.time_ns()
+
+
 def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, storage: str = "mcap",
-                        topics: Topics = DEFAULT_TOPICS) -> Path:
+                        topics: Topics = DEFAULT_TOPICS, start_ns: int | None = None) -> Path:
     """Write a reference track as a new rosbag2 directory at ``path``; return the path.
 
-    ``times_s`` [T] s, >= 0 and strictly increasing at ns resolution;
-    ``q_ref`` [T, J] rad in ``spec.joint_names`` order; ``force_ref`` [T, F] N
-    in finger order. Writes a JointState on ``topics.reference_joint_states``
-    and a Float32MultiArray on ``topics.reference_fingertip_force`` per sample,
-    both recorded at ``round(t * 1e9)`` ns. ``storage``: "mcap" or "sqlite3".
+    ``times_s`` [T] s since ``start_ns``, >= 0 and strictly increasing at ns
+    resolution; ``q_ref`` [T, J] rad in ``spec.joint_names`` order;
+    ``force_ref`` [T, F] N in finger order. Writes a JointState on
+    ``topics.reference_joint_states`` and a Float32MultiArray on
+    ``topics.reference_fingertip_force`` per sample, both recorded at
+    ``start_ns + round(t * 1e9)`` ns, the JointState's header stamped with
+    that time. ``start_ns``: ns since the epoch (default: now, the wall
+    clock). ``storage``: "mcap" or "sqlite3".
     Raises ``FileExistsError`` if ``path`` exists, ``MessageRejected`` for a
     non-finite or wrongly sized sample, ``ValueError`` for bad times. Nothing
     is written unless every sample is valid.
@@ -135,7 +149,10 @@ def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, stor
     times = np.asarray(times_s, dtype=np.float64)
     if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
         raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
-    stamps_ns = seconds_to_ns(times)
+    start_ns = default_start_ns() if start_ns is None else int(start_ns)
+    if start_ns < 0:
+        raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {start_ns}")
+    stamps_ns = start_ns + seconds_to_ns(times)
     if np.any(np.diff(stamps_ns) <= 0):
         raise ValueError("times_s must be strictly increasing (at nanosecond resolution)")
     q_ref = np.asarray(q_ref, dtype=np.float64)
@@ -257,4 +274,6 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
     keep = held >= 0
     if not np.any(keep):
         raise BagError(f"bag {path}: every joint state on {joint_topic} precedes the first force on {force_topic}")
-    return ReferenceTrack(times_s=q_ns[keep] / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]])
+    start_ns = int(min(q_ns[0], f_ns[0]))
+    return ReferenceTrack(times_s=(q_ns[keep] - start_ns) / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]],
+                          start_ns=start_ns)

@@ -50,14 +50,16 @@ DEMO_WALL_CAP_FACTOR = 10.0    # a starved machine may run the graph this much s
 # =================================================================== make-bag
 def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episode_seed: int = DEFAULT_EPISODE_SEED,
              perturbation: str = DEFAULT_PERTURBATION, storage: str = "mcap",
-             spec: HandSpec | None = None) -> tuple[Path, SceneDescription, object]:
+             spec: HandSpec | None = None, start_ns: int | None = None) -> tuple[Path, SceneDescription, object]:
     """Generate episode (``episode_index``, ``episode_seed``), write its reference bag at ``out`` and the scene file.
 
     The reference and the world come from ``evaluation.scenarios.build_scenario`` under the
     perturbation family ``perturbation`` (drawn with ``suite_perturbation``): q*, F* are the
     future-window mean of up to 16 frames of the demonstration's q_cmd and measured force,
     with the perturbation applied (e.g. ``joint_offset``: a kinematic retargeting error on q*).
-    Returns (bag path, scene, episode record). Refuses an existing ``out``.
+    The bag starts at ``start_ns`` (ns since the epoch; default: now), and every JointState
+    header stamp equals its record time. Returns (bag path, scene, episode record). Refuses an
+    existing ``out``.
     """
     from reforce_core.data.generator import GeneratorConfig, generate_episode
     from reforce_core.evaluation.scenarios import build_scenario, suite_perturbation
@@ -75,7 +77,7 @@ def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episod
     scenario = build_scenario(record, drawn, config.sim_config, spec, horizon_frames=REFERENCE_HORIZON_FRAMES,
                               metric_force="measured", seed=episode_seed)
     times = np.arange(scenario.n_steps) / scenario.control_rate_hz
-    write_reference_bag(out, times, scenario.q_ref, scenario.force_ref, spec, storage=storage)
+    write_reference_bag(out, times, scenario.q_ref, scenario.force_ref, spec, storage=storage, start_ns=start_ns)
     source = {"generator": "reforce_core.data.generator", "generator_config": "GeneratorConfig()",
               "episode_index": int(episode_index), "base_seed": int(episode_seed), "split": record.split,
               "perturbation": drawn.to_dict(),
@@ -92,7 +94,7 @@ def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episod
 
 def _make_bag_command(args) -> int:
     out, scene, record = make_bag(args.out, args.episode_index, args.episode_seed, args.perturbation,
-                                  args.storage)
+                                  args.storage, start_ns=args.start_ns)
     touched = np.max(record.force_true, axis=0) > 0.1
     fingers = [n for n, t in zip(load_hand_spec().finger_names, touched) if t]
     size_kb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1024
@@ -254,6 +256,8 @@ def register(sub) -> None:
                    help="perturbation of evaluation.scenarios applied to the reference / world "
                         f"(default {DEFAULT_PERTURBATION}; joint_offset = a kinematic retargeting error on q*)")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="rosbag2 storage (default mcap)")
+    p.add_argument("--start-ns", type=int, default=None,
+                   help="record time of the first sample, ns since the epoch (default: now)")
     p.set_defaults(func=_make_bag_command)
 
     d = sub.add_parser("demo", help="run the ROS 2 graph with reforce, replay and admittance; print E_F and plot",

@@ -10,13 +10,13 @@ rosbag2_bagfile_information:
     message_count: 454
     path: cylinder_nominal_sqlite3.db3
     starting_time:
-      nanoseconds_since_epoch: 0
+      nanoseconds_since_epoch: 1765886400000000000
   message_count: 454
   relative_file_paths:
   - cylinder_nominal_sqlite3.db3
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 1765886400000000000
   storage_identifier: sqlite3
   topics_with_message_count:
   - message_count: 227

@@ -10,13 +10,13 @@ rosbag2_bagfile_information:
     message_count: 454
     path: cylinder_offset.mcap
     starting_time:
-      nanoseconds_since_epoch: 0
+      nanoseconds_since_epoch: 1765886400000000000
   message_count: 454
   relative_file_paths:
   - cylinder_offset.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 1765886400000000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 227

@@ -2,6 +2,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 from reforce_msgs_py.validation import FORCE_DIM_LABEL
 
 STORAGES = ["mcap", "sqlite3"]
+START_NS = 1_765_886_400_123_456_789   # 2025-12-16 12:00:00.123456789 UTC: a real epoch time
 JOINT_TOPIC = DEFAULT_TOPICS.reference_joint_states
 FORCE_TOPIC = DEFAULT_TOPICS.reference_fingertip_force
 
@@ -72,12 +74,13 @@ JS, FA = "sensor_msgs/msg/JointState", "std_msgs/msg/Float32MultiArray"
 @pytest.mark.parametrize("storage", STORAGES)
 def test_round_trip_exact(tmp_path, spec, rng, storage):
     times, q, f = sample_track(spec, rng)
-    path = write_reference_bag(tmp_path / "ref", times, q, f, spec, storage=storage)
+    path = write_reference_bag(tmp_path / "ref", times, q, f, spec, storage=storage, start_ns=START_NS)
     track = read_reference_bag(path, spec)
-    expected_ns = seconds_to_ns(times)
+    expected_ns = START_NS + seconds_to_ns(times)
     np.testing.assert_array_equal(track.times_ns, expected_ns)
-    np.testing.assert_array_equal(track.times_s, expected_ns / 1e9)
-    np.testing.assert_allclose(track.times_s, times, rtol=0, atol=1e-12)
+    assert track.start_ns == expected_ns[0]
+    np.testing.assert_array_equal(track.times_s, (expected_ns - expected_ns[0]) / 1e9)
+    np.testing.assert_allclose(track.times_s, times - times[0], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(track.q_ref, q)
     np.testing.assert_array_equal(track.force_ref, f)
     assert track.q_ref.shape == (len(times), spec.n_joints)
@@ -88,8 +91,8 @@ def test_round_trip_exact(tmp_path, spec, rng, storage):
 def test_record_and_header_times_are_exact(tmp_path, spec, rng, storage):
     times = np.array([0.0, 0.001, 1.000000001, 7.25, 3600.5])
     _, q, f = sample_track(spec, rng, n=len(times))
-    path = write_reference_bag(tmp_path / "ref", times, q, f, spec, storage=storage)
-    expected = [0, 1_000_000, 1_000_000_001, 7_250_000_000, 3_600_500_000_000]
+    path = write_reference_bag(tmp_path / "ref", times, q, f, spec, storage=storage, start_ns=START_NS)
+    expected = [START_NS + ns for ns in (0, 1_000_000, 1_000_000_001, 7_250_000_000, 3_600_500_000_000)]
     messages = list(iter_bag_messages(path, [JOINT_TOPIC, FORCE_TOPIC]))
     assert all(isinstance(m, BagMessage) for m in messages)
     for topic in (JOINT_TOPIC, FORCE_TOPIC):
@@ -97,6 +100,28 @@ def test_record_and_header_times_are_exact(tmp_path, spec, rng, storage):
     headers = [m.msg.header.stamp.sec * 10**9 + m.msg.header.stamp.nanosec for m in messages if m.topic == JOINT_TOPIC]
     assert headers == expected
     assert bag_topics(path) == {JOINT_TOPIC: JS, FORCE_TOPIC: FA}
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_default_start_is_the_wall_clock_and_headers_agree_with_log_time(tmp_path, spec, rng, storage):
+    times, q, f = sample_track(spec, rng, n=5, t0=0.0)
+    before = time.time_ns()
+    path = write_reference_bag(tmp_path / "ref", times, q, f, spec, storage=storage)
+    after = time.time_ns()
+    messages = list(iter_bag_messages(path, [JOINT_TOPIC]))
+    first = messages[0].timestamp_ns
+    assert before <= first <= after
+    for m in messages:
+        assert m.msg.header.stamp.sec * 10**9 + m.msg.header.stamp.nanosec == m.timestamp_ns
+    with Reader(path) as reader:
+        assert reader.start_time == first
+
+
+def test_write_refuses_a_negative_start(tmp_path, spec, rng):
+    times, q, f = sample_track(spec, rng, n=3)
+    with pytest.raises(ValueError, match="start_ns"):
+        write_reference_bag(tmp_path / "ref", times, q, f, spec, start_ns=-1)
+    assert not (tmp_path / "ref").exists()
 
 
 def test_custom_topics(tmp_path, spec, rng):
