@@ -26,6 +26,7 @@ NODES = [
     "admittance_node",
     "reference_player_node",
     "graph_runner",
+    "recorder_node",
 ]
 
 setup(

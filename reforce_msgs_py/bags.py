@@ -24,6 +24,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from reforce_core.hand.spec import HandSpec
+from reforce_msgs_py import topics as topic_names
 from reforce_msgs_py.errors import BagError, MessageRejected
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 from reforce_msgs_py.validation import (
@@ -56,6 +57,47 @@ SENSOR_OFFERED_QOS = Qos(
     avoid_ros_namespace_conventions=False,
 )
 """QoS recorded for reference topics, so ``ros2 bag play`` replays them as ``qos.sensor_qos()`` publishes."""
+# Mirrors qos.command_publisher_qos(): reliable, keep last 1 (a test checks they agree).
+COMMAND_OFFERED_QOS = Qos(
+    history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+    durability=QosDurability.VOLATILE, deadline=_ZERO, lifespan=_ZERO,
+    liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_ZERO,
+    avoid_ros_namespace_conventions=False,
+)
+"""QoS recorded for command topics, so ``ros2 bag play`` replays them as ``qos.command_publisher_qos()``."""
+
+POSE_ARRAY_TYPE = "geometry_msgs/msg/PoseArray"
+POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
+INT_ARRAY_TYPE = "std_msgs/msg/Int32MultiArray"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+TOPIC_TYPES: dict[str, str] = {
+    topic_names.GLOVE_SKELETON: POSE_ARRAY_TYPE,
+    topic_names.HUMAN_HAND_KEYPOINTS: POSE_ARRAY_TYPE,
+    topic_names.HUMAN_WRIST_POSE: POSE_STAMPED_TYPE,
+    topic_names.HUMAN_FSR_COUNTS: INT_ARRAY_TYPE,
+    topic_names.HUMAN_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.REFERENCE_JOINT_STATES: JOINT_STATE_TYPE,
+    topic_names.REFERENCE_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.XHAND_JOINT_STATES: JOINT_STATE_TYPE,
+    topic_names.XHAND_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.XHAND_JOINT_COMMAND: JOINT_STATE_TYPE,
+    topic_names.XARM_WRIST_TARGET: POSE_STAMPED_TYPE,
+    topic_names.CLOCK: CLOCK_TYPE,
+}
+"""Message type of every default topic of the wire contract."""
+
+COMMAND_TOPICS = (topic_names.XHAND_JOINT_COMMAND, topic_names.XARM_WRIST_TARGET)
+"""Topics published with the command profile (reliable, keep last 1); every other one is a sensor stream."""
+
+RECORD_TOPICS: tuple[str, ...] = (
+    topic_names.GLOVE_SKELETON, topic_names.HUMAN_HAND_KEYPOINTS, topic_names.HUMAN_WRIST_POSE,
+    topic_names.HUMAN_FSR_COUNTS, topic_names.HUMAN_FINGERTIP_FORCE,
+    topic_names.REFERENCE_JOINT_STATES, topic_names.REFERENCE_FINGERTIP_FORCE,
+    topic_names.XHAND_JOINT_STATES, topic_names.XHAND_FINGERTIP_FORCE, topic_names.XHAND_JOINT_COMMAND,
+    topic_names.XARM_WRIST_TARGET,
+)
+"""What ``reforce record`` records by default: the human, reference, robot and command topics."""
 
 
 class BagMessage(NamedTuple):
@@ -176,6 +218,102 @@ def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, stor
             writer.write(joints, ns, TYPESTORE.serialize_cdr(joint_msg, JOINT_STATE_TYPE))
             writer.write(forces, ns, TYPESTORE.serialize_cdr(force_msg, FORCE_ARRAY_TYPE))
     return path
+
+
+# ------------------------------------------------------- streaming writer
+def offered_qos_for(topic: str) -> Qos:
+    """The QoS the contract's publisher of ``topic`` offers (command profile or sensor profile)."""
+    return COMMAND_OFFERED_QOS if topic in COMMAND_TOPICS else SENSOR_OFFERED_QOS
+
+
+def parse_topic_spec(text: str) -> tuple[str, str]:
+    """``"/name"`` (a contract topic: its type is known) or ``"/name:pkg/msg/Type"`` -> (topic, msgtype)."""
+    name, _, msgtype = text.partition(":")
+    name = name.strip()
+    msgtype = msgtype.strip() or TOPIC_TYPES.get(name, "")
+    if not msgtype:
+        raise ValueError(f"topic {name!r} is not in the wire contract; give its type as {name}:pkg/msg/Type")
+    if msgtype not in TYPESTORE.types:
+        raise ValueError(f"topic {name}: unknown message type {msgtype!r} (not a ROS 2 Jazzy type)")
+    return name, msgtype
+
+
+class BagRecorder:
+    """A rosbag2 bag written message by message (``reforce record``, offline translation).
+
+    ``topics``: {topic: message type}. Each message is written at its log
+    time (ns since the epoch) as CDR bytes (``write_raw``, e.g. from an rclpy
+    raw subscription) or as a rosbags message (``write_message``). The bag is
+    a rosbag2 version 9 directory (Jazzy's ``ros2 bag info`` / ``play`` read
+    it; metadata.yaml is written on ``close``). Per topic it counts messages
+    and keeps the first and last log time. Refuses an existing ``path``.
+    """
+
+    def __init__(self, path, topics: dict[str, str], *, storage: str = "mcap",
+                 offered_qos: dict[str, Qos] | None = None):
+        self.path = Path(path)
+        if storage not in STORAGES:
+            raise ValueError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists; rosbag2 bags are written to a new directory")
+        if not topics:
+            raise ValueError("a bag needs at least one topic")
+        for topic, msgtype in topics.items():
+            if msgtype not in TYPESTORE.types:
+                raise ValueError(f"topic {topic}: unknown message type {msgtype!r}")
+        self.storage = storage
+        self.topics = dict(topics)
+        self.counts = {topic: 0 for topic in topics}
+        self.first_ns: dict[str, int] = {}
+        self.last_ns: dict[str, int] = {}
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        qos = offered_qos or {}
+        self._connections = {
+            topic: self._writer.add_connection(topic, msgtype, typestore=TYPESTORE,
+                                               offered_qos_profiles=[qos.get(topic, offered_qos_for(topic))])
+            for topic, msgtype in topics.items()}
+        self.closed = False
+
+    def write_raw(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """Write CDR-serialized ``data`` on ``topic`` at ``timestamp_ns`` (ns since the epoch)."""
+        if self.closed:
+            raise ValueError(f"bag {self.path} is closed")
+        timestamp_ns = int(timestamp_ns)
+        self._writer.write(self._connections[topic], timestamp_ns, data)
+        self.counts[topic] += 1
+        self.first_ns.setdefault(topic, timestamp_ns)
+        self.last_ns[topic] = timestamp_ns
+
+    def write_message(self, topic: str, timestamp_ns: int, msg) -> None:
+        """Serialize a rosbags message of the topic's type and write it."""
+        self.write_raw(topic, timestamp_ns, TYPESTORE.serialize_cdr(msg, self.topics[topic]))
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def close(self) -> None:
+        """Finish the bag (mcap footer or sqlite3 commit, then metadata.yaml); idempotent."""
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+    def __enter__(self) -> "BagRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def joint_state_message(q: np.ndarray, spec: HandSpec, stamp_ns: int):
+    """A rosbags JointState of ``q`` [J] rad in ``spec.joint_names`` order, header stamped ``stamp_ns``."""
+    return _joint_state(check_joint_vector(q, spec, "position"), spec, stamp_ns)
+
+
+def force_message(f: np.ndarray, spec: HandSpec):
+    """A rosbags Float32MultiArray of fingertip forces ``f`` [F] N in finger order."""
+    return _force_array(check_force_vector(f, spec), spec)
 
 
 # ---------------------------------------------------------------- reading

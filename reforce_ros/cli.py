@@ -1,11 +1,11 @@
-"""The installed ``reforce`` command: the core subcommands plus the ROS-level ones (make-bag, demo)."""
+"""The installed ``reforce`` command: the core subcommands plus the ROS-level ones (make-bag, demo, record, bag2dataset, translate)."""
 from __future__ import annotations
 
 import sys
 
 from reforce_core.cli import main as core_main
 
-ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo",)
+ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo", "reforce_ros.bag_commands")
 
 
 def main(argv: list[str] | None = None) -> int:
