@@ -23,6 +23,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from reforce_core.bags.align import TopicStream
 from reforce_core.hand.spec import HandSpec
 from reforce_msgs_py import topics as topic_names
 from reforce_msgs_py.errors import BagError, MessageRejected
@@ -415,3 +416,163 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
     start_ns = int(min(q_ns[0], f_ns[0]))
     return ReferenceTrack(times_s=(q_ns[keep] - start_ns) / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]],
                           start_ns=start_ns)
+
+
+# ------------------------------------------------------- robot bags (q, F, q_cmd, reference)
+ROBOT_ROLES: dict[str, tuple[str, str]] = {
+    "q_obs": ("xhand_joint_states", JOINT_STATE_TYPE),
+    "force": ("xhand_fingertip_force", FORCE_ARRAY_TYPE),
+    "q_cmd": ("xhand_joint_command", JOINT_STATE_TYPE),
+    "q_ref": ("reference_joint_states", JOINT_STATE_TYPE),
+    "force_ref": ("reference_fingertip_force", FORCE_ARRAY_TYPE),
+}
+"""Role -> (``Topics`` field, message type) of the streams a robot bag holds."""
+REQUIRED_ROBOT_ROLES = ("q_obs", "force", "q_cmd")
+HAND_MISMATCH_REASONS = frozenset({"unknown_joint", "missing_joint", "duplicate_joint", "wrong_size"})
+"""Rejections that mean another hand (joint names, finger count): fatal for a whole bag, not a drop."""
+
+
+def write_robot_bag(path, times_s, q_obs, q_cmd, force, spec: HandSpec, *, q_ref=None, force_ref=None,
+                    storage: str = "mcap", topics: Topics = DEFAULT_TOPICS, start_ns: int | None = None,
+                    command_delay_s: float = 0.002) -> Path:
+    """Write a robot run as a new rosbag2 bag: per step k at ``start_ns + round(t_k * 1e9)`` the measured
+    joints ``q_obs`` [T, J] rad (JointState stamped t_k), forces ``force`` [T, F] N and, when given, the
+    reference ``q_ref`` / ``force_ref``; the command ``q_cmd`` [T, J] rad ``command_delay_s`` later
+    (the controller's answer to that reading, stamped with its own time). Header stamps equal log times.
+    """
+    path = Path(path)
+    times = np.asarray(times_s, dtype=np.float64)
+    if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
+        raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
+    start_ns = default_start_ns() if start_ns is None else int(start_ns)
+    if start_ns < 0:
+        raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {start_ns}")
+    stamps = start_ns + seconds_to_ns(times)
+    delay_ns = int(round(command_delay_s * NS_PER_S))
+    if np.any(np.diff(stamps) <= delay_ns) or delay_ns < 0:
+        raise ValueError("times_s must increase by more than command_delay_s at every step")
+    arrays = {"q_obs": q_obs, "q_cmd": q_cmd, "force": force, "q_ref": q_ref, "force_ref": force_ref}
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if v is not None}
+    for label, arr in arrays.items():
+        if arr.ndim != 2 or arr.shape[0] != len(times):
+            raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
+    names = {role: getattr(topics, ROBOT_ROLES[role][0]) for role in arrays}
+    with BagRecorder(path, {names[role]: ROBOT_ROLES[role][1] for role in arrays}, storage=storage) as bag:
+        for k, ns in enumerate(stamps.tolist()):
+            for role in ("q_obs", "force", "q_ref", "force_ref"):
+                if role not in arrays:
+                    continue
+                if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+                    bag.write_message(names[role], ns, joint_state_message(arrays[role][k], spec, ns))
+                else:
+                    bag.write_message(names[role], ns, force_message(arrays[role][k], spec))
+            command_ns = ns + delay_ns
+            bag.write_message(names["q_cmd"], command_ns, joint_state_message(arrays["q_cmd"][k], spec, command_ns))
+    return path
+
+
+def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
+                       roles: Iterable[str] = tuple(ROBOT_ROLES), required: Iterable[str] = REQUIRED_ROBOT_ROLES,
+                       marker_topic: str | None = None) -> tuple[dict[str, TopicStream], np.ndarray | None]:
+    """Read a robot bag's streams (role -> ``reforce_core.bags.align.TopicStream``) and, with ``marker_topic``, its markers' log times.
+
+    Joint states are mapped by name and timed by their header stamps (log time when a bag's stamps
+    are zero); forces by log time (Float32MultiArray has no header). A message that breaks the
+    contract is dropped and counted, except one of another hand (joint names, finger count).
+    Raises ``BagError`` with one line naming the bag and topic for: a missing or unreadable
+    (truncated, corrupt) bag, an empty bag, a required topic that is missing or empty, a topic of
+    the wrong or an unknown message type, joint names or sizes of another hand.
+    """
+    path = Path(path)
+    _check_path(path)
+    roles = tuple(roles)
+    required = tuple(required)
+    wanted = {getattr(topics, ROBOT_ROLES[role][0]): role for role in roles}
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as err:
+        raise BagError(f"cannot open bag {path} (corrupt or truncated?): {type(err).__name__}: {err}") from err
+    rows: dict[str, list] = {role: [] for role in wanted.values()}
+    stamps: dict[str, list] = {role: [] for role in wanted.values()}
+    logs: dict[str, list] = {role: [] for role in wanted.values()}
+    dropped: dict[str, dict] = {role: {} for role in wanted.values()}
+    markers: list[int] = []
+    current = "the bag"
+    try:
+        if reader.message_count == 0:
+            raise BagError(f"bag {path} is empty (no messages)")
+        found = {c.topic: c.msgtype for c in reader.connections}
+        for topic, role in wanted.items():
+            expected = ROBOT_ROLES[role][1]
+            if topic not in found:
+                if role in required:
+                    raise BagError(f"bag {path} lacks the required topic {topic} ({role}); it has: "
+                                   f"{', '.join(sorted(found)) or 'none'}")
+                continue
+            if found[topic] not in TYPESTORE.types:
+                raise BagError(f"bag {path}: {topic} has the unknown message type {found[topic]}")
+            if found[topic] != expected:
+                raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {expected}")
+        if marker_topic is not None and marker_topic not in found:
+            raise BagError(f"bag {path} lacks the marker topic {marker_topic}; it has: {', '.join(sorted(found))}")
+        connections = [c for c in reader.connections if c.topic in wanted or c.topic == marker_topic]
+        deserialize = TYPESTORE.deserialize_cdr
+        for connection, timestamp, raw in reader.messages(connections=connections):
+            topic = connection.topic
+            current = topic
+            if topic == marker_topic:
+                markers.append(int(timestamp))
+                if topic not in wanted:
+                    continue
+            role = wanted[topic]
+            msg = deserialize(raw, connection.msgtype)
+            try:
+                if connection.msgtype == JOINT_STATE_TYPE:
+                    value = joint_state_to_array(msg, spec)
+                    stamps[role].append(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
+                else:
+                    value = force_msg_to_array(msg, spec)
+            except MessageRejected as err:
+                if err.reason in HAND_MISMATCH_REASONS:
+                    raise BagError(f"bag {path}: {topic} message {len(rows[role])}: another hand than "
+                                   f"{spec.name}: {err}", reason=err.reason) from err
+                dropped[role][err.reason] = dropped[role].get(err.reason, 0) + 1
+                if connection.msgtype == JOINT_STATE_TYPE:
+                    stamps[role].pop()
+                continue
+            rows[role].append(value)
+            logs[role].append(int(timestamp))
+    except BagError:
+        raise
+    except Exception as err:   # truncated chunks, sqlite3 errors, CDR that does not decode
+        raise BagError(f"bag {path}: cannot read {current} (corrupt or truncated?): {type(err).__name__}: "
+                       f"{err}") from err
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+    out: dict[str, TopicStream] = {}
+    topic_of = {role: topic for topic, role in wanted.items()}
+    for role in wanted.values():
+        topic = topic_of[role]
+        if not rows[role] and topic not in found:
+            continue
+        count = len(rows[role]) + sum(dropped[role].values())
+        if not rows[role] and role in required:
+            raise BagError(f"bag {path} has no usable messages on {topic} ({count} messages, "
+                           f"{sum(dropped[role].values())} dropped)")
+        width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+        values = np.stack(rows[role]) if rows[role] else np.zeros((0, width))
+        log_ns = np.asarray(logs[role], dtype=np.int64)
+        source = "log"
+        times = log_ns
+        if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+            header = np.asarray(stamps[role], dtype=np.int64)
+            if header.size and np.all(header > 0):
+                times, source = header, "header"
+            else:
+                source = "log (header stamps are zero)"
+        out[role] = TopicStream(topic, times, values, source, dropped[role], count)
+    return out, (np.asarray(markers, dtype=np.int64) if marker_topic is not None else None)

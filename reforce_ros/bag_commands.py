@@ -24,6 +24,60 @@ def _record_command(args) -> int:
     return recorder_main(["reforce-record", *ros_args])
 
 
+def expand_bags(paths) -> list:
+    """Bag directories named, or found one level inside a named folder that is not a bag itself."""
+    from pathlib import Path
+
+    bags = []
+    for path in map(Path, paths):
+        if path.is_dir() and not (path / "metadata.yaml").exists():
+            inner = sorted(p for p in path.iterdir() if (p / "metadata.yaml").exists())
+            if not inner:
+                raise ValueError(f"{path} is neither a bag nor a folder of bags (no metadata.yaml)")
+            bags.extend(inner)
+        else:
+            bags.append(path)
+    return bags
+
+
+def parse_max_ages(items) -> dict:
+    """["q_obs=0.05", "force=0.1"] -> {role: s}."""
+    ages = {}
+    for item in items or ():
+        role, _, value = item.partition("=")
+        try:
+            ages[role.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--max-age wants ROLE=SECONDS (roles q_obs, force, q_cmd), got {item!r}") from None
+    return ages
+
+
+def format_report(report: dict) -> str:
+    lines = []
+    for bag, row in report.items():
+        lines.append(f"{bag}: {row['episodes']} episode(s), {row['steps']} control steps")
+        for topic, t in row["topics"].items():
+            rate = f"{t['rate_hz']:.1f} Hz" if t["rate_hz"] else "-"
+            lines.append(f"  {topic:<28s} {t['messages']:>7d} msgs  {rate:>9s}  gaps {t['gaps']:>3d} "
+                         f"(longest {t['max_interval_s'] * 1e3:.1f} ms)  dropped {t['dropped']}  [{t['time_source']}]")
+    return "\n".join(lines)
+
+
+def _bag2dataset_command(args) -> int:
+    from reforce_core.bags.dataset import BagDatasetConfig
+    from reforce_ros.bag_pipeline import bags_to_dataset
+
+    config = BagDatasetConfig(control_rate_hz=args.rate, max_age_s=parse_max_ages(args.max_age),
+                              marker_topic=args.marker_topic, split_seed=args.split_seed)
+    reader, report = bags_to_dataset(expand_bags(args.bags), args.out, config, progress=not args.quiet)
+    print(format_report(report))
+    summary = reader.summary()
+    splits = ", ".join(f"{s} {v['episodes']}" for s, v in summary["splits"].items())
+    print(f"wrote {args.out}: {summary['episodes']} episodes, {summary['frames']} frames ({splits}) at "
+          f"{config.control_rate_hz:g} Hz")
+    return 0
+
+
 def register(sub) -> None:
     from reforce_msgs_py.bags import RECORD_TOPICS, STORAGES
 
@@ -38,6 +92,24 @@ def register(sub) -> None:
                         + " ".join(RECORD_TOPICS))
     r.add_argument("--use-sim-time", action="store_true", help="log times from /clock (simulation time)")
     r.set_defaults(func=_record_command)
+
+    b = sub.add_parser("bag2dataset", help="robot bags -> a dataset that reforce train reads (gen-data format)",
+                       description="Align /xhand/joint_states (q), /xhand/fingertip_force (F) and "
+                                   "/xhand/joint_command (q_cmd) onto the control clock by as-of sampling (a "
+                                   "maximum age per stream, never a future value), one bag per episode or cut "
+                                   "by a marker topic, splits fixed by seed; prints per-topic rate, gaps and "
+                                   "drops. The output is written atomically and replaces a dataset there.")
+    b.add_argument("bags", nargs="+", help="bag directories, or folders holding bag directories")
+    b.add_argument("--out", required=True, help="dataset folder to write")
+    b.add_argument("--rate", type=float, default=100.0, help="control clock rate, Hz (default 100)")
+    b.add_argument("--max-age", nargs="*", default=None, metavar="ROLE=S",
+                   help="maximum age of an aligned value per stream, s (roles q_obs, force, q_cmd; default 0.05)")
+    b.add_argument("--marker-topic", default=None,
+                   help="cut bags into episodes at each message of this topic (default: one bag, one episode)")
+    b.add_argument("--split-seed", type=int, default=0, help="seed of the train/val/test split (default 0)")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=_bag2dataset_command)
+
 
 
 
