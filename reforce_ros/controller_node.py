@@ -32,19 +32,8 @@ from reforce_core.live_loop import DEFAULT_MAX_STEP_RAD, LiveLoop, LiveLoopConfi
 from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array, joint_state_to_array
 from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.common import (
-    InputGate,
-    TickStats,
-    declare,
-    declare_hand,
-    drop_summary,
-    force_caps,
-    main_guard,
-    now_s,
-    report_logger,
-    resolved,
-    run_nodes,
-)
+from reforce_ros.common import (InputGate, TickStats, declare, declare_hand, drop_summary, force_caps, now_s,
+                                report_logger, resolved, main_guard, run_nodes)
 
 NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
 """Default node name per controller (the key of its section in a parameter YAML)."""

@@ -100,8 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 def make_graph(opts) -> list[Node]:
     """The nodes for ``opts`` (parsed ``build_parser`` options), with their parameter overrides."""
     from reforce_core.sim.scene_file import SCENE_FILE
-    from reforce_ros.controller_node import ControllerNode
     from reforce_ros.demo import default_bag
+    from reforce_ros.controller_node import ControllerNode
     from reforce_ros.sim_driver_node import SimDriverNode
 
     bag = Path(opts.bag) if opts.bag else default_bag()

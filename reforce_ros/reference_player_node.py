@@ -23,19 +23,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 from std_srvs.srv import Trigger
 
+from reforce_ros.demo import default_bag
 from reforce_msgs_py.bags import iter_bag_messages
-from reforce_msgs_py.conversions import (
-    array_to_joint_state,
-    force_array_to_msg,
-    force_msg_to_array,
-    joint_state_to_array,
-)
+from reforce_msgs_py.conversions import (array_to_joint_state, force_array_to_msg, force_msg_to_array,
+                                         joint_state_to_array)
 from reforce_msgs_py.drops import DropCounter
 from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import declare, declare_hand, main_guard, report_logger, run_nodes
-from reforce_ros.demo import default_bag
 
 NODE_NAME = "reference_player"
 JOINTS, FORCE = 0, 1

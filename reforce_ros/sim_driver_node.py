@@ -31,21 +31,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
-from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_core.sim.scene_file import SceneDescription, load_scene, scene_for_family
+from reforce_core.sim.hand_sim import SimulationUnstable
 from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array, ns_to_time
 from reforce_msgs_py.qos import clock_publisher_qos, command_subscription_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.common import (
-    InputGate,
-    TickStats,
-    declare,
-    declare_hand,
-    main_guard,
-    report_logger,
-    resolved,
-    run_nodes,
-)
+from reforce_ros.common import (InputGate, TickStats, declare, declare_hand, main_guard, report_logger, resolved,
+                                run_nodes)
 
 NODE_NAME = "sim_driver"
 WRONG_FRAME = "wrong_frame"
