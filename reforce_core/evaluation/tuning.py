@@ -29,8 +29,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from reforce_core.controllers.admittance_rule import AdmittanceGains
+from reforce_core.data.splits import check_split_name
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+from reforce_core.parallel import ParallelConfig
 
 SEARCH_SPACE = {
     "k_p": (0.2, 5.0),
@@ -54,10 +58,9 @@ class TuningConfig:
     workers: int = 1
     backend: str = "process"
     over_force_penalty_n: float = 0.5
+    ray_address: str | None = None
 
     def __post_init__(self):
-        from reforce_core.data.splits import check_split_name
-
         check_split_name(self.split)
         if self.split == "test":
             raise ValueError("admittance gains are tuned on validation (or train) episodes, never on 'test'")
@@ -65,6 +68,7 @@ class TuningConfig:
             raise ValueError("trials must be ≥ 0 and episodes ≥ 1")
         if self.over_force_penalty_n < 0:
             raise ValueError("over_force_penalty_n must be ≥ 0")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
 
 
 def sample_gains(rng: np.random.Generator, base: AdmittanceGains = AdmittanceGains()) -> AdmittanceGains:
@@ -84,10 +88,6 @@ def objective(summary: dict, over_force_penalty_n: float) -> float:
 
 def tune_admittance(config: TuningConfig, progress: bool = True) -> dict:
     """Random search; returns {"gains", "best", "trials", "config", "episodes"}."""
-    from tqdm import tqdm
-
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-
     rng = np.random.default_rng([config.seed, 31])
     candidates = [AdmittanceGains()] + [sample_gains(rng) for _ in range(config.trials)]
     trials = []
@@ -95,7 +95,7 @@ def tune_admittance(config: TuningConfig, progress: bool = True) -> dict:
         results = evaluate(EvalConfig(data=config.data, controllers=("admittance",), split=config.split,
                                       episodes=config.episodes, suite=config.suite, seed=config.seed,
                                       admittance_gains=gains.to_dict(), workers=config.workers,
-                                      backend=config.backend), progress=False)
+                                      backend=config.backend, ray_address=config.ray_address), progress=False)
         summary = results["controllers"]["admittance"]
         trials.append({"trial": k, "gains": gains.to_dict(), "objective": objective(summary, config.over_force_penalty_n),
                        "e_f_n": summary["e_f_n"],
