@@ -78,6 +78,34 @@ def _bag2dataset_command(args) -> int:
     return 0
 
 
+def _translate_command(args) -> int:
+    from pathlib import Path
+
+    from reforce_core.controllers.registry import check_controller_name
+    from reforce_core.parallel import parallel_config_from_args
+    from reforce_ros.bag_pipeline import translate_bag, translate_bags
+
+    check_controller_name(args.controller)
+    options = dict(scene=args.scene, checkpoint=args.checkpoint, admittance_gains=args.admittance_gains,
+                   metric_force=args.metric_force, storage=args.storage)
+    single = len(args.bags) == 1 and (Path(args.bags[0]) / "metadata.yaml").exists()
+    if single:
+        result = translate_bag(args.bags[0], args.out, args.controller, **options)
+        rows = [result]
+    else:
+        summary = translate_bags(expand_bags(args.bags), args.out, args.controller, parallel_config_from_args(args),
+                                 progress=not args.quiet, **options)
+        rows = summary["bags"]
+    for r in rows:
+        m = r["metrics"]
+        state = f"sim failed at step {m['failed_at_step']}: {m['failure_reason']}" if m["failed"] else \
+            f"E_F {m['e_f']:.4f} N, max F {m['max_force_n']:.2f} N, held {m['held']}, success {m['success']}"
+        print(f"{r['source_bag']} -> {r['robot_bag']} ({args.controller}, {r['steps']} steps): {state}")
+    if not single:
+        print(f"mean E_F over {len(rows)} bags: {summary['e_f_n']:.4f} N; wrote {Path(args.out) / 'translation_summary.json'}")
+    return 0
+
+
 def register(sub) -> None:
     from reforce_msgs_py.bags import RECORD_TOPICS, STORAGES
 
@@ -109,6 +137,27 @@ def register(sub) -> None:
     b.add_argument("--split-seed", type=int, default=0, help="seed of the train/val/test split (default 0)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_bag2dataset_command)
+
+    from reforce_core.controllers.registry import CONTROLLER_NAMES
+    from reforce_core.parallel import add_parallel_arguments
+
+    t = sub.add_parser("translate", help="offline translation: a reference bag executed closed loop in MuJoCo",
+                       description="Run the reference (q*, F*) of a bag closed loop in MuJoCo with the chosen "
+                                   "controller against the scene stored with the bag; write a robot bag (q, F, "
+                                   "q_cmd, the reference, real stamps) and print E_F and the paper's metrics. "
+                                   "A folder of bags runs one bag per task (--backend process|ray).")
+    t.add_argument("bags", nargs="+", help="a reference bag, several, or folders of bags")
+    t.add_argument("--out", required=True, help="robot bag (one input bag) or folder of robot bags")
+    t.add_argument("--controller", required=True, help=f"one of {', '.join(CONTROLLER_NAMES)}")
+    t.add_argument("--scene", default=None, help="scene file (default: the bag's scene.json)")
+    t.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
+    t.add_argument("--admittance-gains", default=None, help="admittance gains JSON (default: shipped gains)")
+    t.add_argument("--metric-force", choices=("true", "measured"), default="true",
+                   help="forces E_F compares: contact solver (default, as reforce eval) or sensor readings")
+    t.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="robot bag storage (default mcap)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(t)
+    t.set_defaults(func=_translate_command)
 
 
 

@@ -54,3 +54,114 @@ def bags_to_dataset(bags, out, config: BagDatasetConfig | None = None, spec: Han
         report[str(bag)] = {"episodes": len(found), "steps": sum(e.n_steps for e in found), "topics": rows}
     reader = write_bag_dataset(out, episodes, spec, config, report)
     return reader, report
+
+
+# ===================================================================== translate
+TRANSLATION_FILE = "translation.json"
+
+
+def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
+    """(q* [T, J], F* [T, F]) of a reference track on a control clock at ``rate_hz`` from its first sample
+    (as-of sampling: a recorded reference with jitter lands on the clock the rollout steps)."""
+    from reforce_core.bags.align import TopicStream, align_stream, control_clock
+
+    times = track.times_ns
+    clock = control_clock(int(times[0]), int(times[-1]), rate_hz)
+    q = align_stream(TopicStream("q*", times, track.q_ref), clock, max_age_s)
+    f = align_stream(TopicStream("F*", times, track.force_ref), clock, max_age_s)
+    return clock, q, f
+
+
+def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
+    """Move ``temporary`` to ``out``; an existing ``out`` is replaced only if it holds ``marker``."""
+    import os
+    import shutil
+
+    if out.exists():
+        if not (out / marker).exists():
+            raise FileExistsError(f"{out} exists and is not a translated bag (no {marker}); refusing to replace it")
+        shutil.rmtree(out)
+    os.replace(temporary, out)
+
+
+def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | None = None,
+                  admittance_gains: str | None = None, metric_force: str = "true", storage: str = "mcap",
+                  spec: HandSpec | None = None) -> dict:
+    """Translate one reference bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
+
+    The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
+    (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
+    equal to log times, plus scene.json and translation.json (metrics, controller, source). Written
+    to a temporary folder and renamed into place; a translated bag already at ``out`` is replaced.
+    """
+    import json
+    import shutil
+    import tempfile
+
+    from reforce_core.evaluation.evaluate import EvalConfig, controller_options
+    from reforce_core.evaluation.translate import translate
+    from reforce_core.sim.scene_file import SCENE_FILE, load_scene
+    from reforce_msgs_py.bags import read_reference_bag, write_robot_bag
+
+    spec = spec or load_hand_spec()
+    bag, out = Path(bag), Path(out)
+    scene_path = Path(scene) if scene else bag
+    scene_description = load_scene(scene_path)
+    track = read_reference_bag(bag, spec)
+    clock, q_ref, f_ref = resample_reference(track, scene_description.control_rate_hz)
+    options = controller_options(controller, EvalConfig(data=str(bag), controllers=(controller,),
+                                                        checkpoint=checkpoint, admittance_gains=admittance_gains),
+                                 scene_description.control_rate_hz)
+    scenario, trajectory, outcome = translate(scene_description, q_ref, f_ref, controller, spec, options,
+                                              metric_force)
+    n = trajectory.q_obs.shape[0]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        written = write_robot_bag(temporary / "bag", (clock[:n] - clock[0]) / 1e9, trajectory.q_obs,
+                                  trajectory.q_cmd, trajectory.force, spec, q_ref=q_ref[:n], force_ref=f_ref[:n],
+                                  storage=storage, start_ns=int(clock[0]))
+        scene_description.write(written / SCENE_FILE)
+        result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller,
+                  "metric_force": metric_force, "control_rate_hz": scene_description.control_rate_hz,
+                  "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
+                  "physics_s": trajectory.physics_s, "metrics": outcome.to_dict(),
+                  "checkpoint": options.get("checkpoint"),
+                  "metric": "E_F = mean |F - F_ref| over steps and fingertips (N); F_ref: the scene's "
+                            "demonstration force (force_true for metric_force 'true')"}
+        (written / TRANSLATION_FILE).write_text(json.dumps(result, indent=1) + "\n")
+        _replace_dir(written, out, TRANSLATION_FILE)
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+    return result
+
+
+def _translate_task(task: dict) -> dict:
+    """One bag of ``translate_bags`` (a module-level function: it travels to pool and Ray workers)."""
+    return translate_bag(task["bag"], task["out"], task["controller"], scene=task.get("scene"),
+                         checkpoint=task.get("checkpoint"), admittance_gains=task.get("admittance_gains"),
+                         metric_force=task.get("metric_force", "true"), storage=task.get("storage", "mcap"))
+
+
+def translate_bags(bags, out_dir, controller: str, parallel=None, progress: bool = True, **options) -> dict:
+    """Translate each bag into ``out_dir/<bag name>``, one bag per task on the process pool or Ray
+    (``reforce_core.parallel``); returns the per-bag results and the mean E_F (equal weight per bag)."""
+    import json
+
+    from reforce_core.parallel import ParallelConfig, map_tasks
+
+    bags = [Path(b) for b in bags]
+    names = [b.name for b in bags]
+    if len(set(names)) != len(names):
+        raise ValueError("two bags share a name; their outputs would collide in the output folder")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tasks = [{"bag": str(b), "out": str(out_dir / b.name), "controller": controller, **options} for b in bags]
+    results = map_tasks(_translate_task, tasks, parallel or ParallelConfig(), progress=progress, desc="translate",
+                        unit="bag")
+    done = [r["metrics"]["e_f"] for r in results if not r["metrics"]["failed"]]
+    summary = {"controller": controller, "bags": results,
+               "e_f_n": float(sum(done) / len(done)) if done else float("nan"),
+               "sim_failed": sum(r["metrics"]["failed"] for r in results)}
+    (out_dir / "translation_summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary

@@ -1,0 +1,87 @@
+"""Offline translation: a reference (q*, F*) executed closed loop in MuJoCo against a bag's scene.
+
+The paper's translation of recorded demonstrations into robot trajectories: the scene file that
+travels with a bag (``sim.scene_file``) re-creates the world, the reference drives the chosen
+controller (replay, admittance or ReForce) in ``evaluation.rollout`` exactly as ``reforce eval``
+runs it, and the rollout is scored with the paper's metrics (``evaluation.metrics``). A reference
+bag made by ``reforce make-bag`` from an episode under a perturbation therefore gives the same E_F
+as ``reforce eval`` of that episode, controller and perturbation (to float32 rounding of F* on the
+wire).
+
+Timing: step k is at k / control_rate_hz s after the reference's first sample; the support is
+released at the scene's ``release_support_after_s`` and the palm lifted from then on, as the sim
+driver does.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from reforce_core.controllers.registry import make_controller
+from reforce_core.evaluation.metrics import EpisodeOutcome
+from reforce_core.evaluation.rollout import Trajectory, rollout_batch, score_rollout
+from reforce_core.evaluation.scenarios import Perturbation, Scenario
+from reforce_core.hand.spec import HandSpec
+from reforce_core.sim.scene_file import SceneDescription
+
+
+def scene_timeline(scene: SceneDescription, n_steps: int) -> dict:
+    """The episode's phase times (s), for the hold metric: from its generator plan, else support release
+    to the end of the reference."""
+    plan = (scene.episode_params or {}).get("plan") or {}
+    if "timeline_s" in plan:
+        return dict(plan["timeline_s"])
+    release = scene.release_support_after_s
+    end = (n_steps - 1) / scene.control_rate_hz
+    return {"squeeze_end": end if release is None else float(release), "hold_end": end}
+
+
+def scenario_from_scene(scene: SceneDescription, q_ref: np.ndarray, force_ref: np.ndarray, spec: HandSpec,
+                        metric_force: str = "true") -> Scenario:
+    """A rollout scenario of ``scene`` driven by the reference ``q_ref`` [T, J] rad, ``force_ref`` [T, F] N.
+
+    The metric's F_ref is the scene's demonstration force (contact solver for ``metric_force="true"``,
+    sensor for ``"measured"``), cut or held to T steps; without one E_F is measured against F*."""
+    if metric_force not in ("true", "measured"):
+        raise ValueError(f"metric_force must be 'true' or 'measured', got {metric_force!r}")
+    if scene.hand != spec.name:
+        raise ValueError(f"the scene is for hand {scene.hand!r}, not {spec.name!r}")
+    q_ref = spec.clip(np.asarray(q_ref, dtype=np.float64))
+    force_ref = np.asarray(force_ref, dtype=np.float64)
+    n = q_ref.shape[0]
+    if q_ref.shape != (n, spec.n_joints) or force_ref.shape != (n, spec.n_fingers) or n < 1:
+        raise ValueError(f"the reference must be [T, {spec.n_joints}] and [T, {spec.n_fingers}], got "
+                         f"{q_ref.shape} and {force_ref.shape}")
+    demo = scene.demo_force_true_n if metric_force == "true" else scene.demo_force_n
+    if demo is None:
+        metric_ref = force_ref.copy()
+    else:
+        demo = np.asarray(demo, dtype=np.float64)
+        metric_ref = demo[np.minimum(np.arange(n), demo.shape[0] - 1)]
+    rate = scene.control_rate_hz
+    times = np.arange(n) / rate
+    source = scene.source or {}
+    perturbation = (source.get("perturbation") or {}).get("family", "nominal")
+    release = scene.release_support_after_s
+    return Scenario(
+        episode_index=int(source.get("episode_index", 0)), object_family=scene.object_params().family,
+        perturbation=Perturbation(family=perturbation), obj=scene.object_params(), placement=scene.placement(),
+        sim_config=scene.simulation_config(), sensor_seed=int(scene.sensor_seed), q_initial=scene.initial_q(spec),
+        q_ref=q_ref, force_ref=force_ref, force_metric_ref=metric_ref,
+        demo_force_true=metric_ref if scene.demo_force_true_n is None else
+        np.asarray(scene.demo_force_true_n, dtype=np.float64)[np.minimum(np.arange(n),
+                                                                         len(scene.demo_force_true_n) - 1)],
+        demo_force=metric_ref, demo_q_obs=q_ref.copy(),
+        lift_m=np.array([scene.palm_lift_m(t) for t in times]),
+        hold_start_s=float("inf") if release is None else float(release),
+        timeline_s=scene_timeline(scene, n), control_rate_hz=float(rate), seed=int(source.get("base_seed", 0)))
+
+
+def translate(scene: SceneDescription, q_ref: np.ndarray, force_ref: np.ndarray, controller: str, spec: HandSpec,
+              controller_options: dict | None = None, metric_force: str = "true",
+              built_controller=None) -> tuple[Scenario, Trajectory, EpisodeOutcome]:
+    """Run ``controller`` (a registry name) on the reference in the scene; (scenario, trajectory, metrics)."""
+    scenario = scenario_from_scene(scene, q_ref, force_ref, spec, metric_force)
+    policy = built_controller or make_controller(controller, spec, **(controller_options or {}))
+    (trajectory,) = rollout_batch(policy, [scenario], spec)
+    outcome = score_rollout(controller, scenario, trajectory, metric_force)
+    return scenario, trajectory, outcome
