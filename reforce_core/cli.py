@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = (
     "reforce_core.data.cli",
     "reforce_core.tracker.cli",
     "reforce_core.evaluation.cli",
+    "reforce_core.bags.cli",
 )
 
 
