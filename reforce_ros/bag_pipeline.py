@@ -6,12 +6,22 @@ core; it imports no rclpy.
 """
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
-from reforce_core.bags.align import AlignmentError, stream_report
+from tqdm import tqdm
+
+from reforce_core.bags.align import AlignmentError, TopicStream, align_stream, control_clock, stream_report
 from reforce_core.bags.dataset import ROLES, BagDatasetConfig, align_episode, segment_bounds, write_bag_dataset
+from reforce_core.evaluation.evaluate import EvalConfig, controller_options
+from reforce_core.evaluation.translate import translate
 from reforce_core.hand.spec import HandSpec, load_hand_spec
-from reforce_msgs_py.bags import read_robot_streams
+from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.sim.scene_file import SCENE_FILE, load_scene
+from reforce_msgs_py.bags import read_reference_bag, read_robot_streams, write_robot_bag
 from reforce_msgs_py.errors import BagError
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 
@@ -40,8 +50,6 @@ def bag_episodes(bag, spec: HandSpec, config: BagDatasetConfig, topics: Topics =
 def bags_to_dataset(bags, out, config: BagDatasetConfig | None = None, spec: HandSpec | None = None,
                     topics: Topics = DEFAULT_TOPICS, progress: bool = False):
     """Convert robot bags to a dataset at ``out`` (atomic; replaces a dataset there); (reader, report)."""
-    from tqdm import tqdm
-
     config = config or BagDatasetConfig()
     spec = spec or load_hand_spec()
     bags = [Path(b) for b in bags]
@@ -63,8 +71,6 @@ TRANSLATION_FILE = "translation.json"
 def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
     """(q* [T, J], F* [T, F]) of a reference track on a control clock at ``rate_hz`` from its first sample
     (as-of sampling: a recorded reference with jitter lands on the clock the rollout steps)."""
-    from reforce_core.bags.align import TopicStream, align_stream, control_clock
-
     times = track.times_ns
     clock = control_clock(int(times[0]), int(times[-1]), rate_hz)
     q = align_stream(TopicStream("q*", times, track.q_ref), clock, max_age_s)
@@ -74,9 +80,6 @@ def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
 
 def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
     """Move ``temporary`` to ``out``; an existing ``out`` is replaced only if it holds ``marker``."""
-    import os
-    import shutil
-
     if out.exists():
         if not (out / marker).exists():
             raise FileExistsError(f"{out} exists and is not a translated bag (no {marker}); refusing to replace it")
@@ -94,15 +97,6 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
     equal to log times, plus scene.json and translation.json (metrics, controller, source). Written
     to a temporary folder and renamed into place; a translated bag already at ``out`` is replaced.
     """
-    import json
-    import shutil
-    import tempfile
-
-    from reforce_core.evaluation.evaluate import EvalConfig, controller_options
-    from reforce_core.evaluation.translate import translate
-    from reforce_core.sim.scene_file import SCENE_FILE, load_scene
-    from reforce_msgs_py.bags import read_reference_bag, write_robot_bag
-
     spec = spec or load_hand_spec()
     bag, out = Path(bag), Path(out)
     scene_path = Path(scene) if scene else bag
@@ -146,10 +140,6 @@ def _translate_task(task: dict) -> dict:
 def translate_bags(bags, out_dir, controller: str, parallel=None, progress: bool = True, **options) -> dict:
     """Translate each bag into ``out_dir/<bag name>``, one bag per task on the process pool or Ray
     (``reforce_core.parallel``); returns the per-bag results and the mean E_F (equal weight per bag)."""
-    import json
-
-    from reforce_core.parallel import ParallelConfig, map_tasks
-
     bags = [Path(b) for b in bags]
     names = [b.name for b in bags]
     if len(set(names)) != len(names):

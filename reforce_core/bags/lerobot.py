@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from tqdm import tqdm
 
 from reforce_core.data.reference import future_mean_reference
 from reforce_core.data.splits import SPLITS
@@ -113,8 +114,6 @@ def _tasks_table(tasks: list[str]) -> pa.Table:
 
 def export_lerobot(dataset, out, *, include_failed: bool = False, progress: bool = False) -> dict:
     """Write ``dataset`` (a folder or ``DatasetReader``) as a LeRobot v3.0 dataset at ``out``; return info.json."""
-    from tqdm import tqdm
-
     reader = dataset if isinstance(dataset, DatasetReader) else DatasetReader(dataset)
     spec = reader.hand_spec
     out = Path(out)
