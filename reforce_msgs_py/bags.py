@@ -26,7 +26,8 @@ from rosbags.typesys import Stores, get_typestore
 from reforce_core.bags.align import TopicStream
 from reforce_core.hand.spec import HandSpec
 from reforce_msgs_py import topics as topic_names
-from reforce_msgs_py.errors import BagError, MessageRejected
+from reforce_msgs_py.cdr_fast import ForceArrayReader, ForceArrayWriter, JointStateReader, JointStateWriter
+from reforce_msgs_py.errors import NON_FINITE, WRONG_SIZE, BagError, MessageRejected
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 from reforce_msgs_py.validation import (
     FORCE_ARRAY_TYPE,
@@ -336,8 +337,8 @@ def bag_topics(path) -> dict[str, str]:
         raise BagError(f"cannot open bag {path}: {type(err).__name__}: {err}") from err
 
 
-def iter_bag_messages(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """Deserialized messages on ``topics`` (None: all) in record order.
+def iter_bag_messages(path, topics: Iterable[str] | None = None, raw: bool = False) -> Iterator[BagMessage]:
+    """Deserialized messages on ``topics`` (None: all) in record order (``raw``: their CDR bytes instead).
 
     Raises ``BagError`` for a missing or unreadable bag, a requested topic the
     bag lacks, or data that fails to decode.
@@ -354,8 +355,8 @@ def iter_bag_messages(path, topics: Iterable[str] | None = None) -> Iterator[Bag
                 missing = ", ".join(sorted(wanted - available))
                 raise BagError(f"bag {path} lacks topics {missing}; it has: {', '.join(sorted(available)) or 'none'}")
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
-            for connection, timestamp, raw in reader.messages(connections=connections):
-                msg = TYPESTORE.deserialize_cdr(raw, connection.msgtype)
+            for connection, timestamp, data in reader.messages(connections=connections):
+                msg = data if raw else TYPESTORE.deserialize_cdr(data, connection.msgtype)
                 yield BagMessage(connection.topic, connection.msgtype, int(timestamp), msg)
     except BagError:
         raise
@@ -387,17 +388,27 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
             raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
 
     q_times, q_rows, f_times, f_rows = [], [], [], []
-    for item in iter_bag_messages(path, (joint_topic, force_topic)):
-        try:
-            if item.topic == joint_topic:
-                q_rows.append(joint_state_to_array(item.msg, spec))
-                q_times.append(item.timestamp_ns)
-            else:
-                f_rows.append(force_msg_to_array(item.msg, spec))
-                f_times.append(item.timestamp_ns)
-        except MessageRejected as err:
-            index = len(q_rows) if item.topic == joint_topic else len(f_rows)
-            raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
+    joints_fast, forces_fast = JointStateReader(spec), ForceArrayReader(spec)
+    for item in iter_bag_messages(path, (joint_topic, force_topic), raw=True):
+        is_joint = item.topic == joint_topic
+        fast = joints_fast if is_joint else forces_fast
+        parsed = fast.parse(item.msg)   # the CDR bytes: their name list / layout validated before
+        if parsed is None:
+            try:
+                msg = TYPESTORE.deserialize_cdr(item.msg, item.msgtype)
+            except Exception as err:   # CDR that does not decode
+                raise BagError(f"cannot read bag {path}: {item.topic} message at {item.timestamp_ns} ns does not "
+                               f"decode: {type(err).__name__}: {err}") from err
+            try:
+                value = joint_state_to_array(msg, spec) if is_joint else force_msg_to_array(msg, spec)
+            except MessageRejected as err:
+                index = len(q_rows) if is_joint else len(f_rows)
+                raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
+            fast.learn(item.msg, msg)
+        else:
+            value = parsed[1] if is_joint else parsed
+        (q_rows if is_joint else f_rows).append(value)
+        (q_times if is_joint else f_times).append(item.timestamp_ns)
     for topic, rows in ((joint_topic, q_rows), (force_topic, f_rows)):
         if not rows:
             raise BagError(f"bag {path} has no messages on {topic}")
@@ -456,18 +467,32 @@ def write_robot_bag(path, times_s, q_obs, q_cmd, force, spec: HandSpec, *, q_ref
     for label, arr in arrays.items():
         if arr.ndim != 2 or arr.shape[0] != len(times):
             raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
+    for role, arr in arrays.items():   # the contract's checks, on whole arrays at once
+        width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+        if arr.shape[1] != width:
+            raise MessageRejected(WRONG_SIZE, f"{role} has {arr.shape[1]} columns, hand {spec.name} needs {width}")
+        with np.errstate(over="ignore"):
+            finite = np.isfinite(arr if width == spec.n_joints else arr.astype(np.float32))
+        if not finite.all():
+            row = int(np.flatnonzero(~finite.all(axis=1))[0])
+            raise MessageRejected(NON_FINITE, f"{role}[{row}] is not finite")
     names = {role: getattr(topics, ROBOT_ROLES[role][0]) for role in arrays}
+    writers = {}
+    for role in arrays:
+        if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+            template = joint_state_message(arrays[role][0], spec, int(stamps[0]))
+            writers[role] = JointStateWriter(TYPESTORE.serialize_cdr(template, JOINT_STATE_TYPE)).serialize
+        else:
+            template = force_message(arrays[role][0], spec)
+            force_writer = ForceArrayWriter(TYPESTORE.serialize_cdr(template, FORCE_ARRAY_TYPE)).serialize
+            writers[role] = lambda ns, f, w=force_writer: w(f)
+    order = [role for role in ("q_obs", "force", "q_ref", "force_ref") if role in arrays]
     with BagRecorder(path, {names[role]: ROBOT_ROLES[role][1] for role in arrays}, storage=storage) as bag:
         for k, ns in enumerate(stamps.tolist()):
-            for role in ("q_obs", "force", "q_ref", "force_ref"):
-                if role not in arrays:
-                    continue
-                if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
-                    bag.write_message(names[role], ns, joint_state_message(arrays[role][k], spec, ns))
-                else:
-                    bag.write_message(names[role], ns, force_message(arrays[role][k], spec))
+            for role in order:
+                bag.write_raw(names[role], ns, writers[role](ns, arrays[role][k]))
             command_ns = ns + delay_ns
-            bag.write_message(names["q_cmd"], command_ns, joint_state_message(arrays["q_cmd"][k], spec, command_ns))
+            bag.write_raw(names["q_cmd"], command_ns, writers["q_cmd"](command_ns, arrays["q_cmd"][k]))
     return path
 
 
@@ -518,6 +543,8 @@ def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
             raise BagError(f"bag {path} lacks the marker topic {marker_topic}; it has: {', '.join(sorted(found))}")
         connections = [c for c in reader.connections if c.topic in wanted or c.topic == marker_topic]
         deserialize = TYPESTORE.deserialize_cdr
+        fast = {role: (JointStateReader(spec) if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else ForceArrayReader(spec))
+                for role in wanted.values()}
         for connection, timestamp, raw in reader.messages(connections=connections):
             topic = connection.topic
             current = topic
@@ -526,21 +553,28 @@ def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
                 if topic not in wanted:
                     continue
             role = wanted[topic]
+            joint_state = connection.msgtype == JOINT_STATE_TYPE
+            parsed = fast[role].parse(raw)
+            if parsed is not None:   # the bytes' name list / layout was validated before; values are fine
+                if joint_state:
+                    stamps[role].append(parsed[0])
+                    rows[role].append(parsed[1])
+                else:
+                    rows[role].append(parsed)
+                logs[role].append(int(timestamp))
+                continue
             msg = deserialize(raw, connection.msgtype)
             try:
-                if connection.msgtype == JOINT_STATE_TYPE:
-                    value = joint_state_to_array(msg, spec)
-                    stamps[role].append(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
-                else:
-                    value = force_msg_to_array(msg, spec)
+                value = joint_state_to_array(msg, spec) if joint_state else force_msg_to_array(msg, spec)
             except MessageRejected as err:
                 if err.reason in HAND_MISMATCH_REASONS:
                     raise BagError(f"bag {path}: {topic} message {len(rows[role])}: another hand than "
                                    f"{spec.name}: {err}", reason=err.reason) from err
                 dropped[role][err.reason] = dropped[role].get(err.reason, 0) + 1
-                if connection.msgtype == JOINT_STATE_TYPE:
-                    stamps[role].pop()
                 continue
+            fast[role].learn(raw, msg)
+            if joint_state:
+                stamps[role].append(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
             rows[role].append(value)
             logs[role].append(int(timestamp))
     except BagError:
