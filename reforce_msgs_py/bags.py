@@ -14,6 +14,7 @@ epoch time, as a live recording has), never 1970.
 from __future__ import annotations
 
 import time
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
@@ -364,6 +365,29 @@ def iter_bag_messages(path, topics: Iterable[str] | None = None, raw: bool = Fal
         raise BagError(f"cannot read bag {path}: {type(err).__name__}: {err}") from err
 
 
+class _GrowingRows:
+    """[N, width] float64 rows appended one by one into a buffer that doubles (no per-row objects kept)."""
+
+    def __init__(self, width: int, capacity: int = 1024):
+        self._data = np.empty((capacity, width))
+        self._n = 0
+
+    def append(self, row) -> None:
+        if self._n == len(self._data):
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        self._data[self._n] = row
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __bool__(self) -> bool:
+        return self._n > 0
+
+    def array(self) -> np.ndarray:
+        return self._data[:self._n].copy()
+
+
 def _rejected(path: Path, topic: str, index: int, ns: int, err: MessageRejected) -> BagError:
     return BagError(f"bag {path}: message {index} on {topic} at {ns} ns rejected: {err}", reason=err.reason)
 
@@ -387,7 +411,8 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
         if found[topic] != msgtype:
             raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
 
-    q_times, q_rows, f_times, f_rows = [], [], [], []
+    q_times, f_times = array("q"), array("q")
+    q_rows, f_rows = _GrowingRows(spec.n_joints), _GrowingRows(spec.n_fingers)
     joints_fast, forces_fast = JointStateReader(spec), ForceArrayReader(spec)
     for item in iter_bag_messages(path, (joint_topic, force_topic), raw=True):
         is_joint = item.topic == joint_topic
@@ -413,12 +438,11 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
         if not rows:
             raise BagError(f"bag {path} has no messages on {topic}")
 
-    q_order = np.argsort(np.array(q_times, dtype=np.int64), kind="stable")
-    f_order = np.argsort(np.array(f_times, dtype=np.int64), kind="stable")
-    q_ns = np.array(q_times, dtype=np.int64)[q_order]
-    f_ns = np.array(f_times, dtype=np.int64)[f_order]
-    q = np.stack(q_rows)[q_order]
-    f = np.stack(f_rows)[f_order]
+    q_times, f_times = np.frombuffer(q_times, dtype=np.int64), np.frombuffer(f_times, dtype=np.int64)
+    q_order = np.argsort(q_times, kind="stable")
+    f_order = np.argsort(f_times, kind="stable")
+    q_ns, f_ns = q_times[q_order], f_times[f_order]
+    q, f = q_rows.array()[q_order], f_rows.array()[f_order]
 
     held = np.searchsorted(f_ns, q_ns, side="right") - 1  # latest force at or before each joint state
     keep = held >= 0
@@ -518,9 +542,11 @@ def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
         reader.open()
     except Exception as err:
         raise BagError(f"cannot open bag {path} (corrupt or truncated?): {type(err).__name__}: {err}") from err
-    rows: dict[str, list] = {role: [] for role in wanted.values()}
-    stamps: dict[str, list] = {role: [] for role in wanted.values()}
-    logs: dict[str, list] = {role: [] for role in wanted.values()}
+    widths = {role: spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+              for role in wanted.values()}
+    rows = {role: _GrowingRows(widths[role]) for role in wanted.values()}
+    stamps = {role: array("q") for role in wanted.values()}
+    logs = {role: array("q") for role in wanted.values()}
     dropped: dict[str, dict] = {role: {} for role in wanted.values()}
     markers: list[int] = []
     current = "the bag"
@@ -597,13 +623,12 @@ def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
         if not rows[role] and role in required:
             raise BagError(f"bag {path} has no usable messages on {topic} ({count} messages, "
                            f"{sum(dropped[role].values())} dropped)")
-        width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
-        values = np.stack(rows[role]) if rows[role] else np.zeros((0, width))
-        log_ns = np.asarray(logs[role], dtype=np.int64)
+        values = rows[role].array()
+        log_ns = np.frombuffer(logs[role], dtype=np.int64).copy() if len(logs[role]) else np.zeros(0, np.int64)
         source = "log"
         times = log_ns
         if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
-            header = np.asarray(stamps[role], dtype=np.int64)
+            header = np.frombuffer(stamps[role], dtype=np.int64).copy() if len(stamps[role]) else np.zeros(0, np.int64)
             if header.size and np.all(header > 0):
                 times, source = header, "header"
             else:
