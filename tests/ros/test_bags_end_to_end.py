@@ -72,5 +72,5 @@ def test_recorded_sessions_train_a_model_that_tracker_node_runs(log_dir, tmp_pat
         for process in (node, driver, player):
             process.kill()
         probe.close()
-    assert str(checkpoint) in node.output() or "tracker" in node.output()
+    assert f"checkpoint={checkpoint}" in node.output()      # the bag-trained model, not the shipped one
     assert "Traceback" not in node.stderr()
