@@ -12,8 +12,8 @@ from reforce_core.tracker.train import train_tracker
 from reforce_ros.bag_pipeline import bags_to_dataset
 from reforce_ros.demo import default_bag
 
-DOMAIN_SESSIONS = (152, 153)
-DOMAIN_TRACKER = 154
+DOMAIN_SESSIONS = (156, 157)
+DOMAIN_TRACKER = 158
 # The sessions run next to other jobs on two cores: a 0.5 s bound on a stream's age keeps a
 # starved moment from failing the conversion (the default, 0.05 s, suits a dedicated machine).
 LOADED_MACHINE_MAX_AGE_S = 0.5

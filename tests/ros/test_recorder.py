@@ -16,7 +16,7 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_msgs_py.validation import stamp_to_ns
 from reforce_ros.demo import default_bag
 
-DOMAIN = 151
+DOMAIN = 155
 JOINT_TOPICS = (DEFAULT_TOPICS.reference_joint_states, DEFAULT_TOPICS.xhand_joint_states,
                 DEFAULT_TOPICS.xhand_joint_command)
 
