@@ -27,6 +27,8 @@ NODES = [
     "reference_player_node",
     "graph_runner",
     "recorder_node",
+    "glove_node",
+    "fsr_node",
 ]
 
 setup(

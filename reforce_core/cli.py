@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = (
     "reforce_core.tracker.cli",
     "reforce_core.evaluation.cli",
     "reforce_core.bags.cli",
+    "reforce_core.human.cli",
 )
 
 
