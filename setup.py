@@ -27,6 +27,8 @@ NODES = [
     "reference_player_node",
     "graph_runner",
     "recorder_node",
+    "retarget_node",
+    "human_bag_player_node",
     "glove_node",
     "fsr_node",
 ]

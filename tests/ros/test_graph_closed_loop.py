@@ -8,16 +8,14 @@ kinematic retargeting error on q* (bags/cylinder_offset), and its force-tracking
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 
-from reforce_core.sim.scene_file import load_scene
-from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.demo import default_bag, score_recording
+from reforce_core.evaluation.force_tracking import score_recording
 from reforce_core.hand import load_hand_spec
+from reforce_core.paths import default_bag
+from reforce_core.sim.scene_file import load_scene
 
 DOMAIN_REFORCE = 101
 DOMAIN_REPLAY = 102
@@ -27,6 +25,7 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
     """Run driver + controller + player as three processes; return (recording, exit codes, the
     controller's log tail, for failure messages)."""
     spec = load_hand_spec()
+    scene = load_scene(bag)
     probe = Probe(domain, sim_time=True)
     recorder = Recorder(probe, spec)
     module, params, args = controller
@@ -38,15 +37,19 @@ def run_graph(domain: int, controller: tuple[str, dict, list], log_dir, bag) -> 
         driver.wait_for_log("simulating")
         control.wait_for_log("controller at")
         wait_until(lambda: recorder.count("joints") > 20, 60, "joint states from the driver")
-        # Commands published before this probe has discovered the controller's publisher are lost
-        # to it (volatile durability); on a loaded machine discovery can take seconds.
-        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_command) > 0, 60,
-                   "the controller's command publisher")
+        # Commands published before this probe matched the controller's publisher are lost to it
+        # (volatile durability); on a loaded machine discovery can take seconds.
+        recorder.wait_matched("command")
+        # The reference starts only once the player has matched both the controller's and this
+        # probe's subscription to each reference topic: neither misses its start.
         player = NodeProcess("reference_player_node", domain, log_dir,
-                             {"bag": str(bag), "start_delay_s": 1.0, "use_sim_time": True})
+                             {"bag": str(bag), "start_delay_s": 0.5, "min_subscribers": 2, "use_sim_time": True})
         processes.append(player)
         player.wait_for_log("finished:", timeout_s=90)
-        time.sleep(0.3)
+        # Scoring needs the measured force up to the reference's last frame.
+        wait_until(lambda: recorder.count("reference") > 0 and recorder.last_time("force") >=
+                   recorder.arrays("reference")[0][0] + (scene.demo_force_n.shape[0] - 1) / scene.control_rate_hz,
+                   30, "the measured force through the end of the reference")
         codes = {p.module: p.interrupt() for p in processes}
         return recorder.recording(), codes, control.output()[-3000:]
     finally:
@@ -84,8 +87,8 @@ def test_tracker_closes_the_loop_against_the_driver(runs):
 def test_tracker_lowers_the_force_error_against_replay(runs):
     scene = load_scene(default_bag())
     reforce, _, tracker_log = runs["reforce"]
-    e_reforce = score_recording(reforce, scene)["e_f_n"]
-    e_replay = score_recording(runs["replay"][0], scene)["e_f_n"]
+    e_reforce = score_recording(reforce, scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
+    e_replay = score_recording(runs["replay"][0], scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
     print(f"E_F reforce {e_reforce:.4f} N, replay {e_replay:.4f} N, ratio {e_reforce / e_replay:.3f}")
     # The tracker node's log goes with a failure: it once failed here (1 run in 3) with its logs gone.
     assert e_reforce < e_replay, (f"E_F reforce {e_reforce:.4f} N is not below replay {e_replay:.4f} N; "
