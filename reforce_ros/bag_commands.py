@@ -87,7 +87,8 @@ def _translate_command(args) -> int:
 
     check_controller_name(args.controller)
     options = dict(scene=args.scene, checkpoint=args.checkpoint, admittance_gains=args.admittance_gains,
-                   metric_force=args.metric_force, storage=args.storage)
+                   metric_force=args.metric_force, storage=args.storage, retarget_config=args.retarget_config,
+                   fsr_calibration=args.fsr_calibration)
     single = len(args.bags) == 1 and (Path(args.bags[0]) / "metadata.yaml").exists()
     if single:
         result = translate_bag(args.bags[0], args.out, args.controller, **options)
@@ -141,8 +142,9 @@ def register(sub) -> None:
     from reforce_core.controllers.registry import CONTROLLER_NAMES
     from reforce_core.parallel import add_parallel_arguments
 
-    t = sub.add_parser("translate", help="offline translation: a reference bag executed closed loop in MuJoCo",
-                       description="Run the reference (q*, F*) of a bag closed loop in MuJoCo with the chosen "
+    t = sub.add_parser("translate", help="offline translation: a reference or human bag executed closed loop in MuJoCo",
+                       description="Run the reference (q*, F*) of a bag (a human bag - glove skeleton and FSR counts - is "
+                                   "retargeted first, as the live graph does) closed loop in MuJoCo with the chosen "
                                    "controller against the scene stored with the bag; write a robot bag (q, F, "
                                    "q_cmd, the reference, real stamps) and print E_F and the paper's metrics. "
                                    "A folder of bags runs one bag per task (--backend process|ray).")
@@ -155,6 +157,10 @@ def register(sub) -> None:
     t.add_argument("--metric-force", choices=("true", "measured"), default="true",
                    help="forces E_F compares: contact solver (default, as reforce eval) or sensor readings")
     t.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="robot bag storage (default mcap)")
+    t.add_argument("--retarget-config", default=None,
+                   help="human bags: retargeting config YAML (default: retarget.yaml beside the bag, else the shipped one)")
+    t.add_argument("--fsr-calibration", default=None,
+                   help="human bags: FSR calibration YAML (default: fsr_calibration.yaml beside the bag)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(t)
     t.set_defaults(func=_translate_command)

@@ -16,13 +16,17 @@ from tqdm import tqdm
 
 from reforce_core.bags.align import AlignmentError, TopicStream, align_stream, control_clock, stream_report
 from reforce_core.bags.dataset import ROLES, BagDatasetConfig, align_episode, segment_bounds, write_bag_dataset
+from reforce_core.bags.human import HumanReference, human_reference
 from reforce_core.evaluation.evaluate import EvalConfig, controller_options
 from reforce_core.evaluation.translate import translate
 from reforce_core.hand.spec import HandSpec, load_hand_spec
+from reforce_core.human.fsr_calibration import FsrCalibration
 from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.retarget.config import RetargetConfig
 from reforce_core.sim.scene_file import SCENE_FILE, load_scene
-from reforce_msgs_py.bags import read_reference_bag, read_robot_streams, write_robot_bag
+from reforce_msgs_py.bags import bag_topics, read_reference_bag, read_robot_streams, write_robot_bag
 from reforce_msgs_py.errors import BagError
+from reforce_msgs_py.human_bags import read_human_bag
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 
 
@@ -78,6 +82,41 @@ def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
     return clock, q, f
 
 
+RETARGET_FILE = "retarget.yaml"
+FSR_CALIBRATION_FILE = "fsr_calibration.yaml"
+
+
+def _beside(bag: Path, name: str) -> Path | None:
+    path = Path(bag) / name
+    return path if path.is_file() else None
+
+
+def is_human_bag(bag) -> bool:
+    """A bag with the glove skeleton and no reference joint states is a human demonstration."""
+    topics = bag_topics(bag)
+    return DEFAULT_TOPICS.glove_skeleton in topics and DEFAULT_TOPICS.reference_joint_states not in topics
+
+
+def reference_of_human_bag(bag, spec: HandSpec, control_rate_hz: float, *, retarget_config=None,
+                           fsr_calibration=None) -> HumanReference:
+    """(q*, F*) of a human bag on the control clock (``reforce_core.bags.human``): the retargeting config
+    and FSR calibration default to ``retarget.yaml`` / ``fsr_calibration.yaml`` beside the bag (the shipped
+    retargeting config when there is none); a missing calibration is an error naming the bag."""
+    bag = Path(bag)
+    calibration_path = fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE)
+    if calibration_path is None:
+        raise BagError(f"bag {bag} is a human bag but has no {FSR_CALIBRATION_FILE} beside it; pass --fsr-calibration")
+    config_path = retarget_config or _beside(bag, RETARGET_FILE)
+    config = RetargetConfig.from_yaml(config_path) if config_path else RetargetConfig.shipped(spec.name)
+    recorded = read_human_bag(bag, spec)
+    try:
+        return human_reference(recorded.skeleton_stamp_ns, recorded.skeleton_m, recorded.fsr_ns, recorded.fsr_counts,
+                               spec, config, FsrCalibration.from_yaml(calibration_path),
+                               control_rate_hz=control_rate_hz)
+    except ValueError as err:
+        raise BagError(f"bag {bag}: {err}") from None
+
+
 def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
     """Move ``temporary`` to ``out``; an existing ``out`` is replaced only if it holds ``marker``."""
     if out.exists():
@@ -89,8 +128,13 @@ def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
 
 def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | None = None,
                   admittance_gains: str | None = None, metric_force: str = "true", storage: str = "mcap",
+                  retarget_config: str | None = None, fsr_calibration: str | None = None,
                   spec: HandSpec | None = None) -> dict:
-    """Translate one reference bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
+    """Translate one bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
+
+    The bag is a reference bag (q*, F*, e.g. ``reforce make-bag``) or a human bag (glove skeleton and
+    FSR counts, e.g. ``reforce make-human-bag``), which is first turned into (q*, F*) as the live graph
+    does (``reference_of_human_bag``).
 
     The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
     (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
@@ -101,8 +145,17 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
     bag, out = Path(bag), Path(out)
     scene_path = Path(scene) if scene else bag
     scene_description = load_scene(scene_path)
-    track = read_reference_bag(bag, spec)
-    clock, q_ref, f_ref = resample_reference(track, scene_description.control_rate_hz)
+    source = {"kind": "reference"}
+    if is_human_bag(bag):
+        human = reference_of_human_bag(bag, spec, scene_description.control_rate_hz, retarget_config=retarget_config,
+                                       fsr_calibration=fsr_calibration)
+        clock, q_ref, f_ref = human.clock_ns, human.q_ref, human.force_ref
+        source = {"kind": "human", "dropped_skeletons": human.dropped_skeletons, "held_ticks": human.held_ticks,
+                  "retarget_config": str(retarget_config or _beside(bag, RETARGET_FILE) or "shipped"),
+                  "fsr_calibration": str(fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE))}
+    else:
+        track = read_reference_bag(bag, spec)
+        clock, q_ref, f_ref = resample_reference(track, scene_description.control_rate_hz)
     options = controller_options(controller, EvalConfig(data=str(bag), controllers=(controller,),
                                                         checkpoint=checkpoint, admittance_gains=admittance_gains),
                                  scene_description.control_rate_hz)
@@ -116,7 +169,7 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
                                   trajectory.q_cmd, trajectory.force, spec, q_ref=q_ref[:n], force_ref=f_ref[:n],
                                   storage=storage, start_ns=int(clock[0]))
         scene_description.write(written / SCENE_FILE)
-        result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller,
+        result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller, "source": source,
                   "metric_force": metric_force, "control_rate_hz": scene_description.control_rate_hz,
                   "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
                   "physics_s": trajectory.physics_s, "metrics": outcome.to_dict(),
@@ -132,9 +185,8 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
 
 def _translate_task(task: dict) -> dict:
     """One bag of ``translate_bags`` (a module-level function: it travels to pool and Ray workers)."""
-    return translate_bag(task["bag"], task["out"], task["controller"], scene=task.get("scene"),
-                         checkpoint=task.get("checkpoint"), admittance_gains=task.get("admittance_gains"),
-                         metric_force=task.get("metric_force", "true"), storage=task.get("storage", "mcap"))
+    options = {k: v for k, v in task.items() if k not in ("bag", "out", "controller")}
+    return translate_bag(task["bag"], task["out"], task["controller"], **options)
 
 
 def translate_bags(bags, out_dir, controller: str, parallel=None, progress: bool = True, **options) -> dict:

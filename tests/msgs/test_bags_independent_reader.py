@@ -35,15 +35,16 @@ def mcap_messages(bag_dir):
 
 
 def check_real_stamps(bag_dir):
+    """Every message with a header is stamped at its log time, and the bag starts after 2020."""
     messages = mcap_messages(bag_dir)
     assert messages
+    for m in messages:
+        if hasattr(m.ros_msg, "header"):
+            stamp = m.ros_msg.header.stamp
+            assert stamp.sec * 10**9 + stamp.nanosec == m.log_time_ns, f"{bag_dir}: {m.topic}"
+    assert min(m.log_time_ns for m in messages) > YEAR_2020_NS
     joint_states = [m for m in messages if m.topic == DEFAULT_TOPICS.reference_joint_states]
     forces = [m for m in messages if m.topic == DEFAULT_TOPICS.reference_fingertip_force]
-    assert joint_states and forces
-    for m in joint_states:
-        stamp = m.ros_msg.header.stamp
-        assert stamp.sec * 10**9 + stamp.nanosec == m.log_time_ns
-    assert min(m.log_time_ns for m in messages) > YEAR_2020_NS
     return joint_states, forces
 
 
@@ -54,6 +55,7 @@ def test_written_bag_has_header_stamps_equal_to_log_time(tmp_path, spec, rng):
     start = 1_765_886_400_000_000_000
     path = write_reference_bag(tmp_path / "ref", times, q, f, spec, start_ns=start)
     joint_states, forces = check_real_stamps(path)
+    assert joint_states and forces
     assert [m.log_time_ns for m in joint_states] == [start + round(t * 1e9) for t in times]
     np.testing.assert_array_equal(np.array([m.ros_msg.position for m in joint_states]), q)
     np.testing.assert_allclose(np.array([m.ros_msg.data for m in forces]), f, atol=1e-6)
@@ -63,5 +65,5 @@ def test_written_bag_has_header_stamps_equal_to_log_time(tmp_path, spec, rng):
                          ids=lambda p: p.name)
 def test_shipped_mcap_bags_carry_real_stamps(bag):
     joint_states, _ = check_real_stamps(bag)
-    gaps = np.diff([m.log_time_ns for m in joint_states])
-    assert np.all(gaps == 10_000_000)   # 100 Hz, exactly
+    if joint_states:   # a reference bag: 100 Hz, exactly
+        assert np.all(np.diff([m.log_time_ns for m in joint_states]) == 10_000_000)
