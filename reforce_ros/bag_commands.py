@@ -88,7 +88,7 @@ def _translate_command(args) -> int:
     check_controller_name(args.controller)
     options = dict(scene=args.scene, checkpoint=args.checkpoint, admittance_gains=args.admittance_gains,
                    metric_force=args.metric_force, storage=args.storage, retarget_config=args.retarget_config,
-                   fsr_calibration=args.fsr_calibration)
+                   fsr_calibration=args.fsr_calibration, command_delay_steps=args.command_delay_steps)
     single = len(args.bags) == 1 and (Path(args.bags[0]) / "metadata.yaml").exists()
     if single:
         result = translate_bag(args.bags[0], args.out, args.controller, **options)
@@ -161,6 +161,9 @@ def register(sub) -> None:
                    help="human bags: retargeting config YAML (default: retarget.yaml beside the bag, else the shipped one)")
     t.add_argument("--fsr-calibration", default=None,
                    help="human bags: FSR calibration YAML (default: fsr_calibration.yaml beside the bag)")
+    t.add_argument("--command-delay-steps", type=int, default=0,
+                   help="control steps a command lands late: 0 = reforce eval's timing (default), 1 = the ROS "
+                        "graph's (driver applies a command one period after the reading it answers)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(t)
     t.set_defaults(func=_translate_command)

@@ -129,12 +129,13 @@ def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
 def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | None = None,
                   admittance_gains: str | None = None, metric_force: str = "true", storage: str = "mcap",
                   retarget_config: str | None = None, fsr_calibration: str | None = None,
-                  spec: HandSpec | None = None) -> dict:
+                  command_delay_steps: int = 0, spec: HandSpec | None = None) -> dict:
     """Translate one bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
 
     The bag is a reference bag (q*, F*, e.g. ``reforce make-bag``) or a human bag (glove skeleton and
     FSR counts, e.g. ``reforce make-human-bag``), which is first turned into (q*, F*) as the live graph
-    does (``reference_of_human_bag``).
+    does (``reference_of_human_bag``). ``command_delay_steps``: 0 runs the evaluation's timing (as
+    ``reforce eval``), 1 the ROS graph's (a command lands one control period after the reading it answers).
 
     The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
     (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
@@ -160,7 +161,7 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
                                                         checkpoint=checkpoint, admittance_gains=admittance_gains),
                                  scene_description.control_rate_hz)
     scenario, trajectory, outcome = translate(scene_description, q_ref, f_ref, controller, spec, options,
-                                              metric_force)
+                                              metric_force, command_delay_steps=command_delay_steps)
     n = trajectory.q_obs.shape[0]
     out.parent.mkdir(parents=True, exist_ok=True)
     temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
@@ -170,7 +171,7 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
                                   storage=storage, start_ns=int(clock[0]))
         scene_description.write(written / SCENE_FILE)
         result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller, "source": source,
-                  "metric_force": metric_force, "control_rate_hz": scene_description.control_rate_hz,
+                  "metric_force": metric_force, "command_delay_steps": int(command_delay_steps), "control_rate_hz": scene_description.control_rate_hz,
                   "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
                   "physics_s": trajectory.physics_s, "metrics": outcome.to_dict(),
                   "checkpoint": options.get("checkpoint"),

@@ -14,8 +14,11 @@ driver does.
 """
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
+from reforce_core.controllers.base import Controller, Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.controllers.registry import make_controller
 from reforce_core.evaluation.metrics import EpisodeOutcome
 from reforce_core.evaluation.rollout import Trajectory, rollout_batch, score_rollout
@@ -76,12 +79,48 @@ def scenario_from_scene(scene: SceneDescription, q_ref: np.ndarray, force_ref: n
         timeline_s=scene_timeline(scene, n), control_rate_hz=float(rate), seed=int(source.get("base_seed", 0)))
 
 
+class DelayedCommands(Controller):
+    """A controller whose commands take effect ``delay_steps`` control steps late (the hand holds its initial
+    joints until the first one lands): the timing of the ROS graph, where the driver applies a command that
+    arrives after the reading it answers one period later. 0 steps: the evaluation's own timing."""
+
+    def __init__(self, inner: Controller, delay_steps: int):
+        super().__init__(inner.spec)
+        if int(delay_steps) < 0:
+            raise ValueError(f"delay_steps must be >= 0, got {delay_steps}")
+        self.inner, self.delay_steps = inner, int(delay_steps)
+        self.name = inner.name
+        self._queue: deque = deque()
+
+    def reset(self, q_initial: np.ndarray) -> None:
+        self.inner.reset(q_initial)
+        self._queue = deque([self.spec.clip(np.asarray(q_initial, dtype=float))] * self.delay_steps)
+
+    def step(self, observation: Observation, reference: Reference) -> np.ndarray:
+        self._queue.append(self.inner.step(observation, reference))
+        return self._queue.popleft()
+
+    def reset_batch(self, q_initial: np.ndarray) -> None:
+        self.inner.reset_batch(q_initial)
+        self._queue = deque([self.spec.clip(np.asarray(q_initial, dtype=float))] * self.delay_steps)
+
+    def step_batch(self, observations: ObservationBatch, references: ReferenceBatch,
+                   active: np.ndarray | None = None) -> np.ndarray:
+        self._queue.append(np.asarray(self.inner.step_batch(observations, references, active), dtype=float))
+        return self._queue.popleft()
+
+
 def translate(scene: SceneDescription, q_ref: np.ndarray, force_ref: np.ndarray, controller: str, spec: HandSpec,
               controller_options: dict | None = None, metric_force: str = "true",
-              built_controller=None) -> tuple[Scenario, Trajectory, EpisodeOutcome]:
-    """Run ``controller`` (a registry name) on the reference in the scene; (scenario, trajectory, metrics)."""
+              built_controller=None, command_delay_steps: int = 0) -> tuple[Scenario, Trajectory, EpisodeOutcome]:
+    """Run ``controller`` (a registry name) on the reference in the scene; (scenario, trajectory, metrics).
+
+    ``command_delay_steps``: commands take effect this many control steps late (``DelayedCommands``;
+    1 gives the ROS graph's timing, 0 the evaluation's)."""
     scenario = scenario_from_scene(scene, q_ref, force_ref, spec, metric_force)
     policy = built_controller or make_controller(controller, spec, **(controller_options or {}))
+    if command_delay_steps:
+        policy = DelayedCommands(policy, command_delay_steps)
     (trajectory,) = rollout_batch(policy, [scenario], spec)
     outcome = score_rollout(controller, scenario, trajectory, metric_force)
     return scenario, trajectory, outcome

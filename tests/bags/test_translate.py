@@ -96,3 +96,19 @@ def test_a_folder_of_bags_on_the_pool_and_the_cli(episode_and_bag, spec, tmp_pat
     text = capsys.readouterr().out
     assert "E_F" in text and (tmp_path / "cli" / "a" / "metadata.yaml").is_file()
     assert main(["translate", str(bag), "--out", str(tmp_path / "one"), "--controller", "nope"]) == 2
+
+
+def test_command_delay_shifts_the_commands_by_whole_steps(episode_and_bag, spec):
+    from reforce_core.evaluation.translate import translate
+    from reforce_core.sim.scene_file import load_scene
+    from reforce_ros.bag_pipeline import resample_reference
+
+    _, bag, _ = episode_and_bag
+    scene = load_scene(bag)
+    _, q_ref, f_ref = resample_reference(read_reference_bag(bag, spec), scene.control_rate_hz)
+    _, now, _ = translate(scene, q_ref, f_ref, "replay", spec)
+    _, late, _ = translate(scene, q_ref, f_ref, "replay", spec, command_delay_steps=2)
+    np.testing.assert_array_equal(late.q_cmd[2:], now.q_cmd[:-2])
+    np.testing.assert_array_equal(late.q_cmd[:2], np.stack([scene.initial_q(spec)] * 2))
+    with pytest.raises(ValueError, match="delay_steps"):
+        translate(scene, q_ref, f_ref, "replay", spec, command_delay_steps=-1)
