@@ -7,14 +7,17 @@ from reforce_core.data.reference import future_mean_reference
 from reforce_core.hand import load_hand_spec
 from reforce_core.paths import bags_dir
 from reforce_core.sim.scene_file import SCENE_FILE, load_scene
-from reforce_msgs_py.bags import read_reference_bag
+from reforce_msgs_py.bags import bag_topics, read_reference_bag
+from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.demo import make_bag
 
 
 def test_shipped_bags_are_small_readable_and_have_a_scene():
     spec = load_hand_spec()
-    bags = [p for p in bags_dir().iterdir() if p.is_dir()]
-    assert len(bags) >= 1
+    # Reference bags (q*, F*); a human bag (glove skeleton + FSR counts) has its own tests.
+    bags = [p for p in bags_dir().iterdir() if p.is_dir()
+            and DEFAULT_TOPICS.reference_joint_states in bag_topics(p)]
+    assert len(bags) >= 2
     for bag in bags:
         size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
         assert size < 1_000_000, f"{bag} is {size} bytes"
