@@ -112,3 +112,15 @@ def test_command_delay_shifts_the_commands_by_whole_steps(episode_and_bag, spec)
     np.testing.assert_array_equal(late.q_cmd[:2], np.stack([scene.initial_q(spec)] * 2))
     with pytest.raises(ValueError, match="delay_steps"):
         translate(scene, q_ref, f_ref, "replay", spec, command_delay_steps=-1)
+
+
+def test_a_folder_of_bags_on_ray(episode_and_bag, tmp_path):
+    _, bag, _ = episode_and_bag
+    import shutil
+
+    for name in ("a", "b"):
+        shutil.copytree(bag, tmp_path / "bags" / name)
+    summary = translate_bags([tmp_path / "bags" / "a", tmp_path / "bags" / "b"], tmp_path / "out", "replay",
+                             ParallelConfig(backend="ray", workers=2), progress=False)
+    assert [r["robot_bag"] for r in summary["bags"]] == [str(tmp_path / "out" / n) for n in ("a", "b")]
+    assert summary["bags"][0]["metrics"]["e_f"] == summary["bags"][1]["metrics"]["e_f"]
