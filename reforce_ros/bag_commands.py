@@ -55,7 +55,8 @@ def parse_max_ages(items) -> dict:
 def format_report(report: dict) -> str:
     lines = []
     for bag, row in report.items():
-        lines.append(f"{bag}: {row['episodes']} episode(s), {row['steps']} control steps")
+        short = f", {row['short_pieces_left_out']} piece(s) between gaps too short" if row.get("short_pieces_left_out") else ""
+        lines.append(f"{bag}: {row['episodes']} episode(s), {row['steps']} control steps{short}")
         for topic, t in row["topics"].items():
             rate = f"{t['rate_hz']:.1f} Hz" if t["rate_hz"] else "-"
             lines.append(f"  {topic:<28s} {t['messages']:>7d} msgs  {rate:>9s}  gaps {t['gaps']:>3d} "
@@ -68,7 +69,7 @@ def _bag2dataset_command(args) -> int:
     from reforce_ros.bag_pipeline import bags_to_dataset
 
     config = BagDatasetConfig(control_rate_hz=args.rate, max_age_s=parse_max_ages(args.max_age),
-                              marker_topic=args.marker_topic, split_seed=args.split_seed)
+                              marker_topic=args.marker_topic, on_gap=args.on_gap, split_seed=args.split_seed)
     reader, report = bags_to_dataset(expand_bags(args.bags), args.out, config, progress=not args.quiet)
     print(format_report(report))
     summary = reader.summary()
@@ -135,6 +136,9 @@ def register(sub) -> None:
                    help="maximum age of an aligned value per stream, s (roles q_obs, force, q_cmd; default 0.05)")
     b.add_argument("--marker-topic", default=None,
                    help="cut bags into episodes at each message of this topic (default: one bag, one episode)")
+    b.add_argument("--on-gap", choices=("error", "split"), default="error",
+                   help="a gap longer than a stream's maximum age: stop with an error (default) or end the "
+                        "episode there and start a new one after it")
     b.add_argument("--split-seed", type=int, default=0, help="seed of the train/val/test split (default 0)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_bag2dataset_command)

@@ -15,7 +15,14 @@ from pathlib import Path
 from tqdm import tqdm
 
 from reforce_core.bags.align import AlignmentError, TopicStream, align_stream, control_clock, stream_report
-from reforce_core.bags.dataset import ROLES, BagDatasetConfig, align_episode, segment_bounds, write_bag_dataset
+from reforce_core.bags.dataset import (
+    ROLES,
+    BagDatasetConfig,
+    align_episode,
+    gap_free_windows,
+    segment_bounds,
+    write_bag_dataset,
+)
 from reforce_core.bags.human import HumanReference, human_reference
 from reforce_core.evaluation.evaluate import EvalConfig, controller_options
 from reforce_core.evaluation.translate import translate
@@ -31,7 +38,8 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 
 
 def bag_episodes(bag, spec: HandSpec, config: BagDatasetConfig, topics: Topics = DEFAULT_TOPICS):
-    """(aligned episodes, per-topic report) of one robot bag; ``BagError`` naming bag and topic on bad input."""
+    """(aligned episodes, per-topic report, pieces between gaps left out as too short) of one robot bag;
+    ``BagError`` naming bag and topic on bad input."""
     bag = Path(bag)
     streams, markers = read_robot_streams(bag, spec, topics=topics, roles=ROLES, required=ROLES,
                                           marker_topic=config.marker_topic)
@@ -41,14 +49,25 @@ def bag_episodes(bag, spec: HandSpec, config: BagDatasetConfig, topics: Topics =
     if markers is not None and markers.size == 0:
         raise BagError(f"bag {bag}: the marker topic {config.marker_topic} has no messages")
     episodes = []
-    for segment, (lo, hi) in enumerate(segment_bounds(markers, start, end)):
+    windows = segment_bounds(markers, start, end)
+    if config.on_gap == "split":
+        windows = [piece for lo, hi in windows
+                   for piece in gap_free_windows({r: s.window(lo, hi) for r, s in streams.items()}, config, lo, hi)]
+    short = 0
+    for segment, (lo, hi) in enumerate(windows):
         window = {role: stream.window(lo, hi) for role, stream in streams.items()}
-        where = f"bag {bag}: " if markers is None else f"bag {bag}: episode {segment} (marker at {lo} ns): "
+        where = f"bag {bag}: " if len(windows) == 1 else f"bag {bag}: episode {segment} (from {lo} ns): "
         try:
             episodes.append(align_episode(window, config, where, source=str(bag), segment=segment))
         except AlignmentError as err:
+            if config.on_gap == "split" and ("only" in str(err) or "no messages" in str(err)
+                                             or "never overlap" in str(err)):
+                short += 1      # a piece between two gaps too short to be an episode
+                continue
             raise BagError(str(err)) from None
-    return episodes, report
+    if not episodes:
+        raise BagError(f"bag {bag}: no piece between gaps is {config.min_steps} control steps long")
+    return episodes, report, short
 
 
 def bags_to_dataset(bags, out, config: BagDatasetConfig | None = None, spec: HandSpec | None = None,
@@ -61,9 +80,10 @@ def bags_to_dataset(bags, out, config: BagDatasetConfig | None = None, spec: Han
         raise ValueError("name at least one bag")
     episodes, report = [], {}
     for bag in tqdm(bags, unit="bag", desc="bag2dataset", disable=not progress):
-        found, rows = bag_episodes(bag, spec, config, topics)
+        found, rows, short = bag_episodes(bag, spec, config, topics)
         episodes.extend(found)
-        report[str(bag)] = {"episodes": len(found), "steps": sum(e.n_steps for e in found), "topics": rows}
+        report[str(bag)] = {"episodes": len(found), "steps": sum(e.n_steps for e in found),
+                            "short_pieces_left_out": short, "topics": rows}
     reader = write_bag_dataset(out, episodes, spec, config, report)
     return reader, report
 

@@ -41,6 +41,9 @@ from reforce_core.data.storage import META_FILE, DatasetError, DatasetReader, wr
 from reforce_core.hand.spec import HandSpec
 
 ROLES = ("q_obs", "force", "q_cmd")
+ON_GAP = ("error", "split")
+"""What a gap longer than a stream's maximum age does: stop with an error, or end the episode there and
+start the next one after it (pieces shorter than ``min_steps`` are left out and counted)."""
 DEFAULT_MAX_AGE_S = 0.05
 IDENTITY_POSE = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)   # position m, quaternion wxyz
 UNOBSERVED_ARRAYS = {
@@ -58,6 +61,7 @@ class BagDatasetConfig:
     control_rate_hz: float = 100.0
     max_age_s: dict = field(default_factory=lambda: {role: DEFAULT_MAX_AGE_S for role in ROLES})
     marker_topic: str | None = None
+    on_gap: str = "error"
     split_seed: int = 0
     split_fractions: dict = field(default_factory=lambda: dict(DEFAULT_FRACTIONS))
     min_steps: int = 2
@@ -77,12 +81,14 @@ class BagDatasetConfig:
                 or not math.isclose(sum(self.split_fractions.values()), 1.0, abs_tol=1e-9):
             raise ValueError(f"split_fractions must give {', '.join(SPLITS)} shares >= 0 summing to 1, "
                              f"got {self.split_fractions}")
+        if self.on_gap not in ON_GAP:
+            raise ValueError(f"on_gap must be one of {', '.join(ON_GAP)}, got {self.on_gap!r}")
         if int(self.min_steps) < 2:
             raise ValueError(f"min_steps must be at least 2, got {self.min_steps}")
 
     def to_dict(self) -> dict:
         return {"control_rate_hz": self.control_rate_hz, "max_age_s": dict(self.max_age_s),
-                "marker_topic": self.marker_topic, "split_seed": self.split_seed,
+                "marker_topic": self.marker_topic, "on_gap": self.on_gap, "split_seed": self.split_seed,
                 "split_fractions": dict(self.split_fractions), "min_steps": self.min_steps,
                 "command_sampled_at": "end of the control step (tau_k + period - 1 ns)"}
 
@@ -108,6 +114,25 @@ def segment_bounds(marker_times_ns: np.ndarray | None, start_ns: int, end_ns: in
     marks = np.sort(np.asarray(marker_times_ns, dtype=np.int64))
     edges = list(marks) + [int(end_ns) + 1]
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def gap_free_windows(streams: dict[str, TopicStream], config: BagDatasetConfig, start_ns: int,
+                     end_ns: int) -> list[tuple[int, int]]:
+    """[(start, end)) ns windows of [start_ns, end_ns) between the gaps longer than a stream's maximum age."""
+    gaps = []
+    for role, stream in streams.items():
+        times = np.sort(stream.times_ns)
+        limit = int(config.max_age_s.get(role, DEFAULT_MAX_AGE_S) * NS_PER_S)
+        for i in np.flatnonzero(np.diff(times) > limit):
+            gaps.append((int(times[i]) + 1, int(times[i + 1])))
+    windows, lo = [], int(start_ns)
+    for gap_lo, gap_hi in sorted(gaps):
+        if gap_lo > lo:
+            windows.append((lo, gap_lo))
+        lo = max(lo, gap_hi)
+    if end_ns > lo:
+        windows.append((lo, int(end_ns)))
+    return windows
 
 
 def align_episode(streams: dict[str, TopicStream], config: BagDatasetConfig, where: str = "",

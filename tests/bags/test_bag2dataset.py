@@ -220,3 +220,18 @@ def test_cli_prints_the_report_and_train_reads_the_output(tmp_path, spec, episod
     assert len(history["val_loss"]) == 1 and np.isfinite(history["val_loss"][0])
     assert main_for_tests(["bag2dataset", str(tmp_path / "absent"), "--out", str(out), "--quiet"]) == 2
     assert "error: no bag at" in capsys.readouterr().err
+
+
+def test_on_gap_split_cuts_the_episode_at_the_gap(tmp_path, spec, episodes):
+    record = episodes[45]
+    bag = bag_of_episode(tmp_path / "ep", record, spec)
+    cut_lo, cut_hi = START_NS + 10**9, START_NS + 12 * 10**8      # 1.0 - 1.2 s: 19 force samples lost
+    gap = copy_bag(bag, tmp_path / "gap", keep=lambda m: not (m.topic == F and cut_lo < m.timestamp_ns < cut_hi))
+    reader, report = bags_to_dataset([gap], tmp_path / "data", BagDatasetConfig(on_gap="split"))
+    first, second = (reader.read_episode(i) for i in reader.episode_indices())
+    assert report[str(gap)]["episodes"] == 2
+    # The first piece ends at the last force before the gap, the second starts at the first after it.
+    assert first.n_steps == 101 and first.params["start_ns"] == START_NS
+    assert second.params["start_ns"] == cut_hi and first.n_steps + second.n_steps == record.n_steps - 19
+    np.testing.assert_array_equal(second.q_obs, record.q_obs[120:])
+    np.testing.assert_array_equal(second.q_cmd, record.q_cmd[120:])

@@ -14,9 +14,10 @@ from reforce_ros.demo import default_bag
 
 DOMAIN_SESSIONS = (156, 157)
 DOMAIN_TRACKER = 158
-# The sessions run next to other jobs on two cores: a 0.5 s bound on a stream's age keeps a
-# starved moment from failing the conversion (the default, 0.05 s, suits a dedicated machine).
-LOADED_MACHINE_MAX_AGE_S = 0.5
+# The sessions run next to other jobs on two cores, where the driver can stall for half a second: a
+# 0.25 s bound on a stream's age, and a stall cuts the session into episodes (--on-gap split) instead
+# of failing it (the default, 0.05 s and an error, suits a dedicated machine).
+LOADED_MACHINE_MAX_AGE_S = 0.25
 
 
 def record_session(domain: int, out, log_dir) -> None:
@@ -45,10 +46,11 @@ def test_recorded_sessions_train_a_model_that_tracker_node_runs(log_dir, tmp_pat
         record_session(domain, sessions / f"session_{k}", log_dir)
 
     ages = {role: LOADED_MACHINE_MAX_AGE_S for role in ("q_obs", "force", "q_cmd")}
-    reader, report = bags_to_dataset(sorted(sessions.iterdir()), tmp_path / "data", BagDatasetConfig(max_age_s=ages))
+    reader, report = bags_to_dataset(sorted(sessions.iterdir()), tmp_path / "data",
+                                     BagDatasetConfig(max_age_s=ages, on_gap="split"))
     summary = reader.summary()
-    assert summary["episodes"] == 2 and summary["splits"]["train"]["episodes"] == 1
-    assert summary["splits"]["val"]["episodes"] == 1
+    assert summary["episodes"] >= 2 and summary["splits"]["train"]["episodes"] >= 1
+    assert summary["splits"]["val"]["episodes"] >= 1
     for row in report.values():
         assert row["steps"] > 100 and row["topics"]["/xhand/joint_states"]["rate_hz"] > 50
     assert DatasetReader(tmp_path / "data").meta["source"] == "bags"
