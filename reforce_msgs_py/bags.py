@@ -5,11 +5,16 @@ No ROS install is needed: messages are built and read with the
 so joint states are mapped by name exactly as on a live topic.
 
 Time: Float32MultiArray has no header, so both topics are timed by their
-record timestamps (ns). ``write_reference_bag`` uses ``round(t * 1e9)`` for
-the record time and also for the JointState header stamp.
+record (log) timestamps (ns). ``write_reference_bag`` records sample t at
+``start_ns + round(t * 1e9)`` and stamps the JointState header with the same
+time, so a tool that aligns by header and one that aligns by log time agree.
+``start_ns`` defaults to the wall clock when the bag is written (a real
+epoch time, as a live recording has), never 1970.
 """
 from __future__ import annotations
 
+import time
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
@@ -19,8 +24,11 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from reforce_core.bags.align import TopicStream
 from reforce_core.hand.spec import HandSpec
-from reforce_msgs_py.errors import BagError, MessageRejected
+from reforce_msgs_py import topics as topic_names
+from reforce_msgs_py.cdr_fast import ForceArrayReader, ForceArrayWriter, JointStateReader, JointStateWriter
+from reforce_msgs_py.errors import NON_FINITE, WRONG_SIZE, BagError, MessageRejected
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 from reforce_msgs_py.validation import (
     FORCE_ARRAY_TYPE,
@@ -52,6 +60,47 @@ SENSOR_OFFERED_QOS = Qos(
     avoid_ros_namespace_conventions=False,
 )
 """QoS recorded for reference topics, so ``ros2 bag play`` replays them as ``qos.sensor_qos()`` publishes."""
+# Mirrors qos.command_publisher_qos(): reliable, keep last 1 (a test checks they agree).
+COMMAND_OFFERED_QOS = Qos(
+    history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+    durability=QosDurability.VOLATILE, deadline=_ZERO, lifespan=_ZERO,
+    liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_ZERO,
+    avoid_ros_namespace_conventions=False,
+)
+"""QoS recorded for command topics, so ``ros2 bag play`` replays them as ``qos.command_publisher_qos()``."""
+
+POSE_ARRAY_TYPE = "geometry_msgs/msg/PoseArray"
+POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
+INT_ARRAY_TYPE = "std_msgs/msg/Int32MultiArray"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+TOPIC_TYPES: dict[str, str] = {
+    topic_names.GLOVE_SKELETON: POSE_ARRAY_TYPE,
+    topic_names.HUMAN_HAND_KEYPOINTS: POSE_ARRAY_TYPE,
+    topic_names.HUMAN_WRIST_POSE: POSE_STAMPED_TYPE,
+    topic_names.HUMAN_FSR_COUNTS: INT_ARRAY_TYPE,
+    topic_names.HUMAN_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.REFERENCE_JOINT_STATES: JOINT_STATE_TYPE,
+    topic_names.REFERENCE_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.XHAND_JOINT_STATES: JOINT_STATE_TYPE,
+    topic_names.XHAND_FINGERTIP_FORCE: FORCE_ARRAY_TYPE,
+    topic_names.XHAND_JOINT_COMMAND: JOINT_STATE_TYPE,
+    topic_names.XARM_WRIST_TARGET: POSE_STAMPED_TYPE,
+    topic_names.CLOCK: CLOCK_TYPE,
+}
+"""Message type of every default topic of the wire contract."""
+
+COMMAND_TOPICS = (topic_names.XHAND_JOINT_COMMAND, topic_names.XARM_WRIST_TARGET)
+"""Topics published with the command profile (reliable, keep last 1); every other one is a sensor stream."""
+
+RECORD_TOPICS: tuple[str, ...] = (
+    topic_names.GLOVE_SKELETON, topic_names.HUMAN_HAND_KEYPOINTS, topic_names.HUMAN_WRIST_POSE,
+    topic_names.HUMAN_FSR_COUNTS, topic_names.HUMAN_FINGERTIP_FORCE,
+    topic_names.REFERENCE_JOINT_STATES, topic_names.REFERENCE_FINGERTIP_FORCE,
+    topic_names.XHAND_JOINT_STATES, topic_names.XHAND_FINGERTIP_FORCE, topic_names.XHAND_JOINT_COMMAND,
+    topic_names.XARM_WRIST_TARGET,
+)
+"""What ``reforce record`` records by default: the human, reference, robot and command topics."""
 
 
 class BagMessage(NamedTuple):
@@ -67,13 +116,15 @@ class BagMessage(NamedTuple):
 class ReferenceTrack:
     """A reference sampled at the joint-state times.
 
-    ``times_s`` [T] s (record time), ``q_ref`` [T, J] rad in HandSpec joint
+    ``times_s`` [T] s since ``start_ns`` (the record time of the bag's first
+    message, ns since the epoch), ``q_ref`` [T, J] rad in HandSpec joint
     order, ``force_ref`` [T, F] N in finger order.
     """
 
     times_s: np.ndarray
     q_ref: np.ndarray
     force_ref: np.ndarray
+    start_ns: int = 0
 
     def __post_init__(self):
         t = self.times_s
@@ -86,8 +137,8 @@ class ReferenceTrack:
 
     @property
     def times_ns(self) -> np.ndarray:
-        """Record times as int64 nanoseconds (exact for bags read by ``read_reference_bag``)."""
-        return np.round(self.times_s * NS_PER_S).astype(np.int64)
+        """Record times as int64 nanoseconds since the epoch (exact for bags read by ``read_reference_bag``)."""
+        return int(self.start_ns) + np.round(self.times_s * NS_PER_S).astype(np.int64)
 
 
 # ---------------------------------------------------------------- writing
@@ -112,15 +163,23 @@ def seconds_to_ns(times_s) -> np.ndarray:
     return np.round(np.asarray(times_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
 
 
+def default_start_ns() -> int:
+    """The start time of a bag written now: the wall clock, ns since the epoch."""
+    return time.time_ns()
+
+
 def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, storage: str = "mcap",
-                        topics: Topics = DEFAULT_TOPICS) -> Path:
+                        topics: Topics = DEFAULT_TOPICS, start_ns: int | None = None) -> Path:
     """Write a reference track as a new rosbag2 directory at ``path``; return the path.
 
-    ``times_s`` [T] s, >= 0 and strictly increasing at ns resolution;
-    ``q_ref`` [T, J] rad in ``spec.joint_names`` order; ``force_ref`` [T, F] N
-    in finger order. Writes a JointState on ``topics.reference_joint_states``
-    and a Float32MultiArray on ``topics.reference_fingertip_force`` per sample,
-    both recorded at ``round(t * 1e9)`` ns. ``storage``: "mcap" or "sqlite3".
+    ``times_s`` [T] s since ``start_ns``, >= 0 and strictly increasing at ns
+    resolution; ``q_ref`` [T, J] rad in ``spec.joint_names`` order;
+    ``force_ref`` [T, F] N in finger order. Writes a JointState on
+    ``topics.reference_joint_states`` and a Float32MultiArray on
+    ``topics.reference_fingertip_force`` per sample, both recorded at
+    ``start_ns + round(t * 1e9)`` ns, the JointState's header stamped with
+    that time. ``start_ns``: ns since the epoch (default: now, the wall
+    clock). ``storage``: "mcap" or "sqlite3".
     Raises ``FileExistsError`` if ``path`` exists, ``MessageRejected`` for a
     non-finite or wrongly sized sample, ``ValueError`` for bad times. Nothing
     is written unless every sample is valid.
@@ -135,7 +194,10 @@ def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, stor
     times = np.asarray(times_s, dtype=np.float64)
     if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
         raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
-    stamps_ns = seconds_to_ns(times)
+    start_ns = default_start_ns() if start_ns is None else int(start_ns)
+    if start_ns < 0:
+        raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {start_ns}")
+    stamps_ns = start_ns + seconds_to_ns(times)
     if np.any(np.diff(stamps_ns) <= 0):
         raise ValueError("times_s must be strictly increasing (at nanosecond resolution)")
     q_ref = np.asarray(q_ref, dtype=np.float64)
@@ -161,6 +223,102 @@ def write_reference_bag(path, times_s, q_ref, force_ref, spec: HandSpec, *, stor
     return path
 
 
+# ------------------------------------------------------- streaming writer
+def offered_qos_for(topic: str) -> Qos:
+    """The QoS the contract's publisher of ``topic`` offers (command profile or sensor profile)."""
+    return COMMAND_OFFERED_QOS if topic in COMMAND_TOPICS else SENSOR_OFFERED_QOS
+
+
+def parse_topic_spec(text: str) -> tuple[str, str]:
+    """``"/name"`` (a contract topic: its type is known) or ``"/name:pkg/msg/Type"`` -> (topic, msgtype)."""
+    name, _, msgtype = text.partition(":")
+    name = name.strip()
+    msgtype = msgtype.strip() or TOPIC_TYPES.get(name, "")
+    if not msgtype:
+        raise ValueError(f"topic {name!r} is not in the wire contract; give its type as {name}:pkg/msg/Type")
+    if msgtype not in TYPESTORE.types:
+        raise ValueError(f"topic {name}: unknown message type {msgtype!r} (not a ROS 2 Jazzy type)")
+    return name, msgtype
+
+
+class BagRecorder:
+    """A rosbag2 bag written message by message (``reforce record``, offline translation).
+
+    ``topics``: {topic: message type}. Each message is written at its log
+    time (ns since the epoch) as CDR bytes (``write_raw``, e.g. from an rclpy
+    raw subscription) or as a rosbags message (``write_message``). The bag is
+    a rosbag2 version 9 directory (Jazzy's ``ros2 bag info`` / ``play`` read
+    it; metadata.yaml is written on ``close``). Per topic it counts messages
+    and keeps the first and last log time. Refuses an existing ``path``.
+    """
+
+    def __init__(self, path, topics: dict[str, str], *, storage: str = "mcap",
+                 offered_qos: dict[str, Qos] | None = None):
+        self.path = Path(path)
+        if storage not in STORAGES:
+            raise ValueError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists; rosbag2 bags are written to a new directory")
+        if not topics:
+            raise ValueError("a bag needs at least one topic")
+        for topic, msgtype in topics.items():
+            if msgtype not in TYPESTORE.types:
+                raise ValueError(f"topic {topic}: unknown message type {msgtype!r}")
+        self.storage = storage
+        self.topics = dict(topics)
+        self.counts = {topic: 0 for topic in topics}
+        self.first_ns: dict[str, int] = {}
+        self.last_ns: dict[str, int] = {}
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        qos = offered_qos or {}
+        self._connections = {
+            topic: self._writer.add_connection(topic, msgtype, typestore=TYPESTORE,
+                                               offered_qos_profiles=[qos.get(topic, offered_qos_for(topic))])
+            for topic, msgtype in topics.items()}
+        self.closed = False
+
+    def write_raw(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """Write CDR-serialized ``data`` on ``topic`` at ``timestamp_ns`` (ns since the epoch)."""
+        if self.closed:
+            raise ValueError(f"bag {self.path} is closed")
+        timestamp_ns = int(timestamp_ns)
+        self._writer.write(self._connections[topic], timestamp_ns, data)
+        self.counts[topic] += 1
+        self.first_ns.setdefault(topic, timestamp_ns)
+        self.last_ns[topic] = timestamp_ns
+
+    def write_message(self, topic: str, timestamp_ns: int, msg) -> None:
+        """Serialize a rosbags message of the topic's type and write it."""
+        self.write_raw(topic, timestamp_ns, TYPESTORE.serialize_cdr(msg, self.topics[topic]))
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def close(self) -> None:
+        """Finish the bag (mcap footer or sqlite3 commit, then metadata.yaml); idempotent."""
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+    def __enter__(self) -> "BagRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def joint_state_message(q: np.ndarray, spec: HandSpec, stamp_ns: int):
+    """A rosbags JointState of ``q`` [J] rad in ``spec.joint_names`` order, header stamped ``stamp_ns``."""
+    return _joint_state(check_joint_vector(q, spec, "position"), spec, stamp_ns)
+
+
+def force_message(f: np.ndarray, spec: HandSpec):
+    """A rosbags Float32MultiArray of fingertip forces ``f`` [F] N in finger order."""
+    return _force_array(check_force_vector(f, spec), spec)
+
+
 # ---------------------------------------------------------------- reading
 def _check_path(path: Path) -> None:
     if not path.exists():
@@ -180,8 +338,8 @@ def bag_topics(path) -> dict[str, str]:
         raise BagError(f"cannot open bag {path}: {type(err).__name__}: {err}") from err
 
 
-def iter_bag_messages(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """Deserialized messages on ``topics`` (None: all) in record order.
+def iter_bag_messages(path, topics: Iterable[str] | None = None, raw: bool = False) -> Iterator[BagMessage]:
+    """Deserialized messages on ``topics`` (None: all) in record order (``raw``: their CDR bytes instead).
 
     Raises ``BagError`` for a missing or unreadable bag, a requested topic the
     bag lacks, or data that fails to decode.
@@ -198,13 +356,36 @@ def iter_bag_messages(path, topics: Iterable[str] | None = None) -> Iterator[Bag
                 missing = ", ".join(sorted(wanted - available))
                 raise BagError(f"bag {path} lacks topics {missing}; it has: {', '.join(sorted(available)) or 'none'}")
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
-            for connection, timestamp, raw in reader.messages(connections=connections):
-                msg = TYPESTORE.deserialize_cdr(raw, connection.msgtype)
+            for connection, timestamp, data in reader.messages(connections=connections):
+                msg = data if raw else TYPESTORE.deserialize_cdr(data, connection.msgtype)
                 yield BagMessage(connection.topic, connection.msgtype, int(timestamp), msg)
     except BagError:
         raise
     except Exception as err:  # corrupt storage surfaces as ReaderError, sqlite3, struct or decode errors
         raise BagError(f"cannot read bag {path}: {type(err).__name__}: {err}") from err
+
+
+class _GrowingRows:
+    """[N, width] float64 rows appended one by one into a buffer that doubles (no per-row objects kept)."""
+
+    def __init__(self, width: int, capacity: int = 1024):
+        self._data = np.empty((capacity, width))
+        self._n = 0
+
+    def append(self, row) -> None:
+        if self._n == len(self._data):
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        self._data[self._n] = row
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __bool__(self) -> bool:
+        return self._n > 0
+
+    def array(self) -> np.ndarray:
+        return self._data[:self._n].copy()
 
 
 def _rejected(path: Path, topic: str, index: int, ns: int, err: MessageRejected) -> BagError:
@@ -230,31 +411,227 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
         if found[topic] != msgtype:
             raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
 
-    q_times, q_rows, f_times, f_rows = [], [], [], []
-    for item in iter_bag_messages(path, (joint_topic, force_topic)):
-        try:
-            if item.topic == joint_topic:
-                q_rows.append(joint_state_to_array(item.msg, spec))
-                q_times.append(item.timestamp_ns)
-            else:
-                f_rows.append(force_msg_to_array(item.msg, spec))
-                f_times.append(item.timestamp_ns)
-        except MessageRejected as err:
-            index = len(q_rows) if item.topic == joint_topic else len(f_rows)
-            raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
+    q_times, f_times = array("q"), array("q")
+    q_rows, f_rows = _GrowingRows(spec.n_joints), _GrowingRows(spec.n_fingers)
+    joints_fast, forces_fast = JointStateReader(spec), ForceArrayReader(spec)
+    for item in iter_bag_messages(path, (joint_topic, force_topic), raw=True):
+        is_joint = item.topic == joint_topic
+        fast = joints_fast if is_joint else forces_fast
+        parsed = fast.parse(item.msg)   # the CDR bytes: their name list / layout validated before
+        if parsed is None:
+            try:
+                msg = TYPESTORE.deserialize_cdr(item.msg, item.msgtype)
+            except Exception as err:   # CDR that does not decode
+                raise BagError(f"cannot read bag {path}: {item.topic} message at {item.timestamp_ns} ns does not "
+                               f"decode: {type(err).__name__}: {err}") from err
+            try:
+                value = joint_state_to_array(msg, spec) if is_joint else force_msg_to_array(msg, spec)
+            except MessageRejected as err:
+                index = len(q_rows) if is_joint else len(f_rows)
+                raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
+            fast.learn(item.msg, msg)
+        else:
+            value = parsed[1] if is_joint else parsed
+        (q_rows if is_joint else f_rows).append(value)
+        (q_times if is_joint else f_times).append(item.timestamp_ns)
     for topic, rows in ((joint_topic, q_rows), (force_topic, f_rows)):
         if not rows:
             raise BagError(f"bag {path} has no messages on {topic}")
 
-    q_order = np.argsort(np.array(q_times, dtype=np.int64), kind="stable")
-    f_order = np.argsort(np.array(f_times, dtype=np.int64), kind="stable")
-    q_ns = np.array(q_times, dtype=np.int64)[q_order]
-    f_ns = np.array(f_times, dtype=np.int64)[f_order]
-    q = np.stack(q_rows)[q_order]
-    f = np.stack(f_rows)[f_order]
+    q_times, f_times = np.frombuffer(q_times, dtype=np.int64), np.frombuffer(f_times, dtype=np.int64)
+    q_order = np.argsort(q_times, kind="stable")
+    f_order = np.argsort(f_times, kind="stable")
+    q_ns, f_ns = q_times[q_order], f_times[f_order]
+    q, f = q_rows.array()[q_order], f_rows.array()[f_order]
 
     held = np.searchsorted(f_ns, q_ns, side="right") - 1  # latest force at or before each joint state
     keep = held >= 0
     if not np.any(keep):
         raise BagError(f"bag {path}: every joint state on {joint_topic} precedes the first force on {force_topic}")
-    return ReferenceTrack(times_s=q_ns[keep] / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]])
+    start_ns = int(min(q_ns[0], f_ns[0]))
+    return ReferenceTrack(times_s=(q_ns[keep] - start_ns) / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]],
+                          start_ns=start_ns)
+
+
+# ------------------------------------------------------- robot bags (q, F, q_cmd, reference)
+ROBOT_ROLES: dict[str, tuple[str, str]] = {
+    "q_obs": ("xhand_joint_states", JOINT_STATE_TYPE),
+    "force": ("xhand_fingertip_force", FORCE_ARRAY_TYPE),
+    "q_cmd": ("xhand_joint_command", JOINT_STATE_TYPE),
+    "q_ref": ("reference_joint_states", JOINT_STATE_TYPE),
+    "force_ref": ("reference_fingertip_force", FORCE_ARRAY_TYPE),
+}
+"""Role -> (``Topics`` field, message type) of the streams a robot bag holds."""
+REQUIRED_ROBOT_ROLES = ("q_obs", "force", "q_cmd")
+HAND_MISMATCH_REASONS = frozenset({"unknown_joint", "missing_joint", "duplicate_joint", "wrong_size"})
+"""Rejections that mean another hand (joint names, finger count): fatal for a whole bag, not a drop."""
+
+
+def write_robot_bag(path, times_s, q_obs, q_cmd, force, spec: HandSpec, *, q_ref=None, force_ref=None,
+                    storage: str = "mcap", topics: Topics = DEFAULT_TOPICS, start_ns: int | None = None,
+                    command_delay_s: float = 0.002) -> Path:
+    """Write a robot run as a new rosbag2 bag: per step k at ``start_ns + round(t_k * 1e9)`` the measured
+    joints ``q_obs`` [T, J] rad (JointState stamped t_k), forces ``force`` [T, F] N and, when given, the
+    reference ``q_ref`` / ``force_ref``; the command ``q_cmd`` [T, J] rad ``command_delay_s`` later
+    (the controller's answer to that reading, stamped with its own time). Header stamps equal log times.
+    """
+    path = Path(path)
+    times = np.asarray(times_s, dtype=np.float64)
+    if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
+        raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
+    start_ns = default_start_ns() if start_ns is None else int(start_ns)
+    if start_ns < 0:
+        raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {start_ns}")
+    stamps = start_ns + seconds_to_ns(times)
+    delay_ns = int(round(command_delay_s * NS_PER_S))
+    if np.any(np.diff(stamps) <= delay_ns) or delay_ns < 0:
+        raise ValueError("times_s must increase by more than command_delay_s at every step")
+    arrays = {"q_obs": q_obs, "q_cmd": q_cmd, "force": force, "q_ref": q_ref, "force_ref": force_ref}
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if v is not None}
+    for label, arr in arrays.items():
+        if arr.ndim != 2 or arr.shape[0] != len(times):
+            raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
+    for role, arr in arrays.items():   # the contract's checks, on whole arrays at once
+        width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+        if arr.shape[1] != width:
+            raise MessageRejected(WRONG_SIZE, f"{role} has {arr.shape[1]} columns, hand {spec.name} needs {width}")
+        with np.errstate(over="ignore"):
+            finite = np.isfinite(arr if width == spec.n_joints else arr.astype(np.float32))
+        if not finite.all():
+            row = int(np.flatnonzero(~finite.all(axis=1))[0])
+            raise MessageRejected(NON_FINITE, f"{role}[{row}] is not finite")
+    names = {role: getattr(topics, ROBOT_ROLES[role][0]) for role in arrays}
+    writers = {}
+    for role in arrays:
+        if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+            template = joint_state_message(arrays[role][0], spec, int(stamps[0]))
+            writers[role] = JointStateWriter(TYPESTORE.serialize_cdr(template, JOINT_STATE_TYPE)).serialize
+        else:
+            template = force_message(arrays[role][0], spec)
+            force_writer = ForceArrayWriter(TYPESTORE.serialize_cdr(template, FORCE_ARRAY_TYPE)).serialize
+            writers[role] = lambda ns, f, w=force_writer: w(f)
+    order = [role for role in ("q_obs", "force", "q_ref", "force_ref") if role in arrays]
+    with BagRecorder(path, {names[role]: ROBOT_ROLES[role][1] for role in arrays}, storage=storage) as bag:
+        for k, ns in enumerate(stamps.tolist()):
+            for role in order:
+                bag.write_raw(names[role], ns, writers[role](ns, arrays[role][k]))
+            command_ns = ns + delay_ns
+            bag.write_raw(names["q_cmd"], command_ns, writers["q_cmd"](command_ns, arrays["q_cmd"][k]))
+    return path
+
+
+def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,
+                       roles: Iterable[str] = tuple(ROBOT_ROLES), required: Iterable[str] = REQUIRED_ROBOT_ROLES,
+                       marker_topic: str | None = None) -> tuple[dict[str, TopicStream], np.ndarray | None]:
+    """Read a robot bag's streams (role -> ``reforce_core.bags.align.TopicStream``) and, with ``marker_topic``, its markers' log times.
+
+    Joint states are mapped by name and timed by their header stamps (log time when a bag's stamps
+    are zero); forces by log time (Float32MultiArray has no header). A message that breaks the
+    contract is dropped and counted, except one of another hand (joint names, finger count).
+    Raises ``BagError`` with one line naming the bag and topic for: a missing or unreadable
+    (truncated, corrupt) bag, an empty bag, a required topic that is missing or empty, a topic of
+    the wrong or an unknown message type, joint names or sizes of another hand.
+    """
+    path = Path(path)
+    _check_path(path)
+    roles = tuple(roles)
+    required = tuple(required)
+    wanted = {getattr(topics, ROBOT_ROLES[role][0]): role for role in roles}
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as err:
+        raise BagError(f"cannot open bag {path} (corrupt or truncated?): {type(err).__name__}: {err}") from err
+    widths = {role: spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+              for role in wanted.values()}
+    rows = {role: _GrowingRows(widths[role]) for role in wanted.values()}
+    stamps = {role: array("q") for role in wanted.values()}
+    logs = {role: array("q") for role in wanted.values()}
+    dropped: dict[str, dict] = {role: {} for role in wanted.values()}
+    markers: list[int] = []
+    current = "the bag"
+    try:
+        if reader.message_count == 0:
+            raise BagError(f"bag {path} is empty (no messages)")
+        found = {c.topic: c.msgtype for c in reader.connections}
+        for topic, role in wanted.items():
+            expected = ROBOT_ROLES[role][1]
+            if topic not in found:
+                if role in required:
+                    raise BagError(f"bag {path} lacks the required topic {topic} ({role}); it has: "
+                                   f"{', '.join(sorted(found)) or 'none'}")
+                continue
+            if found[topic] not in TYPESTORE.types:
+                raise BagError(f"bag {path}: {topic} has the unknown message type {found[topic]}")
+            if found[topic] != expected:
+                raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {expected}")
+        if marker_topic is not None and marker_topic not in found:
+            raise BagError(f"bag {path} lacks the marker topic {marker_topic}; it has: {', '.join(sorted(found))}")
+        connections = [c for c in reader.connections if c.topic in wanted or c.topic == marker_topic]
+        deserialize = TYPESTORE.deserialize_cdr
+        fast = {role: (JointStateReader(spec) if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else ForceArrayReader(spec))
+                for role in wanted.values()}
+        for connection, timestamp, raw in reader.messages(connections=connections):
+            topic = connection.topic
+            current = topic
+            if topic == marker_topic:
+                markers.append(int(timestamp))
+                if topic not in wanted:
+                    continue
+            role = wanted[topic]
+            joint_state = connection.msgtype == JOINT_STATE_TYPE
+            parsed = fast[role].parse(raw)
+            if parsed is not None:   # the bytes' name list / layout was validated before; values are fine
+                if joint_state:
+                    stamps[role].append(parsed[0])
+                    rows[role].append(parsed[1])
+                else:
+                    rows[role].append(parsed)
+                logs[role].append(int(timestamp))
+                continue
+            msg = deserialize(raw, connection.msgtype)
+            try:
+                value = joint_state_to_array(msg, spec) if joint_state else force_msg_to_array(msg, spec)
+            except MessageRejected as err:
+                if err.reason in HAND_MISMATCH_REASONS:
+                    raise BagError(f"bag {path}: {topic} message {len(rows[role])}: another hand than "
+                                   f"{spec.name}: {err}", reason=err.reason) from err
+                dropped[role][err.reason] = dropped[role].get(err.reason, 0) + 1
+                continue
+            fast[role].learn(raw, msg)
+            if joint_state:
+                stamps[role].append(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
+            rows[role].append(value)
+            logs[role].append(int(timestamp))
+    except BagError:
+        raise
+    except Exception as err:   # truncated chunks, sqlite3 errors, CDR that does not decode
+        raise BagError(f"bag {path}: cannot read {current} (corrupt or truncated?): {type(err).__name__}: "
+                       f"{err}") from err
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+    out: dict[str, TopicStream] = {}
+    topic_of = {role: topic for topic, role in wanted.items()}
+    for role in wanted.values():
+        topic = topic_of[role]
+        if not rows[role] and topic not in found:
+            continue
+        count = len(rows[role]) + sum(dropped[role].values())
+        if not rows[role] and role in required:
+            raise BagError(f"bag {path} has no usable messages on {topic} ({count} messages, "
+                           f"{sum(dropped[role].values())} dropped)")
+        values = rows[role].array()
+        log_ns = np.frombuffer(logs[role], dtype=np.int64).copy() if len(logs[role]) else np.zeros(0, np.int64)
+        source = "log"
+        times = log_ns
+        if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+            header = np.frombuffer(stamps[role], dtype=np.int64).copy() if len(stamps[role]) else np.zeros(0, np.int64)
+            if header.size and np.all(header > 0):
+                times, source = header, "header"
+            else:
+                source = "log (header stamps are zero)"
+        out[role] = TopicStream(topic, times, values, source, dropped[role], count)
+    return out, (np.asarray(markers, dtype=np.int64) if marker_topic is not None else None)
