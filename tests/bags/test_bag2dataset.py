@@ -213,8 +213,8 @@ def test_cli_prints_the_report_and_train_reads_the_output(tmp_path, spec, episod
     summary = DatasetReader(out).summary()
     assert summary["splits"]["val"]["episodes"] >= 1 and summary["splits"]["train"]["episodes"] >= 1
     run = tmp_path / "run"
-    assert main_for_tests(["train", "--data", str(out), "--out", str(run), "--epochs", "1", "--steps-per-epoch",
-                           "2", "--batch-size", "32", "--quiet"]) == 0
+    assert main_for_tests(["train", "--data", str(out), "--out", str(run), "--set", "train.epochs=1",
+                           "--set", "train.steps_per_epoch=2", "--set", "train.batch_size=32", "--quiet"]) == 0
     assert (run / "tracker.pt").is_file()
     history = json.loads((run / "history.json").read_text())
     assert len(history["val_loss"]) == 1 and np.isfinite(history["val_loss"][0])
