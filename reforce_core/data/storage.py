@@ -619,3 +619,10 @@ class DatasetReader:
             "missing_shards": list(self.missing_shards),
             "complete": len(self) == self.total_episodes,
         }
+
+
+def hand_spec_for(reader: DatasetReader) -> HandSpec:
+    """The shipped HandSpec (with its URDF / MJCF paths) of the dataset's hand; refuses a mismatch."""
+    spec = load_hand_spec(reader.hand_spec.name)
+    spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
+    return spec

@@ -1,4 +1,4 @@
-"""``reforce eval``, ``reforce tune-admittance`` and ``reforce ablation``."""
+"""``reforce closed-loop-samples``, ``reforce eval``, ``reforce tune-admittance`` and ``reforce ablation``."""
 from __future__ import annotations
 
 import json
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from reforce_core.parallel import add_parallel_arguments
+from reforce_core.tracker.cli import add_recipe_arguments
 
 
 def _eval(args) -> int:
@@ -66,6 +67,22 @@ def _ablation(args) -> int:
 
 
 def register(sub) -> None:
+    c = sub.add_parser("closed-loop-samples", help="DAgger: roll a tracker out on training episodes and label "
+                                                   "its states with the demonstrator",
+                       description="Roll the checkpoint out in closed loop on training-split episodes under a "
+                                   "perturbation suite, re-create each episode's force-regulated demonstrator "
+                                   "and label every visited state with its command increment. Writes an .npz "
+                                   "for a training recipe's train.closed_loop_samples. The label timing comes "
+                                   "from the checkpoint. Never reads val or test.")
+    add_recipe_arguments(c, "closed_loop.episodes=100")
+    c.add_argument("--data", default=None, help="dataset folder (force-regulated demonstrations; default: the "
+                                                "recipe's)")
+    c.add_argument("--checkpoint", default=None, help="tracker checkpoint to roll out (default: the recipe's)")
+    c.add_argument("--out", default=None, help="output .npz (default: the recipe's)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(c)
+    c.set_defaults(func=_closed_loop_samples)
+
     from reforce_core.controllers.admittance import default_gains_path
     from reforce_core.controllers.registry import CONTROLLER_NAMES
     from reforce_core.evaluation.ablation import MIXTURES
@@ -133,3 +150,17 @@ def register(sub) -> None:
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(a)
     a.set_defaults(func=_ablation)
+
+
+def _closed_loop_samples(args) -> int:
+    from reforce_core.evaluation.closed_loop_samples import generate_closed_loop_samples, load_closed_loop_recipe
+    from reforce_core.parallel import parallel_config_from_args
+
+    config, out = load_closed_loop_recipe(args.config, args.set or (), data=args.data, checkpoint=args.checkpoint,
+                                          out=args.out, parallel=parallel_config_from_args(args))
+    summary = generate_closed_loop_samples(config, out, progress=not args.quiet)
+    skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
+               if summary["held_demos_only"] else "")
+    print(f"wrote {out}: {summary['samples']} samples from {summary['episodes_kept']} of "
+          f"{summary['episodes_requested']} rollouts{skipped}")
+    return 0

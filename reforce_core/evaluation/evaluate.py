@@ -30,16 +30,31 @@ import numpy as np
 
 from reforce_core.controllers.admittance import load_default_gains
 from reforce_core.controllers.admittance_rule import AdmittanceGains
-from reforce_core.controllers.registry import (CONTROLLER_NAMES, check_controller_name, default_checkpoint_path,
-                                               make_controller)
+from reforce_core.controllers.registry import (
+    CONTROLLER_NAMES,
+    check_controller_name,
+    default_checkpoint_path,
+    make_controller,
+)
 from reforce_core.data.splits import check_split_name
-from reforce_core.data.storage import DatasetReader
-from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_over_force, \
-    is_severe_missing_contact, summarize
+from reforce_core.data.storage import DatasetReader, hand_spec_for
+from reforce_core.evaluation.metrics import (
+    EpisodeOutcome,
+    contact_fingers,
+    is_over_force,
+    is_severe_missing_contact,
+    summarize,
+)
 from reforce_core.evaluation.rollout import rollout_batch, scenario_model, score_rollout
-from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, Perturbation, ScenarioRef, build_scenario, \
-    check_reference_mode, check_suite, suite_perturbation
-from reforce_core.hand import load_hand_spec
+from reforce_core.evaluation.scenarios import (
+    DEFAULT_HORIZON_FRAMES,
+    Perturbation,
+    ScenarioRef,
+    build_scenario,
+    check_reference_mode,
+    check_suite,
+    suite_perturbation,
+)
 from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.sim.hand_sim import SimConfig
 from reforce_core.sim.objects import ObjectParams
@@ -116,13 +131,6 @@ def sim_config_of(meta: dict):
     sensor = ForceSensorConfig(**generator["sensor"]) if "sensor" in generator else ForceSensorConfig()
     physics = meta.get("physics_rate_hz") or generator.get("physics_rate_hz") or 500.0
     return SimConfig(float(meta["control_rate_hz"]), float(physics), sensor)
-
-
-def hand_spec_for(reader):
-    """The shipped HandSpec (with its URDF / MJCF paths) of the dataset's hand; refuses a mismatch."""
-    spec = load_hand_spec(reader.hand_spec.name)
-    spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
-    return spec
 
 
 def check_checkpoint(path: str | Path, hand_spec) -> dict:

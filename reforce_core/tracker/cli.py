@@ -1,9 +1,8 @@
-"""``reforce train``, ``reforce closed-loop-samples`` (both from recipe files) and ``reforce tracker-gain``."""
+"""``reforce train`` (from a recipe file) and ``reforce tracker-gain``; ``closed-loop-samples`` rolls
+trackers out, so it lives with the rollouts in reforce_core.evaluation.cli."""
 from __future__ import annotations
 
 from pathlib import Path
-
-from reforce_core.parallel import add_parallel_arguments
 
 
 def _train(args) -> int:
@@ -23,7 +22,7 @@ def _train(args) -> int:
     return 0
 
 
-def _add_recipe_arguments(parser, example: str) -> None:
+def add_recipe_arguments(parser, example: str) -> None:
     parser.add_argument("--config", default=None, metavar="RECIPE.yaml",
                         help="recipe file (YAML; see config/recipes/); without it, the defaults")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -38,28 +37,12 @@ def register(sub) -> None:
                                    "batch 1024, 20 epochs x 500 steps, mixture 70/20/10). Writes "
                                    "RUN/checkpoints/epoch_NNN.pt each epoch, RUN/history.json, RUN/loss.png and "
                                    "the final RUN/tracker.pt.")
-    _add_recipe_arguments(p, "train.seed=1")
+    add_recipe_arguments(p, "train.seed=1")
     p.add_argument("--data", default=None, help="dataset folder (reforce gen-data output; default: the recipe's)")
     p.add_argument("--out", default=None, help="run folder (default: the recipe's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
-
-    c = sub.add_parser("closed-loop-samples", help="DAgger: roll a tracker out on training episodes and label "
-                                                   "its states with the demonstrator",
-                       description="Roll the checkpoint out in closed loop on training-split episodes under a "
-                                   "perturbation suite, re-create each episode's force-regulated demonstrator "
-                                   "and label every visited state with its command increment. Writes an .npz "
-                                   "for a training recipe's train.closed_loop_samples. The label timing comes "
-                                   "from the checkpoint. Never reads val or test.")
-    _add_recipe_arguments(c, "closed_loop.episodes=100")
-    c.add_argument("--data", default=None, help="dataset folder (force-regulated demonstrations; default: the "
-                                                "recipe's)")
-    c.add_argument("--checkpoint", default=None, help="tracker checkpoint to roll out (default: the recipe's)")
-    c.add_argument("--out", default=None, help="output .npz (default: the recipe's)")
-    c.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_parallel_arguments(c)
-    c.set_defaults(func=_closed_loop_samples)
 
     g = sub.add_parser("tracker-gain", help="the tracker's implied force gain next to the demonstrator's",
                        description="Raise one finger's measured force by 0.1 N on clean samples where that finger "
@@ -76,8 +59,7 @@ def register(sub) -> None:
 def _tracker_gain(args) -> int:
     import json
 
-    from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import hand_spec_for
+    from reforce_core.data.storage import DatasetReader, hand_spec_for
     from reforce_core.tracker.diagnostics import force_gain_report, format_gain_report
     from reforce_core.tracker.runtime import ReForceTracker
 
@@ -88,18 +70,4 @@ def _tracker_gain(args) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=2)
-    return 0
-
-
-def _closed_loop_samples(args) -> int:
-    from reforce_core.evaluation.closed_loop_samples import generate_closed_loop_samples, load_closed_loop_recipe
-    from reforce_core.parallel import parallel_config_from_args
-
-    config, out = load_closed_loop_recipe(args.config, args.set or (), data=args.data, checkpoint=args.checkpoint,
-                                          out=args.out, parallel=parallel_config_from_args(args))
-    summary = generate_closed_loop_samples(config, out, progress=not args.quiet)
-    skipped = (f" ({summary['skipped_dropped_demos']} demonstrations that dropped their object skipped)"
-               if summary["held_demos_only"] else "")
-    print(f"wrote {out}: {summary['samples']} samples from {summary['episodes_kept']} of "
-          f"{summary['episodes_requested']} rollouts{skipped}")
     return 0
