@@ -144,10 +144,12 @@ def area_of(module: str) -> str:
 
 
 def area_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
-    """Area -> the areas its modules import; CLI modules stand above every area and are left out."""
+    """Area -> the areas its modules import. An area's own ``cli`` module counts as part of it (a
+    tracker CLI that reaches into evaluation ties the two areas together as much as any other module);
+    only the top-level ``reforce_core.cli`` stands apart."""
     areas: dict[str, set[str]] = {}
     for module, targets in graph.items():
-        if is_cli(module):
+        if module == f"{PACKAGE}.cli":
             continue
         areas.setdefault(area_of(module), set()).update(area_of(t) for t in targets if area_of(t) != area_of(module)
                                                         and area_of(t) != PACKAGE)
