@@ -17,6 +17,7 @@ SUBCOMMAND_MODULES = (
     "reforce_core.hand.cli",
     "reforce_core.data.cli",
     "reforce_core.tracker.cli",
+    "reforce_core.act.cli",
     "reforce_core.evaluation.cli",
 )
 
