@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = (
     "reforce_core.tracker.cli",
     "reforce_core.act.cli",
     "reforce_core.evaluation.cli",
+    "reforce_core.evaluation.learned_cli",
 )
 
 

@@ -53,9 +53,15 @@ def _json_ready(value):
     return json.loads(json.dumps(value, default=default))
 
 
+WEIGHT_DTYPES = {"float32": torch.float32, "float16": torch.float16}
+
+
 def act_checkpoint_payload(*, task: str, state_dict: dict, hand_spec: HandSpec, model_config: ACTConfig,
                            training_config: dict, normalizer: ACTNormalizer, dataset_summary: dict,
-                           history: dict) -> dict:
+                           history: dict, weight_dtype: str = "float32") -> dict:
+    """``weight_dtype`` "float16" halves the file (the shipped checkpoints); loading casts back to float32."""
+    if weight_dtype not in WEIGHT_DTYPES:
+        raise ValueError(f"weight_dtype must be one of {', '.join(WEIGHT_DTYPES)}, got {weight_dtype!r}")
     return {
         "format": ACT_CHECKPOINT_FORMAT,
         "format_version": ACT_CHECKPOINT_VERSION,
@@ -68,7 +74,8 @@ def act_checkpoint_payload(*, task: str, state_dict: dict, hand_spec: HandSpec, 
         "normalization": normalizer.to_dict(),
         "dataset_summary": _json_ready(dataset_summary),
         "history": _json_ready(history),
-        "state_dict": {k: v.detach().cpu().clone() for k, v in state_dict.items()},
+        "weight_dtype": weight_dtype,
+        "state_dict": {k: v.detach().cpu().to(WEIGHT_DTYPES[weight_dtype]).clone() for k, v in state_dict.items()},
     }
 
 
@@ -123,6 +130,6 @@ def policy_from_payload(payload: dict) -> tuple[ACTPolicy, ACTNormalizer, ACTCon
     config = ACTConfig.from_dict(payload["model_config"])
     spec = HandSpec.from_dict(payload["hand_spec"])
     policy = ACTPolicy(spec.n_joints, spec.n_fingers, config)
-    policy.load_state_dict(payload["state_dict"])
+    policy.load_state_dict({k: v.to(torch.float32) for k, v in payload["state_dict"].items()})
     policy.eval()
     return policy, ACTNormalizer.from_dict(payload["normalization"]), config

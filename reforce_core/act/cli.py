@@ -16,7 +16,7 @@ def _train_act(args) -> int:
                             batch_size=args.batch_size, lr=args.lr, seed=args.seed, device=args.device)
     demos = demonstrations_from_dataset(args.data)
     result = train_act(demos, args.task, load_hand_spec(), Path(args.out), config, source=str(args.data),
-                       progress=not args.quiet)
+                       progress=not args.quiet, weight_dtype=args.weight_dtype)
     history = result.history
     print(f"wrote {result.checkpoint} (task {args.task}, {len(demos)} demonstrations, final loss "
           f"{history['loss'][-1]:.4e}: L_q {history['loss_q'][-1]:.4e}, L_F {history['loss_f'][-1]:.4e}); "
@@ -49,5 +49,7 @@ def register(sub) -> None:
                    help=f"chunk length C in control steps (default {policy.chunk_length})")
     p.add_argument("--seed", type=int, default=train.seed, help=f"default {train.seed}")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device (default cpu)")
+    p.add_argument("--weight-dtype", choices=("float32", "float16"), default="float32",
+                   help="dtype of the stored weights (float16 halves the file; the shipped models use it)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_act)

@@ -90,8 +90,10 @@ def write_loss_plot(history: dict, path: Path) -> Path:
 
 
 def train_act(demos: list[Demonstration], task: str, spec: HandSpec, run_dir: Path | str,
-              config: ACTTrainConfig | None = None, source: str = "", progress: bool = True) -> ACTTrainResult:
-    """Train the ACT policy of ``task`` on ``demos`` (q_ref [T, J] rad, F_ref [T, F] N each)."""
+              config: ACTTrainConfig | None = None, source: str = "", progress: bool = True,
+              weight_dtype: str = "float32") -> ACTTrainResult:
+    """Train the ACT policy of ``task`` on ``demos`` (q_ref [T, J] rad, F_ref [T, F] N each);
+    ``weight_dtype`` of the stored weights ("float16" for shipped checkpoints)."""
     config = config or ACTTrainConfig()
     if not demos:
         raise ValueError("no demonstrations to train on")
@@ -143,7 +145,8 @@ def train_act(demos: list[Demonstration], task: str, spec: HandSpec, run_dir: Pa
     network.eval()
     payload = act_checkpoint_payload(task=task, state_dict=network.state_dict(), hand_spec=spec,
                                      model_config=policy_config, training_config=config.to_dict(),
-                                     normalizer=normalizer, dataset_summary=summary, history=history)
+                                     normalizer=normalizer, dataset_summary=summary, history=history,
+                                     weight_dtype=weight_dtype)
     checkpoint = save_act_checkpoint(run_dir / FINAL_CHECKPOINT, payload)
     (run_dir / HISTORY_FILE).write_text(json.dumps(history, indent=1))
     write_loss_plot(history, run_dir / LOSS_PLOT)

@@ -106,6 +106,10 @@ class HandSim:
         self._base_body = self.model.body(spec.base_frame).id
         self._mocap_id = self.model.body(spec.base_frame).mocapid[0]
         self.arm = ArmIK(self.model) if with_arm else None
+        # The object's support and those of its parts (the tongs' item): released together.
+        self._support_ids = [i for i in range(self.model.neq)
+                             if (self.model.equality(i).name == OBJECT_SUPPORT
+                                 or self.model.equality(i).name.startswith(OBJECT_SUPPORT + "_"))]
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
@@ -171,8 +175,8 @@ class HandSim:
             self._palm_quat[:] = quat_wxyz
 
     def set_object_supported(self, supported: bool) -> None:
-        """Hold the object on its support (a soft weld, like a table) or release it to the grasp."""
-        self.data.eq_active[self._support_id] = 1 if supported else 0
+        """Hold the object (and its parts) on its support (a soft weld, like a table) or release it."""
+        self.data.eq_active[self._support_ids] = 1 if supported else 0
 
     @property
     def object_supported(self) -> bool:

@@ -4,6 +4,14 @@ Sizes are MuJoCo geom sizes in metres (half extents / radii), mass in kg,
 friction is the sliding coefficient, contact softness is MuJoCo's solref
 time constant (s): the larger it is, the more the object yields under load.
 The compliant ``paper_cup`` yields visibly (millimetres) under about 1 N.
+
+``tongs`` (a task object, not in the default generator mix) is articulated:
+two arms on a spring hinge with a small item between their tips. Its sizes are
+(half depth toward the palm, half arm length along the fingers' direction, half
+height) of its open bounding box; the outer arm swings about a vertical hinge
+at the arms' back end, pushed open by a preloaded torsion spring, and the hand
+must squeeze it shut to pinch the item (``sim.scene`` builds it; the TONGS_*
+constants are its fixed proportions).
 """
 from __future__ import annotations
 
@@ -12,6 +20,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 OBJECT_FAMILIES = ("cylinder", "box", "sphere", "capsule", "paper_cup")
+# Objects of the learned-reference tasks: valid everywhere a family is, but not in the default mix.
+TASK_OBJECT_FAMILIES = ("tongs",)
+ALL_FAMILIES = OBJECT_FAMILIES + TASK_OBJECT_FAMILIES
 
 # Per family: geom type, size ranges (one (low, high) per MuJoCo size entry),
 # mass range (kg), contact time constant range (s), force-safety threshold (N).
@@ -26,14 +37,28 @@ FAMILY_TABLE = {
                     timeconst=(0.004, 0.008), force_threshold_n=3.0),
     "paper_cup": dict(geom="cylinder", size=((0.030, 0.040), (0.040, 0.055)), mass=(0.008, 0.020),
                       timeconst=(0.03, 0.06), force_threshold_n=1.0),
+    "tongs": dict(geom="box", size=((0.020, 0.025), (0.028, 0.034), (0.040, 0.050)), mass=(0.03, 0.05),
+                  timeconst=(0.004, 0.008), force_threshold_n=3.0),
 }
+# Tongs proportions: arm thickness (m), hinge spring stiffness (N·m/rad), damping (N·m·s/rad), the
+# spring's rest angle beyond the open stop (rad, the preload), the largest closing angle (rad), the
+# item's clearance between the open arms (m; its radius is half the open gap less this) and mass (kg),
+# and where it sits along the arms (fraction of the half length from the centre toward the tips).
+TONGS_ARM_THICKNESS_M = 0.004
+TONGS_SPRING_STIFFNESS_NM_PER_RAD = 0.5
+TONGS_SPRING_DAMPING = 0.01
+TONGS_SPRING_PRELOAD_RAD = 0.15
+TONGS_MAX_CLOSE_RAD = 0.35
+TONGS_ITEM_CLEARANCE_M = 0.004
+TONGS_ITEM_MASS_KG = 0.006
+TONGS_ITEM_ALONG = 0.8
 FRICTION_RANGE = (0.6, 1.2)
 DAMPRATIO_RANGE = (0.8, 1.2)
 
 
 def check_family(family: str) -> str:
     if family not in FAMILY_TABLE:
-        raise ValueError(f"unknown object family '{family}'; valid families: {', '.join(OBJECT_FAMILIES)}")
+        raise ValueError(f"unknown object family '{family}'; valid families: {', '.join(ALL_FAMILIES)}")
     return family
 
 
@@ -69,6 +94,11 @@ class ObjectParams:
     @property
     def compliant(self) -> bool:
         return self.family == "paper_cup"
+
+    @property
+    def articulated(self) -> bool:
+        """Has moving parts (the tongs' hinged arm and item)."""
+        return self.family == "tongs"
 
     @property
     def force_threshold_n(self) -> float:
