@@ -10,7 +10,8 @@ def _train_act(args) -> int:
     from reforce_core.hand import load_hand_spec
 
     defaults = ACTTrainConfig()
-    policy = ACTConfig(history_frames=args.history, chunk_length=args.chunk)
+    policy = ACTConfig(history_frames=args.history, chunk_length=args.chunk, model_width=args.model_width,
+                       feedforward_width=args.feedforward, decoder_layers=args.layers)
     config = ACTTrainConfig(policy=policy, anchor_rate_hz=args.anchor_rate, lambda_force=args.lambda_force,
                             epochs=args.epochs if args.epochs is not None else defaults.epochs,
                             batch_size=args.batch_size, lr=args.lr, seed=args.seed, device=args.device)
@@ -47,6 +48,12 @@ def register(sub) -> None:
                    help=f"history frames H (default {policy.history_frames})")
     p.add_argument("--chunk", type=int, default=policy.chunk_length,
                    help=f"chunk length C in control steps (default {policy.chunk_length})")
+    p.add_argument("--model-width", type=int, default=policy.model_width,
+                   help=f"decoder width (default {policy.model_width}, the paper's)")
+    p.add_argument("--feedforward", type=int, default=policy.feedforward_width,
+                   help=f"decoder feed-forward width (default {policy.feedforward_width}, the paper's)")
+    p.add_argument("--layers", type=int, default=policy.decoder_layers,
+                   help=f"layers per decoder (default {policy.decoder_layers}, the paper's)")
     p.add_argument("--seed", type=int, default=train.seed, help=f"default {train.seed}")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device (default cpu)")
     p.add_argument("--weight-dtype", choices=("float32", "float16"), default="float32",
