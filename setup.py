@@ -26,6 +26,7 @@ NODES = [
     "admittance_node",
     "reference_player_node",
     "graph_runner",
+    "act_node",
 ]
 
 setup(

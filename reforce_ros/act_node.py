@@ -1,0 +1,166 @@
+"""act_node: the ACT reference server. A learned policy as the source of (q*, F*).
+
+Subscribes (sensor QoS)
+  /xhand/joint_states                 sensor_msgs/JointState: the first one starts the episode (history
+                                      and phase clock); with history_source "observed", the history
+  /xhand/joint_command                sensor_msgs/JointState: the history with history_source "commanded"
+Publishes (sensor QoS), once per period of a ``rate_hz`` timer on the node clock
+  /reforce/reference/joint_states     sensor_msgs/JointState, q* (rad, inside the joint limits)
+  /reforce/reference/fingertip_force  std_msgs/Float32MultiArray, F* (N, ≥ 0)
+
+The runtime is ``reforce_core.act.runtime.ACTRuntime``: a query every ``rate_hz / query_rate_hz``
+ticks on the history (H frames), temporal ensembling of every active chunk (weights
+exp(−recency · age): the newest query weighs most for recency > 0), the phase clock over
+``nominal_duration_s`` (0: the checkpoint's mean demonstration length) saturating at 1. Until a
+command arrives the commanded history holds the first observed joints. A skipped query slot or a
+query that took longer than its period is a missed deadline: counted, warned about (throttled),
+reported at shutdown. Invalid messages are dropped and counted (``InputGate``). Service ``~/restart``
+(std_srvs/Trigger) starts a new episode at the next joint state (history and phase clock reset).
+"""
+from __future__ import annotations
+
+import json
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+from std_srvs.srv import Trigger
+
+from reforce_core.act.ensembling import DEFAULT_RECENCY
+from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
+from reforce_core.evaluation.tasks import TASK_NAMES, task_spec
+from reforce_core.paths import models_dir
+from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array
+from reforce_msgs_py.qos import sensor_qos
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.common import (
+    InputGate,
+    TickStats,
+    declare,
+    declare_hand,
+    drop_summary,
+    main_guard,
+    now_s,
+    report_logger,
+    resolved,
+    run_nodes,
+)
+
+NODE_NAME = "act_server"
+MISSED_WARN_PERIOD_S = 5.0
+
+
+class ACTNode(Node):
+    """Publishes the ACT policy's ensembled reference at the control rate."""
+
+    def __init__(self, **kwargs):
+        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        self.spec = declare_hand(self)
+        task = declare(self, "task", "paper_cup", f"task whose policy to serve ({', '.join(TASK_NAMES)}); the "
+                       "checkpoint must be for it", read_only=True)
+        checkpoint = declare(self, "checkpoint", "", "ACT checkpoint (.pt); empty: the shipped "
+                             "models/act_<task>.pt", read_only=True)
+        rate_hz = float(declare(self, "rate_hz", 100.0, "publish rate of q* and F* (Hz, the control rate)",
+                                read_only=True))
+        query_rate = float(declare(self, "query_rate_hz", DEFAULT_QUERY_RATE_HZ, "policy queries per second (Hz)",
+                                   read_only=True))
+        self.history_source = str(declare(self, "history_source", "commanded", "the policy's history: "
+                                          "'commanded' (/xhand/joint_command) or 'observed' (/xhand/joint_states)",
+                                          read_only=True))
+        if self.history_source not in HISTORY_SOURCES:
+            raise ValueError(f"history_source must be one of {', '.join(HISTORY_SOURCES)}, "
+                             f"got {self.history_source!r}")
+        recency = float(declare(self, "recency", DEFAULT_RECENCY, "temporal-ensembling recency m: a chunk's "
+                                "weight is exp(-m * queries since it); > 0 favours recent queries, < 0 the oldest "
+                                "(LeRobot's default)", read_only=True))
+        duration = float(declare(self, "nominal_duration_s", 0.0, "task duration over which the phase goes "
+                                 "from 0 to 1 (s); 0: the checkpoint's mean demonstration length", read_only=True))
+        path = checkpoint or str(models_dir() / task_spec(str(task)).checkpoint_file)
+        self.policy = ACTReferencePolicy.from_checkpoint(path, task=str(task), spec=self.spec)
+        self.runtime = ACTRuntime(self.policy, control_rate_hz=rate_hz, query_rate_hz=query_rate, recency=recency,
+                                  nominal_duration_s=duration if duration > 0 else None)
+        topics = DEFAULT_TOPICS
+        self.gates = {"observed": InputGate(self, resolved(self, topics.xhand_joint_states), joint_state_to_array,
+                                            self.spec)}
+        self.create_subscription(JointState, topics.xhand_joint_states, self._on_observed, sensor_qos())
+        if self.history_source == "commanded":
+            self.gates["commanded"] = InputGate(self, resolved(self, topics.xhand_joint_command),
+                                                joint_state_to_array, self.spec)
+            self.create_subscription(JointState, topics.xhand_joint_command, self._on_commanded, sensor_qos())
+        self.joint_pub = self.create_publisher(JointState, topics.reference_joint_states, sensor_qos())
+        self.force_pub = self.create_publisher(Float32MultiArray, topics.reference_fingertip_force, sensor_qos())
+        self.create_service(Trigger, "~/restart", self._on_restart)
+        self._history_q = None
+        self._started = False
+        self._reported_missed = 0
+        self._last_missed_warn = -1e9
+        self.published = 0
+        self.holds = 0
+        self.stats = TickStats(1.0 / rate_hz)
+        self.timer = self.create_timer(1.0 / rate_hz, self._tick)
+        self.get_logger().info(
+            f"ACT reference server for task {task} ({path}) at {rate_hz:g} Hz, queries at {query_rate:g} Hz, "
+            f"history {self.history_source}, recency {recency:g}, nominal duration "
+            f"{self.runtime.nominal_duration_s:.2f} s; waiting for joint states")
+
+    # ------------------------------------------------------------- callbacks
+    def _on_observed(self, msg) -> None:
+        q = self.gates["observed"].parse(msg)
+        if q is None:
+            return
+        if not self._started:
+            self.runtime.reset(q, start_s=now_s(self))
+            self._started = True
+            self.get_logger().info("first joint state: episode started (phase clock running)")
+        if self.history_source == "observed" or self._history_q is None:
+            self._history_q = q
+
+    def _on_commanded(self, msg) -> None:
+        q = self.gates["commanded"].parse(msg)
+        if q is not None:
+            self._history_q = q
+
+    def _on_restart(self, request, response):
+        self._started = False
+        self._history_q = None
+        response.success, response.message = True, "the next joint state starts a new episode"
+        self.get_logger().info(response.message)
+        return response
+
+    def _tick(self) -> None:
+        self.stats.tick(time.monotonic())
+        if not self._started or self._history_q is None:
+            return
+        self.runtime.observe(self._history_q)
+        result = self.runtime.tick(now_s(self))
+        if result.holding:
+            self.holds += 1
+        missed = self.runtime.missed_deadlines
+        if missed > self._reported_missed and time.monotonic() - self._last_missed_warn > MISSED_WARN_PERIOD_S:
+            self.get_logger().warning(f"missed ACT query deadlines: {missed} so far "
+                                      f"({self.runtime.queries} queries)")
+            self._reported_missed, self._last_missed_warn = missed, time.monotonic()
+        if result.q_ref is None:
+            return
+        stamp = self.get_clock().now()
+        self.joint_pub.publish(array_to_joint_state(result.q_ref, self.spec, stamp=stamp))
+        self.force_pub.publish(force_array_to_msg(result.force_ref, self.spec))
+        self.published += 1
+
+    def on_shutdown(self) -> None:
+        log = report_logger(self)
+        report = {"node": self.get_name(), "references": self.published, "holds": self.holds,
+                  **self.runtime.stats(), "publish": self.stats.summary()}
+        log.info(f"inputs: {drop_summary(self.gates.values())}")
+        log.info(f"act stats: {json.dumps(report)}")
+
+
+@main_guard
+def main(args: list[str] | None = None) -> int:
+    """Run the ACT reference server (``act_node --ros-args -p task:=tongs``) until Ctrl-C."""
+    return run_nodes(lambda: [ACTNode()], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,85 @@
+"""act_node over real DDS: the ACT reference server feeds tracker_node, which drives sim_driver_node.
+
+A tiny ACT policy (trained here on synthetic demonstrations, seconds) is served for task
+"paper_cup"; the tracker closes the loop against the simulation driver on the shipped scene on
+simulation time. The reference arrives at the control rate, inside the joint limits, the
+tracker's commands follow it, and the server reports its queries and missed deadlines at
+shutdown.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_helpers import NodeProcess, Probe, Recorder, wait_until
+
+from reforce_core.act.train import train_act
+from reforce_core.hand import load_hand_spec
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.demo import default_bag
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "act"))
+from act_helpers import synthetic_demos, tiny_train_config  # noqa: E402
+
+DOMAIN_ACT = 151
+DOMAIN_ACT_BAD = 152
+
+
+@pytest.fixture(scope="module")
+def act_checkpoint(tmp_path_factory):
+    spec = load_hand_spec()
+    demos = synthetic_demos(spec, count=3, steps=200)
+    run = tmp_path_factory.mktemp("act_node_policy")
+    return train_act(demos, "paper_cup", spec, run, tiny_train_config(epochs=3), progress=False).checkpoint
+
+
+def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint, tmp_path):
+    spec = load_hand_spec()
+    probe = Probe(DOMAIN_ACT, sim_time=True)
+    recorder = Recorder(probe, spec)
+    processes = []
+    try:
+        driver = NodeProcess("sim_driver_node", DOMAIN_ACT, tmp_path,
+                             {"scene_file": str(default_bag()), "publish_clock": True})
+        tracker = NodeProcess("tracker_node", DOMAIN_ACT, tmp_path,
+                              {"checkpoint": str(tracker_checkpoint), "use_sim_time": True})
+        act = NodeProcess("act_node", DOMAIN_ACT, tmp_path,
+                          {"checkpoint": str(act_checkpoint), "task": "paper_cup", "use_sim_time": True})
+        processes += [driver, tracker, act]
+        act.wait_for_log("ACT reference server")
+        act.wait_for_log("episode started")
+        wait_until(lambda: recorder.count("reference") > 50, 90, "references from act_node")
+        wait_until(lambda: recorder.count("command") > 50, 90, "commands from the tracker fed by act_node")
+        # act_node is the only reference source in this graph: the tracker runs on what it serves.
+        assert probe.node.count_publishers(DEFAULT_TOPICS.reference_joint_states) == 1
+        assert probe.node.count_publishers(DEFAULT_TOPICS.reference_fingertip_force) == 1
+        tracker.wait_for_log("control started")
+        codes = {p.module: p.interrupt() for p in processes}
+        assert set(codes.values()) == {0}, codes
+        log = act.output()
+    finally:
+        for p in processes:
+            p.kill()
+        probe.close()
+    ref_t, q_ref = recorder.arrays("reference")
+    _, f_ref = recorder.arrays("reference_force")
+    assert np.all(q_ref >= spec.lower - 1e-6) and np.all(q_ref <= spec.upper + 1e-6)
+    assert np.all(f_ref >= 0.0) and f_ref.shape[1] == spec.n_fingers
+    # About 100 references per simulated second (the probe may lose a few under load).
+    span = ref_t[-1] - ref_t[0]
+    assert len(ref_t) > 0.5 * 100 * span, (len(ref_t), span)
+    _, q_cmd = recorder.arrays("command")
+    assert np.all(q_cmd >= spec.lower - 1e-6) and np.all(q_cmd <= spec.upper + 1e-6)
+    assert '"queries"' in log and "missed_deadlines" in log
+
+
+def test_act_node_refuses_a_checkpoint_for_another_task(act_checkpoint, tmp_path):
+    act = NodeProcess("act_node", DOMAIN_ACT_BAD, tmp_path, {"checkpoint": str(act_checkpoint), "task": "tongs"})
+    try:
+        code = act.proc.wait(timeout=60)
+    finally:
+        act.kill()
+    assert code != 0
+    assert "for task 'paper_cup', not for task 'tongs'" in act.output()
