@@ -1,0 +1,12 @@
+# Parameters of act_node (node name: act_server), the ACT reference server. Load with
+#   act_node --ros-args --params-file config/act_server.yaml
+act_server:
+  ros__parameters:
+    hand: xhand_right
+    task: paper_cup                   # paper_cup or tongs: the checkpoint must be for it
+    checkpoint: ""                    # ACT checkpoint (.pt); "" = models/act_<task>.pt
+    rate_hz: 100.0                    # Hz: q* and F* published once per period (the control rate)
+    query_rate_hz: 10.0               # Hz: policy queries (chunks of 32 control steps)
+    history_source: commanded         # commanded (/xhand/joint_command) or observed (/xhand/joint_states)
+    recency: 0.1                      # temporal ensembling: weight exp(-recency * queries since); < 0 = oldest first
+    nominal_duration_s: 0.0           # s over which the phase goes 0 -> 1; 0 = the checkpoint's mean demo length
