@@ -14,7 +14,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "reforce_ros"
-NODES = ("sim_driver_node", "tracker_node", "admittance_node", "reference_player_node", "graph_runner")
+NODES = ("sim_driver_node", "tracker_node", "admittance_node", "reference_player_node", "graph_runner", "act_node")
 
 
 def test_colcon_install_layout(tmp_path):
@@ -42,9 +42,11 @@ def test_colcon_install_layout(tmp_path):
         assert os.access(exe, os.X_OK), f"{exe} is not executable"
     share = prefix / "share" / PACKAGE
     assert (share / "launch" / "reforce_graph.launch.py").is_file()
-    for name in ("sim_driver", "tracker", "admittance", "reference_player"):
+    for name in ("sim_driver", "tracker", "admittance", "reference_player", "act_server"):
         assert (share / "config" / f"{name}.yaml").is_file()
     assert (share / "config" / "datasets" / "heldout_test.yaml").is_file()
+    for task in ("paper_cup", "tongs"):   # the shipped ACT reference policies
+        assert (share / "models" / f"act_{task}.pt").is_file()
     for bag in (REPO / "bags").iterdir():
         if bag.is_dir():
             for item in bag.iterdir():

@@ -50,7 +50,7 @@ from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACT
 from reforce_core.controllers.registry import make_controller
 from reforce_core.data.generator import episode_plan
 from reforce_core.evaluation.metrics import (
-    CONTACT_THRESHOLD_N,
+    active_fingers_time_avg,
     contact_fingers,
     is_over_force,
     is_severe_missing_contact,
@@ -241,7 +241,7 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
     return dict(common, failed=False, e_f=float(np.mean(np.abs(force_true - rows["force_ref"]))),
                 max_force_n=float(force_true.max()), over_force=bool(over), severe_missing=bool(severe),
                 active_fingers=int(active.sum()),
-                active_fingers_time_avg=float(np.mean(np.sum(force_true > CONTACT_THRESHOLD_N, axis=1))),
+                active_fingers_time_avg=active_fingers_time_avg(force_true),
                 completed=bool(done), **details, success=bool(done and not over and not severe))
 
 

@@ -19,6 +19,11 @@ Force-safe success (per episode) requires all of:
 - no severe missing contact: fewer than 3 fingers that never touch
   (contact: force_true > 0.05 N at some step).
 
+Active fingers, two ways (both reported, each named): ``mean_active_fingers``
+counts the fingers that ever touched; ``mean_active_fingers_time_avg`` is the
+number of fingers in contact averaged over the episode's steps (what the
+paper's fractional figures, e.g. 0.17, imply).
+
 An episode whose simulation diverged is a failure of its own kind: it is
 counted (with its seed) and is neither a success nor part of E_F.
 """
@@ -56,6 +61,11 @@ def contact_fingers(force_true: np.ndarray, threshold_n: float = CONTACT_THRESHO
     return np.any(np.asarray(force_true) > threshold_n, axis=0)
 
 
+def active_fingers_time_avg(force_true: np.ndarray, threshold_n: float = CONTACT_THRESHOLD_N) -> float:
+    """Fingers in contact (force_true [T, F] > threshold), averaged over the steps."""
+    return float(np.mean(np.sum(np.asarray(force_true) > threshold_n, axis=1)))
+
+
 def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
     """≥ ``min_missing`` fingers never in contact."""
     active = np.asarray(active, dtype=bool)
@@ -90,6 +100,7 @@ class EpisodeOutcome:
     held: bool = False
     object_slip_m: float | None = None
     success: bool = False
+    active_fingers_time_avg: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,7 +125,8 @@ def score_episode(controller: str, episode_index: int, object_family: str, pertu
         per_finger_e_f=[float(v) for v in per_finger_error(force, force_ref)],
         max_force_n=float(np.max(force_true)), threshold_n=float(threshold_n), over_force=over,
         active_fingers=[bool(a) for a in active], severe_missing=severe, held=held,
-        object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
+        object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe,
+        active_fingers_time_avg=active_fingers_time_avg(force_true))
 
 
 def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | list[str]) -> dict:
@@ -154,6 +166,8 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
         "over_force": sum(o.over_force for o in done),
         "severe_missing_contact": sum(o.severe_missing for o in done),
         "mean_active_fingers": episode_mean(sum(o.active_fingers) for o in done),
+        "mean_active_fingers_time_avg": episode_mean(o.active_fingers_time_avg for o in done
+                                                     if o.active_fingers_time_avg is not None),
         "per_finger_e_f_n": {name: float(v) for name, v in zip(finger_names, per_finger)},
         "per_object_family": group("object_family"),
         "per_perturbation": group("perturbation"),

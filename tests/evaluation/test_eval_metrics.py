@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from reforce_core.evaluation.metrics import (EpisodeOutcome, contact_fingers, force_tracking_error,
+from reforce_core.evaluation.metrics import (EpisodeOutcome, active_fingers_time_avg, contact_fingers,
+                                             force_tracking_error,
                                              is_over_force, is_severe_missing_contact, per_finger_error,
                                              score_episode, summarize)
 
@@ -112,3 +113,11 @@ def test_paired_ratio_and_its_bootstrap_interval():
     assert paired_ratio(failed, "a", "b") == pytest.approx(0.5)
     assert paired_ratio_interval(failed, "a", "b") == pytest.approx([0.5, 0.5])
     assert paired_ratio_interval(pair([0.1], [0.2]), "a", "missing") is None
+
+
+def test_active_fingers_time_average_differs_from_ever_touched():
+    force = np.zeros((10, 5))
+    force[:2, 0] = 0.5          # the thumb touches for 2 of 10 steps
+    force[:, 1] = 0.3           # the index for all 10
+    assert int(contact_fingers(force).sum()) == 2
+    assert active_fingers_time_avg(force) == pytest.approx((2 * 2 + 8 * 1) / 10)
