@@ -8,21 +8,21 @@ shutdown.
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 
+from reforce_core.act.config import ACTConfig, ACTTrainConfig
+from reforce_core.act.dataset import Demonstration
 from reforce_core.act.train import train_act
 from reforce_core.hand import load_hand_spec
+from reforce_core.paths import bags_dir
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.demo import default_bag
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "act"))
-from act_helpers import synthetic_demos, tiny_train_config  # noqa: E402
+TINY = ACTConfig(history_frames=9, chunk_length=32, context_widths=(16,), model_width=16, decoder_layers=1,
+                 attention_heads=2, feedforward_width=32, dropout=0.0)
 
+SCENE_BAG = "cylinder_offset"   # any shipped bag's scene.json: the world the driver simulates
 DOMAIN_ACT = 151
 DOMAIN_ACT_BAD = 152
 
@@ -30,9 +30,12 @@ DOMAIN_ACT_BAD = 152
 @pytest.fixture(scope="module")
 def act_checkpoint(tmp_path_factory):
     spec = load_hand_spec()
-    demos = synthetic_demos(spec, count=3, steps=200)
+    tau = np.linspace(0.0, 1.0, 200)[:, None]
+    closure = np.sin(np.pi * tau) ** 2
+    demos = [Demonstration(spec.clip(spec.lower + (spec.upper - spec.lower) * (0.2 + 0.4 * closure * (1 + 0.1 * i))),
+                           np.repeat(closure * 0.5, spec.n_fingers, axis=1), 100.0, i) for i in range(3)]
     run = tmp_path_factory.mktemp("act_node_policy")
-    return train_act(demos, "paper_cup", spec, run, tiny_train_config(epochs=3), progress=False).checkpoint
+    return train_act(demos, "paper_cup", spec, run, ACTTrainConfig(policy=TINY, epochs=3), progress=False).checkpoint
 
 
 def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint, tmp_path):
@@ -42,7 +45,7 @@ def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint,
     processes = []
     try:
         driver = NodeProcess("sim_driver_node", DOMAIN_ACT, tmp_path,
-                             {"scene_file": str(default_bag()), "publish_clock": True})
+                             {"scene_file": str(bags_dir() / SCENE_BAG), "publish_clock": True})
         tracker = NodeProcess("tracker_node", DOMAIN_ACT, tmp_path,
                               {"checkpoint": str(tracker_checkpoint), "use_sim_time": True})
         act = NodeProcess("act_node", DOMAIN_ACT, tmp_path,
