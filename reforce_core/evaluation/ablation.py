@@ -19,6 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reforce_core.data.storage import DatasetReader
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+from reforce_core.parallel import ParallelConfig
+from reforce_core.tracker.config import PAPER_INPUT_VARIANTS, PolicyConfig, SampleConfig, TrainConfig
+from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
+
 MIXTURES = {
     "base": ("Base", (1.0, 0.0, 0.0)),
     "stall": ("Base + Reference-stall aug.", (0.8, 0.2, 0.0)),
@@ -56,10 +62,9 @@ class AblationConfig:
     eval_seed: int = 0
     workers: int = 1
     backend: str = "process"
+    ray_address: str | None = None
 
     def __post_init__(self):
-        from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
-
         self.mixtures = _names(self.mixtures, tuple(MIXTURES), "mixture")
         self.variants = _names(self.variants, PAPER_INPUT_VARIANTS, "input variant")
         if isinstance(self.seeds, str):
@@ -69,6 +74,7 @@ class AblationConfig:
             raise ValueError("name at least one training seed")
         if self.split == "train":
             raise ValueError("the ablation evaluates on a held-out split (val or test), not on 'train'")
+        ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
 
 
 def format_markdown(cells: dict, config: AblationConfig) -> str:
@@ -94,11 +100,6 @@ def format_markdown(cells: dict, config: AblationConfig) -> str:
 
 def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
     """Train and evaluate every (mixture, variant, seed); write ablation.md / ablation.json into out_dir."""
-    from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrainConfig
-    from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
-
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     reader = DatasetReader(config.data)
@@ -118,7 +119,8 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
                 results = evaluate(EvalConfig(data=config.data, controllers=("reforce",), split=config.split,
                                               episodes=config.episodes, suite=config.suite, seed=config.eval_seed,
                                               checkpoint=str(checkpoint), workers=config.workers,
-                                              backend=config.backend), progress=False)
+                                              backend=config.backend, ray_address=config.ray_address),
+                                   progress=False)
                 s = results["controllers"]["reforce"]
                 runs.append({"mixture": m, "variant": v, "seed": seed, "checkpoint": str(checkpoint),
                              "e_f_n": s["e_f_n"], "sim_failed": s["sim_failed"],

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 import mujoco
 import numpy as np
 
-from reforce_core.hand import HandSpec
+from reforce_core.hand import HandSpec, facts
 from reforce_core.sim.objects import ObjectParams
 from reforce_core.sim.scene import OBJECT_BODY, OBJECT_SUPPORT, ScenePlacement, build_scene_xml
 from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
@@ -125,7 +125,10 @@ class HandSim:
         if not with_arm:   # a mocap palm; on the arm the palm is a body the arm carries
             self._palm_pos, self._palm_quat = self.data.mocap_pos[self._mocap_id], \
                 self.data.mocap_quat[self._mocap_id]
-        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        # MuJoCo resets the data itself on a bad qpos/qvel/qacc and only says so in these counters;
+        # without them a diverged scene would silently restart from its initial state.
+        self._divergence_warnings = tuple(self.data.warning[w] for w in (
+            mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS))
         self.reset()
 
     # ------------------------------------------------------------- control
@@ -159,7 +162,8 @@ class HandSim:
         self.physics_steps += self._substeps
         # A NaN or an overflow anywhere in the state makes these squared norms non-finite.
         qpos, qvel = self._qpos, self._qvel
-        if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or self._bad_qacc.number > 0:
+        if not math.isfinite(float(qpos @ qpos) + float(qvel @ qvel)) or \
+                any(warning.number > 0 for warning in self._divergence_warnings):
             raise SimulationUnstable(f"simulation diverged at t = {self.data.time:.3f} s")
         self._last_reading = self.sensor.measure(self._sensordata[self._touch_index])
 
@@ -232,8 +236,6 @@ class ArmIK:
     """Damped least-squares inverse kinematics for the xArm7 joints carrying the hand."""
 
     def __init__(self, model: mujoco.MjModel, damping: float = 1e-3, iterations: int = 30):
-        from reforce_core.hand import facts
-
         self.model = model
         self.joint_names = tuple(j.name for j in facts.XARM_JOINTS)
         self.home = np.array(facts.XARM_HOME, dtype=float)
