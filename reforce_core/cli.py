@@ -18,7 +18,6 @@ SUBCOMMAND_MODULES = (
     "reforce_core.tracker.cli",
     "reforce_core.act.cli",
     "reforce_core.evaluation.cli",
-    "reforce_core.evaluation.learned_cli",
     "reforce_core.human.cli",
 )
 

@@ -28,12 +28,17 @@ from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 @dataclass(frozen=True)
 class LiveLoopConfig:
     """staleness_timeout_s (s); max_step_rad (rad per tick); force_cap_n: None, one cap for every
-    finger or one per finger (N); cap_backoff_rad: flexion back-off per tick while over the cap."""
+    finger or one per finger (N); cap_backoff_rad: flexion back-off per tick while over the cap;
+    cap_hold_fraction: while a finger's force is above this fraction of its cap (and not over it),
+    its flexion joints may not close further (1.0: no hold band, the back-off alone). Without a
+    band a controller that keeps pushing re-closes a finger as soon as it dips under the cap, at up
+    to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap."""
 
     staleness_timeout_s: float = 0.25
     max_step_rad: float = DEFAULT_MAX_STEP_RAD
     force_cap_n: tuple[float, ...] | float | None = None
     cap_backoff_rad: float = 0.01
+    cap_hold_fraction: float = 1.0
 
     def __post_init__(self):
         if not self.staleness_timeout_s > 0:
@@ -42,6 +47,8 @@ class LiveLoopConfig:
             raise ValueError(f"max_step_rad must be positive, got {self.max_step_rad}")
         if self.cap_backoff_rad < 0:
             raise ValueError("cap_backoff_rad must be non-negative")
+        if not 0.0 < self.cap_hold_fraction <= 1.0:
+            raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
         if np.any(~np.isfinite(caps)) or np.any(caps <= 0):
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
@@ -115,8 +122,10 @@ class LiveLoop:
         q_ref = self._values["reference_joints"]
         force_ref = self._values["reference_force"].copy()
         over = np.zeros(self.spec.n_fingers, dtype=bool)
+        near = over
         if self._caps is not None:
             over = force > self._caps
+            near = (force > self.config.cap_hold_fraction * self._caps) & ~over
             force_ref = np.minimum(force_ref, self._caps)
         if not self._started:
             self.controller.reset(q_obs)
@@ -129,6 +138,11 @@ class LiveLoop:
             for finger in np.flatnonzero(over):
                 joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
                 q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints] - self.config.cap_backoff_rad)
+        if near.any():
+            flex = self.spec.flexion_mask
+            for finger in np.flatnonzero(near):
+                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+                q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         changed = self._holding

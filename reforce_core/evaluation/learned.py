@@ -79,7 +79,7 @@ BOOTSTRAP_RESAMPLES = 2000
 @dataclass(frozen=True)
 class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
-    composition; act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the
+    composition, cap_hold_fraction its hold band (``LiveLoopConfig``); act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the
     shipped tracker."""
 
     task: str
@@ -88,6 +88,7 @@ class LearnedEvalConfig:
     seed: int = 0
     suite: str = "default"
     force_cap_n: float | None = None
+    cap_hold_fraction: float = 1.0
     history_source: str = "commanded"
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
     recency: float = DEFAULT_RECENCY
@@ -193,7 +194,8 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
     parts = TaskParts(sim)
     runtime = ACTRuntime(policy, control_rate_hz=world.sim_config.control_rate_hz,
                          query_rate_hz=config.query_rate_hz, recency=config.recency)
-    loop = LiveLoop(controller, spec, LiveLoopConfig(force_cap_n=config.force_cap_n))
+    loop = LiveLoop(controller, spec, LiveLoopConfig(force_cap_n=config.force_cap_n,
+                                                     cap_hold_fraction=config.cap_hold_fraction))
     n, dt = world.n_steps, world.sim_config.control_dt_s
     rows = {k: np.zeros((n, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
                                             ("force", spec.n_fingers), ("force_true", spec.n_fingers),

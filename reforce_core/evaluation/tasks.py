@@ -25,14 +25,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from tqdm import tqdm
 
+from reforce_core.data.demonstrator import ForceRegulatedDemonstrator
 from reforce_core.data.episode import EpisodeRecord
-from reforce_core.data.generator import (
-    HOLD_SLIP_LIMIT_M,
-    ForceRegulatedDemonstrator,
-    GeneratorConfig,
-    episode_plan,
-    hold_result,
-)
+from reforce_core.data.generator import GeneratorConfig, episode_plan
+from reforce_core.data.hold import HOLD_SLIP_LIMIT_M, hold_result
 from reforce_core.evaluation.metrics import contact_fingers, is_over_force, is_severe_missing_contact
 from reforce_core.hand import HandSpec
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable

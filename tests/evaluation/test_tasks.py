@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from reforce_core.data.storage import DatasetReader
-from reforce_core.evaluation.learned_cli import _make_task_demos
+from reforce_core.evaluation.cli import _make_task_demos
 from reforce_core.evaluation.tasks import (
     TASKS,
     generate_task_demos,

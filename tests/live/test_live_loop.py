@@ -99,3 +99,28 @@ def test_bad_config_is_refused():
         LiveLoopConfig(staleness_timeout_s=0)
     with pytest.raises(ValueError, match="force_cap_n"):
         LiveLoopConfig(force_cap_n=-1.0)
+
+
+def test_cap_hold_band_stops_a_pushing_controller_from_reclosing_under_the_cap(hand_spec):
+    # A controller that always asks to close hard; the index finger reads 0.9 N, under its 1 N cap.
+    index = hand_spec.finger_names.index("index")
+    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    force = np.zeros(hand_spec.n_fingers)
+    force[index] = 0.9
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    results = {}
+    for fraction in (1.0, 0.7):
+        loop = LiveLoop(JumpingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=1.0, cap_hold_fraction=fraction, max_step_rad=0.05))
+        _feed(loop, hand_spec, 0.0, q=mid, force=force, ref_q=mid)
+        first = loop.tick(0.0).q_cmd
+        _feed(loop, hand_spec, 0.01, q=mid, force=force, ref_q=mid)
+        results[fraction] = (first, loop.tick(0.01).q_cmd)
+    first, second = results[1.0]
+    assert np.all(second[flex] > first[flex])                   # no band: it keeps closing under the cap
+    first, second = results[0.7]
+    np.testing.assert_array_equal(second[flex], first[flex])   # band: held
+    other = [j for j in range(hand_spec.n_joints) if hand_spec.joint_finger[j] != index]
+    assert np.all(second[other] >= first[other])                # the other fingers are free
+    with pytest.raises(ValueError, match="cap_hold_fraction"):
+        LiveLoopConfig(cap_hold_fraction=0.0)
