@@ -32,13 +32,17 @@ class LiveLoopConfig:
     cap_hold_fraction: while a finger's force is above this fraction of its cap (and not over it),
     its flexion joints may not close further (1.0: no hold band, the back-off alone). Without a
     band a controller that keeps pushing re-closes a finger as soon as it dips under the cap, at up
-    to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap."""
+    to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap.
+    cap_backoff_from_observed: back off from the lower of the last command and the observed joints
+    (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
+    trips)."""
 
     staleness_timeout_s: float = 0.25
     max_step_rad: float = DEFAULT_MAX_STEP_RAD
     force_cap_n: tuple[float, ...] | float | None = None
     cap_backoff_rad: float = 0.01
     cap_hold_fraction: float = 1.0
+    cap_backoff_from_observed: bool = False
 
     def __post_init__(self):
         if not self.staleness_timeout_s > 0:
@@ -137,7 +141,10 @@ class LiveLoop:
             flex = self.spec.flexion_mask
             for finger in np.flatnonzero(over):
                 joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-                q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints] - self.config.cap_backoff_rad)
+                start = self._last_cmd[joints]
+                if self.config.cap_backoff_from_observed:
+                    start = np.minimum(start, q_obs[joints])
+                q_cmd[joints] = np.minimum(q_cmd[joints], start - self.config.cap_backoff_rad)
         if near.any():
             flex = self.spec.flexion_mask
             for finger in np.flatnonzero(near):

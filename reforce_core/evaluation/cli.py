@@ -160,6 +160,7 @@ def _eval_learned(args) -> int:
     config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
                                seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
                                cap_hold_fraction=args.cap_hold_fraction,
+                               cap_backoff_from_observed=args.cap_from_observed,
                                history_source=args.history_source, query_rate_hz=args.query_rate,
                                recency=args.recency, act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint, workers=args.workers)
@@ -211,6 +212,9 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-hold-fraction", type=float, default=1.0,
                    help="with --force-cap: above this fraction of the cap a finger may not close further "
                         "(default 1.0: no hold band, the live loop's back-off alone)")
+    p.add_argument("--cap-from-observed", action="store_true",
+                   help="with --force-cap: back a capped finger off from its observed joints when they lag the "
+                        "command (default: from the last command)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

@@ -89,6 +89,7 @@ class LearnedEvalConfig:
     suite: str = "default"
     force_cap_n: float | None = None
     cap_hold_fraction: float = 1.0
+    cap_backoff_from_observed: bool = False
     history_source: str = "commanded"
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
     recency: float = DEFAULT_RECENCY
@@ -195,7 +196,8 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
     runtime = ACTRuntime(policy, control_rate_hz=world.sim_config.control_rate_hz,
                          query_rate_hz=config.query_rate_hz, recency=config.recency)
     loop = LiveLoop(controller, spec, LiveLoopConfig(force_cap_n=config.force_cap_n,
-                                                     cap_hold_fraction=config.cap_hold_fraction))
+                                                     cap_hold_fraction=config.cap_hold_fraction,
+                                                     cap_backoff_from_observed=config.cap_backoff_from_observed))
     n, dt = world.n_steps, world.sim_config.control_dt_s
     rows = {k: np.zeros((n, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
                                             ("force", spec.n_fingers), ("force_true", spec.n_fingers),

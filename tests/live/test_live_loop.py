@@ -124,3 +124,24 @@ def test_cap_hold_band_stops_a_pushing_controller_from_reclosing_under_the_cap(h
     assert np.all(second[other] >= first[other])                # the other fingers are free
     with pytest.raises(ValueError, match="cap_hold_fraction"):
         LiveLoopConfig(cap_hold_fraction=0.0)
+
+
+def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
+    index = hand_spec.finger_names.index("index")
+    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    force = np.zeros(hand_spec.n_fingers)
+    force[index] = 2.0                                          # over its 1 N cap
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    lagging = mid.copy()
+    lagging[flex] -= 0.04                                       # the joints trail the command by 0.04 rad
+    out = {}
+    for from_observed in (False, True):
+        loop = LiveLoop(JumpingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=1.0, cap_backoff_from_observed=from_observed))
+        _feed(loop, hand_spec, 0.0, q=mid, ref_q=mid)
+        first = loop.tick(0.0).q_cmd                            # at or above mid: the controller pushes
+        _feed(loop, hand_spec, 0.01, q=lagging, force=force, ref_q=mid)
+        out[from_observed] = loop.tick(0.01).q_cmd
+    assert np.all(first[flex] >= mid[flex])
+    np.testing.assert_allclose(out[False][flex], first[flex] - 0.01)
+    np.testing.assert_allclose(out[True][flex], lagging[flex] - 0.01)
