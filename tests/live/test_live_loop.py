@@ -126,6 +126,18 @@ def test_cap_hold_band_stops_a_pushing_controller_from_reclosing_under_the_cap(h
         LiveLoopConfig(cap_hold_fraction=0.0)
 
 
+class FollowingController(Controller):
+    """Commands the reference as given."""
+
+    name = "following"
+
+    def reset(self, q_initial):
+        pass
+
+    def step(self, observation, reference):
+        return reference.q.copy()
+
+
 def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
     index = hand_spec.finger_names.index("index")
     flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
@@ -136,12 +148,11 @@ def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
     lagging[flex] -= 0.04                                       # the joints trail the command by 0.04 rad
     out = {}
     for from_observed in (False, True):
-        loop = LiveLoop(JumpingController(hand_spec), hand_spec,
+        loop = LiveLoop(FollowingController(hand_spec), hand_spec,
                         LiveLoopConfig(force_cap_n=1.0, cap_backoff_from_observed=from_observed))
         _feed(loop, hand_spec, 0.0, q=mid, ref_q=mid)
-        first = loop.tick(0.0).q_cmd                            # at or above mid: the controller pushes
+        np.testing.assert_allclose(loop.tick(0.0).q_cmd, mid)  # last command = mid
         _feed(loop, hand_spec, 0.01, q=lagging, force=force, ref_q=mid)
         out[from_observed] = loop.tick(0.01).q_cmd
-    assert np.all(first[flex] >= mid[flex])
-    np.testing.assert_allclose(out[False][flex], first[flex] - 0.01)
+    np.testing.assert_allclose(out[False][flex], mid[flex] - 0.01)
     np.testing.assert_allclose(out[True][flex], lagging[flex] - 0.01)
