@@ -15,7 +15,7 @@ player + controller node) once per controller, each in its own process on its
 own DDS domain (``python -m reforce_ros.graph_runner --sim-time``: the driver
 publishes /clock, so a loaded machine slows the graph instead of
 desynchronising it), then scores the
-measured forces against the demonstration's. It lives in reforce_ros because
+measured forces against the demonstration's (``reforce_core.evaluation.force_tracking``). It lives in reforce_ros because
 it writes bags through the wire contract and runs the nodes; it imports no
 rclpy itself: the graph runs in a child process and hands back an ``.npz``
 recording.
@@ -32,11 +32,18 @@ from pathlib import Path
 
 import numpy as np
 
-from reforce_core.hand.spec import HandSpec, load_hand_spec
 from reforce_core.data.scenes import scene_from_episode
+from reforce_core.evaluation.force_tracking import (
+    DEFAULT_PLOT_TITLE,
+    aligned_force,
+    error_ratios,
+    plot_force_tracking,
+    score_recording,
+)
+from reforce_core.hand.spec import HandSpec, load_hand_spec
+from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
 
-DEFAULT_BAG_NAME = "cylinder_offset"
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift
 DEFAULT_EPISODE_SEED = 0
 DEFAULT_PERTURBATION = "nominal"
@@ -46,19 +53,26 @@ DEMO_DOMAIN_BASE = 200         # the demo's own DDS domains 200-202 (ROS tests u
 DEMO_START_DELAY_S = 1.5       # time for DDS discovery before the reference starts
 DEMO_TAIL_S = 0.3
 DEMO_WALL_CAP_FACTOR = 10.0    # a starved machine may run the graph this much slower than real time
+DEFAULT_HUMAN_BAG_NAME = "cylinder_human"   # make-human-bag of the same held-out episode 45
+TELEOP_DOMAIN_BASE = 203       # the teleoperation runs' domains 203-205
+HUMAN_REFERENCE_LABEL = "F* from the glove FSRs"
+TELEOP_REAL_TIME_FACTOR = 0.5
+TELEOP_PLOT_TITLE = "teleoperation (human bag -> glove, FSR pty, retarget nodes): force vs the demonstration's"
 
 
 # =================================================================== make-bag
 def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episode_seed: int = DEFAULT_EPISODE_SEED,
              perturbation: str = DEFAULT_PERTURBATION, storage: str = "mcap",
-             spec: HandSpec | None = None) -> tuple[Path, SceneDescription, object]:
+             spec: HandSpec | None = None, start_ns: int | None = None) -> tuple[Path, SceneDescription, object]:
     """Generate episode (``episode_index``, ``episode_seed``), write its reference bag at ``out`` and the scene file.
 
     The reference and the world come from ``evaluation.scenarios.build_scenario`` under the
     perturbation family ``perturbation`` (drawn with ``suite_perturbation``): q*, F* are the
     future-window mean of up to 16 frames of the demonstration's q_cmd and measured force,
     with the perturbation applied (e.g. ``joint_offset``: a kinematic retargeting error on q*).
-    Returns (bag path, scene, episode record). Refuses an existing ``out``.
+    The bag starts at ``start_ns`` (ns since the epoch; default: now), and every JointState
+    header stamp equals its record time. Returns (bag path, scene, episode record). Refuses an
+    existing ``out``.
     """
     from reforce_core.data.generator import GeneratorConfig, generate_episode
     from reforce_core.evaluation.scenarios import build_scenario, suite_perturbation
@@ -76,7 +90,7 @@ def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episod
     scenario = build_scenario(record, drawn, config.sim_config, spec, horizon_frames=REFERENCE_HORIZON_FRAMES,
                               metric_force="measured", seed=episode_seed)
     times = np.arange(scenario.n_steps) / scenario.control_rate_hz
-    write_reference_bag(out, times, scenario.q_ref, scenario.force_ref, spec, storage=storage)
+    write_reference_bag(out, times, scenario.q_ref, scenario.force_ref, spec, storage=storage, start_ns=start_ns)
     source = {"generator": "reforce_core.data.generator", "generator_config": "GeneratorConfig()",
               "episode_index": int(episode_index), "base_seed": int(episode_seed), "split": record.split,
               "perturbation": drawn.to_dict(),
@@ -93,7 +107,7 @@ def make_bag(out: Path | str, episode_index: int = DEFAULT_EPISODE_INDEX, episod
 
 def _make_bag_command(args) -> int:
     out, scene, record = make_bag(args.out, args.episode_index, args.episode_seed, args.perturbation,
-                                  args.storage)
+                                  args.storage, start_ns=args.start_ns)
     touched = np.max(record.force_true, axis=0) > 0.1
     fingers = [n for n, t in zip(load_hand_spec().finger_names, touched) if t]
     size_kb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1024
@@ -104,18 +118,23 @@ def _make_bag_command(args) -> int:
 
 
 # =================================================================== demo
-def default_bag() -> Path:
+def default_human_bag() -> Path:
     from reforce_core.paths import bags_dir
 
-    return bags_dir() / DEFAULT_BAG_NAME
+    return bags_dir() / DEFAULT_HUMAN_BAG_NAME
 
 
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
-              checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0) -> Path:
-    """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording."""
-    cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--bag", str(bag), "--controller", controller,
+              checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0,
+              human: bool = False, real_time_factor: float = 1.0) -> Path:
+    """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording.
+
+    ``human``: ``bag`` is a human bag, played through the teleoperation chain (``--human-bag``)."""
+    cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--human-bag" if human else "--bag", str(bag),
+           "--controller", controller,
            "--sim-time", "--until-bag-end", f"{DEMO_TAIL_S}", "--duration", f"{duration_s:.3f}",
-           "--start-delay", f"{DEMO_START_DELAY_S}", "--record", str(record_path)]
+           "--start-delay", f"{DEMO_START_DELAY_S}", "--record", str(record_path),
+           "--real-time-factor", f"{real_time_factor:g}"]
     if checkpoint:
         cmd += ["--checkpoint", str(checkpoint)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -129,60 +148,13 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
     return record_path
 
 
-def aligned_measured_force(recording: dict, n_frames: int, rate_hz: float) -> np.ndarray:
-    """[n_frames, F] N: the measured force at each demonstration frame time (zero-order hold).
-
-    Frame k is at ``k / rate_hz`` s after the first reference message arrived
-    (bag time 0); before the first force message the first one is used.
-    """
-    t_force = recording["force_t_s"] - float(recording["reference_start_s"])
-    force = recording["force_n"]
-    frame_t = np.arange(n_frames) / rate_hz
-    index = np.clip(np.searchsorted(t_force, frame_t, side="right") - 1, 0, len(t_force) - 1)
-    return force[index]
-
-
-def score_recording(recording: dict, scene: SceneDescription) -> dict:
-    """E_F (N) of one run against the demonstration's instantaneous measured force, per finger too."""
-    from reforce_core.evaluation.metrics import force_tracking_error, per_finger_error
-
-    reference = scene.demo_force_n
-    measured = aligned_measured_force(recording, reference.shape[0], scene.control_rate_hz)
-    return {"e_f_n": force_tracking_error(measured, reference),
-            "per_finger_e_f_n": [float(v) for v in per_finger_error(measured, reference)],
-            "measured": measured}
-
-
-def write_force_plot(path: Path, scene: SceneDescription, measured: dict, spec: HandSpec, e_f: dict) -> Path:
-    """Per-finger force curves: the demonstration's (reference) and each controller's measured force."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fingers = spec.finger_names
-    times = np.arange(scene.demo_force_n.shape[0]) / scene.control_rate_hz
-    figure = Figure(figsize=(10, 2.0 * len(fingers)))
-    FigureCanvasAgg(figure)
-    colours = {"reforce": "tab:red", "replay": "tab:blue", "admittance": "tab:green"}
-    for i, finger in enumerate(fingers):
-        axes = figure.add_subplot(len(fingers), 1, i + 1)
-        axes.plot(times, scene.demo_force_n[:, i], color="black", linewidth=2, label="reference (demonstration)")
-        for name, force in measured.items():
-            axes.plot(times, force[:, i], color=colours.get(name), linewidth=1,
-                      label=f"{name} (E_F {e_f[name]:.3f} N)")
-        axes.set_ylabel(f"{finger} (N)")
-        axes.grid(True, alpha=0.3)
-        if i == 0:
-            axes.legend(loc="upper right", fontsize=7)
-    axes.set_xlabel("time since the reference started (s)")
-    figure.suptitle("fingertip normal force: reference vs measured, ROS 2 graph on the shipped bag")
-    figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    return path
-
-
 def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CONTROLLERS,
-             checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print) -> dict:
-    """Run the graph once per controller on ``bag``, score E_F, write ``summary.json`` and ``force_tracking.png``."""
+             checkpoint: str | None = None, domain_base: int = DEMO_DOMAIN_BASE, echo=print,
+             human: bool = False, real_time_factor: float = 1.0) -> dict:
+    """Run the graph once per controller on ``bag``, score E_F, write ``summary.json`` and ``force_tracking.png``.
+
+    ``human``: ``bag`` is a human bag driving the teleoperation chain (glove_node, fsr_node on a
+    pty, retarget_node); files are then ``teleop_*`` and the summary ``teleop_summary.json``."""
     spec = load_hand_spec()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -192,29 +164,46 @@ def run_demo(out: Path | str, bag: Path | str | None = None, controllers=DEMO_CO
         raise ValueError(f"scene file of {bag} holds no demonstration force to score against")
     bag_length_s = (scene.demo_force_n.shape[0] - 1) / scene.control_rate_hz
     # The graph runs on simulation time and stops after the bag; this is only a wall-clock cap.
-    duration = DEMO_WALL_CAP_FACTOR * (DEMO_START_DELAY_S + bag_length_s + DEMO_TAIL_S)
+    duration = DEMO_WALL_CAP_FACTOR * (DEMO_START_DELAY_S + bag_length_s + DEMO_TAIL_S) / real_time_factor
     results, measured = {}, {}
+    prefix = "teleop_" if human else ""
+    human_reference = None
     for k, name in enumerate(controllers):
         started = time.perf_counter()
-        recording_path = run_graph(bag, name, out / f"{name}_recording.npz", domain_base + k, duration,
+        recording_path = run_graph(bag, name, out / f"{prefix}{name}_recording.npz", domain_base + k, duration,
                                    checkpoint=checkpoint if name == "reforce" else None,
-                                   log_path=out / f"{name}_graph.log")
+                                   log_path=out / f"{prefix}{name}_graph.log", human=human,
+                                   real_time_factor=real_time_factor, timeout_s=max(120.0, 2 * duration))
         with np.load(recording_path) as data:
             recording = {key: data[key] for key in data.files}
-        score = score_recording(recording, scene)
+        score = score_recording(recording, scene.demo_force_n, scene.control_rate_hz)
+        if human and human_reference is None and recording.get("reference_force_n", np.zeros(0)).size:
+            human_reference = aligned_force(recording["reference_force_t_s"], recording["reference_force_n"],
+                                            float(recording["reference_start_s"]), scene.demo_force_n.shape[0],
+                                            scene.control_rate_hz)
         measured[name] = score.pop("measured")
         score["commands"] = int(recording["command_t_s"].size)
         score["wall_s"] = time.perf_counter() - started
         results[name] = score
         echo(f"  {name:<11s} E_F = {score['e_f_n']:.4f} N   ({score['commands']} commands, {score['wall_s']:.1f} s)")
     e_f = {name: r["e_f_n"] for name, r in results.items()}
-    plot = write_force_plot(out / "force_tracking.png", scene, measured, spec, e_f)
-    summary = {"bag": str(bag), "controllers": results, "plot": str(plot),
+    curves, errors = dict(measured), dict(e_f)
+    if human_reference is not None:   # the operator's force as retarget_node passed it on (F*), for comparison
+        curves[HUMAN_REFERENCE_LABEL] = human_reference
+        errors[HUMAN_REFERENCE_LABEL] = float(np.mean(np.abs(human_reference - scene.demo_force_n)))
+    plot = plot_force_tracking(out / f"{prefix}force_tracking.png", scene.demo_force_n, scene.control_rate_hz,
+                               curves, errors, spec.finger_names, title=TELEOP_PLOT_TITLE if human else
+                               DEFAULT_PLOT_TITLE,
+                               styles={HUMAN_REFERENCE_LABEL: {"color": "grey", "linestyle": "--"}})
+    summary = {"bag": str(bag), "path": "teleoperation" if human else "reference bag", "controllers": results,
+               "plot": str(plot),
                "metric": "E_F = mean |F - F_ref| over time and fingertips (N); F: measured force on "
                          "/xhand/fingertip_force, F_ref: the demonstration's measured force at the same time"}
+    if human_reference is not None:
+        summary["human_reference_error_n"] = errors[HUMAN_REFERENCE_LABEL]
     if "reforce" in e_f:
-        summary["ratios"] = {f"reforce/{n}": e_f["reforce"] / e_f[n] for n in e_f if n != "reforce" and e_f[n] > 0}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        summary["ratios"] = error_ratios(e_f, "reforce")
+    (out / f"{prefix}summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -237,6 +226,23 @@ def _demo_command(args) -> int:
     for label, ratio in summary.get("ratios", {}).items():
         print(f"E_F ratio {label}: {ratio:.3f}")
     print(f"plot: {summary['plot']}\nsummary: {Path(args.out) / 'summary.json'}")
+    human_bag = Path(args.human_bag) if args.human_bag else default_human_bag()
+    if args.no_teleop or not human_bag.exists():
+        if not args.no_teleop:
+            print(f"teleoperation skipped: no human bag at {human_bag} (reforce make-human-bag --out {human_bag})")
+        return 0
+    print(f"\nTeleoperation: human bag {human_bag} -> human_bag_player (glove skeleton, FSR lines on a pty) -> "
+          "glove_node, fsr_node -> retarget_node -> controller -> sim_driver")
+    teleop = run_demo(args.out, human_bag, controllers, checkpoint, domain_base=TELEOP_DOMAIN_BASE, human=True,
+                      real_time_factor=args.teleop_real_time_factor)
+    print()
+    print(f"{'path':<20s}{'controller':<12s}{'E_F (N)':>10s}")
+    for path, result in (("reference bag", summary), ("teleoperation", teleop)):
+        for name, r in result["controllers"].items():
+            print(f"{path:<20s}{name:<12s}{r['e_f_n']:>10.4f}")
+    for label, ratio in teleop.get("ratios", {}).items():
+        print(f"teleoperation E_F ratio {label}: {ratio:.3f}")
+    print(f"plot: {teleop['plot']}\nsummary: {Path(args.out) / 'teleop_summary.json'}")
     return 0
 
 
@@ -255,6 +261,8 @@ def register(sub) -> None:
                    help="perturbation of evaluation.scenarios applied to the reference / world "
                         f"(default {DEFAULT_PERTURBATION}; joint_offset = a kinematic retargeting error on q*)")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="rosbag2 storage (default mcap)")
+    p.add_argument("--start-ns", type=int, default=None,
+                   help="record time of the first sample, ns since the epoch (default: now)")
     p.set_defaults(func=_make_bag_command)
 
     d = sub.add_parser("demo", help="run the ROS 2 graph with reforce, replay and admittance; print E_F and plot",
@@ -265,4 +273,11 @@ def register(sub) -> None:
     d.add_argument("--bag", default=None, help=f"reference bag with scene.json (default bags/{DEFAULT_BAG_NAME})")
     d.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
     d.add_argument("--controllers", default=None, help="comma-separated subset of reforce,replay,admittance")
+    d.add_argument("--human-bag", default=None,
+                   help=f"human bag for the teleoperation runs (default bags/{DEFAULT_HUMAN_BAG_NAME})")
+    d.add_argument("--no-teleop", action="store_true", help="skip the teleoperation runs")
+    d.add_argument("--teleop-real-time-factor", type=float, default=TELEOP_REAL_TIME_FACTOR,
+                   help="simulated s per wall s of the teleoperation runs (default "
+                        f"{TELEOP_REAL_TIME_FACTOR:g}: its seven nodes share one process, so the simulation runs "
+                        "slower than real time and every node keeps its period on a 2-core machine)")
     d.set_defaults(func=_demo_command)

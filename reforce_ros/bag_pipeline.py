@@ -1,0 +1,230 @@
+"""Bags -> datasets and bags -> translated robot bags: the wire contract's bag reader and writer
+(``reforce_msgs_py.bags``) around the ROS-free core (``reforce_core.bags``).
+
+It lives in reforce_ros, as ``reforce make-bag`` does, because it joins the message layer and the
+core; it imports no rclpy.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from tqdm import tqdm
+
+from reforce_core.bags.align import AlignmentError, TopicStream, align_stream, control_clock, stream_report
+from reforce_core.bags.dataset import (
+    ROLES,
+    BagDatasetConfig,
+    align_episode,
+    gap_free_windows,
+    segment_bounds,
+    write_bag_dataset,
+)
+from reforce_core.bags.human import HumanReference, human_reference
+from reforce_core.evaluation.evaluate import EvalConfig, controller_options
+from reforce_core.evaluation.translate import translate
+from reforce_core.hand.spec import HandSpec, load_hand_spec
+from reforce_core.human.fsr_calibration import FsrCalibration
+from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.retarget.config import RetargetConfig
+from reforce_core.sim.scene_file import SCENE_FILE, load_scene
+from reforce_msgs_py.bags import bag_topics, read_reference_bag, read_robot_streams, write_robot_bag
+from reforce_msgs_py.errors import BagError
+from reforce_msgs_py.human_bags import read_human_bag
+from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
+
+
+def bag_episodes(bag, spec: HandSpec, config: BagDatasetConfig, topics: Topics = DEFAULT_TOPICS):
+    """(aligned episodes, per-topic report, pieces between gaps left out as too short) of one robot bag;
+    ``BagError`` naming bag and topic on bad input."""
+    bag = Path(bag)
+    streams, markers = read_robot_streams(bag, spec, topics=topics, roles=ROLES, required=ROLES,
+                                          marker_topic=config.marker_topic)
+    report = {stream.topic: stream_report(stream) for stream in streams.values()}
+    start = min(int(s.times_ns.min()) for s in streams.values())
+    end = max(int(s.times_ns.max()) for s in streams.values())
+    if markers is not None and markers.size == 0:
+        raise BagError(f"bag {bag}: the marker topic {config.marker_topic} has no messages")
+    episodes = []
+    windows = segment_bounds(markers, start, end)
+    if config.on_gap == "split":
+        windows = [piece for lo, hi in windows
+                   for piece in gap_free_windows({r: s.window(lo, hi) for r, s in streams.items()}, config, lo, hi)]
+    short = 0
+    for segment, (lo, hi) in enumerate(windows):
+        window = {role: stream.window(lo, hi) for role, stream in streams.items()}
+        where = f"bag {bag}: " if len(windows) == 1 else f"bag {bag}: episode {segment} (from {lo} ns): "
+        try:
+            episodes.append(align_episode(window, config, where, source=str(bag), segment=segment))
+        except AlignmentError as err:
+            if config.on_gap == "split" and ("only" in str(err) or "no messages" in str(err)
+                                             or "never overlap" in str(err)):
+                short += 1      # a piece between two gaps too short to be an episode
+                continue
+            raise BagError(str(err)) from None
+    if not episodes:
+        raise BagError(f"bag {bag}: no piece between gaps is {config.min_steps} control steps long")
+    return episodes, report, short
+
+
+def bags_to_dataset(bags, out, config: BagDatasetConfig | None = None, spec: HandSpec | None = None,
+                    topics: Topics = DEFAULT_TOPICS, progress: bool = False):
+    """Convert robot bags to a dataset at ``out`` (atomic; replaces a dataset there); (reader, report)."""
+    config = config or BagDatasetConfig()
+    spec = spec or load_hand_spec()
+    bags = [Path(b) for b in bags]
+    if not bags:
+        raise ValueError("name at least one bag")
+    episodes, report = [], {}
+    for bag in tqdm(bags, unit="bag", desc="bag2dataset", disable=not progress):
+        found, rows, short = bag_episodes(bag, spec, config, topics)
+        episodes.extend(found)
+        report[str(bag)] = {"episodes": len(found), "steps": sum(e.n_steps for e in found),
+                            "short_pieces_left_out": short, "topics": rows}
+    reader = write_bag_dataset(out, episodes, spec, config, report)
+    return reader, report
+
+
+# ===================================================================== translate
+TRANSLATION_FILE = "translation.json"
+
+
+def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
+    """(q* [T, J], F* [T, F]) of a reference track on a control clock at ``rate_hz`` from its first sample
+    (as-of sampling: a recorded reference with jitter lands on the clock the rollout steps)."""
+    times = track.times_ns
+    clock = control_clock(int(times[0]), int(times[-1]), rate_hz)
+    q = align_stream(TopicStream("q*", times, track.q_ref), clock, max_age_s)
+    f = align_stream(TopicStream("F*", times, track.force_ref), clock, max_age_s)
+    return clock, q, f
+
+
+RETARGET_FILE = "retarget.yaml"
+FSR_CALIBRATION_FILE = "fsr_calibration.yaml"
+
+
+def _beside(bag: Path, name: str) -> Path | None:
+    path = Path(bag) / name
+    return path if path.is_file() else None
+
+
+def is_human_bag(bag) -> bool:
+    """A bag with the glove skeleton and no reference joint states is a human demonstration."""
+    topics = bag_topics(bag)
+    return DEFAULT_TOPICS.glove_skeleton in topics and DEFAULT_TOPICS.reference_joint_states not in topics
+
+
+def reference_of_human_bag(bag, spec: HandSpec, control_rate_hz: float, *, retarget_config=None,
+                           fsr_calibration=None) -> HumanReference:
+    """(q*, F*) of a human bag on the control clock (``reforce_core.bags.human``): the retargeting config
+    and FSR calibration default to ``retarget.yaml`` / ``fsr_calibration.yaml`` beside the bag (the shipped
+    retargeting config when there is none); a missing calibration is an error naming the bag."""
+    bag = Path(bag)
+    calibration_path = fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE)
+    if calibration_path is None:
+        raise BagError(f"bag {bag} is a human bag but has no {FSR_CALIBRATION_FILE} beside it; pass --fsr-calibration")
+    config_path = retarget_config or _beside(bag, RETARGET_FILE)
+    config = RetargetConfig.from_yaml(config_path) if config_path else RetargetConfig.shipped(spec.name)
+    recorded = read_human_bag(bag, spec)
+    try:
+        return human_reference(recorded.skeleton_stamp_ns, recorded.skeleton_m, recorded.fsr_ns, recorded.fsr_counts,
+                               spec, config, FsrCalibration.from_yaml(calibration_path),
+                               control_rate_hz=control_rate_hz)
+    except ValueError as err:
+        raise BagError(f"bag {bag}: {err}") from None
+
+
+def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
+    """Move ``temporary`` to ``out``; an existing ``out`` is replaced only if it holds ``marker``."""
+    if out.exists():
+        if not (out / marker).exists():
+            raise FileExistsError(f"{out} exists and is not a translated bag (no {marker}); refusing to replace it")
+        shutil.rmtree(out)
+    os.replace(temporary, out)
+
+
+def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | None = None,
+                  admittance_gains: str | None = None, metric_force: str = "true", storage: str = "mcap",
+                  retarget_config: str | None = None, fsr_calibration: str | None = None,
+                  command_delay_steps: int = 0, spec: HandSpec | None = None) -> dict:
+    """Translate one bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
+
+    The bag is a reference bag (q*, F*, e.g. ``reforce make-bag``) or a human bag (glove skeleton and
+    FSR counts, e.g. ``reforce make-human-bag``), which is first turned into (q*, F*) as the live graph
+    does (``reference_of_human_bag``). ``command_delay_steps``: 0 runs the evaluation's timing (as
+    ``reforce eval``), 1 the ROS graph's (a command lands one control period after the reading it answers).
+
+    The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
+    (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
+    equal to log times, plus scene.json and translation.json (metrics, controller, source). Written
+    to a temporary folder and renamed into place; a translated bag already at ``out`` is replaced.
+    """
+    spec = spec or load_hand_spec()
+    bag, out = Path(bag), Path(out)
+    scene_path = Path(scene) if scene else bag
+    scene_description = load_scene(scene_path)
+    source = {"kind": "reference"}
+    if is_human_bag(bag):
+        human = reference_of_human_bag(bag, spec, scene_description.control_rate_hz, retarget_config=retarget_config,
+                                       fsr_calibration=fsr_calibration)
+        clock, q_ref, f_ref = human.clock_ns, human.q_ref, human.force_ref
+        source = {"kind": "human", "dropped_skeletons": human.dropped_skeletons, "held_ticks": human.held_ticks,
+                  "retarget_config": str(retarget_config or _beside(bag, RETARGET_FILE) or "shipped"),
+                  "fsr_calibration": str(fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE))}
+    else:
+        track = read_reference_bag(bag, spec)
+        clock, q_ref, f_ref = resample_reference(track, scene_description.control_rate_hz)
+    options = controller_options(controller, EvalConfig(data=str(bag), controllers=(controller,),
+                                                        checkpoint=checkpoint, admittance_gains=admittance_gains),
+                                 scene_description.control_rate_hz)
+    scenario, trajectory, outcome = translate(scene_description, q_ref, f_ref, controller, spec, options,
+                                              metric_force, command_delay_steps=command_delay_steps)
+    n = trajectory.q_obs.shape[0]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        written = write_robot_bag(temporary / "bag", (clock[:n] - clock[0]) / 1e9, trajectory.q_obs,
+                                  trajectory.q_cmd, trajectory.force, spec, q_ref=q_ref[:n], force_ref=f_ref[:n],
+                                  storage=storage, start_ns=int(clock[0]))
+        scene_description.write(written / SCENE_FILE)
+        result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller, "source": source,
+                  "metric_force": metric_force, "command_delay_steps": int(command_delay_steps), "control_rate_hz": scene_description.control_rate_hz,
+                  "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
+                  "physics_s": trajectory.physics_s, "metrics": outcome.to_dict(),
+                  "checkpoint": options.get("checkpoint"),
+                  "metric": "E_F = mean |F - F_ref| over steps and fingertips (N); F_ref: the scene's "
+                            "demonstration force (force_true for metric_force 'true')"}
+        (written / TRANSLATION_FILE).write_text(json.dumps(result, indent=1) + "\n")
+        _replace_dir(written, out, TRANSLATION_FILE)
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+    return result
+
+
+def _translate_task(task: dict) -> dict:
+    """One bag of ``translate_bags`` (a module-level function: it travels to pool and Ray workers)."""
+    options = {k: v for k, v in task.items() if k not in ("bag", "out", "controller")}
+    return translate_bag(task["bag"], task["out"], task["controller"], **options)
+
+
+def translate_bags(bags, out_dir, controller: str, parallel=None, progress: bool = True, **options) -> dict:
+    """Translate each bag into ``out_dir/<bag name>``, one bag per task on the process pool or Ray
+    (``reforce_core.parallel``); returns the per-bag results and the mean E_F (equal weight per bag)."""
+    bags = [Path(b) for b in bags]
+    names = [b.name for b in bags]
+    if len(set(names)) != len(names):
+        raise ValueError("two bags share a name; their outputs would collide in the output folder")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tasks = [{"bag": str(b), "out": str(out_dir / b.name), "controller": controller, **options} for b in bags]
+    results = map_tasks(_translate_task, tasks, parallel or ParallelConfig(), progress=progress, desc="translate",
+                        unit="bag")
+    done = [r["metrics"]["e_f"] for r in results if not r["metrics"]["failed"]]
+    summary = {"controller": controller, "bags": results,
+               "e_f_n": float(sum(done) / len(done)) if done else float("nan"),
+               "sim_failed": sum(r["metrics"]["failed"] for r in results)}
+    (out_dir / "translation_summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
