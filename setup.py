@@ -31,6 +31,7 @@ NODES = [
     "human_bag_player_node",
     "glove_node",
     "fsr_node",
+    "act_node",
 ]
 
 setup(
