@@ -8,3 +8,4 @@ reference_player:
     start_delay_s: 1.0                # s before an autostarted playback begins
     loop: false
     autostart: true
+    min_subscribers: 0                # a playback waits until each reference topic has this many matched subscriptions
