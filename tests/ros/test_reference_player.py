@@ -19,11 +19,15 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS
 
 DOMAIN = 105
 INTERVALS_S = [0.02, 0.05, 0.01, 0.1, 0.03, 0.2, 0.015, 0.04]
-# Scheduling jitter of a loaded 2-core machine stays well below this; a player that ignored the
-# recorded times would be off by up to the whole recording (1.9 s) or miss its 0.2 s gaps.
 # Times are the JointState header stamps: when the player sent each message (its node clock), so
-# the probe's own delivery delays do not count.
+# the probe's own delivery delays do not count. The player schedules every message at the bag
+# start plus its recorded offset; a starved machine can delay a few of them (0.24 s was seen with
+# a load average of 28 on 2 cores), and the rest still come on time. So the typical (median) error
+# must be within MEDIAN_TOLERANCE_S and nearly all within TOLERANCE_S. A player that ignored the
+# recorded times (all at once, or at a fixed rate) would be off by tens of ms on most messages.
+MEDIAN_TOLERANCE_S = 0.01
 TOLERANCE_S = 0.1
+ON_TIME_FRACTION = 0.85
 
 
 def stamp_s(msg) -> float:
@@ -92,10 +96,14 @@ def test_player_reproduces_recorded_timing_and_order(log_dir, tmp_path):
     assert len(k) >= 0.9 * times.size, f"received {len(k)} of {times.size} joint states"
     assert np.all(np.diff(k) > 0), "order not preserved"
     sent = np.array([t for t, _ in first])
-    # Send times relative to the first received message match the recorded ones.
-    assert np.max(np.abs((sent - sent[0]) - (times[k] - times[k[0]]))) < TOLERANCE_S
+    # Send times against the recorded ones (the playback's start taken as the median offset).
+    lateness = sent - times[k]
+    error = np.abs(lateness - np.median(lateness))
+    assert np.median(error) < MEDIAN_TOLERANCE_S, f"send times off the recorded ones: {np.round(error, 3)}"
+    assert np.mean(error < TOLERANCE_S) >= ON_TIME_FRACTION, f"send times off the recorded ones: {np.round(error, 3)}"
     # Inter-message intervals match the recorded ones.
-    assert np.max(np.abs(np.diff(sent) - np.diff(times[k]))) < TOLERANCE_S
+    interval_error = np.abs(np.diff(sent) - np.diff(times[k]))
+    assert np.median(interval_error) < MEDIAN_TOLERANCE_S, f"intervals off the recorded ones: {interval_error}"
     forces = np.array([v[0] for _, v in got_f[:n_first_f]])
     assert len(forces) >= 0.9 * times.size and np.all(np.diff(forces) > 0), "force messages lost or reordered"
     assert 3 <= n_second < times.size, "~/stop should cut the second playback short"
