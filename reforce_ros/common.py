@@ -121,12 +121,26 @@ def _context_shutting_down(grace_s: float = 0.5) -> bool:
     return True
 
 
+class _StopRequest:
+    """Set by the SIGINT / SIGTERM handler, read by ``run_nodes``'s spin loop.
+
+    The handler only sets this flag. It must not call into rclpy: Python runs a signal handler
+    in the main thread between two bytecodes, possibly while the spin loop is inside
+    ``Context.ok()`` holding the context's (non-reentrant) lock, and ``rclpy.ok()`` or
+    ``rclpy.try_shutdown()`` from the handler would then wait on that lock forever (a node that
+    ignores Ctrl-C, seen about once in 20 graph shutdowns). rclpy's own C signal handler still
+    wakes the executor, so the loop sees the flag at once.
+    """
+
+    requested = False
+    spinning = False
+
+
 def _stop_on_signal(signum, frame) -> None:
-    """Python-level SIGINT / SIGTERM handler: shut the context down (the spin then ends cleanly);
-    before rclpy is up, stop the way Ctrl-C always does."""
-    if rclpy.ok():
-        rclpy.try_shutdown()
-    else:
+    """Python-level SIGINT / SIGTERM handler: ask the spin loop to stop; before it runs, stop the
+    way Ctrl-C always does."""
+    _StopRequest.requested = True
+    if not _StopRequest.spinning:
         raise KeyboardInterrupt
 
 
@@ -141,8 +155,9 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     printed as one line).
     """
     args = sys.argv if args is None else args
-    # Ctrl-C / SIGTERM shut the rclpy context down instead of raising KeyboardInterrupt, which
-    # could land anywhere (inside a garbage-collected rclpy Future, say) and print a traceback.
+    # Ctrl-C / SIGTERM end the spin loop instead of raising KeyboardInterrupt, which could land
+    # anywhere (inside a garbage-collected rclpy Future, say) and print a traceback.
+    _StopRequest.requested = _StopRequest.spinning = False
     signal.signal(signal.SIGINT, _stop_on_signal)
     signal.signal(signal.SIGTERM, _stop_on_signal)
     try:
@@ -153,15 +168,13 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     executor = None
     status = 0
     try:
+        _StopRequest.spinning = True
         nodes = list(make_nodes())
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)
-        if should_stop is None:
-            executor.spin()
-        else:
-            while rclpy.ok() and not should_stop():
-                executor.spin_once(timeout_sec=spin_period_s)
+        while not _StopRequest.requested and rclpy.ok() and not (should_stop is not None and should_stop()):
+            executor.spin_once(timeout_sec=spin_period_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -174,6 +187,7 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
         print(f"error: {err} (node parameters: --ros-args -p NAME:=VALUE or --params-file FILE)", file=sys.stderr)
         status = 1
     finally:
+        _StopRequest.spinning = False
         for node in nodes:
             try:
                 closing = getattr(node, "on_shutdown", None)

@@ -30,7 +30,8 @@ STOP_TIMEOUT_S = 20.0
 
 def ros_env(domain: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", RCUTILS_COLORIZED_OUTPUT="0")
+               PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", RCUTILS_COLORIZED_OUTPUT="0",
+               PYTHONFAULTHANDLER="1")   # a node stopped with SIGABRT leaves every thread's traceback
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env
 
@@ -78,11 +79,20 @@ class NodeProcess:
         raise AssertionError(f"{self.module} did not log {text!r} within {timeout_s} s:\n{self.output()[-3000:]}")
 
     def interrupt(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """Ctrl-C (SIGINT) and wait; returns the exit status."""
+        """Ctrl-C (SIGINT) and wait; returns the exit status. A node still running after ``timeout_s``
+        is stopped with SIGABRT, so its log holds where it hung, and the test fails with that log."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
         try:
             return self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGABRT)
+            try:
+                self.proc.wait(timeout=STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+            raise AssertionError(f"{self.module} did not stop within {timeout_s} s of SIGINT; its log, with the "
+                                 f"traceback of the hang:\n{self.output()[-6000:]}") from None
         finally:
             self._out.close()
             self._err.close()
