@@ -26,6 +26,11 @@ NODES = [
     "admittance_node",
     "reference_player_node",
     "graph_runner",
+    "recorder_node",
+    "retarget_node",
+    "human_bag_player_node",
+    "glove_node",
+    "fsr_node",
 ]
 
 setup(

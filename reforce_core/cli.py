@@ -17,6 +17,8 @@ SUBCOMMAND_MODULES = (
     "reforce_core.data.cli",
     "reforce_core.tracker.cli",
     "reforce_core.evaluation.cli",
+    "reforce_core.bags.cli",
+    "reforce_core.human.cli",
 )
 
 
