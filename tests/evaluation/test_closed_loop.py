@@ -7,13 +7,18 @@ import numpy as np
 import pytest
 
 from reforce_core.data.generator import episode_plan
+from reforce_core.evaluation.closed_loop_samples import ClosedLoopConfig, generate_closed_loop_samples
 from reforce_core.evaluation.rollout import Trajectory
 from reforce_core.evaluation.scenarios import Perturbation, build_scenario
 from reforce_core.sim.hand_sim import SimConfig
-from reforce_core.evaluation.closed_loop_samples import ClosedLoopConfig, generate_closed_loop_samples
 from reforce_core.tracker.checkpoint import load_checkpoint
-from reforce_core.tracker.closed_loop import (ExpertConfig, check_plan_matches, demonstrator_commands,
-                                              load_closed_loop_samples, relabel_rollout)
+from reforce_core.tracker.closed_loop import (
+    ExpertConfig,
+    check_plan_matches,
+    demonstrator_commands,
+    load_closed_loop_samples,
+    relabel_rollout,
+)
 
 BASE_SEED = 3   # the eval_dataset fixture's
 

@@ -7,9 +7,9 @@ import torch
 
 import reforce_core
 from reforce_core.controllers.base import Observation, ObservationBatch, Reference, ReferenceBatch
+from reforce_core.controllers.reforce import ReForceController
 from reforce_core.hand.spec import HandSpec, HandSpecMismatch
 from reforce_core.tracker.checkpoint import CHECKPOINT_FORMAT_VERSION, load_checkpoint, save_checkpoint
-from reforce_core.controllers.reforce import ReForceController
 from reforce_core.tracker.layout import FingerLayout
 from reforce_core.tracker.normalization import InputNormalizer
 from reforce_core.tracker.runtime import InvalidInput, ReForceTracker
