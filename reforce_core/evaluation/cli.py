@@ -181,7 +181,8 @@ def _eval_learned(args) -> int:
                                cap_backoff_from_observed=args.cap_from_observed,
                                history_source=args.history_source, query_rate_hz=args.query_rate,
                                recency=args.recency, act_checkpoint=args.act_checkpoint,
-                               reforce_checkpoint=args.checkpoint, workers=args.workers)
+                               reforce_checkpoint=args.checkpoint, workers=args.workers,
+                               backend=args.backend, ray_address=args.ray_address)
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     cap = "none" if config.force_cap_n is None else \
@@ -244,9 +245,9 @@ def register_learned(sub) -> None:
                         "negative weighs the oldest most, like LeRobot)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_arguments(p)
     p.set_defaults(func=_eval_learned)
 
 

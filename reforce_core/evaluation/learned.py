@@ -34,16 +34,13 @@ for counts, a seeded bootstrap 95 % for means.
 """
 from __future__ import annotations
 
-import concurrent.futures
 import json
 import math
-import multiprocessing
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
@@ -66,6 +63,7 @@ from reforce_core.evaluation.scenarios import (
 from reforce_core.evaluation.tasks import TaskParts, TaskSpec, task_completed, task_spec
 from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.live_loop import LiveLoop, LiveLoopConfig
+from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.paths import models_dir
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable
 from reforce_core.sim.scene import ScenePlacement
@@ -96,6 +94,8 @@ class LearnedEvalConfig:
     act_checkpoint: str | None = None
     reforce_checkpoint: str | None = None
     workers: int = 1
+    backend: str = "process"
+    ray_address: str | None = None
 
     def __post_init__(self):
         task_spec(self.task)
@@ -110,8 +110,12 @@ class LearnedEvalConfig:
                              f"got {self.history_source!r}")
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
-        if self.workers < 1:
-            raise ValueError("workers must be at least 1")
+        self.parallel   # validates workers, backend and ray_address
+
+    @property
+    def parallel(self) -> ParallelConfig:
+        """Where the trials run: the project's one process-pool / Ray executor."""
+        return ParallelConfig(backend=self.backend, workers=self.workers, ray_address=self.ray_address)
 
     @property
     def act_checkpoint_path(self) -> Path:
@@ -254,6 +258,10 @@ _WORKER: dict = {}
 
 
 def _worker_setup(config_dict: dict) -> None:
+    """Build this process's policy and controllers for ``config_dict`` (once per process and config)."""
+    key = json.dumps(config_dict, sort_keys=True)
+    if _WORKER.get("key") == key:
+        return
     torch.set_num_threads(1)
     config = LearnedEvalConfig(**{**config_dict, "compositions": tuple(config_dict["compositions"]),
                                   "act_checkpoint": config_dict["act_checkpoint"]})
@@ -265,10 +273,13 @@ def _worker_setup(config_dict: dict) -> None:
         kwargs = {"checkpoint": config.reforce_checkpoint} if COMPOSITIONS[name] == "reforce" and \
             config.reforce_checkpoint else {}
         controllers[name] = make_controller(COMPOSITIONS[name], spec, **kwargs)
-    _WORKER.update(config=config, spec=spec, task=task, policy=policy, controllers=controllers)
+    _WORKER.update(key=key, config=config, spec=spec, task=task, policy=policy, controllers=controllers)
 
 
-def _run_trials(trials: list[int]) -> list[dict]:
+def _run_trials(task_args: tuple[dict, list[int]]) -> list[dict]:
+    """One task of the executor: (the config as a dict, the trial indices) -> their outcomes."""
+    config_dict, trials = task_args
+    _worker_setup(config_dict)
     config, spec, task, policy = _WORKER["config"], _WORKER["spec"], _WORKER["task"], _WORKER["policy"]
     out = []
     for trial in trials:
@@ -279,26 +290,12 @@ def _run_trials(trials: list[int]) -> list[dict]:
 
 
 def run_outcomes(config: LearnedEvalConfig, progress: bool = True) -> list[dict]:
-    """Every (trial, composition) outcome, in trial order (the same whatever ``workers``)."""
+    """Every (trial, composition) outcome, in trial order (the same whatever the backend and workers)."""
     config_dict = config.to_dict()
-    chunks = [list(range(i, min(i + 2, config.trials))) for i in range(0, config.trials, 2)]
-    bar = tqdm(total=config.trials, desc=f"eval-learned {config.task}", unit="trial", disable=not progress)
-    results: dict[int, list[dict]] = {}
-    if config.workers == 1:
-        _worker_setup(config_dict)
-        for i, chunk in enumerate(chunks):
-            results[i] = _run_trials(chunk)
-            bar.update(len(chunk))
-    else:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(config.workers, mp_context=context, initializer=_worker_setup,
-                                                    initargs=(config_dict,)) as pool:
-            futures = {pool.submit(_run_trials, chunk): i for i, chunk in enumerate(chunks)}
-            for future in concurrent.futures.as_completed(futures):
-                results[futures[future]] = future.result()
-                bar.update(len(chunks[futures[future]]))
-    bar.close()
-    return [o for i in sorted(results) for o in results[i]]
+    chunks = [(config_dict, list(range(i, min(i + 2, config.trials)))) for i in range(0, config.trials, 2)]
+    results = map_tasks(_run_trials, chunks, config.parallel, progress=progress,
+                        desc=f"eval-learned {config.task}", unit="trial", size=lambda chunk: len(chunk[1]))
+    return [outcome for chunk in results for outcome in chunk]
 
 
 # ------------------------------------------------------------------ summary

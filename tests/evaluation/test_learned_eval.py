@@ -71,3 +71,15 @@ def test_outcomes_are_reproducible(cup_policy):
     assert strip[0] == strip[1]
     row = summarize_composition(first)
     assert row["trials"] == 1
+
+
+def test_two_workers_give_the_outcomes_of_one(cup_policy):
+    """The trials run on the project's one executor (reforce_core.parallel): a pool gives the same outcomes."""
+    base = dict(task="paper_cup", trials=3, compositions=("reference", "reforce"),
+                act_checkpoint=str(cup_policy.checkpoint))
+    inline = run_outcomes(LearnedEvalConfig(**base), progress=False)
+    pooled = run_outcomes(LearnedEvalConfig(**base, workers=2), progress=False)
+    strip = [[{k: v for k, v in o.items() if k != "act"} for o in run] for run in (inline, pooled)]
+    assert strip[0] == strip[1] and len(strip[0]) == 6
+    with pytest.raises(ValueError, match="ray_address"):
+        LearnedEvalConfig(**base, ray_address="10.0.0.1:6379")
