@@ -31,6 +31,7 @@ from reforce_core.sim.sensors import ForceSensorConfig
 from reforce_core.trajectory import min_jerk
 
 CONTACT_THRESHOLD_N = 0.05
+SEVERE_MISSING_FINGERS = 3      # this many fingers that never touch make an episode a severe missing contact
 LIFT_DURATION_S = 0.5
 HOLD_SLIP_LIMIT_M = 0.02
 PHASE_ID = {name: i for i, name in enumerate(PHASES)}
@@ -102,6 +103,27 @@ class GeneratorConfig:
     residual_force_range_n: tuple[float, float] = (0.05, 0.3)
     retreat_rad: tuple[float, float] = (0.05, 0.3)
     object_jitter_m: tuple[float, float] = (0.0, 0.006)
+    # Force safety by construction (the demonstrations are the intended, safe contact): a finger's
+    # target-force profile, hold modulation included, peaks at no more than this fraction of its
+    # object's over-force threshold (ObjectParams.force_threshold_n: 3 N rigid, 1 N paper cup) ...
+    peak_target_fraction: float = 0.6
+    # ... and while a finger's measured force exceeds this fraction of the threshold the
+    # demonstrator backs that finger off at its full regulation rate (a reflex against contact
+    # transients, which an integral law answers too slowly).
+    force_limit_fraction: float = 0.8
+    # A demonstration is kept only when it is force-safe with a margin: it holds its object through
+    # the hold, its peak contact force stays below accept_peak_fraction x the threshold, and fewer
+    # than SEVERE_MISSING_FINGERS fingers never touch. Otherwise the episode's draws are made again
+    # (attempt 1, 2, ...; each a pure function of the episode index, seed and attempt) up to
+    # max_attempts times; the last attempt is kept either way and marked (params "demonstration_safe").
+    accept_peak_fraction: float = 0.9
+    max_attempts: int = 8
+    # A family whose synthesised grasp touches with fewer fingers, or does not hold the object when
+    # its touching fingers press with hold_test_force_fraction x the threshold and the support is
+    # removed for hold_test_s, is drawn again (up to max_attempts).
+    min_touching_fingers: int = 4
+    hold_test_force_fraction: float = 0.3
+    hold_test_s: float = 0.4
 
     def __post_init__(self):
         if not self.object_families:
@@ -145,6 +167,24 @@ class GeneratorConfig:
                 raise ValueError(f"generator config field '{name}' must be a probability in [0, 1]")
         if self.contact_stagger_s < 0:
             raise ValueError("generator config field 'contact_stagger_s' must be non-negative")
+        for name in ("peak_target_fraction", "force_limit_fraction"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"generator config field '{name}' must be a fraction in (0, 1], "
+                                 f"got {getattr(self, name)!r}")
+        if not 0 < self.hold_test_force_fraction <= 1 or self.hold_test_s < 0:
+            raise ValueError("generator config fields 'hold_test_force_fraction' (a fraction in (0, 1]) and "
+                             "'hold_test_s' (s, non-negative) are out of range")
+        if not 0 < self.accept_peak_fraction <= 1:
+            raise ValueError(f"generator config field 'accept_peak_fraction' must be a fraction in (0, 1], "
+                             f"got {self.accept_peak_fraction!r}")
+        for name in ("max_attempts", "min_touching_fingers"):
+            value = getattr(self, name)
+            if int(value) != value or value < (1 if name == "max_attempts" else 0):
+                raise ValueError(f"generator config field '{name}' must be an integer >= "
+                                 f"{1 if name == 'max_attempts' else 0}, got {value!r}")
+        if self.force_limit_fraction < self.peak_target_fraction:
+            raise ValueError("generator config field 'force_limit_fraction' must be at least "
+                             "'peak_target_fraction' (the reflex would fight the planned force)")
 
     @property
     def sim_config(self) -> SimConfig:
@@ -220,10 +260,58 @@ def open_pose(spec: HandSpec, thumb_opposition: float) -> np.ndarray:
 
 def synthesise_family(config: GeneratorConfig, family_index: int, base_seed: int,
                       spec: HandSpec | None = None) -> GraspFamily:
-    """Draw an object and placement, then close the fingers onto it to find the contact grasp."""
+    """Draw an object and placement, then close the fingers onto it to find the contact grasp.
+
+    A grasp that touches with fewer than ``config.min_touching_fingers`` fingers, or that lets the
+    object slip out in a short hold test (``family_holds``), is drawn again (attempt 1, 2, ... with
+    their own random streams), up to ``config.max_attempts`` draws; the last one is kept either way."""
     spec = spec or _default_spec()
-    rng = np.random.default_rng([base_seed, family_index, 1])
-    family = config.object_families[int(rng.integers(len(config.object_families)))]
+    for attempt in range(config.max_attempts):
+        family = _synthesise_attempt(config, family_index, base_seed, spec, attempt)
+        if sum(family.finger_touched) >= min(config.min_touching_fingers, spec.n_fingers) and \
+                family_holds(config, family, spec):
+            break
+    return family
+
+
+def family_holds(config: GeneratorConfig, family: GraspFamily, spec: HandSpec) -> bool:
+    """Does the synthesised grasp hold its object? From the contact pose, each touching finger
+    presses toward ``hold_test_force_fraction`` x the object's threshold (N) by the demonstrator's
+    integral law (mid gain) for 0.2 s, then the support is removed for ``hold_test_s``; the object
+    must move less than HOLD_SLIP_LIMIT_M / 2 relative to the palm."""
+    if config.hold_test_s <= 0:
+        return True
+    sim = HandSim(spec, family.obj, family.placement, config.sim_config, sensor_seed=0)
+    sim.reset(family.q_contact)
+    target = config.hold_test_force_fraction * family.obj.force_threshold_n * np.asarray(family.finger_touched, float)
+    gain = float(np.exp(np.mean(np.log(config.force_gain_rad_per_ns))))
+    dt = sim.config.control_dt_s
+    flexion = spec.flexion_mask.astype(float)
+    regulation = np.zeros(spec.n_fingers)
+    press_steps = int(round(0.2 / dt))
+    start = None
+    for t in range(press_steps + int(round(config.hold_test_s / dt))):
+        if t == press_steps:
+            sim.set_object_supported(False)
+            start = sim.object_pose()[:3] - sim.palm_pose()[:3]
+        step = np.clip(dt * gain * (target - sim.force_true()), -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+        regulation = np.clip(regulation + step, *REGULATION_RANGE_RAD)
+        try:
+            sim.step(spec.clip(family.q_contact + regulation[spec.joint_finger] * flexion))
+        except SimulationUnstable:
+            return False
+    slip = np.linalg.norm(sim.object_pose()[:3] - sim.palm_pose()[:3] - start)
+    return bool(slip < HOLD_SLIP_LIMIT_M / 2)
+
+
+def _synthesise_attempt(config: GeneratorConfig, family_index: int, base_seed: int, spec: HandSpec,
+                        attempt: int) -> GraspFamily:
+    # The object family is drawn once per family index, so redraws keep the families' mix.
+    family = config.object_families[int(np.random.default_rng([base_seed, family_index, 1]).integers(
+        len(config.object_families)))]
+    rng = np.random.default_rng([base_seed, family_index, 1] + ([attempt] if attempt else []))
+    if attempt:
+        rng.integers(len(config.object_families))   # the same stream position as attempt 0's
     obj = sample_object(family, rng)
     placement = ScenePlacement(
         palm_position_m=DEFAULT_PALM_POSITION_M,
@@ -291,7 +379,9 @@ class ForceRegulatedPlan:
     excess_gain [F] (rad/(N·s)) or None: the gain while the measured force exceeds the target
     (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``);
     max_step_rad: the largest change of a finger's regulation coordinate per control step
-    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it).
+    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it);
+    force_limit_n [F] (N) or None: while a finger's measured force exceeds it, the finger backs
+    off at max_step_rad per step whatever its gain (None: no such reflex).
     """
 
     times: np.ndarray
@@ -302,6 +392,7 @@ class ForceRegulatedPlan:
     contact_time_s: np.ndarray
     excess_gain: np.ndarray | None = None
     max_step_rad: float = MAX_REGULATION_STEP_RAD
+    force_limit_n: np.ndarray | None = None
 
 
 class ForceRegulatedDemonstrator:
@@ -311,7 +402,8 @@ class ForceRegulatedDemonstrator:
     earlier if its measured force exceeds EARLY_CONTACT_N. From then on a scalar coordinate s_i
     along the finger's flexion joints integrates the force error:
     s_i <- s_i + dt * gain_i * (F_target_i - F_measured_i), bounded per step; the command is
-    the approach pose + (s_i - retreat_i) along the flexion joints. A finger whose object is
+    the approach pose + (s_i - retreat_i) along the flexion joints. Above the plan's force limit
+    the finger backs off at the full step bound. A finger whose object is
     farther than planned keeps closing until it feels the target force; one that touches early
     stops, so the demonstrations contain force-driven corrections, not only a replayed path.
     """
@@ -335,6 +427,8 @@ class ForceRegulatedDemonstrator:
         error = plan.force_target[t] - measured_force
         gain = plan.gain if plan.excess_gain is None else np.where(error < 0, plan.excess_gain, plan.gain)
         step = np.clip(self.dt * gain * error, -plan.max_step_rad, plan.max_step_rad)
+        if plan.force_limit_n is not None:
+            step = np.where(measured_force > plan.force_limit_n, -plan.max_step_rad, step)
         regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
         self.regulation = np.where(self.engaged, regulated, self.regulation)
         offset = (self.regulation - plan.retreat[t])[self._joint_finger]
@@ -394,6 +488,8 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
         q_approach[:, idx] = q_finger
         # Force-regulated mode: a target-force profile and a retreat after the release.
         level = 0.0 if missing else float(np.clip(rng.exponential(level_mean), *level_range))
+        # Force-safe by construction: the modulated hold peaks at level * (1 + modulation).
+        level = min(level, config.peak_target_fraction * family.obj.force_threshold_n / (1.0 + modulation))
         residual_level = u(config.residual_force_range_n) if (residual and not missing) else 0.0
         force_knots = [(t_contact, 0.0), (squeeze_end, level), (hold_end, level)]
         if partial:
@@ -439,7 +535,9 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
                                   duration=duration),
                   partial_release=partial, lift_height_m=lift_height, motion_mode=config.motion_mode,
                   fingers=finger_params)
-    regulated = ForceRegulatedPlan(times, q_approach, force_target, retreat, gains, contact_times)
+    force_limit = np.full(spec.n_fingers, config.force_limit_fraction * family.obj.force_threshold_n)
+    regulated = ForceRegulatedPlan(times, q_approach, force_target, retreat, gains, contact_times,
+                                   force_limit_n=force_limit)
     return q_cmd, phase, lift, params, regulated
 
 
@@ -459,13 +557,15 @@ class EpisodePlan:
 
 
 def episode_plan(config: GeneratorConfig, episode_index: int, base_seed: int,
-                 spec: HandSpec | None = None) -> EpisodePlan:
-    """The draws of episode ``episode_index`` (a pure function of its arguments). ``generate_episode``
-    simulates them; closed-loop relabelling (``tracker.closed_loop``) re-creates the demonstrator."""
+                 spec: HandSpec | None = None, attempt: int = 0) -> EpisodePlan:
+    """The draws of episode ``episode_index``, attempt ``attempt`` (a pure function of its arguments).
+    ``generate_episode`` simulates them (and draws again while the demonstration is not force-safe);
+    closed-loop relabelling (``tracker.closed_loop``) re-creates the demonstrator from the attempt
+    stored with the episode (``params["attempt"]``)."""
     spec = spec or _default_spec()
     family_index = family_of(episode_index, config)
     family = _cached_family(json.dumps(config.to_dict(), sort_keys=True), family_index, base_seed)
-    rng = np.random.default_rng([base_seed, episode_index, 2])
+    rng = np.random.default_rng([base_seed, episode_index, 2] + ([attempt] if attempt else []))
     sensor_seed = int(rng.integers(2**31))
     q_plan, phase, lift, plan_params, regulated = plan_episode(config, family, rng, spec)
     # The object sits a little off where the grasp was synthesised, so contact comes earlier or
@@ -481,9 +581,36 @@ def episode_plan(config: GeneratorConfig, episode_index: int, base_seed: int,
 
 def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
                      spec: HandSpec | None = None) -> EpisodeRecord:
-    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed)."""
+    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed).
+
+    Draws again (``episode_plan``'s attempt 1, 2, ...) while the demonstration is not force-safe
+    with the config's margin (``demonstration_is_safe``), up to ``config.max_attempts`` draws."""
     spec = spec or _default_spec()
-    drawn = episode_plan(config, episode_index, base_seed, spec)
+    for attempt in range(config.max_attempts):
+        record = _simulate_attempt(config, episode_index, base_seed, spec, attempt)
+        safe = (not record.failed) and demonstration_is_safe(record, config)
+        if safe:
+            break
+    record.params["attempt"] = attempt
+    record.params["demonstration_safe"] = bool(safe)
+    return record
+
+
+def demonstration_is_safe(record: EpisodeRecord, config: GeneratorConfig) -> bool:
+    """The generator's acceptance test: the demonstration held its object through the hold, its
+    peak contact force (force_true, N) stayed below ``accept_peak_fraction`` x its object's
+    threshold, and fewer than SEVERE_MISSING_FINGERS fingers never touched."""
+    threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
+    held = bool((record.params.get("hold_result") or {}).get("held", False))
+    force = np.asarray(record.force_true)
+    never_touched = int(np.sum(~np.any(force > CONTACT_THRESHOLD_N, axis=0)))
+    return held and float(force.max()) < config.accept_peak_fraction * threshold and \
+        never_touched < SEVERE_MISSING_FINGERS
+
+
+def _simulate_attempt(config: GeneratorConfig, episode_index: int, base_seed: int, spec: HandSpec,
+                      attempt: int) -> EpisodeRecord:
+    drawn = episode_plan(config, episode_index, base_seed, spec, attempt)
     family_index, family, sensor_seed = drawn.family_index, drawn.family, drawn.sensor_seed
     q_plan, phase, lift, plan_params, regulated = drawn.q_plan, drawn.phase, drawn.lift, drawn.plan_params, \
         drawn.regulated

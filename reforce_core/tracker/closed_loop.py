@@ -207,7 +207,8 @@ def closed_loop_chunk(task: dict) -> dict:
         if task["held_demos_only"] and not demonstration_held(record):
             skipped_dropped += 1
             continue
-        drawn = episode_plan(generator_config, episode_index, int(reader.meta["base_seed"]), spec)
+        drawn = episode_plan(generator_config, episode_index, int(reader.meta["base_seed"]), spec,
+                             attempt=int(record.params.get("attempt", 0)))
         check_plan_matches(record, drawn)
         perturbation = suite_perturbation(task["suite"], episode_index, task["seed"], spec.n_fingers)
         scenarios.append(build_scenario(record, perturbation, sim_config, spec, seed=task["seed"]))

@@ -19,7 +19,7 @@ BASE_SEED = 3   # the eval_dataset fixture's
 
 def test_the_recreated_demonstrator_replays_its_own_commands(eval_records, short_config, hand_spec):
     record = eval_records[0]
-    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec, attempt=record.params["attempt"])
     check_plan_matches(record, drawn)
     commands = demonstrator_commands(drawn.regulated, hand_spec, 1.0 / record.control_rate_hz,
                                      np.asarray(record.force, dtype=np.float64))
@@ -28,7 +28,7 @@ def test_the_recreated_demonstrator_replays_its_own_commands(eval_records, short
 
 def demonstration_as_rollout(record, short_config, hand_spec):
     """(record, its re-created plan, its nominal scenario, the demonstration recorded as a rollout)."""
-    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec, attempt=record.params["attempt"])
     scenario = build_scenario(record, Perturbation(), SimConfig(), hand_spec)
     as_rollout = Trajectory(q_obs=record.q_obs, q_cmd=record.q_cmd, force=record.force, force_true=record.force_true,
                             palm_pose=record.palm_pose, object_pose=record.object_pose)
@@ -121,7 +121,7 @@ def test_an_expert_that_regulates_toward_the_reference_answers_its_difference_fr
 def test_an_expert_with_a_larger_excess_gain_backs_off_harder_than_it_closes(eval_records, short_config,
                                                                              hand_spec):
     record = eval_records[1]
-    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec, attempt=record.params["attempt"])
     plan = drawn.regulated
     dt = 1.0 / record.control_rate_hz
     start = int(plan.times.searchsorted(record.params["plan"]["timeline_s"]["squeeze_end"]))   # the hold
@@ -141,7 +141,7 @@ def test_an_expert_with_a_larger_step_bound_backs_off_a_large_excess_faster(eval
     from reforce_core.data.generator import MAX_REGULATION_STEP_RAD
 
     record = eval_records[1]
-    plan = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec).regulated
+    plan = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec, attempt=record.params["attempt"]).regulated
     dt = 1.0 / record.control_rate_hz
     start = int(plan.times.searchsorted(record.params["plan"]["timeline_s"]["squeeze_end"]))   # the hold
     flexion = np.flatnonzero(hand_spec.flexion_mask)
@@ -161,7 +161,7 @@ def test_an_expert_with_a_larger_step_bound_backs_off_a_large_excess_faster(eval
 def test_a_plan_the_generator_no_longer_recreates_is_refused(eval_records, short_config, hand_spec):
     record = copy.deepcopy(eval_records[0])
     record.params["plan"]["fingers"][0]["force_gain_rad_per_ns"] += 0.1
-    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec)
+    drawn = episode_plan(short_config, record.episode_index, BASE_SEED, hand_spec, attempt=record.params["attempt"])
     with pytest.raises(ValueError, match="re-creates its plan"):
         check_plan_matches(record, drawn)
 
