@@ -4,11 +4,14 @@
 # on 2 cores once the dataset exists (gen-data adds about 15).
 # Each step is skipped when its output exists, so a killed run continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh [DATA_DIR] [RUNS_DIR] [CLOSED_LOOP_DIR]
+# REFORCE="python -m reforce_ros.cli" (any command) runs another installation instead of .venv's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-make setup
-REFORCE=.venv/bin/reforce
-DATA=${1:-data/sim_v2}
+if [ -z "${REFORCE:-}" ]; then
+  make setup
+  REFORCE=.venv/bin/reforce
+fi
+DATA=${1:-data/sim_v3}
 RUNS=${2:-runs}
 LOOPS=${3:-data/closed_loop}
 mkdir -p "$RUNS" "$LOOPS"
