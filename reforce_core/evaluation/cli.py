@@ -17,15 +17,23 @@ def _eval(args) -> int:
                         admittance_gains=args.admittance_gains, workers=args.workers, backend=args.backend,
                         chunk_size=args.chunk_size, horizon_frames=args.horizon,
                         reference_mode=args.reference_mode, metric_force=args.metric_force,
-                        ray_address=args.ray_address)
+                        ray_address=args.ray_address,
+                        onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None)
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
     print(f"suite {config.suite}, split {config.split}, {n} episodes, seed {config.seed}, data {config.data}")
     print(format_table(results))
     print(format_timing(results))
+    if results.get("onset"):
+        peaks = ", ".join(f"{k} {v:.3f}" for k, v in results["onset"]["mean_peak_n"].items())
+        print(f"contact onset, mean peak force in the window (N): {peaks}")
     if args.json:
         print(f"wrote {write_json(results, args.json)}")
+    if args.onset_plot:
+        from reforce_core.evaluation.plots import plot_onset
+
+        print(f"wrote {plot_onset(results['onset'], args.onset_plot)}")
     if args.plots:
         from reforce_core.data.storage import DatasetReader
         from reforce_core.evaluation.plots import write_eval_plots
@@ -33,6 +41,18 @@ def _eval(args) -> int:
         for path in write_eval_plots(results, DatasetReader(config.data).hand_spec.finger_names, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _onset_frames(text: str | None) -> tuple[int, int]:
+    from reforce_core.evaluation.onset import DEFAULT_ONSET_FRAMES
+
+    if not text:
+        return DEFAULT_ONSET_FRAMES
+    try:
+        before, after = (int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--onset-frames takes BEFORE,AFTER (control steps), got {text!r}") from None
+    return before, after
 
 
 def _tune(args) -> int:
@@ -94,6 +114,11 @@ def register(sub) -> None:
     p.add_argument("--metric-force", default="true", choices=["true", "measured"],
                    help="forces of E_F: contact solver (default) or sensor readings")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--onset-plot", default=None,
+                   help="write the contact-onset figure here (force vs time around each finger's first "
+                        "contact in the demonstration, averaged over the episodes; JSON key 'onset')")
+    p.add_argument("--onset-frames", default=None,
+                   help="BEFORE,AFTER control steps of the onset window (default 20,60)")
     p.add_argument("--plots", default=None, help="write figures into this folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(p)

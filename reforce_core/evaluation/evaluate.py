@@ -29,8 +29,9 @@ import numpy as np
 
 from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, default_checkpoint_path
 from reforce_core.data.splits import check_split_name
-from reforce_core.evaluation.metrics import EpisodeOutcome, contact_fingers, is_over_force, \
-    is_severe_missing_contact, summarize
+from reforce_core.evaluation.metrics import EpisodeOutcome, active_fingers_time_avg, contact_fingers, \
+    is_over_force, is_severe_missing_contact, summarize
+from reforce_core.evaluation.onset import OnsetAccumulator, onset_windows
 from reforce_core.evaluation.scenarios import DEFAULT_HORIZON_FRAMES, ScenarioRef, build_scenario, \
     check_reference_mode, check_suite, suite_perturbation
 from reforce_core.parallel import ParallelConfig, map_tasks
@@ -57,8 +58,13 @@ class EvalConfig:
     reference_mode: str = "future_mean"
     metric_force: str = "true"
     ray_address: str | None = None
+    onset_frames: tuple[int, int] | None = None   # (before, after) control steps: onset windows (evaluation.onset)
 
     def __post_init__(self):
+        if self.onset_frames is not None:
+            self.onset_frames = tuple(int(v) for v in self.onset_frames)
+            if len(self.onset_frames) != 2 or min(self.onset_frames) < 0:
+                raise ValueError(f"onset_frames must be two non-negative step counts, got {self.onset_frames}")
         if isinstance(self.controllers, str):
             self.controllers = tuple(c.strip() for c in self.controllers.split(",") if c.strip())
         self.controllers = tuple(self.controllers)
@@ -190,6 +196,14 @@ def run_chunk(task: dict) -> dict:
     cpu_s = {"prepare": time.process_time() - started}
     physics_s: dict = {}
     outcomes, curves = {}, {}
+    onset = None
+    if task.get("onset_frames"):
+        onset = OnsetAccumulator(*task["onset_frames"])
+        for scenario in scenarios:
+            onset.add("reference", onset_windows(scenario.force_metric_ref, scenario.force_metric_ref,
+                                                 *task["onset_frames"])[0])
+            onset.add("force_star", onset_windows(scenario.force_ref, scenario.force_metric_ref,
+                                                  *task["onset_frames"])[0])
     for name, options in task["controllers"]:
         # Building the controller (once per worker: torch, the checkpoint) is start-up, not its rollouts.
         controller = _cached(("controller", name, json.dumps(options, sort_keys=True)),
@@ -205,9 +219,15 @@ def run_chunk(task: dict) -> dict:
                     "force_metric_ref": scenario.force_metric_ref.tolist(),
                     "force_ref": scenario.force_ref.tolist(), "perturbation": scenario.perturbation.family,
                     "object_family": scenario.object_family, "control_rate_hz": scenario.control_rate_hz}
+        if onset is not None:
+            for scenario, trajectory in zip(scenarios, trajectories):
+                if not trajectory.failed:
+                    onset.add(name, onset_windows(trajectory.force_true, scenario.force_metric_ref,
+                                                  *task["onset_frames"])[0])
         cpu_s[name] = time.process_time() - started
         physics_s[name] = sum(trajectory.physics_s for trajectory in trajectories)
     return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s,
+            "onset": None if onset is None else onset.to_dict(),
             "physics_s": physics_s}
 
 
@@ -221,8 +241,9 @@ def demonstration_row(record) -> dict:
     over = is_over_force(record.force_true, threshold)
     severe = is_severe_missing_contact(active)
     held = bool((record.params.get("hold_result") or {}).get("held", False))
-    return {"success": bool(held and not over and not severe), "over_force": bool(over),
-            "severe_missing_contact": bool(severe), "active_fingers": int(active.sum())}
+    return {"success": bool(held and not over and not severe), "over_force": bool(over), "held": held,
+            "severe_missing_contact": bool(severe), "active_fingers": int(active.sum()),
+            "active_fingers_time_avg": active_fingers_time_avg(record.force_true)}
 
 
 def demonstration_summary(rows: list[dict]) -> dict:
@@ -232,7 +253,10 @@ def demonstration_summary(rows: list[dict]) -> dict:
             "force_safe_success_rate": sum(r["success"] for r in rows) / n if n else float("nan"),
             "over_force": sum(r["over_force"] for r in rows),
             "severe_missing_contact": sum(r["severe_missing_contact"] for r in rows),
-            "mean_active_fingers": float(np.mean([r["active_fingers"] for r in rows])) if rows else float("nan")}
+            "held": sum(r.get("held", False) for r in rows),
+            "mean_active_fingers": float(np.mean([r["active_fingers"] for r in rows])) if rows else float("nan"),
+            "mean_active_fingers_time_avg": (float(np.mean([r["active_fingers_time_avg"] for r in rows]))
+                                             if rows else float("nan"))}
 
 
 def _paired_errors(outcomes: list[EpisodeOutcome], numerator: str, denominator: str):
@@ -309,7 +333,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
                       "scenarios": [{"episode_index": r.episode_index, "perturbation": r.perturbation.to_dict(),
                                      "seed": r.seed} for r in chunk],
                       "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
-                      "metric_force": config.metric_force, "keep": sorted(keep)})
+                      "metric_force": config.metric_force, "keep": sorted(keep),
+                      "onset_frames": list(config.onset_frames) if config.onset_frames else None})
     chunk_results = map_tasks(run_chunk, tasks, config.parallel, progress=progress, desc="eval", unit="episode",
                               size=lambda task: len(task["scenarios"]))
     outcomes = [EpisodeOutcome.from_dict(o) for name in config.controllers
@@ -345,21 +370,36 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "worker_physics_s": physics_s,
         "outcomes": [o.to_dict() for o in outcomes],
         "curves": curves,
+        "onset": _onset_summary(chunk_results, config, control_rate_hz),
     }
 
 
+def _onset_summary(chunk_results: list[dict], config: EvalConfig, control_rate_hz: float) -> dict | None:
+    """The chunks' onset windows averaged into one curve per controller (``evaluation.onset``)."""
+    if not config.onset_frames:
+        return None
+    total = OnsetAccumulator(*config.onset_frames)
+    for result in chunk_results:
+        if result.get("onset"):
+            total.merge(result["onset"])
+    return total.summary(control_rate_hz)
+
+
 def format_table(results: dict) -> str:
-    """One plain-text table: a row per controller (and the demonstrations' own safety figures)."""
+    """One plain-text table: a row per controller (and the demonstrations' own safety figures).
+    act.fing: fingers that ever touch; act.t-avg: fingers in contact, averaged over time."""
     header = (f"{'controller':<12} {'E_F (N)':>16} {'success':>9} {'over-F':>7} {'sev.miss':>8} "
-              f"{'act.fing':>8} {'sim fail':>8}")
+              f"{'held':>6} {'act.fing':>8} {'act.t-avg':>9} {'sim fail':>8}")
     lines = [header, "-" * len(header)]
     for name, s in results["controllers"].items():
         e_f = f"{s['e_f_n']:.4f} ± {s['e_f_std_n']:.4f}" if s["completed"] > 1 else f"{s['e_f_n']:.4f}"
         lines.append(f"{name:<12} {e_f:>16} {s['force_safe_success']:>4}/{s['episodes']:<4} {s['over_force']:>7} "
-                     f"{s['severe_missing_contact']:>8} {s['mean_active_fingers']:>8.2f} {s['sim_failed']:>8}")
+                     f"{s['severe_missing_contact']:>8} {s['held']:>6} {s['mean_active_fingers']:>8.2f} "
+                     f"{s.get('mean_active_fingers_time_avg', float('nan')):>9.2f} {s['sim_failed']:>8}")
     d = results["demonstration"]
     lines.append(f"{'(demo)':<12} {'—':>16} {d['force_safe_success']:>4}/{d['episodes']:<4} {d['over_force']:>7} "
-                 f"{d['severe_missing_contact']:>8} {d['mean_active_fingers']:>8.2f} {'':>8}")
+                 f"{d['severe_missing_contact']:>8} {d.get('held', 0):>6} {d['mean_active_fingers']:>8.2f} "
+                 f"{d.get('mean_active_fingers_time_avg', float('nan')):>9.2f} {'':>8}")
     for key in ("reforce_over_replay", "reforce_over_admittance"):
         if results.get(key) is not None:
             interval = results.get(f"{key}_ci95")

@@ -19,6 +19,13 @@ Force-safe success (per episode) requires all of:
 - no severe missing contact: fewer than 3 fingers that never touch
   (contact: force_true > 0.05 N at some step).
 
+Active fingers, two definitions (both per episode, then averaged equally over episodes):
+
+- ``mean_active_fingers``: fingers that touch at some step ("ever touched", 0 … F);
+- ``mean_active_fingers_time_avg``: the number of fingers in contact at a step, averaged over
+  the episode's steps (the paper's figure: a run where most fingers touch late or briefly
+  scores low).
+
 An episode whose simulation diverged is a failure of its own kind: it is
 counted (with its seed) and is neither a success nor part of E_F.
 """
@@ -56,6 +63,38 @@ def contact_fingers(force_true: np.ndarray, threshold_n: float = CONTACT_THRESHO
     return np.any(np.asarray(force_true) > threshold_n, axis=0)
 
 
+def active_fingers_time_avg(force_true: np.ndarray, threshold_n: float = CONTACT_THRESHOLD_N) -> float:
+    """Fingers in contact (force_true [T, F] > threshold, N) per step, averaged over the T steps."""
+    force_true = np.asarray(force_true)
+    if force_true.ndim != 2 or force_true.shape[0] == 0:
+        raise ValueError(f"force_true must be a non-empty [T, F] array, got shape {force_true.shape}")
+    return float(np.mean(np.sum(force_true > threshold_n, axis=1)))
+
+
+def mean_interval(values, level_z: float = 1.96) -> list[float]:
+    """[low, high]: the normal-approximation 95 % interval of the mean of per-episode ``values``
+    (mean ± 1.96 · sample std / sqrt(n)); [mean, mean] for one value, NaNs for none."""
+    values = np.asarray([float(v) for v in values], dtype=float)
+    if values.size == 0:
+        return [float("nan"), float("nan")]
+    mean = float(values.mean())
+    if values.size == 1:
+        return [mean, mean]
+    half = level_z * float(values.std(ddof=1)) / np.sqrt(values.size)
+    return [mean - half, mean + half]
+
+
+def rate_interval(successes: int, trials: int, level_z: float = 1.96) -> list[float]:
+    """[low, high]: the Wilson 95 % interval of a rate successes / trials (NaNs when trials is 0)."""
+    if trials <= 0:
+        return [float("nan"), float("nan")]
+    p = successes / trials
+    denom = 1.0 + level_z ** 2 / trials
+    centre = (p + level_z ** 2 / (2 * trials)) / denom
+    half = level_z * np.sqrt(p * (1 - p) / trials + level_z ** 2 / (4 * trials ** 2)) / denom
+    return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
+
+
 def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
     """≥ ``min_missing`` fingers never in contact."""
     active = np.asarray(active, dtype=bool)
@@ -86,6 +125,7 @@ class EpisodeOutcome:
     threshold_n: float | None = None
     over_force: bool = False
     active_fingers: list[bool] = field(default_factory=list)
+    active_fingers_time_avg: float | None = None
     severe_missing: bool = False
     held: bool = False
     object_slip_m: float | None = None
@@ -113,7 +153,8 @@ def score_episode(controller: str, episode_index: int, object_family: str, pertu
         e_f=force_tracking_error(force, force_ref),
         per_finger_e_f=[float(v) for v in per_finger_error(force, force_ref)],
         max_force_n=float(np.max(force_true)), threshold_n=float(threshold_n), over_force=over,
-        active_fingers=[bool(a) for a in active], severe_missing=severe, held=held,
+        active_fingers=[bool(a) for a in active], active_fingers_time_avg=active_fingers_time_avg(force_true),
+        severe_missing=severe, held=held,
         object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
 
 
@@ -138,6 +179,8 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
                          "over_force": sum(o.over_force for o in ok), "sim_failed": len(members) - len(ok)}
         return out
 
+    n_all, n_done = len(outcomes), len(done)
+    time_avg = [o.active_fingers_time_avg for o in done if o.active_fingers_time_avg is not None]
     per_finger = (np.mean([o.per_finger_e_f for o in done], axis=0) if done
                   else np.full(len(finger_names), np.nan))
     return {
@@ -154,6 +197,17 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
         "over_force": sum(o.over_force for o in done),
         "severe_missing_contact": sum(o.severe_missing for o in done),
         "mean_active_fingers": episode_mean(sum(o.active_fingers) for o in done),
+        "mean_active_fingers_time_avg": episode_mean(time_avg),
+        # 95 % intervals of each figure's mean over episodes (rates: Wilson; means: normal approximation).
+        "ci95": {
+            "e_f_n": mean_interval(e_f),
+            "force_safe_success_rate": rate_interval(sum(o.success for o in outcomes), n_all),
+            "over_force_rate": rate_interval(sum(o.over_force for o in done), n_done),
+            "severe_missing_contact_rate": rate_interval(sum(o.severe_missing for o in done), n_done),
+            "held_rate": rate_interval(sum(o.held for o in done), n_done),
+            "mean_active_fingers": mean_interval([sum(o.active_fingers) for o in done]),
+            "mean_active_fingers_time_avg": mean_interval(time_avg),
+        },
         "per_finger_e_f_n": {name: float(v) for name, v in zip(finger_names, per_finger)},
         "per_object_family": group("object_family"),
         "per_perturbation": group("perturbation"),

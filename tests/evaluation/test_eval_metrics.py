@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from reforce_core.evaluation.metrics import (EpisodeOutcome, contact_fingers, force_tracking_error,
-                                             is_over_force, is_severe_missing_contact, per_finger_error,
-                                             score_episode, summarize)
+from reforce_core.evaluation.metrics import (EpisodeOutcome, active_fingers_time_avg, contact_fingers,
+                                             force_tracking_error, is_over_force, is_severe_missing_contact,
+                                             mean_interval, per_finger_error, rate_interval, score_episode,
+                                             summarize)
 
 FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 
@@ -112,3 +113,40 @@ def test_paired_ratio_and_its_bootstrap_interval():
     assert paired_ratio(failed, "a", "b") == pytest.approx(0.5)
     assert paired_ratio_interval(failed, "a", "b") == pytest.approx([0.5, 0.5])
     assert paired_ratio_interval(pair([0.1], [0.2]), "a", "missing") is None
+
+
+def test_active_fingers_ever_touched_and_time_averaged_on_a_hand_made_episode():
+    # 4 steps, 5 fingers: thumb in contact at every step, index at steps 2-3, middle at step 3 only,
+    # ring never, pinky only at step 0 (a brief touch).
+    force_true = np.zeros((4, 5))
+    force_true[:, 0] = 0.5
+    force_true[2:, 1] = 0.2
+    force_true[3, 2] = 0.1
+    force_true[0, 4] = 0.06
+    # Per step in contact: 2, 1, 2, 3 fingers -> time average 8 / 4 = 2.0; ever touched: 4 fingers.
+    assert active_fingers_time_avg(force_true) == pytest.approx(2.0)
+    outcome = score_episode("c", 0, "box", "nominal", 0, force_true, force_true, force_true, 3.0,
+                            {"held": True, "object_slip_m": 0.0})
+    assert sum(outcome.active_fingers) == 4 and outcome.active_fingers_time_avg == pytest.approx(2.0)
+    # A second episode: one finger in contact at one of two steps -> ever 1, time average 0.5.
+    other = np.zeros((2, 5))
+    other[1, 3] = 1.0
+    second = score_episode("c", 1, "box", "nominal", 0, other, other, other, 3.0, {"held": True, "object_slip_m": 0.0})
+    summary = summarize([outcome, second], FINGERS)
+    assert summary["mean_active_fingers"] == pytest.approx((4 + 1) / 2)
+    assert summary["mean_active_fingers_time_avg"] == pytest.approx((2.0 + 0.5) / 2)
+    with pytest.raises(ValueError, match="force_true"):
+        active_fingers_time_avg(np.zeros((0, 5)))
+
+
+def test_intervals_of_the_mean_and_of_a_rate_match_hand_computed_values():
+    # values 1, 2, 3: mean 2, sample std 1, half width 1.96 / sqrt(3) = 1.1316
+    low, high = mean_interval([1.0, 2.0, 3.0])
+    assert low == pytest.approx(2 - 1.96 / np.sqrt(3)) and high == pytest.approx(2 + 1.96 / np.sqrt(3))
+    assert mean_interval([0.4]) == [0.4, 0.4]
+    # Wilson: 5 of 10, z = 1.96: centre 0.5, half width 1.96 sqrt(0.025 + 0.0096) / 1.38416 = 0.2634
+    low, high = rate_interval(5, 10)
+    assert low == pytest.approx(0.2366, abs=1e-4) and high == pytest.approx(0.7634, abs=1e-4)
+    assert rate_interval(0, 10)[0] == 0.0 and rate_interval(0, 10)[1] > 0   # never below zero
+    summary = summarize([_outcome(0.1, 10, episode_index=0), _outcome(0.3, 10, episode_index=1)], FINGERS)
+    assert summary["ci95"]["e_f_n"][0] < 0.2 < summary["ci95"]["e_f_n"][1]

@@ -98,7 +98,8 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     assert "valid splits: train, val, test" in capsys.readouterr().err
     out = tmp_path / "r.json"
     assert main(["eval", "--data", str(eval_dataset), "--controllers", "replay,admittance", "--episodes", "2",
-                 "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"), "--quiet"]) == 0
+                 "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"),
+                 "--onset-plot", str(tmp_path / "onset.png"), "--onset-frames", "5,20", "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "replay" in printed and "admittance" in printed and "E_F (N)" in printed
     # Where the workers' time went, with the physics' share of each controller's.
@@ -110,6 +111,17 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     assert "reforce_over_replay" in data and data["reforce_over_replay"] is None   # no reforce in this run
     assert (tmp_path / "plots" / "summary.png").stat().st_size > 1000
     assert len(list((tmp_path / "plots").glob("force_curves_episode_*.png"))) == 1
+    # Both active-finger definitions, each with its interval, and the contact-onset curves.
+    for name in ("replay", "admittance"):
+        summary = data["controllers"][name]
+        assert 0 <= summary["mean_active_fingers_time_avg"] <= summary["mean_active_fingers"]
+        low, high = summary["ci95"]["e_f_n"]
+        assert low <= summary["e_f_n"] <= high
+    onset = data["onset"]
+    assert set(onset["mean_force_n"]) == {"replay", "admittance", "reference", "force_star"}
+    assert len(onset["time_s"]) == 26 and onset["windows"]["reference"] >= 1
+    assert (tmp_path / "onset.png").stat().st_size > 1000
+    assert "contact onset, mean peak force" in printed and "act.t-avg" in printed
 
 
 def test_tuning_uses_validation_only_and_writes_loadable_gains(eval_dataset, tmp_path):
