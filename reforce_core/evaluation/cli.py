@@ -78,10 +78,17 @@ def _ablation(args) -> int:
                             seeds=args.seeds, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
                             batch_size=args.batch_size, episodes=args.episodes, split=args.split, suite=args.suite,
                             eval_seed=args.eval_seed, workers=args.workers, backend=args.backend,
-                            ray_address=args.ray_address)
+                            ray_address=args.ray_address, max_cells=args.max_cells, table_json=args.table_json)
     result = run_ablation(config, progress=not args.quiet)
     print(result["markdown"])
-    print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}")
+    print(f"cells: {result['cells_reused']} finished before (read from {Path(args.out) / 'cells'}), "
+          f"{result['cells_run']} run now, {len(result['cells_pending'])} still to run")
+    for point in result["orderings_vs_paper"]:
+        where = point.get("mixture") or point.get("variant")
+        verdict = {True: "holds", False: "does NOT hold", None: "not decided yet (cells missing)"}[point["holds"]]
+        print(f"paper: {point['claim']} ({where}): {verdict}")
+    print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}"
+          + (f" and {args.table_json}" if args.table_json else ""))
     return 0
 
 
@@ -156,6 +163,11 @@ def register(sub) -> None:
     a.add_argument("--split", default="test", help="evaluation split (default test)")
     a.add_argument("--suite", default="nominal", help="evaluation suite (default nominal, as the paper's ablation)")
     a.add_argument("--eval-seed", type=int, default=0)
+    a.add_argument("--max-cells", type=int, default=None,
+                   help="run at most this many unfinished cells now (finished cells in OUT/cells are always "
+                        "reused; run again to continue the grid)")
+    a.add_argument("--table-json", default=None,
+                   help="also write the per-cell table here, e.g. docs/results/ablation_table3.json")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(a)
     a.set_defaults(func=_ablation)

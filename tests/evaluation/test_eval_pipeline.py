@@ -153,3 +153,38 @@ def test_small_ablation_writes_the_table(eval_dataset, tmp_path):
     assert "| Base |" in md and "| Base + Both aug. |" in md and "±" in md
     cell = result["cells"]["both/error_features"]
     assert len(cell["values"]) == 2 and cell["std"] == pytest.approx(np.std(cell["values"], ddof=1))
+
+
+def test_a_resumed_ablation_skips_finished_cells_and_gives_the_uninterrupted_table(eval_dataset, tmp_path,
+                                                                                   monkeypatch):
+    from reforce_core.evaluation import ablation
+    from reforce_core.evaluation.ablation import AblationConfig, run_ablation
+
+    tiny = dict(data=str(eval_dataset), mixtures="base,stall", variants="error_features", seeds="0,1", epochs=1,
+                steps_per_epoch=2, batch_size=32, episodes=2)
+    whole = run_ablation(AblationConfig(out_dir=str(tmp_path / "whole"), **tiny), progress=False)
+    assert whole["cells_run"] == 4 and whole["cells_pending"] == []
+    # "Interrupted" after two cells: the first run stops there, the second finishes the grid.
+    first = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), max_cells=2, **tiny), progress=False)
+    assert first["cells_run"] == 2 and len(first["cells_pending"]) == 2 and "—" in first["markdown"]
+    ran = []
+    original = ablation.run_cell
+    monkeypatch.setattr(ablation, "run_cell", lambda task: ran.append(task["seed"]) or original(task))
+    table = tmp_path / "table3.json"
+    second = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), table_json=str(table), **tiny),
+                          progress=False)
+    assert second["cells_reused"] == 2 and second["cells_run"] == 2 and len(ran) == 2
+    assert second["markdown"] == whole["markdown"]
+    assert [r["e_f_n"] for r in second["runs"]] == [r["e_f_n"] for r in whole["runs"]]
+    entries = json.loads(table.read_text())["entries"]
+    assert len(entries) == 4 and {(e["mixture"], e["seed"]) for e in entries} == {
+        ("base", 0), ("base", 1), ("stall", 0), ("stall", 1)}
+    assert all(e["epochs"] == 1 and e["steps_per_epoch"] == 2 and e["episodes_evaluated"] == 2 for e in entries)
+    # A cell run with another schedule is not reused.
+    changed = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), max_cells=0,
+                                          **{**tiny, "steps_per_epoch": 3}), progress=False)
+    assert changed["cells_reused"] == 0 and len(changed["cells_pending"]) == 4
+    # The same cell as a Ray task gives the same result as on the process backend.
+    on_ray = run_ablation(AblationConfig(out_dir=str(tmp_path / "ray"), backend="ray", workers=1,
+                                         **{**tiny, "mixtures": "base", "seeds": "0"}), progress=False)
+    assert on_ray["runs"][0]["e_f_n"] == whole["runs"][0]["e_f_n"]
