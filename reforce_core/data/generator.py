@@ -103,6 +103,13 @@ class GeneratorConfig:
     residual_force_range_n: tuple[float, float] = (0.05, 0.3)
     retreat_rad: tuple[float, float] = (0.05, 0.3)
     object_jitter_m: tuple[float, float] = (0.0, 0.006)
+    # Scales drawn per family on top of the object table's ranges (sim.objects.FAMILY_TABLE): sizes,
+    # mass, friction and the contact time constant (larger = softer). (1, 1) leaves the draws as they
+    # are; the shift suite (config/datasets/shift_*.yaml) moves them outside the training ranges.
+    object_size_scale: tuple[float, float] = (1.0, 1.0)
+    object_mass_scale: tuple[float, float] = (1.0, 1.0)
+    object_friction_scale: tuple[float, float] = (1.0, 1.0)
+    object_timeconst_scale: tuple[float, float] = (1.0, 1.0)
     # Force safety by construction (the demonstrations are the intended, safe contact): a finger's
     # target-force profile, hold modulation included, peaks at no more than this fraction of its
     # object's over-force threshold (ObjectParams.force_threshold_n: 3 N rigid, 1 N paper cup) ...
@@ -153,7 +160,8 @@ class GeneratorConfig:
             raise ValueError(f"generator config field 'motion_mode' must be one of {', '.join(MOTION_MODES)}, "
                              f"got {self.motion_mode!r}")
         for name in ("force_level_range_n", "compliant_force_level_range_n", "force_gain_rad_per_ns",
-                     "residual_force_range_n", "retreat_rad"):
+                     "residual_force_range_n", "retreat_rad", "object_size_scale", "object_mass_scale",
+                     "object_friction_scale", "object_timeconst_scale"):
             _range(name, getattr(self, name))
         for name in ("force_level_mean_n", "compliant_force_level_mean_n"):
             _positive(name, getattr(self, name))
@@ -304,6 +312,21 @@ def family_holds(config: GeneratorConfig, family: GraspFamily, spec: HandSpec) -
     return bool(slip < HOLD_SLIP_LIMIT_M / 2)
 
 
+OBJECT_SCALES = ("object_size_scale", "object_mass_scale", "object_friction_scale", "object_timeconst_scale")
+
+
+def _scaled_object(config: GeneratorConfig, obj: ObjectParams, base_seed: int, family_index: int,
+                   attempt: int) -> ObjectParams:
+    """``obj`` with the config's object scales applied (drawn from their own stream, so that the
+    default (1, 1) scales leave every other draw as it was)."""
+    if all(tuple(getattr(config, name)) == (1.0, 1.0) for name in OBJECT_SCALES):
+        return obj
+    rng = np.random.default_rng([base_seed, family_index, 3, attempt])
+    size, mass, friction, timeconst = (float(rng.uniform(*getattr(config, name))) for name in OBJECT_SCALES)
+    return ObjectParams(obj.family, tuple(v * size for v in obj.size), obj.mass_kg * mass, obj.friction * friction,
+                        obj.contact_timeconst_s * timeconst, obj.contact_dampratio)
+
+
 def _synthesise_attempt(config: GeneratorConfig, family_index: int, base_seed: int, spec: HandSpec,
                         attempt: int) -> GraspFamily:
     # The object family is drawn once per family index, so redraws keep the families' mix.
@@ -312,7 +335,7 @@ def _synthesise_attempt(config: GeneratorConfig, family_index: int, base_seed: i
     rng = np.random.default_rng([base_seed, family_index, 1] + ([attempt] if attempt else []))
     if attempt:
         rng.integers(len(config.object_families))   # the same stream position as attempt 0's
-    obj = sample_object(family, rng)
+    obj = _scaled_object(config, sample_object(family, rng), base_seed, family_index, attempt)
     placement = ScenePlacement(
         palm_position_m=DEFAULT_PALM_POSITION_M,
         object_in_base_m=(0.009 + obj.radius_toward_palm + float(rng.uniform(*config.palm_gap_m)),

@@ -92,6 +92,20 @@ def _ablation(args) -> int:
     return 0
 
 
+def _shift_suite(args) -> int:
+    from reforce_core.evaluation.shift import ShiftSuiteConfig, format_shift_table, run_shift_suite, write_shift_result
+
+    config = ShiftSuiteConfig(out_dir=args.out, configs=args.configs or (), episodes=args.episodes, seed=args.seed,
+                              controllers=args.controllers, checkpoint=args.checkpoint,
+                              admittance_gains=args.admittance_gains, suite=args.suite, eval_seed=args.eval_seed,
+                              workers=args.workers, backend=args.backend, ray_address=args.ray_address)
+    result = run_shift_suite(config, progress=not args.quiet)
+    print(format_shift_table(result))
+    if args.json:
+        print(f"wrote {write_shift_result(result, args.json)}")
+    return 0
+
+
 def register(sub) -> None:
     from reforce_core.controllers.admittance import default_gains_path
     from reforce_core.controllers.registry import CONTROLLER_NAMES
@@ -171,3 +185,24 @@ def register(sub) -> None:
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(a)
     a.set_defaults(func=_ablation)
+
+    from reforce_core.evaluation.shift import SHIFT_SEED
+
+    h = sub.add_parser("shift-suite", help="generate the shift suite's held-out sets and evaluate every controller",
+                       description="For each generator config (default config/datasets/shift_*.yaml: settings "
+                                   "outside the training ranges, one axis at a time and combined), generate a "
+                                   "test-only set under OUT/<name> (resumable) and evaluate the controllers on all "
+                                   "of it. Nothing is trained or tuned on these sets.")
+    h.add_argument("--out", required=True, help="folder for the generated sets (one sub-folder per config)")
+    h.add_argument("--configs", nargs="*", default=None, help="generator configs (default the shipped shift_*.yaml)")
+    h.add_argument("--episodes", type=int, default=200, help="episodes per set (default 200)")
+    h.add_argument("--seed", type=int, default=SHIFT_SEED, help=f"base seed of the sets (default {SHIFT_SEED})")
+    h.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default all)")
+    h.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
+    h.add_argument("--admittance-gains", default=None, help=f"admittance gains JSON (default {default_gains_path()})")
+    h.add_argument("--suite", default="default", help="perturbation suite (default default)")
+    h.add_argument("--eval-seed", type=int, default=0)
+    h.add_argument("--json", default=None, help="write the results here (e.g. docs/results/shift_suite.json)")
+    add_parallel_arguments(h)
+    h.add_argument("--quiet", action="store_true")
+    h.set_defaults(func=_shift_suite)

@@ -1,0 +1,54 @@
+"""The shift suite: its configs move settings outside the training ranges; the command generates and evaluates."""
+import json
+
+import pytest
+
+from reforce_core.data.cli import load_config_file
+from reforce_core.data.generator import GeneratorConfig
+from reforce_core.evaluation.shift import (ShiftSuiteConfig, default_shift_configs, format_shift_table,
+                                           run_shift_suite, shift_name)
+
+
+def _outside(value, default) -> bool:
+    """Whether a shifted range (or number) leaves the default's range."""
+    if isinstance(default, tuple):
+        return value[0] < default[0] or value[1] > default[1]
+    return value != default
+
+
+def test_every_shipped_shift_config_is_test_only_and_leaves_the_training_ranges():
+    configs = default_shift_configs()
+    names = {shift_name(p) for p in configs}
+    assert {"contact_timing", "placement", "force_levels", "hold_modulation", "object_size", "mass", "friction",
+            "stiffness", "combined"} <= names
+    default = GeneratorConfig()
+    for path in configs:
+        fields = load_config_file(path)
+        config = GeneratorConfig.from_dict(fields)
+        assert config.split_fractions == {"train": 0.0, "val": 0.0, "test": 1.0}, path
+        moved = [name for name in fields if name != "split_fractions"
+                 and _outside(getattr(config, name), getattr(default, name))]
+        assert moved, f"{path} moves no setting outside the training ranges"
+    combined = load_config_file([p for p in configs if shift_name(p) == "combined"][0])
+    assert len(combined) - 1 >= 8   # every axis at once
+
+
+def test_the_suite_generates_each_set_and_evaluates_every_controller(tmp_path):
+    shift = tmp_path / "shift_heavy.yaml"
+    shift.write_text("split_fractions: {train: 0.0, val: 0.0, test: 1.0}\nobject_mass_scale: [2.0, 2.0]\n"
+                     "episodes_per_family: 1\nhold_s: [0.2, 0.3]\nclose_s: [0.3, 0.4]\n")
+    config = ShiftSuiteConfig(out_dir=str(tmp_path / "sets"), configs=(str(shift),), episodes=2,
+                              controllers="replay,admittance")
+    result = run_shift_suite(config, progress=False)
+    row = result["sets"]["heavy"]
+    assert set(row["controllers"]) == {"replay", "admittance"}
+    assert row["controllers"]["replay"]["episodes"] == 2 and row["demonstration"]["episodes"] == 2
+    meta = json.loads((tmp_path / "sets" / "heavy" / "meta.json").read_text())
+    assert meta["generator_config"]["object_mass_scale"] == [2.0, 2.0]
+    table = format_shift_table(result)
+    assert "| heavy | replay |" in table and "| heavy | (demo) |" in table
+    # A second run reuses the generated set (nothing generated again) and gives the same figures.
+    again = run_shift_suite(config, progress=False)
+    assert again["sets"]["heavy"]["controllers"] == row["controllers"]
+    with pytest.raises(ValueError, match="episodes"):
+        ShiftSuiteConfig(out_dir=str(tmp_path), configs=(str(shift),), episodes=0)
