@@ -18,7 +18,8 @@ def _eval(args) -> int:
                         chunk_size=args.chunk_size, horizon_frames=args.horizon,
                         reference_mode=args.reference_mode, metric_force=args.metric_force,
                         ray_address=args.ray_address,
-                        onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None)
+                        onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
+                        reforce_force_guard=_force_guard(args.reforce_force_guard))
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
@@ -41,6 +42,18 @@ def _eval(args) -> int:
         for path in write_eval_plots(results, DatasetReader(config.data).hand_spec.finger_names, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _force_guard(text: str) -> str | dict:
+    if text in ("checkpoint", "off"):
+        return text
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (1, 2):
+        raise ValueError(f"--reforce-force-guard takes 'checkpoint', 'off' or MARGIN_N[,BACKOFF_RAD], got {text!r}")
+    return {"margin_n": values[0], **({"backoff_rad": values[1]} if len(values) == 2 else {})}
 
 
 def _onset_frames(text: str | None) -> tuple[int, int]:
@@ -135,6 +148,9 @@ def register(sub) -> None:
     p.add_argument("--metric-force", default="true", choices=["true", "measured"],
                    help="forces of E_F: contact solver (default) or sensor readings")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--reforce-force-guard", default="checkpoint",
+                   help="ReForce's runtime force guard: 'checkpoint' (default: the checkpoint's runtime setting, "
+                        "as tracker_node runs it), 'off', or MARGIN_N[,BACKOFF_RAD] to try one")
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")

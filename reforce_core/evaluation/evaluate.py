@@ -59,6 +59,8 @@ class EvalConfig:
     metric_force: str = "true"
     ray_address: str | None = None
     onset_frames: tuple[int, int] | None = None   # (before, after) control steps: onset windows (evaluation.onset)
+    # ReForce's runtime force guard: "checkpoint" (its runtime_settings, as tracker_node), "off", or a dict.
+    reforce_force_guard: str | dict = "checkpoint"
 
     def __post_init__(self):
         if self.onset_frames is not None:
@@ -149,7 +151,8 @@ def controller_options(name: str, config: EvalConfig, control_rate_hz: float) ->
             gains = load_default_gains()
         return {"gains": gains.to_dict(), "control_rate_hz": control_rate_hz}
     if name == "reforce":
-        return {"checkpoint": str(config.checkpoint or default_checkpoint_path())}
+        return {"checkpoint": str(config.checkpoint or default_checkpoint_path()),
+                "force_guard": config.reforce_force_guard}
     return {}
 
 

@@ -7,6 +7,10 @@ reference.force [F] N) and returns q_cmd [J] (rad, within the joint limits).
 ``step_batch`` makes one batched policy call per control step for B episodes.
 Input rules (missing force = 0 N, other non-finite input → InvalidInput with
 the command unchanged) are those of ``ReForceTracker``.
+
+An optional runtime force guard (``tracker.force_guard``) stops a finger closing while its force is
+above its reference by a margin; the checkpoint's ``runtime_settings["force_guard"]`` turns it on,
+so the evaluation and ``tracker_node`` (both build this class) run the same controller.
 """
 from __future__ import annotations
 
@@ -16,7 +20,11 @@ import numpy as np
 
 from reforce_core.controllers.base import Controller, Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.hand.spec import HandSpec
+from reforce_core.tracker.checkpoint import load_checkpoint
+from reforce_core.tracker.force_guard import ForceGuard, ForceGuardConfig
 from reforce_core.tracker.runtime import ReferenceHistory, ReForceTracker
+
+FROM_CHECKPOINT = "checkpoint"   # force_guard: the checkpoint's runtime setting (the shipped default)
 
 
 class ReForceController(Controller):
@@ -24,25 +32,51 @@ class ReForceController(Controller):
 
     name = "reforce"
 
-    def __init__(self, tracker: ReForceTracker, spec: HandSpec | None = None):
+    def __init__(self, tracker: ReForceTracker, spec: HandSpec | None = None,
+                 force_guard: ForceGuardConfig | None = None):
         if spec is not None:
             spec.check_same_hand(tracker.hand_spec, what="tracker")
         super().__init__(spec or tracker.hand_spec)
         self.tracker = tracker
+        self.force_guard = force_guard
+        self._guard = None if force_guard is None else ForceGuard(force_guard, self.spec)
         self._batch_cmd: np.ndarray | None = None
         # The batch's past references, for variants with the reference changes.
         self._batch_history = ReferenceHistory(tracker.reference_history_frames or 1)
 
     @classmethod
-    def from_checkpoint(cls, path: Path | str, spec: HandSpec | None = None) -> "ReForceController":
-        """Load a tracker checkpoint; refuses (HandSpecMismatch) one made for a hand other than ``spec``."""
-        return cls(ReForceTracker.from_checkpoint(path, hand_spec=spec), spec)
+    def from_checkpoint(cls, path: Path | str, spec: HandSpec | None = None,
+                        force_guard: str | dict | None = FROM_CHECKPOINT) -> "ReForceController":
+        """Load a tracker checkpoint; refuses (HandSpecMismatch) one made for a hand other than ``spec``.
+
+        ``force_guard``: "checkpoint" (default: the checkpoint's ``runtime_settings``), "off" / None
+        (no guard) or a ``ForceGuardConfig`` dict."""
+        payload = load_checkpoint(path)
+        tracker = ReForceTracker.from_payload(payload, hand_spec=spec, source=str(path))
+        if force_guard == FROM_CHECKPOINT:
+            guard = ForceGuardConfig.from_dict((payload.get("runtime_settings") or {}).get("force_guard"))
+        elif force_guard in (None, "off"):
+            guard = None
+        elif isinstance(force_guard, dict):
+            guard = ForceGuardConfig.from_dict(force_guard)
+        else:
+            raise ValueError(f"force_guard must be 'checkpoint', 'off' or a dict, got {force_guard!r}")
+        return cls(tracker, spec, guard)
 
     def reset(self, q_initial: np.ndarray) -> None:
         self.tracker.reset(q_initial)
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
-        return self.tracker.step(observation.q, observation.force, reference.q, reference.force)
+        previous = self.tracker.q_cmd
+        q_cmd = self.tracker.step(observation.q, observation.force, reference.q, reference.force)
+        if self._guard is None or observation.force is None:
+            return q_cmd
+        guarded, over = self._guard.apply(q_cmd[None], previous[None], np.asarray(observation.force)[None],
+                                          np.asarray(reference.force)[None])
+        if over.any():
+            self.tracker.set_command(guarded[0])
+            return self.tracker.q_cmd
+        return q_cmd
 
     def reset_batch(self, q_initial: np.ndarray) -> None:
         q_initial = np.asarray(q_initial, dtype=float)
@@ -66,6 +100,9 @@ class ReForceController(Controller):
                      else [None, None])
             stepped = self.tracker.step_batch(np.asarray(observations.q, dtype=float)[rows], force,
                                               q_ref[rows], force_ref[rows], self._batch_cmd[rows], *pasts)
+            if self._guard is not None:
+                stepped = self.spec.clip(self._guard.apply(stepped, self._batch_cmd[rows], force,
+                                                           force_ref[rows])[0])
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
         if uses_history:

@@ -237,6 +237,14 @@ class ReForceTracker:
         """The accumulated command (rad), a copy; None before ``reset``."""
         return None if self._q_cmd is None else self._q_cmd.copy()
 
+    def set_command(self, q_cmd) -> None:
+        """Replace the accumulated command [J] (rad, clipped to the limits) without resetting the
+        reference history: a runtime safety layer (``tracker.force_guard``) that changed the command."""
+        q = np.array(q_cmd, dtype=np.float64)
+        if q.shape != (self._n_joints,) or not np.all(np.isfinite(q)):
+            raise InvalidInput(f"q_cmd must be {self._n_joints} finite joint angles (rad), got shape {q.shape}")
+        self._q_cmd = np.clip(q, self.lower, self.upper)
+
     # ----------------------------------------------------------- single step
     def reset(self, q_cmd_initial) -> None:
         """Start a new episode from the command ``q_cmd_initial`` [J] (rad, clipped to the limits)."""
