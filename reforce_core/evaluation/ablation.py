@@ -27,7 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reforce_core.parallel import ParallelConfig
+from reforce_core.data.storage import DatasetReader
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+from reforce_core.parallel import ParallelConfig, map_tasks
+from reforce_core.tracker.config import PAPER_INPUT_VARIANTS, PolicyConfig, SampleConfig, TrainConfig
+from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
 
 MIXTURES = {
     "base": ("Base", (1.0, 0.0, 0.0)),
@@ -71,8 +75,6 @@ class AblationConfig:
     table_json: str | None = None         # also write the per-cell table here (docs/results/ablation_table3.json)
 
     def __post_init__(self):
-        from reforce_core.tracker.config import PAPER_INPUT_VARIANTS
-
         self.mixtures = _names(self.mixtures, tuple(MIXTURES), "mixture")
         self.variants = _names(self.variants, PAPER_INPUT_VARIANTS, "input variant")
         if isinstance(self.seeds, str):
@@ -114,11 +116,6 @@ def run_cell(task: dict) -> dict:
     """Train (resuming a killed training) and evaluate one cell; write and return its result dict.
 
     ``task``: mixture, variant, seed, out_dir and the CELL_SETTINGS."""
-    from reforce_core.data.storage import DatasetReader
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-    from reforce_core.tracker.config import PolicyConfig, SampleConfig, TrainConfig
-    from reforce_core.tracker.train import FINAL_CHECKPOINT, train_tracker
-
     name = cell_name(task["mixture"], task["variant"], task["seed"])
     run_dir = Path(task["out_dir"]) / "runs" / name
     checkpoint = run_dir / FINAL_CHECKPOINT
@@ -215,8 +212,6 @@ def compare_with_paper(cells: dict, config: AblationConfig) -> list[dict]:
 def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
     """Run the unfinished cells (up to ``max_cells``), read the finished ones, and write the table
     (ablation.md / ablation.json into out_dir, and ``table_json`` when given)."""
-    from reforce_core.parallel import ParallelConfig, map_tasks
-
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = _cell_settings(config)

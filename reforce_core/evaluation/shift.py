@@ -14,13 +14,18 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import yaml
+
+from reforce_core.data.generator import GeneratorConfig
+from reforce_core.data.runner import generate_dataset
+from reforce_core.evaluation.evaluate import EvalConfig, evaluate
+from reforce_core.paths import shipped_dir
+
 SHIFT_SEED = 2   # base seed of every shift set: other object instances than the training set's (0) and heldout's (1)
 
 
 def default_shift_configs() -> list[Path]:
     """The shipped shift configs (config/datasets/shift_*.yaml), sorted by name."""
-    from reforce_core.paths import shipped_dir
-
     return sorted((shipped_dir("config") / "datasets").glob("shift_*.yaml"))
 
 
@@ -51,6 +56,17 @@ class ShiftSuiteConfig:
             raise ValueError(f"episodes must be at least 1, got {self.episodes}")
 
 
+def load_shift_config(path: str | Path) -> GeneratorConfig:
+    """The generator config of one shift set (a YAML mapping of GeneratorConfig fields)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ValueError(f"cannot read shift config {path}: {str(err).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"shift config {path} must hold a mapping of generator config fields")
+    return GeneratorConfig.from_dict(data)
+
+
 def shift_name(path: str | Path) -> str:
     """'shift_mass.yaml' -> 'mass'."""
     stem = Path(path).stem
@@ -71,15 +87,10 @@ def summary_row(results: dict) -> dict:
 
 def run_shift_suite(config: ShiftSuiteConfig, progress: bool = True) -> dict:
     """Generate (or reuse) every shift set and evaluate the controllers on it; see the module docstring."""
-    from reforce_core.data.cli import load_config_file
-    from reforce_core.data.generator import GeneratorConfig
-    from reforce_core.data.runner import generate_dataset
-    from reforce_core.evaluation.evaluate import EvalConfig, evaluate
-
     sets = {}
     for path in config.configs:
         name = shift_name(path)
-        generator = GeneratorConfig.from_dict(load_config_file(path))
+        generator = load_shift_config(path)
         data_dir = Path(config.out_dir) / name
         generate_dataset(data_dir, episodes=config.episodes, base_seed=config.seed, config=generator,
                          workers=config.workers, backend=config.backend, ray_address=config.ray_address,

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from reforce_core.data.generator import (ForceRegulatedDemonstrator, GeneratorConfig, demonstration_is_safe,
+from reforce_core.data.demonstrator import ForceRegulatedDemonstrator
+from reforce_core.data.generator import (GeneratorConfig, demonstration_is_safe,
                                          episode_plan, generate_episode, synthesise_family)
 from reforce_core.data.storage import normalise_json
 from reforce_core.evaluation.evaluate import demonstration_row

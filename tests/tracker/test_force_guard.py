@@ -5,7 +5,7 @@ import torch
 
 from reforce_core.controllers.base import Observation, ObservationBatch, Reference, ReferenceBatch
 from reforce_core.tracker.checkpoint import load_checkpoint, save_checkpoint
-from reforce_core.tracker.controller import ReForceController
+from reforce_core.controllers.reforce import ReForceController
 from reforce_core.tracker.force_guard import ForceGuard, ForceGuardConfig
 
 
