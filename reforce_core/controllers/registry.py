@@ -4,8 +4,9 @@
 - ``admittance``: ``gains`` (AdmittanceGains or dict), ``gains_path`` (JSON;
   default models/admittance_gains.json when present), ``control_rate_hz``,
   ``max_step_rad``.
-- ``reforce``: ``checkpoint`` (path; default models/reforce_default.pt). The
-  checkpoint's HandSpec must match ``spec``.
+- ``reforce``: ``checkpoint`` (path; default models/reforce_default.pt) and
+  ``force_guard`` ("checkpoint": its runtime setting, the default; "off"; or a
+  ``ForceGuardConfig`` dict). The checkpoint's HandSpec must match ``spec``.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from pathlib import Path
 from reforce_core.controllers.admittance import AdmittanceController
 from reforce_core.controllers.admittance_rule import AdmittanceGains
 from reforce_core.controllers.base import Controller
-from reforce_core.controllers.reforce import ReForceController
+from reforce_core.controllers.reforce import FROM_CHECKPOINT, ReForceController
 from reforce_core.controllers.replay import ReplayController
 from reforce_core.hand.spec import HandSpec
 from reforce_core.paths import models_dir
@@ -51,6 +52,8 @@ def make_controller(name: str, spec: HandSpec, **kwargs) -> Controller:
     checkpoint = kwargs.pop("checkpoint", None) or default_checkpoint_path()
     if not Path(checkpoint).exists():
         raise FileNotFoundError(f"ReForce checkpoint {checkpoint} does not exist (train one, or pass --checkpoint)")
+    force_guard = kwargs.pop("force_guard", FROM_CHECKPOINT)
     if kwargs:
-        raise ValueError(f"the reforce controller takes only a checkpoint, got {', '.join(sorted(kwargs))}")
-    return ReForceController.from_checkpoint(checkpoint, spec=spec)
+        raise ValueError(f"the reforce controller takes only a checkpoint and a force_guard, "
+                         f"got {', '.join(sorted(kwargs))}")
+    return ReForceController.from_checkpoint(checkpoint, spec=spec, force_guard=force_guard)
