@@ -26,6 +26,10 @@ def _eval(args) -> int:
     print(f"suite {config.suite}, split {config.split}, {n} episodes, seed {config.seed}, data {config.data}")
     print(format_table(results))
     print(format_timing(results))
+    phases = ", ".join(f"{name} " + "/".join(str(v) for v in s["over_force_by_phase"].values())
+                       for name, s in results["controllers"].items() if "over_force_by_phase" in s)
+    if phases:
+        print(f"over-force episodes by where they first go over (onset/hold/release): {phases}")
     if results.get("onset"):
         peaks = ", ".join(f"{k} {v:.3f}" for k, v in results["onset"]["mean_peak_n"].items())
         print(f"contact onset, mean peak force in the window (N): {peaks}")

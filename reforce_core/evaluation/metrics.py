@@ -95,6 +95,21 @@ def rate_interval(successes: int, trials: int, level_z: float = 1.96) -> list[fl
     return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
 
 
+EPISODE_PHASES = ("onset", "hold", "release")   # where an episode first goes over force
+
+
+def over_force_phase(force_true: np.ndarray, threshold_n: float, timeline_s: dict | None,
+                     control_rate_hz: float) -> str | None:
+    """Where the force first reaches the threshold (N): "onset" (approach, contact and squeeze, before
+    the hold starts at timeline_s["squeeze_end"]), "hold" (until timeline_s["hold_end"]) or "release"
+    (after it); None when it never does or no timeline is given."""
+    above = np.flatnonzero(np.max(np.asarray(force_true), axis=1) >= threshold_n)
+    if above.size == 0 or timeline_s is None:
+        return None
+    t = above[0] / float(control_rate_hz)
+    return "onset" if t < timeline_s["squeeze_end"] else "hold" if t < timeline_s["hold_end"] else "release"
+
+
 def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
     """≥ ``min_missing`` fingers never in contact."""
     active = np.asarray(active, dtype=bool)
@@ -126,6 +141,7 @@ class EpisodeOutcome:
     over_force: bool = False
     active_fingers: list[bool] = field(default_factory=list)
     active_fingers_time_avg: float | None = None
+    over_force_phase: str | None = None
     severe_missing: bool = False
     held: bool = False
     object_slip_m: float | None = None
@@ -141,8 +157,9 @@ class EpisodeOutcome:
 
 def score_episode(controller: str, episode_index: int, object_family: str, perturbation: str, seed: int,
                   force: np.ndarray, force_ref: np.ndarray, force_true: np.ndarray, threshold_n: float,
-                  hold: dict) -> EpisodeOutcome:
-    """Metrics of one finished rollout. force, force_ref, force_true: [T, F] N; hold: ``hold_result``'s dict."""
+                  hold: dict, timeline_s: dict | None = None, control_rate_hz: float = 100.0) -> EpisodeOutcome:
+    """Metrics of one finished rollout. force, force_ref, force_true: [T, F] N; hold: ``hold_result``'s dict;
+    timeline_s (the episode's phase times, s) places an over-force in its phase."""
     active = contact_fingers(force_true)
     severe = is_severe_missing_contact(active)
     over = is_over_force(force_true, threshold_n)
@@ -154,6 +171,7 @@ def score_episode(controller: str, episode_index: int, object_family: str, pertu
         per_finger_e_f=[float(v) for v in per_finger_error(force, force_ref)],
         max_force_n=float(np.max(force_true)), threshold_n=float(threshold_n), over_force=over,
         active_fingers=[bool(a) for a in active], active_fingers_time_avg=active_fingers_time_avg(force_true),
+        over_force_phase=over_force_phase(force_true, threshold_n, timeline_s, control_rate_hz) if over else None,
         severe_missing=severe, held=held,
         object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
 
@@ -176,7 +194,10 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
             ok = [o for o in members if not o.failed]
             out[name] = {"episodes": len(members), "e_f_n": episode_mean(o.e_f for o in ok),
                          "success_rate": sum(o.success for o in members) / len(members),
-                         "over_force": sum(o.over_force for o in ok), "sim_failed": len(members) - len(ok)}
+                         "force_safe_success": sum(o.success for o in members),
+                         "over_force": sum(o.over_force for o in ok), "held": sum(o.held for o in ok),
+                         "severe_missing_contact": sum(o.severe_missing for o in ok),
+                         "sim_failed": len(members) - len(ok)}
         return out
 
     n_all, n_done = len(outcomes), len(done)
@@ -198,6 +219,8 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
         "severe_missing_contact": sum(o.severe_missing for o in done),
         "mean_active_fingers": episode_mean(sum(o.active_fingers) for o in done),
         "mean_active_fingers_time_avg": episode_mean(time_avg),
+        # Where the over-force episodes first went over: onset (approach to squeeze), hold, release.
+        "over_force_by_phase": {phase: sum(o.over_force_phase == phase for o in done) for phase in EPISODE_PHASES},
         # 95 % intervals of each figure's mean over episodes (rates: Wilson; means: normal approximation).
         "ci95": {
             "e_f_n": mean_interval(e_f),

@@ -151,4 +151,5 @@ def score_rollout(controller_name: str, scenario: Scenario, trajectory: Trajecto
     measured = trajectory.force_true if metric_force == "true" else trajectory.force
     hold = hold_result(trajectory.object_pose, trajectory.palm_pose, scenario.timeline_s, scenario.control_rate_hz)
     return score_episode(force=measured, force_ref=scenario.force_metric_ref, force_true=trajectory.force_true,
-                         threshold_n=scenario.obj.force_threshold_n, hold=hold, **common)
+                         threshold_n=scenario.obj.force_threshold_n, hold=hold, timeline_s=scenario.timeline_s,
+                         control_rate_hz=scenario.control_rate_hz, **common)

@@ -4,7 +4,7 @@ import pytest
 
 from reforce_core.evaluation.metrics import (EpisodeOutcome, active_fingers_time_avg, contact_fingers,
                                              force_tracking_error, is_over_force, is_severe_missing_contact,
-                                             mean_interval, per_finger_error, rate_interval, score_episode,
+                                             mean_interval, over_force_phase, per_finger_error, rate_interval, score_episode,
                                              summarize)
 
 FINGERS = ("thumb", "index", "middle", "ring", "pinky")
@@ -150,3 +150,19 @@ def test_intervals_of_the_mean_and_of_a_rate_match_hand_computed_values():
     assert rate_interval(0, 10)[0] == 0.0 and rate_interval(0, 10)[1] > 0   # never below zero
     summary = summarize([_outcome(0.1, 10, episode_index=0), _outcome(0.3, 10, episode_index=1)], FINGERS)
     assert summary["ci95"]["e_f_n"][0] < 0.2 < summary["ci95"]["e_f_n"][1]
+
+
+def test_an_over_force_is_placed_in_the_phase_where_it_first_happens():
+    timeline = {"squeeze_end": 0.03, "hold_end": 0.06}
+    force = np.zeros((8, 5))
+    force[4, 2] = 3.2          # step 4 = 0.04 s: in the hold
+    force[7, 1] = 5.0          # later, in the release: the first one counts
+    assert over_force_phase(force, 3.0, timeline, 100.0) == "hold"
+    force[1, 0] = 3.0          # step 1: at the threshold, during the squeeze
+    assert over_force_phase(force, 3.0, timeline, 100.0) == "onset"
+    assert over_force_phase(force, 6.0, timeline, 100.0) is None
+    outcome = score_episode("c", 0, "box", "nominal", 0, force, force, force, 3.0,
+                            {"held": True, "object_slip_m": 0.0}, timeline_s=timeline, control_rate_hz=100.0)
+    summary = summarize([outcome], FINGERS)
+    assert outcome.over_force_phase == "onset"
+    assert summary["over_force_by_phase"] == {"onset": 1, "hold": 0, "release": 0}
