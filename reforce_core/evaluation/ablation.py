@@ -71,6 +71,7 @@ class AblationConfig:
     workers: int = 1
     backend: str = "process"
     ray_address: str | None = None
+    eval_data: str | None = None          # the held-out set evaluated on (None: ``data``'s ``split``)
     max_cells: int | None = None          # run at most this many unfinished cells now (None: all)
     table_json: str | None = None         # also write the per-cell table here (docs/results/ablation_table3.json)
 
@@ -90,7 +91,8 @@ class AblationConfig:
 
 
 # What must match for a finished cell's file to be reused (otherwise it is run again).
-CELL_SETTINGS = ("data", "epochs", "steps_per_epoch", "batch_size", "episodes", "split", "suite", "eval_seed")
+CELL_SETTINGS = ("data", "eval_data", "epochs", "steps_per_epoch", "batch_size", "episodes", "split", "suite",
+                 "eval_seed")
 # The paper's Table 3 (E_F in N, mean ± std over 3 seeds, 14,605 held-out episodes, nominal suite).
 PAPER_TABLE3 = {
     "base": {"state_force_target": (0.0601, 0.0002), "pose_reference": (0.0400, 0.0013),
@@ -126,7 +128,8 @@ def run_cell(task: dict) -> dict:
                                    policy=PolicyConfig(input_variant=task["variant"]))
         train_tracker(DatasetReader(task["data"]), run_dir, train_config,
                       resume=(run_dir / "checkpoints").exists(), progress=False)
-    results = evaluate(EvalConfig(data=task["data"], controllers=("reforce",), split=task["split"],
+    results = evaluate(EvalConfig(data=task["eval_data"] or task["data"], controllers=("reforce",),
+                                  split=task["split"],
                                   episodes=task["episodes"], suite=task["suite"], seed=task["eval_seed"],
                                   checkpoint=str(checkpoint)), progress=False)
     s = results["controllers"]["reforce"]

@@ -95,7 +95,8 @@ def _ablation(args) -> int:
                             seeds=args.seeds, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
                             batch_size=args.batch_size, episodes=args.episodes, split=args.split, suite=args.suite,
                             eval_seed=args.eval_seed, workers=args.workers, backend=args.backend,
-                            ray_address=args.ray_address, max_cells=args.max_cells, table_json=args.table_json)
+                            ray_address=args.ray_address, max_cells=args.max_cells, table_json=args.table_json,
+                            eval_data=args.eval_data)
     result = run_ablation(config, progress=not args.quiet)
     print(result["markdown"])
     print(f"cells: {result['cells_reused']} finished before (read from {Path(args.out) / 'cells'}), "
@@ -197,6 +198,8 @@ def register(sub) -> None:
     a.add_argument("--split", default="test", help="evaluation split (default test)")
     a.add_argument("--suite", default="nominal", help="evaluation suite (default nominal, as the paper's ablation)")
     a.add_argument("--eval-seed", type=int, default=0)
+    a.add_argument("--eval-data", default=None,
+                   help="held-out dataset evaluated on (default --data; e.g. data/heldout_v3 with --split test)")
     a.add_argument("--max-cells", type=int, default=None,
                    help="run at most this many unfinished cells now (finished cells in OUT/cells are always "
                         "reused; run again to continue the grid)")
