@@ -5,15 +5,19 @@
 # Each stage is skipped when its output exists (a training run cut off is resumed), so a killed run
 # continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh
+# REFORCE="python -m reforce_ros.cli" PYTHON=python (any installation) skips `make setup` and uses it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-make setup
-REFORCE=.venv/bin/reforce
+if [ -z "${REFORCE:-}" ]; then
+  make setup
+  REFORCE=.venv/bin/reforce
+fi
+PYTHON=${PYTHON:-.venv/bin/python}
 RECIPES=config/recipes/default_model
 WORKERS=2
 
 output_of() {  # output_of RECIPE: the recipe's out (its extends included)
-  .venv/bin/python -c 'import sys; from reforce_core.recipes import load_recipe; print(load_recipe(sys.argv[1])["out"])' "$1"
+  $PYTHON -c 'import sys; from reforce_core.recipes import load_recipe; print(load_recipe(sys.argv[1])["out"])' "$1"
 }
 
 train() {  # train RECIPE: one training run
@@ -26,7 +30,7 @@ rollouts() {  # rollouts RECIPE: one DAgger round's closed-loop samples
   [ -f "$out" ] || $REFORCE closed-loop-samples --config "$1" --workers "$WORKERS"
 }
 
-$REFORCE gen-data --episodes 6000 --out data/sim_v2 --workers "$WORKERS" --seed 0   # the dataset
+$REFORCE gen-data --episodes 6000 --out data/sim_v3 --workers "$WORKERS" --seed 0   # the dataset (force-safe demonstrations)
 
 train    "$RECIPES/behaviour_cloning.yaml"
 rollouts "$RECIPES/dagger_round_1_rollouts.yaml"

@@ -30,7 +30,9 @@ class ForceRegulatedPlan:
     excess_gain [F] (rad/(N·s)) or None: the gain while the measured force exceeds the target
     (None: ``gain`` both ways; only DAgger experts set it, ``tracker.closed_loop``);
     max_step_rad: the largest change of a finger's regulation coordinate per control step
-    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it).
+    (the demonstrator's MAX_REGULATION_STEP_RAD; only DAgger experts change it);
+    force_limit_n [F] (N) or None: while a finger's measured force exceeds it, the finger backs
+    off at max_step_rad per step whatever its gain (None: no such reflex).
     """
 
     times: np.ndarray
@@ -41,6 +43,7 @@ class ForceRegulatedPlan:
     contact_time_s: np.ndarray
     excess_gain: np.ndarray | None = None
     max_step_rad: float = MAX_REGULATION_STEP_RAD
+    force_limit_n: np.ndarray | None = None
 
 
 class ForceRegulatedDemonstrator:
@@ -50,7 +53,8 @@ class ForceRegulatedDemonstrator:
     earlier if its measured force exceeds EARLY_CONTACT_N. From then on a scalar coordinate s_i
     along the finger's flexion joints integrates the force error:
     s_i <- s_i + dt * gain_i * (F_target_i - F_measured_i), bounded per step; the command is
-    the approach pose + (s_i - retreat_i) along the flexion joints. A finger whose object is
+    the approach pose + (s_i - retreat_i) along the flexion joints. Above the plan's force limit
+    the finger backs off at the full step bound. A finger whose object is
     farther than planned keeps closing until it feels the target force; one that touches early
     stops, so the demonstrations contain force-driven corrections, not only a replayed path.
     """
@@ -74,6 +78,8 @@ class ForceRegulatedDemonstrator:
         error = plan.force_target[t] - measured_force
         gain = plan.gain if plan.excess_gain is None else np.where(error < 0, plan.excess_gain, plan.gain)
         step = np.clip(self.dt * gain * error, -plan.max_step_rad, plan.max_step_rad)
+        if plan.force_limit_n is not None:
+            step = np.where(measured_force > plan.force_limit_n, -plan.max_step_rad, step)
         regulated = np.clip(self.regulation + step, *REGULATION_RANGE_RAD)
         self.regulation = np.where(self.engaged, regulated, self.regulation)
         offset = (self.regulation - plan.retreat[t])[self._joint_finger]

@@ -21,9 +21,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from reforce_core.data.demonstrator import ForceRegulatedDemonstrator, ForceRegulatedPlan
+from reforce_core.data.demonstrator import (
+    MAX_REGULATION_STEP_RAD,
+    REGULATION_RANGE_RAD,
+    ForceRegulatedDemonstrator,
+    ForceRegulatedPlan,
+)
 from reforce_core.data.episode import PHASES, EpisodeRecord
-from reforce_core.data.hold import hold_result
+from reforce_core.data.hold import HOLD_SLIP_LIMIT_M, hold_result
 from reforce_core.data.splits import DEFAULT_FRACTIONS, SPLITS, split_of_family
 from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.sim.hand_sim import HandSim, SimConfig, SimulationUnstable
@@ -33,6 +38,7 @@ from reforce_core.sim.sensors import ForceSensorConfig
 from reforce_core.trajectory import min_jerk
 
 CONTACT_THRESHOLD_N = 0.05
+SEVERE_MISSING_FINGERS = 3      # this many fingers that never touch make an episode a severe missing contact
 LIFT_DURATION_S = 0.5
 PHASE_ID = {name: i for i, name in enumerate(PHASES)}
 MOTION_MODES = ("force_regulated", "squeeze_depth")
@@ -100,6 +106,34 @@ class GeneratorConfig:
     residual_force_range_n: tuple[float, float] = (0.05, 0.3)
     retreat_rad: tuple[float, float] = (0.05, 0.3)
     object_jitter_m: tuple[float, float] = (0.0, 0.006)
+    # Scales drawn per family on top of the object table's ranges (sim.objects.FAMILY_TABLE): sizes,
+    # mass, friction and the contact time constant (larger = softer). (1, 1) leaves the draws as they
+    # are; the shift suite (config/datasets/shift_*.yaml) moves them outside the training ranges.
+    object_size_scale: tuple[float, float] = (1.0, 1.0)
+    object_mass_scale: tuple[float, float] = (1.0, 1.0)
+    object_friction_scale: tuple[float, float] = (1.0, 1.0)
+    object_timeconst_scale: tuple[float, float] = (1.0, 1.0)
+    # Force safety by construction (the demonstrations are the intended, safe contact): a finger's
+    # target-force profile, hold modulation included, peaks at no more than this fraction of its
+    # object's over-force threshold (ObjectParams.force_threshold_n: 3 N rigid, 1 N paper cup) ...
+    peak_target_fraction: float = 0.6
+    # ... and while a finger's measured force exceeds this fraction of the threshold the
+    # demonstrator backs that finger off at its full regulation rate (a reflex against contact
+    # transients, which an integral law answers too slowly).
+    force_limit_fraction: float = 0.8
+    # A demonstration is kept only when it is force-safe with a margin: it holds its object through
+    # the hold, its peak contact force stays below accept_peak_fraction x the threshold, and fewer
+    # than SEVERE_MISSING_FINGERS fingers never touch. Otherwise the episode's draws are made again
+    # (attempt 1, 2, ...; each a pure function of the episode index, seed and attempt) up to
+    # max_attempts times; the last attempt is kept either way and marked (params "demonstration_safe").
+    accept_peak_fraction: float = 0.9
+    max_attempts: int = 8
+    # A family whose synthesised grasp touches with fewer fingers, or does not hold the object when
+    # its touching fingers press with hold_test_force_fraction x the threshold and the support is
+    # removed for hold_test_s, is drawn again (up to max_attempts).
+    min_touching_fingers: int = 4
+    hold_test_force_fraction: float = 0.3
+    hold_test_s: float = 0.4
 
     def __post_init__(self):
         if not self.object_families:
@@ -129,7 +163,8 @@ class GeneratorConfig:
             raise ValueError(f"generator config field 'motion_mode' must be one of {', '.join(MOTION_MODES)}, "
                              f"got {self.motion_mode!r}")
         for name in ("force_level_range_n", "compliant_force_level_range_n", "force_gain_rad_per_ns",
-                     "residual_force_range_n", "retreat_rad"):
+                     "residual_force_range_n", "retreat_rad", "object_size_scale", "object_mass_scale",
+                     "object_friction_scale", "object_timeconst_scale"):
             _range(name, getattr(self, name))
         for name in ("force_level_mean_n", "compliant_force_level_mean_n"):
             _positive(name, getattr(self, name))
@@ -143,6 +178,24 @@ class GeneratorConfig:
                 raise ValueError(f"generator config field '{name}' must be a probability in [0, 1]")
         if self.contact_stagger_s < 0:
             raise ValueError("generator config field 'contact_stagger_s' must be non-negative")
+        for name in ("peak_target_fraction", "force_limit_fraction"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"generator config field '{name}' must be a fraction in (0, 1], "
+                                 f"got {getattr(self, name)!r}")
+        if not 0 < self.hold_test_force_fraction <= 1 or self.hold_test_s < 0:
+            raise ValueError("generator config fields 'hold_test_force_fraction' (a fraction in (0, 1]) and "
+                             "'hold_test_s' (s, non-negative) are out of range")
+        if not 0 < self.accept_peak_fraction <= 1:
+            raise ValueError(f"generator config field 'accept_peak_fraction' must be a fraction in (0, 1], "
+                             f"got {self.accept_peak_fraction!r}")
+        for name in ("max_attempts", "min_touching_fingers"):
+            value = getattr(self, name)
+            if int(value) != value or value < (1 if name == "max_attempts" else 0):
+                raise ValueError(f"generator config field '{name}' must be an integer >= "
+                                 f"{1 if name == 'max_attempts' else 0}, got {value!r}")
+        if self.force_limit_fraction < self.peak_target_fraction:
+            raise ValueError("generator config field 'force_limit_fraction' must be at least "
+                             "'peak_target_fraction' (the reflex would fight the planned force)")
 
     @property
     def sim_config(self) -> SimConfig:
@@ -218,11 +271,74 @@ def open_pose(spec: HandSpec, thumb_opposition: float) -> np.ndarray:
 
 def synthesise_family(config: GeneratorConfig, family_index: int, base_seed: int,
                       spec: HandSpec | None = None) -> GraspFamily:
-    """Draw an object and placement, then close the fingers onto it to find the contact grasp."""
+    """Draw an object and placement, then close the fingers onto it to find the contact grasp.
+
+    A grasp that touches with fewer than ``config.min_touching_fingers`` fingers, or that lets the
+    object slip out in a short hold test (``family_holds``), is drawn again (attempt 1, 2, ... with
+    their own random streams), up to ``config.max_attempts`` draws; the last one is kept either way."""
     spec = spec or _default_spec()
-    rng = np.random.default_rng([base_seed, family_index, 1])
-    family = config.object_families[int(rng.integers(len(config.object_families)))]
-    obj = sample_object(family, rng)
+    for attempt in range(config.max_attempts):
+        family = _synthesise_attempt(config, family_index, base_seed, spec, attempt)
+        if sum(family.finger_touched) >= min(config.min_touching_fingers, spec.n_fingers) and \
+                family_holds(config, family, spec):
+            break
+    return family
+
+
+def family_holds(config: GeneratorConfig, family: GraspFamily, spec: HandSpec) -> bool:
+    """Does the synthesised grasp hold its object? From the contact pose, each touching finger
+    presses toward ``hold_test_force_fraction`` x the object's threshold (N) by the demonstrator's
+    integral law (mid gain) for 0.2 s, then the support is removed for ``hold_test_s``; the object
+    must move less than HOLD_SLIP_LIMIT_M / 2 relative to the palm."""
+    if config.hold_test_s <= 0:
+        return True
+    sim = HandSim(spec, family.obj, family.placement, config.sim_config, sensor_seed=0)
+    sim.reset(family.q_contact)
+    target = config.hold_test_force_fraction * family.obj.force_threshold_n * np.asarray(family.finger_touched, float)
+    gain = float(np.exp(np.mean(np.log(config.force_gain_rad_per_ns))))
+    dt = sim.config.control_dt_s
+    flexion = spec.flexion_mask.astype(float)
+    regulation = np.zeros(spec.n_fingers)
+    press_steps = int(round(0.2 / dt))
+    start = None
+    for t in range(press_steps + int(round(config.hold_test_s / dt))):
+        if t == press_steps:
+            sim.set_object_supported(False)
+            start = sim.object_pose()[:3] - sim.palm_pose()[:3]
+        step = np.clip(dt * gain * (target - sim.force_true()), -MAX_REGULATION_STEP_RAD, MAX_REGULATION_STEP_RAD)
+        regulation = np.clip(regulation + step, *REGULATION_RANGE_RAD)
+        try:
+            sim.step(spec.clip(family.q_contact + regulation[spec.joint_finger] * flexion))
+        except SimulationUnstable:
+            return False
+    slip = np.linalg.norm(sim.object_pose()[:3] - sim.palm_pose()[:3] - start)
+    return bool(slip < HOLD_SLIP_LIMIT_M / 2)
+
+
+OBJECT_SCALES = ("object_size_scale", "object_mass_scale", "object_friction_scale", "object_timeconst_scale")
+
+
+def _scaled_object(config: GeneratorConfig, obj: ObjectParams, base_seed: int, family_index: int,
+                   attempt: int) -> ObjectParams:
+    """``obj`` with the config's object scales applied (drawn from their own stream, so that the
+    default (1, 1) scales leave every other draw as it was)."""
+    if all(tuple(getattr(config, name)) == (1.0, 1.0) for name in OBJECT_SCALES):
+        return obj
+    rng = np.random.default_rng([base_seed, family_index, 3, attempt])
+    size, mass, friction, timeconst = (float(rng.uniform(*getattr(config, name))) for name in OBJECT_SCALES)
+    return ObjectParams(obj.family, tuple(v * size for v in obj.size), obj.mass_kg * mass, obj.friction * friction,
+                        obj.contact_timeconst_s * timeconst, obj.contact_dampratio)
+
+
+def _synthesise_attempt(config: GeneratorConfig, family_index: int, base_seed: int, spec: HandSpec,
+                        attempt: int) -> GraspFamily:
+    # The object family is drawn once per family index, so redraws keep the families' mix.
+    family = config.object_families[int(np.random.default_rng([base_seed, family_index, 1]).integers(
+        len(config.object_families)))]
+    rng = np.random.default_rng([base_seed, family_index, 1] + ([attempt] if attempt else []))
+    if attempt:
+        rng.integers(len(config.object_families))   # the same stream position as attempt 0's
+    obj = _scaled_object(config, sample_object(family, rng), base_seed, family_index, attempt)
     placement = ScenePlacement(
         palm_position_m=DEFAULT_PALM_POSITION_M,
         object_in_base_m=(0.009 + obj.radius_toward_palm + float(rng.uniform(*config.palm_gap_m)),
@@ -331,6 +447,8 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
         q_approach[:, idx] = q_finger
         # Force-regulated mode: a target-force profile and a retreat after the release.
         level = 0.0 if missing else float(np.clip(rng.exponential(level_mean), *level_range))
+        # Force-safe by construction: the modulated hold peaks at level * (1 + modulation).
+        level = min(level, config.peak_target_fraction * family.obj.force_threshold_n / (1.0 + modulation))
         residual_level = u(config.residual_force_range_n) if (residual and not missing) else 0.0
         force_knots = [(t_contact, 0.0), (squeeze_end, level), (hold_end, level)]
         if partial:
@@ -376,7 +494,9 @@ def plan_episode(config: GeneratorConfig, family: GraspFamily, rng: np.random.Ge
                                   duration=duration),
                   partial_release=partial, lift_height_m=lift_height, motion_mode=config.motion_mode,
                   fingers=finger_params)
-    regulated = ForceRegulatedPlan(times, q_approach, force_target, retreat, gains, contact_times)
+    force_limit = np.full(spec.n_fingers, config.force_limit_fraction * family.obj.force_threshold_n)
+    regulated = ForceRegulatedPlan(times, q_approach, force_target, retreat, gains, contact_times,
+                                   force_limit_n=force_limit)
     return q_cmd, phase, lift, params, regulated
 
 
@@ -396,13 +516,15 @@ class EpisodePlan:
 
 
 def episode_plan(config: GeneratorConfig, episode_index: int, base_seed: int,
-                 spec: HandSpec | None = None) -> EpisodePlan:
-    """The draws of episode ``episode_index`` (a pure function of its arguments). ``generate_episode``
-    simulates them; closed-loop relabelling (``tracker.closed_loop``) re-creates the demonstrator."""
+                 spec: HandSpec | None = None, attempt: int = 0) -> EpisodePlan:
+    """The draws of episode ``episode_index``, attempt ``attempt`` (a pure function of its arguments).
+    ``generate_episode`` simulates them (and draws again while the demonstration is not force-safe);
+    closed-loop relabelling (``tracker.closed_loop``) re-creates the demonstrator from the attempt
+    stored with the episode (``params["attempt"]``)."""
     spec = spec or _default_spec()
     family_index = family_of(episode_index, config)
     family = _cached_family(json.dumps(config.to_dict(), sort_keys=True), family_index, base_seed)
-    rng = np.random.default_rng([base_seed, episode_index, 2])
+    rng = np.random.default_rng([base_seed, episode_index, 2] + ([attempt] if attempt else []))
     sensor_seed = int(rng.integers(2**31))
     q_plan, phase, lift, plan_params, regulated = plan_episode(config, family, rng, spec)
     # The object sits a little off where the grasp was synthesised, so contact comes earlier or
@@ -418,9 +540,36 @@ def episode_plan(config: GeneratorConfig, episode_index: int, base_seed: int,
 
 def generate_episode(config: GeneratorConfig, episode_index: int, base_seed: int,
                      spec: HandSpec | None = None) -> EpisodeRecord:
-    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed)."""
+    """Simulate episode ``episode_index``: a pure function of (config, episode_index, base_seed).
+
+    Draws again (``episode_plan``'s attempt 1, 2, ...) while the demonstration is not force-safe
+    with the config's margin (``demonstration_is_safe``), up to ``config.max_attempts`` draws."""
     spec = spec or _default_spec()
-    drawn = episode_plan(config, episode_index, base_seed, spec)
+    for attempt in range(config.max_attempts):
+        record = _simulate_attempt(config, episode_index, base_seed, spec, attempt)
+        safe = (not record.failed) and demonstration_is_safe(record, config)
+        if safe:
+            break
+    record.params["attempt"] = attempt
+    record.params["demonstration_safe"] = bool(safe)
+    return record
+
+
+def demonstration_is_safe(record: EpisodeRecord, config: GeneratorConfig) -> bool:
+    """The generator's acceptance test: the demonstration held its object through the hold, its
+    peak contact force (force_true, N) stayed below ``accept_peak_fraction`` x its object's
+    threshold, and fewer than SEVERE_MISSING_FINGERS fingers never touched."""
+    threshold = ObjectParams.from_dict(record.params["family"]["object"]).force_threshold_n
+    held = bool((record.params.get("hold_result") or {}).get("held", False))
+    force = np.asarray(record.force_true)
+    never_touched = int(np.sum(~np.any(force > CONTACT_THRESHOLD_N, axis=0)))
+    return held and float(force.max()) < config.accept_peak_fraction * threshold and \
+        never_touched < SEVERE_MISSING_FINGERS
+
+
+def _simulate_attempt(config: GeneratorConfig, episode_index: int, base_seed: int, spec: HandSpec,
+                      attempt: int) -> EpisodeRecord:
+    drawn = episode_plan(config, episode_index, base_seed, spec, attempt)
     family_index, family, sensor_seed = drawn.family_index, drawn.family, drawn.sensor_seed
     q_plan, phase, lift, plan_params, regulated = drawn.q_plan, drawn.phase, drawn.lift, drawn.plan_params, \
         drawn.regulated

@@ -19,15 +19,28 @@ def _eval(args) -> int:
                         admittance_gains=args.admittance_gains, workers=args.workers, backend=args.backend,
                         chunk_size=args.chunk_size, horizon_frames=args.horizon,
                         reference_mode=args.reference_mode, metric_force=args.metric_force,
-                        ray_address=args.ray_address)
+                        ray_address=args.ray_address,
+                        onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
+                        reforce_force_guard=_force_guard(args.reforce_force_guard))
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
     print(f"suite {config.suite}, split {config.split}, {n} episodes, seed {config.seed}, data {config.data}")
     print(format_table(results))
     print(format_timing(results))
+    phases = ", ".join(f"{name} " + "/".join(str(v) for v in s["over_force_by_phase"].values())
+                       for name, s in results["controllers"].items() if "over_force_by_phase" in s)
+    if phases:
+        print(f"over-force episodes by where they first go over (onset/hold/release): {phases}")
+    if results.get("onset"):
+        peaks = ", ".join(f"{k} {v:.3f}" for k, v in results["onset"]["mean_peak_n"].items())
+        print(f"contact onset, mean peak force in the window (N): {peaks}")
     if args.json:
         print(f"wrote {write_json(results, args.json)}")
+    if args.onset_plot:
+        from reforce_core.evaluation.plots import plot_onset
+
+        print(f"wrote {plot_onset(results['onset'], args.onset_plot)}")
     if args.plots:
         from reforce_core.data.storage import DatasetReader
         from reforce_core.evaluation.plots import write_eval_plots
@@ -35,6 +48,30 @@ def _eval(args) -> int:
         for path in write_eval_plots(results, DatasetReader(config.data).hand_spec.finger_names, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _force_guard(text: str) -> str | dict:
+    if text in ("checkpoint", "off"):
+        return text
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (1, 2):
+        raise ValueError(f"--reforce-force-guard takes 'checkpoint', 'off' or MARGIN_N[,BACKOFF_RAD], got {text!r}")
+    return {"margin_n": values[0], **({"backoff_rad": values[1]} if len(values) == 2 else {})}
+
+
+def _onset_frames(text: str | None) -> tuple[int, int]:
+    from reforce_core.evaluation.onset import DEFAULT_ONSET_FRAMES
+
+    if not text:
+        return DEFAULT_ONSET_FRAMES
+    try:
+        before, after = (int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--onset-frames takes BEFORE,AFTER (control steps), got {text!r}") from None
+    return before, after
 
 
 def _tune(args) -> int:
@@ -60,10 +97,32 @@ def _ablation(args) -> int:
                             seeds=args.seeds, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
                             batch_size=args.batch_size, episodes=args.episodes, split=args.split, suite=args.suite,
                             eval_seed=args.eval_seed, workers=args.workers, backend=args.backend,
-                            ray_address=args.ray_address)
+                            ray_address=args.ray_address, max_cells=args.max_cells, table_json=args.table_json,
+                            eval_data=args.eval_data)
     result = run_ablation(config, progress=not args.quiet)
     print(result["markdown"])
-    print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}")
+    print(f"cells: {result['cells_reused']} finished before (read from {Path(args.out) / 'cells'}), "
+          f"{result['cells_run']} run now, {len(result['cells_pending'])} still to run")
+    for point in result["orderings_vs_paper"]:
+        where = point.get("mixture") or point.get("variant")
+        verdict = {True: "holds", False: "does NOT hold", None: "not decided yet (cells missing)"}[point["holds"]]
+        print(f"paper: {point['claim']} ({where}): {verdict}")
+    print(f"wrote {Path(args.out) / 'ablation.md'} and {Path(args.out) / 'ablation.json'}"
+          + (f" and {args.table_json}" if args.table_json else ""))
+    return 0
+
+
+def _shift_suite(args) -> int:
+    from reforce_core.evaluation.shift import ShiftSuiteConfig, format_shift_table, run_shift_suite, write_shift_result
+
+    config = ShiftSuiteConfig(out_dir=args.out, configs=args.configs or (), episodes=args.episodes, seed=args.seed,
+                              controllers=args.controllers, checkpoint=args.checkpoint,
+                              admittance_gains=args.admittance_gains, suite=args.suite, eval_seed=args.eval_seed,
+                              workers=args.workers, backend=args.backend, ray_address=args.ray_address)
+    result = run_shift_suite(config, progress=not args.quiet)
+    print(format_shift_table(result))
+    if args.json:
+        print(f"wrote {write_shift_result(result, args.json)}")
     return 0
 
 
@@ -111,6 +170,14 @@ def register(sub) -> None:
     p.add_argument("--metric-force", default="true", choices=["true", "measured"],
                    help="forces of E_F: contact solver (default) or sensor readings")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--reforce-force-guard", default="checkpoint",
+                   help="ReForce's runtime force guard: 'checkpoint' (default: the checkpoint's runtime setting, "
+                        "as tracker_node runs it), 'off', or MARGIN_N[,BACKOFF_RAD] to try one")
+    p.add_argument("--onset-plot", default=None,
+                   help="write the contact-onset figure here (force vs time around each finger's first "
+                        "contact in the demonstration, averaged over the episodes; JSON key 'onset')")
+    p.add_argument("--onset-frames", default=None,
+                   help="BEFORE,AFTER control steps of the onset window (default 20,60)")
     p.add_argument("--plots", default=None, help="write figures into this folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(p)
@@ -148,9 +215,37 @@ def register(sub) -> None:
     a.add_argument("--split", default="test", help="evaluation split (default test)")
     a.add_argument("--suite", default="nominal", help="evaluation suite (default nominal, as the paper's ablation)")
     a.add_argument("--eval-seed", type=int, default=0)
+    a.add_argument("--eval-data", default=None,
+                   help="held-out dataset evaluated on (default --data; e.g. data/heldout_v3 with --split test)")
+    a.add_argument("--max-cells", type=int, default=None,
+                   help="run at most this many unfinished cells now (finished cells in OUT/cells are always "
+                        "reused; run again to continue the grid)")
+    a.add_argument("--table-json", default=None,
+                   help="also write the per-cell table here, e.g. docs/results/ablation_table3.json")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     add_parallel_arguments(a)
     a.set_defaults(func=_ablation)
+
+    from reforce_core.evaluation.shift import SHIFT_SEED
+
+    h = sub.add_parser("shift-suite", help="generate the shift suite's held-out sets and evaluate every controller",
+                       description="For each generator config (default config/datasets/shift_*.yaml: settings "
+                                   "outside the training ranges, one axis at a time and combined), generate a "
+                                   "test-only set under OUT/<name> (resumable) and evaluate the controllers on all "
+                                   "of it. Nothing is trained or tuned on these sets.")
+    h.add_argument("--out", required=True, help="folder for the generated sets (one sub-folder per config)")
+    h.add_argument("--configs", nargs="*", default=None, help="generator configs (default the shipped shift_*.yaml)")
+    h.add_argument("--episodes", type=int, default=200, help="episodes per set (default 200)")
+    h.add_argument("--seed", type=int, default=SHIFT_SEED, help=f"base seed of the sets (default {SHIFT_SEED})")
+    h.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default all)")
+    h.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
+    h.add_argument("--admittance-gains", default=None, help=f"admittance gains JSON (default {default_gains_path()})")
+    h.add_argument("--suite", default="default", help="perturbation suite (default default)")
+    h.add_argument("--eval-seed", type=int, default=0)
+    h.add_argument("--json", default=None, help="write the results here (e.g. docs/results/shift_suite.json)")
+    add_parallel_arguments(h)
+    h.add_argument("--quiet", action="store_true")
+    h.set_defaults(func=_shift_suite)
     register_learned(sub)
 
 

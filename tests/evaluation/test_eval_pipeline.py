@@ -98,7 +98,8 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     assert "valid splits: train, val, test" in capsys.readouterr().err
     out = tmp_path / "r.json"
     assert main(["eval", "--data", str(eval_dataset), "--controllers", "replay,admittance", "--episodes", "2",
-                 "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"), "--quiet"]) == 0
+                 "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"),
+                 "--onset-plot", str(tmp_path / "onset.png"), "--onset-frames", "5,20", "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "replay" in printed and "admittance" in printed and "E_F (N)" in printed
     # Where the workers' time went, with the physics' share of each controller's.
@@ -110,6 +111,17 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     assert "reforce_over_replay" in data and data["reforce_over_replay"] is None   # no reforce in this run
     assert (tmp_path / "plots" / "summary.png").stat().st_size > 1000
     assert len(list((tmp_path / "plots").glob("force_curves_episode_*.png"))) == 1
+    # Both active-finger definitions, each with its interval, and the contact-onset curves.
+    for name in ("replay", "admittance"):
+        summary = data["controllers"][name]
+        assert 0 <= summary["mean_active_fingers_time_avg"] <= summary["mean_active_fingers"]
+        low, high = summary["ci95"]["e_f_n"]
+        assert low <= summary["e_f_n"] <= high
+    onset = data["onset"]
+    assert set(onset["mean_force_n"]) == {"replay", "admittance", "reference", "force_star"}
+    assert len(onset["time_s"]) == 26 and onset["windows"]["reference"] >= 1
+    assert (tmp_path / "onset.png").stat().st_size > 1000
+    assert "contact onset, mean peak force" in printed and "act.t-avg" in printed
 
 
 def test_tuning_uses_validation_only_and_writes_loadable_gains(eval_dataset, tmp_path):
@@ -141,3 +153,38 @@ def test_small_ablation_writes_the_table(eval_dataset, tmp_path):
     assert "| Base |" in md and "| Base + Both aug. |" in md and "±" in md
     cell = result["cells"]["both/error_features"]
     assert len(cell["values"]) == 2 and cell["std"] == pytest.approx(np.std(cell["values"], ddof=1))
+
+
+def test_a_resumed_ablation_skips_finished_cells_and_gives_the_uninterrupted_table(eval_dataset, tmp_path,
+                                                                                   monkeypatch):
+    from reforce_core.evaluation import ablation
+    from reforce_core.evaluation.ablation import AblationConfig, run_ablation
+
+    tiny = dict(data=str(eval_dataset), mixtures="base,stall", variants="error_features", seeds="0,1", epochs=1,
+                steps_per_epoch=2, batch_size=32, episodes=2)
+    whole = run_ablation(AblationConfig(out_dir=str(tmp_path / "whole"), **tiny), progress=False)
+    assert whole["cells_run"] == 4 and whole["cells_pending"] == []
+    # "Interrupted" after two cells: the first run stops there, the second finishes the grid.
+    first = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), max_cells=2, **tiny), progress=False)
+    assert first["cells_run"] == 2 and len(first["cells_pending"]) == 2 and "—" in first["markdown"]
+    ran = []
+    original = ablation.run_cell
+    monkeypatch.setattr(ablation, "run_cell", lambda task: ran.append(task["seed"]) or original(task))
+    table = tmp_path / "table3.json"
+    second = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), table_json=str(table), **tiny),
+                          progress=False)
+    assert second["cells_reused"] == 2 and second["cells_run"] == 2 and len(ran) == 2
+    assert second["markdown"] == whole["markdown"]
+    assert [r["e_f_n"] for r in second["runs"]] == [r["e_f_n"] for r in whole["runs"]]
+    entries = json.loads(table.read_text())["entries"]
+    assert len(entries) == 4 and {(e["mixture"], e["seed"]) for e in entries} == {
+        ("base", 0), ("base", 1), ("stall", 0), ("stall", 1)}
+    assert all(e["epochs"] == 1 and e["steps_per_epoch"] == 2 and e["episodes_evaluated"] == 2 for e in entries)
+    # A cell run with another schedule is not reused.
+    changed = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), max_cells=0,
+                                          **{**tiny, "steps_per_epoch": 3}), progress=False)
+    assert changed["cells_reused"] == 0 and len(changed["cells_pending"]) == 4
+    # The same cell as a Ray task gives the same result as on the process backend.
+    on_ray = run_ablation(AblationConfig(out_dir=str(tmp_path / "ray"), backend="ray", workers=1,
+                                         **{**tiny, "mixtures": "base", "seeds": "0"}), progress=False)
+    assert on_ray["runs"][0]["e_f_n"] == whole["runs"][0]["e_f_n"]

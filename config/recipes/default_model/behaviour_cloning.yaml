@@ -2,8 +2,8 @@
 # demonstrations. The sample settings here are shared by every training stage of the chain (the
 # DAgger stages extend this file); all were chosen on the validation split.
 #   reforce train --config config/recipes/default_model/behaviour_cloning.yaml
-description: behaviour cloning on data/sim_v2 (stage 1 of the shipped model)
-data: data/sim_v2
+description: behaviour cloning on data/sim_v3 (stage 1 of the shipped model)
+data: data/sim_v3
 out: runs/behaviour_cloning
 train:
   seed: 0

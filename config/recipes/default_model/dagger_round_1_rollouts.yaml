@@ -7,7 +7,7 @@
 # checkpoint.
 #   reforce closed-loop-samples --config config/recipes/default_model/dagger_round_1_rollouts.yaml --workers 2
 description: DAgger round 1 rollouts of the behaviour-cloning tracker
-data: data/sim_v2
+data: data/sim_v3
 checkpoint: runs/behaviour_cloning/tracker.pt
 out: data/closed_loop/dagger_round_1.npz
 closed_loop:
