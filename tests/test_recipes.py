@@ -52,7 +52,7 @@ def test_every_shipped_recipe_loads_and_validates():
     assert sorted(p.stem for p in RECIPES.glob("*.yaml")) == sorted(TRAINING_STAGES + ROLLOUT_STAGES)
     for stage in TRAINING_STAGES:
         recipe = load_train_recipe(RECIPES / f"{stage}.yaml")
-        assert recipe.data == "data/sim_v2" and recipe.out == f"runs/{stage}"
+        assert recipe.data == "data/sim_v3" and recipe.out == f"runs/{stage}"
     for stage in ROLLOUT_STAGES:
         config, out = load_closed_loop_recipe(RECIPES / f"{stage}.yaml")
         assert out == Path(f"data/closed_loop/{stage.removesuffix('_rollouts')}.npz")
