@@ -16,13 +16,11 @@ another hand, naming both.
 """
 from __future__ import annotations
 
-import json
 import os
 import pickle
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import torch
 
 import reforce_core
@@ -30,6 +28,7 @@ from reforce_core.act.config import ACTConfig
 from reforce_core.act.model import ACTPolicy
 from reforce_core.act.normalization import ACTNormalizer
 from reforce_core.hand.spec import HandSpec, HandSpecError
+from reforce_core.tracker.checkpoint import json_ready
 
 ACT_CHECKPOINT_FORMAT = "reforce-act"
 ACT_CHECKPOINT_VERSION = 1
@@ -39,18 +38,6 @@ REQUIRED_KEYS = ("format_version", "task", "hand_spec", "hand_spec_hash", "model
 
 class ACTCheckpointError(ValueError):
     """Not a readable ACT checkpoint, or one made for another task or hand."""
-
-
-def _json_ready(value):
-    def default(obj):
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-        if isinstance(obj, Path):
-            return str(obj)
-        return repr(obj)
-    return json.loads(json.dumps(value, default=default))
 
 
 WEIGHT_DTYPES = {"float32": torch.float32, "float16": torch.float16}
@@ -70,10 +57,10 @@ def act_checkpoint_payload(*, task: str, state_dict: dict, hand_spec: HandSpec, 
         "hand_spec": hand_spec.to_dict(),
         "hand_spec_hash": hand_spec.hash,
         "model_config": model_config.to_dict(),
-        "training_config": _json_ready(training_config),
+        "training_config": json_ready(training_config),
         "normalization": normalizer.to_dict(),
-        "dataset_summary": _json_ready(dataset_summary),
-        "history": _json_ready(history),
+        "dataset_summary": json_ready(dataset_summary),
+        "history": json_ready(history),
         "weight_dtype": weight_dtype,
         "state_dict": {k: v.detach().cpu().to(WEIGHT_DTYPES[weight_dtype]).clone() for k, v in state_dict.items()},
     }

@@ -35,8 +35,7 @@ for counts, a seeded bootstrap 95 % for means.
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -51,13 +50,13 @@ from reforce_core.evaluation.metrics import (
     contact_fingers,
     is_over_force,
     is_severe_missing_contact,
+    rate_interval,
 )
 from reforce_core.evaluation.scenarios import (
-    MIN_GAP_M,
-    PALM_CLEARANCE_M,
     Perturbation,
     check_suite,
     palm_lift_profile,
+    perturbed_world,
     suite_perturbation,
 )
 from reforce_core.evaluation.tasks import TaskParts, TaskSpec, task_completed, task_spec
@@ -67,7 +66,6 @@ from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.paths import models_dir
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable
 from reforce_core.sim.scene import ScenePlacement
-from reforce_core.sim.sensors import ForceSensorConfig
 
 COMPOSITIONS = {"reference": "replay", "admittance": "admittance", "reforce": "reforce"}
 WORLD_SEED_BASE = 1000
@@ -145,24 +143,6 @@ class TrialWorld:
     joint_offset: np.ndarray
 
 
-def perturbed(obj, placement: ScenePlacement, sim_config, perturbation: Perturbation):
-    """(object, placement, sim config) under ``perturbation`` (scenarios.build_scenario's rules)."""
-    if perturbation.size_scale != 1.0 or perturbation.timeconst_scale != 1.0:
-        obj = obj.scaled(size_scale=perturbation.size_scale, timeconst_scale=perturbation.timeconst_scale)
-    if perturbation.size_scale != 1.0 or any(perturbation.shift_m):
-        position = np.asarray(placement.object_in_base_m, dtype=float) + np.asarray(perturbation.shift_m)
-        position[0] = max(position[0], PALM_CLEARANCE_M + obj.radius_toward_palm + MIN_GAP_M)
-        placement = ScenePlacement(placement.palm_position_m, tuple(float(v) for v in position))
-    sensor = sim_config.sensor
-    if perturbation.sensor_noise_n is not None or perturbation.sensor_latency_steps is not None:
-        sensor = ForceSensorConfig(
-            noise_std_n=sensor.noise_std_n if perturbation.sensor_noise_n is None else perturbation.sensor_noise_n,
-            bias_std_n=sensor.bias_std_n,
-            latency_steps=sensor.latency_steps if perturbation.sensor_latency_steps is None
-            else perturbation.sensor_latency_steps)
-    return obj, placement, replace(sim_config, sensor=sensor)
-
-
 def joint_offset_of(perturbation: Perturbation, spec: HandSpec) -> np.ndarray:
     """[J] rad: the per-finger offset on the flexion joints of q* (zero without a joint_offset)."""
     offset = np.zeros(spec.n_joints)
@@ -179,7 +159,7 @@ def trial_world(task: TaskSpec, policy: ACTReferencePolicy, trial: int, seed: in
     config = task.generator_config()
     drawn = episode_plan(config, trial, WORLD_SEED_BASE + seed, spec)
     perturbation = suite_perturbation(suite, trial, seed, spec.n_fingers)
-    obj, placement, sim_config = perturbed(drawn.family.obj, drawn.placement, config.sim_config, perturbation)
+    obj, placement, sim_config = perturbed_world(drawn.family.obj, drawn.placement, config.sim_config, perturbation)
     rate = config.control_rate_hz
     duration = policy.nominal_duration_s
     n_steps = int(round(duration * rate)) + 1
@@ -299,16 +279,6 @@ def run_outcomes(config: LearnedEvalConfig, progress: bool = True) -> list[dict]
 
 
 # ------------------------------------------------------------------ summary
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> list[float]:
-    """95 % Wilson score interval of a proportion (as fractions)."""
-    if n == 0:
-        return [float("nan"), float("nan")]
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return [max(0.0, centre - half), min(1.0, centre + half)]
-
-
 def bootstrap_interval(values, seed: int = 0, resamples: int = BOOTSTRAP_RESAMPLES) -> list[float]:
     """95 % percentile bootstrap interval of the mean (seeded)."""
     values = np.asarray(list(values), dtype=float)
@@ -334,11 +304,11 @@ def summarize_composition(outcomes: list[dict], seed: int = 0) -> dict:
     return {
         "trials": n, "sim_failed": n - len(done),
         "force_safe_success": int(success), "force_safe_success_rate": success / n if n else float("nan"),
-        "force_safe_success_ci95": wilson_interval(success, n),
+        "force_safe_success_ci95": rate_interval(success, n),
         "completed": int(completed),
         "e_f_n": mean("e_f"), "e_f_n_ci95": bootstrap_interval([o["e_f"] for o in done], seed),
-        "over_force": int(over), "over_force_ci95": wilson_interval(over, len(done)),
-        "severe_missing_contact": int(severe), "severe_missing_contact_ci95": wilson_interval(severe, len(done)),
+        "over_force": int(over), "over_force_ci95": rate_interval(over, len(done)),
+        "severe_missing_contact": int(severe), "severe_missing_contact_ci95": rate_interval(severe, len(done)),
         "mean_active_fingers": mean("active_fingers"),
         "mean_active_fingers_ci95": bootstrap_interval([o["active_fingers"] for o in done], seed),
         "mean_active_fingers_time_avg": mean("active_fingers_time_avg"),

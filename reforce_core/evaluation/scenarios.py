@@ -177,17 +177,11 @@ def palm_lift_profile(n_steps: int, control_rate_hz: float, hold_start_s: float,
     return lift_height_m * min_jerk((times - hold_start_s) / LIFT_DURATION_S)
 
 
-def build_scenario(record: EpisodeRecord, perturbation: Perturbation, sim_config: SimConfig, spec,
-                   horizon_frames: int = DEFAULT_HORIZON_FRAMES, reference_mode: str = "future_mean",
-                   metric_force: str = "true", seed: int = 0) -> Scenario:
-    """Re-create ``record``'s world under ``perturbation``; ``sim_config`` is the dataset's (rates, sensor)."""
-    check_reference_mode(reference_mode)
-    if metric_force not in ("true", "measured"):
-        raise ValueError(f"metric_force must be 'true' or 'measured', got {metric_force!r}")
-    family = record.params["family"]
-    plan = record.params["plan"]
-    obj = ObjectParams.from_dict(family["object"])
-    placement = ScenePlacement(tuple(family["palm_position_m"]), tuple(family["object_in_base_m"]))
+def perturbed_world(obj: ObjectParams, placement: ScenePlacement, sim_config: SimConfig,
+                    perturbation: Perturbation) -> tuple[ObjectParams, ScenePlacement, SimConfig]:
+    """(object, placement, sim config) under ``perturbation``: object size and contact softness scaled,
+    the object shifted (m; its surface kept at least MIN_GAP_M in front of the palm), sensor noise (N) and
+    latency (steps) replaced where the perturbation sets them."""
     if perturbation.size_scale != 1.0 or perturbation.timeconst_scale != 1.0:
         obj = obj.scaled(size_scale=perturbation.size_scale, timeconst_scale=perturbation.timeconst_scale)
     if perturbation.size_scale != 1.0 or any(perturbation.shift_m):
@@ -202,7 +196,21 @@ def build_scenario(record: EpisodeRecord, perturbation: Perturbation, sim_config
             bias_std_n=sensor.bias_std_n,
             latency_steps=sensor.latency_steps if perturbation.sensor_latency_steps is None
             else perturbation.sensor_latency_steps)
-    config = replace(sim_config, sensor=sensor)
+    return obj, placement, replace(sim_config, sensor=sensor)
+
+
+def build_scenario(record: EpisodeRecord, perturbation: Perturbation, sim_config: SimConfig, spec,
+                   horizon_frames: int = DEFAULT_HORIZON_FRAMES, reference_mode: str = "future_mean",
+                   metric_force: str = "true", seed: int = 0) -> Scenario:
+    """Re-create ``record``'s world under ``perturbation``; ``sim_config`` is the dataset's (rates, sensor)."""
+    check_reference_mode(reference_mode)
+    if metric_force not in ("true", "measured"):
+        raise ValueError(f"metric_force must be 'true' or 'measured', got {metric_force!r}")
+    family = record.params["family"]
+    plan = record.params["plan"]
+    obj = ObjectParams.from_dict(family["object"])
+    placement = ScenePlacement(tuple(family["palm_position_m"]), tuple(family["object_in_base_m"]))
+    obj, placement, config = perturbed_world(obj, placement, sim_config, perturbation)
 
     q_cmd = np.asarray(record.q_cmd, dtype=np.float64)
     force = np.asarray(record.force, dtype=np.float64)

@@ -7,7 +7,8 @@ from reforce_core.act.config import ACTConfig, ACTTrainConfig
 from reforce_core.act.dataset import Demonstration
 from reforce_core.act.train import train_act
 from reforce_core.cli import main
-from reforce_core.evaluation.learned import LearnedEvalConfig, run_outcomes, summarize_composition, wilson_interval
+from reforce_core.evaluation.learned import LearnedEvalConfig, run_outcomes, summarize_composition
+from reforce_core.evaluation.metrics import rate_interval
 from reforce_core.evaluation.tasks import generate_task_demos, task_spec
 
 TINY = ACTConfig(history_frames=9, chunk_length=32, context_widths=(16,), model_width=16, decoder_layers=1,
@@ -35,10 +36,10 @@ def test_config_is_validated():
         LearnedEvalConfig(task="tongs", force_cap_n=0.0)
 
 
-def test_wilson_interval_brackets_the_rate():
-    lo, hi = wilson_interval(7, 10)
+def test_the_rate_interval_brackets_the_rate():
+    lo, hi = rate_interval(7, 10)
     assert lo < 0.7 < hi and 0.0 <= lo and hi <= 1.0
-    assert wilson_interval(0, 10)[0] == 0.0
+    assert rate_interval(0, 10)[0] == 0.0
 
 
 def test_eval_learned_writes_the_three_compositions(cup_policy, tmp_path, capsys):
