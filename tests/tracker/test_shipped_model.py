@@ -6,7 +6,8 @@ updates the runtime computed from it at commit c790c2f, the code the model was t
 BLAS thread as every test process runs (tests/conftest.py; a batched matrix product split over more
 threads rounds differently in the last bit). Any
 change to the runtime, the checkpoint reader or the controller adapter that moves an action by even
-one float32 ulp fails here.
+one float32 ulp fails here. When a new model ships, `scripts/record_shipped_model_actions.py` re-records
+the outputs for the same input stream.
 """
 from __future__ import annotations
 
