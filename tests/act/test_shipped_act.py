@@ -14,7 +14,8 @@ def test_shipped_act_policy_serves_its_task(task, hand_spec):
     policy = ACTReferencePolicy.from_checkpoint(path, task=task, spec=hand_spec)
     summary = policy.payload["dataset_summary"]
     assert summary["demonstrations"] == 40
-    assert 1.0 < policy.nominal_duration_s < 5.0
+    demo_length_s = policy.nominal_duration_s   # the mean demonstration length, simulated seconds
+    assert demo_length_s > 1.0 and 5.0 > demo_length_s
     assert policy.config.history_frames == 9 and policy.config.chunk_length == 32
     runtime = ACTRuntime(policy)
     q0 = hand_spec.clip(np.zeros(hand_spec.n_joints))
