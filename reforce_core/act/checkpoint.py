@@ -16,7 +16,6 @@ another hand, naming both.
 """
 from __future__ import annotations
 
-import os
 import pickle
 import zipfile
 from pathlib import Path
@@ -64,16 +63,6 @@ def act_checkpoint_payload(*, task: str, state_dict: dict, hand_spec: HandSpec, 
         "weight_dtype": weight_dtype,
         "state_dict": {k: v.detach().cpu().to(WEIGHT_DTYPES[weight_dtype]).clone() for k, v in state_dict.items()},
     }
-
-
-def save_act_checkpoint(path: Path | str, payload: dict) -> Path:
-    """Write atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(path.name + ".tmp")
-    torch.save(payload, temporary)
-    os.replace(temporary, path)
-    return path
 
 
 def load_act_checkpoint(path: Path | str, task: str | None = None, spec: HandSpec | None = None) -> dict:

@@ -17,13 +17,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from reforce_core.act.checkpoint import act_checkpoint_payload, save_act_checkpoint
+from reforce_core.act.checkpoint import act_checkpoint_payload
 from reforce_core.act.config import ACTTrainConfig
 from reforce_core.act.dataset import AnchorBatch, Demonstration, anchor_period_steps, epoch_anchors
 from reforce_core.act.model import ACTPolicy, masked_chunk_loss
 from reforce_core.act.normalization import ACTNormalizer, fit_normalizer
 from reforce_core.data.storage import DatasetReader
 from reforce_core.hand.spec import HandSpec
+from reforce_core.tracker.checkpoint import save_checkpoint
 
 FINAL_CHECKPOINT = "act.pt"
 HISTORY_FILE = "history.json"
@@ -147,7 +148,7 @@ def train_act(demos: list[Demonstration], task: str, spec: HandSpec, run_dir: Pa
                                      model_config=policy_config, training_config=config.to_dict(),
                                      normalizer=normalizer, dataset_summary=summary, history=history,
                                      weight_dtype=weight_dtype)
-    checkpoint = save_act_checkpoint(run_dir / FINAL_CHECKPOINT, payload)
+    checkpoint = save_checkpoint(run_dir / FINAL_CHECKPOINT, payload)
     (run_dir / HISTORY_FILE).write_text(json.dumps(history, indent=1))
     write_loss_plot(history, run_dir / LOSS_PLOT)
     return ACTTrainResult(run_dir, checkpoint, history)
