@@ -33,8 +33,6 @@ import argparse
 import importlib
 import json
 import os
-import re
-import signal
 import subprocess
 import sys
 import tempfile
@@ -43,6 +41,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from node_latency import stop, tick_stats  # bench/: the process helpers of the node-latency bench
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -238,21 +237,6 @@ def start(args: list[str], log: Path, domain: int) -> subprocess.Popen:
                             stdout=open(log, "w"), stderr=subprocess.STDOUT)
     STARTED.append(proc)
     return proc
-
-
-def stop(proc: subprocess.Popen) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
-
-
-def tick_stats(log: Path) -> dict | None:
-    found = re.findall(r"tick stats: (\{.*\})", log.read_text())
-    return json.loads(found[-1]) if found else None
 
 
 def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work: Path) -> dict:
