@@ -38,7 +38,7 @@ def main() -> None:
     single = np.stack([tracker.step(q_obs[t, 0], force[t, 0], q_ref[t, 0], force_ref[t, 0]) for t in range(steps)])
     update = tracker.predict_update(q_obs.reshape(-1, spec.n_joints), force.reshape(-1, spec.n_fingers),
                                     q_ref.reshape(-1, spec.n_joints), force_ref.reshape(-1, spec.n_fingers))
-    controller = ReForceController.from_checkpoint(default_checkpoint_path(), spec=spec)
+    controller = ReForceController.from_checkpoint(default_checkpoint_path(), spec=spec, envelope="off")
     controller.reset_batch(q_obs[0])
     batched = np.stack([controller.step_batch(ObservationBatch(q=q_obs[t], force=force[t],
                                                                stamp_s=np.full(batch, 0.01 * t)),

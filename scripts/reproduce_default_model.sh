@@ -37,4 +37,6 @@ rollouts "$RECIPES/dagger_round_1_rollouts.yaml"
 train    "$RECIPES/dagger_round_1.yaml"
 rollouts "$RECIPES/dagger_round_2_rollouts.yaml"
 train    "$RECIPES/dagger_round_2.yaml"
-echo "done: $(output_of "$RECIPES/dagger_round_2.yaml")/tracker.pt (copy it to models/reforce_default.pt to ship it)"
+final="$(output_of "$RECIPES/dagger_round_2.yaml")/tracker.pt"
+$REFORCE runtime-settings "$final" --config config/runtime/reforce_default.yaml   # the shipped safety layers
+echo "done: $final (copy it to models/reforce_default.pt to ship it)"

@@ -11,6 +11,8 @@ the command unchanged) are those of ``ReForceTracker``.
 An optional runtime force guard (``tracker.force_guard``) stops a finger closing while its force is
 above its reference by a margin; the checkpoint's ``runtime_settings["force_guard"]`` turns it on,
 so the evaluation and ``tracker_node`` (both build this class) run the same controller.
+The reference envelope (``tracker.reference_envelope``: how fast the command may leave q*, and a
+return to q* in free space) is turned on the same way, by ``runtime_settings["reference_envelope"]``.
 """
 from __future__ import annotations
 
@@ -22,9 +24,22 @@ from reforce_core.controllers.base import Controller, Observation, ObservationBa
 from reforce_core.hand.spec import HandSpec
 from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.force_guard import ForceGuard, ForceGuardConfig
+from reforce_core.tracker.reference_envelope import ReferenceEnvelope, ReferenceEnvelopeConfig
 from reforce_core.tracker.runtime import ReForceTracker
 
-FROM_CHECKPOINT = "checkpoint"   # force_guard: the checkpoint's runtime setting (the shipped default)
+FROM_CHECKPOINT = "checkpoint"   # force_guard / envelope: the checkpoint's runtime setting (the shipped default)
+
+
+def _runtime_setting(choice, payload: dict, key: str, config_type):
+    """A runtime safety layer's config: ``choice`` "checkpoint" (the checkpoint's ``runtime_settings[key]``),
+    "off" / None (none) or a config dict."""
+    if choice == FROM_CHECKPOINT:
+        return config_type.from_dict((payload.get("runtime_settings") or {}).get(key))
+    if choice in (None, "off"):
+        return None
+    if isinstance(choice, dict):
+        return config_type.from_dict(choice)
+    raise ValueError(f"{key} must be 'checkpoint', 'off' or a dict, got {choice!r}")
 
 
 class ReForceController(Controller):
@@ -33,46 +48,58 @@ class ReForceController(Controller):
     name = "reforce"
 
     def __init__(self, tracker: ReForceTracker, spec: HandSpec | None = None,
-                 force_guard: ForceGuardConfig | None = None):
+                 force_guard: ForceGuardConfig | None = None, envelope: ReferenceEnvelopeConfig | None = None):
         if spec is not None:
             spec.check_same_hand(tracker.hand_spec, what="tracker")
         super().__init__(spec or tracker.hand_spec)
         self.tracker = tracker
         self.force_guard = force_guard
         self._guard = None if force_guard is None else ForceGuard(force_guard, self.spec)
+        self.envelope = envelope
+        self._envelope = None if envelope is None else ReferenceEnvelope(envelope, self.spec)
         self._batch_cmd: np.ndarray | None = None
 
     @classmethod
     def from_checkpoint(cls, path: Path | str, spec: HandSpec | None = None,
-                        force_guard: str | dict | None = FROM_CHECKPOINT) -> "ReForceController":
+                        force_guard: str | dict | None = FROM_CHECKPOINT,
+                        envelope: str | dict | None = FROM_CHECKPOINT) -> "ReForceController":
         """Load a tracker checkpoint; refuses (HandSpecMismatch) one made for a hand other than ``spec``.
 
-        ``force_guard``: "checkpoint" (default: the checkpoint's ``runtime_settings``), "off" / None
-        (no guard) or a ``ForceGuardConfig`` dict."""
+        ``force_guard`` and ``envelope``: "checkpoint" (default: the checkpoint's ``runtime_settings``),
+        "off" / None (none) or a ``ForceGuardConfig`` / ``ReferenceEnvelopeConfig`` dict."""
         payload = load_checkpoint(path)
         tracker = ReForceTracker.from_payload(payload, hand_spec=spec, source=str(path))
-        if force_guard == FROM_CHECKPOINT:
-            guard = ForceGuardConfig.from_dict((payload.get("runtime_settings") or {}).get("force_guard"))
-        elif force_guard in (None, "off"):
-            guard = None
-        elif isinstance(force_guard, dict):
-            guard = ForceGuardConfig.from_dict(force_guard)
-        else:
-            raise ValueError(f"force_guard must be 'checkpoint', 'off' or a dict, got {force_guard!r}")
-        return cls(tracker, spec, guard)
+        guard = _runtime_setting(force_guard, payload, "force_guard", ForceGuardConfig)
+        envelope_config = _runtime_setting(envelope, payload, "reference_envelope", ReferenceEnvelopeConfig)
+        return cls(tracker, spec, guard, envelope_config)
+
+    def runtime_settings(self) -> dict:
+        """The runtime safety layers this controller runs (JSON-ready; None where off)."""
+        return {"force_guard": None if self.force_guard is None else self.force_guard.to_dict(),
+                "reference_envelope": None if self.envelope is None else self.envelope.to_dict()}
 
     def reset(self, q_initial: np.ndarray) -> None:
         self.tracker.reset(q_initial)
+        if self._envelope is not None:
+            self._envelope.reset(1)
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
         previous = self.tracker.q_cmd
-        q_cmd = self.tracker.step(observation.q, observation.force, reference.q, reference.force)
-        if self._guard is None or observation.force is None:
+        force_ref = reference.force if self._envelope is None else self._envelope.grip_reference(reference.force)
+        q_cmd = self.tracker.step(observation.q, observation.force, reference.q, force_ref)
+        if self._guard is None and self._envelope is None:
             return q_cmd
-        guarded, over = self._guard.apply(q_cmd[None], previous[None], np.asarray(observation.force)[None],
-                                          np.asarray(reference.force)[None])
-        if over.any():
-            self.tracker.set_command(guarded[0])
+        n_fingers = self.spec.n_fingers
+        force = np.full(n_fingers, np.nan) if observation.force is None else np.asarray(observation.force, float)
+        force_ref = np.asarray(force_ref, dtype=float)
+        changed = q_cmd
+        if self._guard is not None and observation.force is not None:
+            changed = self._guard.apply(changed[None], previous[None], force[None], force_ref[None])[0][0]
+        if self._envelope is not None:
+            changed = self._envelope.apply(changed[None], np.asarray(reference.q, dtype=float)[None], force[None],
+                                           force_ref[None])[0]
+        if not np.array_equal(changed, q_cmd):
+            self.tracker.set_command(changed)
             return self.tracker.q_cmd
         return q_cmd
 
@@ -81,6 +108,8 @@ class ReForceController(Controller):
         if q_initial.ndim != 2 or q_initial.shape[1] != self.spec.n_joints:
             raise ValueError(f"q_initial must be [B, {self.spec.n_joints}], got {q_initial.shape}")
         self._batch_cmd = self.spec.clip(q_initial.copy())
+        if self._envelope is not None:
+            self._envelope.reset(len(q_initial))
 
     def step_batch(self, observations: ObservationBatch, references: ReferenceBatch,
                    active: np.ndarray | None = None) -> np.ndarray:
@@ -90,6 +119,8 @@ class ReForceController(Controller):
         rows = np.arange(len(observations)) if active is None else np.flatnonzero(np.asarray(active, dtype=bool))
         out = self.spec.clip(np.asarray(observations.q, dtype=float).copy())
         q_ref, force_ref = np.asarray(references.q, dtype=float), np.asarray(references.force, dtype=float)
+        if self._envelope is not None:
+            force_ref = self._envelope.grip_reference(force_ref)
         if len(rows):
             force = np.asarray(observations.force, dtype=float)[rows]
             stepped = self.tracker.step_batch(np.asarray(observations.q, dtype=float)[rows], force,
@@ -97,6 +128,8 @@ class ReForceController(Controller):
             if self._guard is not None:
                 stepped = self.spec.clip(self._guard.apply(stepped, self._batch_cmd[rows], force,
                                                            force_ref[rows])[0])
+            if self._envelope is not None:
+                stepped = self._envelope.apply(stepped, q_ref[rows], force, force_ref[rows], rows)
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
         return out

@@ -53,7 +53,8 @@ def make_controller(name: str, spec: HandSpec, **kwargs) -> Controller:
     if not Path(checkpoint).exists():
         raise FileNotFoundError(f"ReForce checkpoint {checkpoint} does not exist (train one, or pass --checkpoint)")
     force_guard = kwargs.pop("force_guard", FROM_CHECKPOINT)
+    envelope = kwargs.pop("envelope", FROM_CHECKPOINT)
     if kwargs:
-        raise ValueError(f"the reforce controller takes only a checkpoint and a force_guard, "
+        raise ValueError(f"the reforce controller takes only a checkpoint, a force_guard and an envelope, "
                          f"got {', '.join(sorted(kwargs))}")
-    return ReForceController.from_checkpoint(checkpoint, spec=spec, force_guard=force_guard)
+    return ReForceController.from_checkpoint(checkpoint, spec=spec, force_guard=force_guard, envelope=envelope)

@@ -21,7 +21,8 @@ def _eval(args) -> int:
                         reference_mode=args.reference_mode, metric_force=args.metric_force,
                         ray_address=args.ray_address,
                         onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
-                        reforce_force_guard=_force_guard(args.reforce_force_guard))
+                        reforce_force_guard=_force_guard(args.reforce_force_guard),
+                        reforce_envelope=_envelope(args.reforce_envelope))
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
@@ -60,6 +61,25 @@ def _force_guard(text: str) -> str | dict:
     if len(values) not in (1, 2):
         raise ValueError(f"--reforce-force-guard takes 'checkpoint', 'off' or MARGIN_N[,BACKOFF_RAD], got {text!r}")
     return {"margin_n": values[0], **({"backoff_rad": values[1]} if len(values) == 2 else {})}
+
+
+def _envelope(text: str) -> str | dict:
+    """--reforce-envelope: 'checkpoint', 'off', or KEY=VALUE[,KEY=VALUE...] over ReferenceEnvelopeConfig's
+    fields (the others keep their defaults)."""
+    from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
+
+    if text in ("checkpoint", "off"):
+        return text
+    values = {}
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        try:
+            values[key.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise ValueError(f"--reforce-envelope takes 'checkpoint', 'off' or KEY=VALUE[,KEY=VALUE...], got {text!r}")
+    return ReferenceEnvelopeConfig.from_dict(values).to_dict()
 
 
 def _onset_frames(text: str | None) -> tuple[int, int]:
@@ -173,6 +193,11 @@ def register(sub) -> None:
     p.add_argument("--reforce-force-guard", default="checkpoint",
                    help="ReForce's runtime force guard: 'checkpoint' (default: the checkpoint's runtime setting, "
                         "as tracker_node runs it), 'off', or MARGIN_N[,BACKOFF_RAD] to try one")
+    p.add_argument("--reforce-envelope", default="checkpoint",
+                   help="ReForce's reference envelope (how fast its command may leave q*; tracker/reference_envelope"
+                        ".py): 'checkpoint' (default: the checkpoint's runtime setting, as tracker_node runs it), "
+                        "'off', or KEY=VALUE[,...] of lead_rate_rad, lag_rate_rad, excess_margin_n, free_space_n, "
+                        "free_space_leak to try one")
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")

@@ -88,6 +88,8 @@ class EvalConfig:
     onset_frames: tuple[int, int] | None = None   # (before, after) control steps: onset windows (evaluation.onset)
     # ReForce's runtime force guard: "checkpoint" (its runtime_settings, as tracker_node), "off", or a dict.
     reforce_force_guard: str | dict = "checkpoint"
+    # ReForce's reference envelope (tracker.reference_envelope): "checkpoint", "off", or a dict.
+    reforce_envelope: str | dict = "checkpoint"
 
     def __post_init__(self):
         if self.onset_frames is not None:
@@ -162,7 +164,7 @@ def controller_options(name: str, config: EvalConfig, control_rate_hz: float) ->
         return {"gains": gains.to_dict(), "control_rate_hz": control_rate_hz}
     if name == "reforce":
         return {"checkpoint": str(config.checkpoint or default_checkpoint_path()),
-                "force_guard": config.reforce_force_guard}
+                "force_guard": config.reforce_force_guard, "envelope": config.reforce_envelope}
     return {}
 
 

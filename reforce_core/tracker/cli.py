@@ -1,4 +1,4 @@
-"""``reforce train`` (from a recipe file) and ``reforce tracker-gain``; ``closed-loop-samples`` rolls
+"""``reforce train`` (from a recipe file), ``reforce tracker-gain`` and ``reforce runtime-settings``; ``closed-loop-samples`` rolls
 trackers out, so it lives with the rollouts in reforce_core.evaluation.cli."""
 from __future__ import annotations
 
@@ -55,6 +55,17 @@ def register(sub) -> None:
     g.add_argument("--json", default=None, help="also write the report as JSON")
     g.set_defaults(func=_tracker_gain)
 
+    r = sub.add_parser("runtime-settings", help="show or set a tracker checkpoint's runtime safety layers",
+                       description="Print the runtime settings a checkpoint carries (the force guard and the "
+                                   "reference envelope that tracker_node and `reforce eval` run with it), or write "
+                                   "them from a YAML file (config/runtime/reforce_default.yaml for the shipped "
+                                   "model). The weights are not touched; the file is replaced atomically.")
+    r.add_argument("checkpoint", help="tracker checkpoint (.pt)")
+    r.add_argument("--config", default=None, metavar="SETTINGS.yaml",
+                   help="write these settings (keys force_guard, reference_envelope; null turns one off)")
+    r.add_argument("--out", default=None, help="write to this file instead of replacing the checkpoint")
+    r.set_defaults(func=_runtime_settings)
+
 
 def _tracker_gain(args) -> int:
     import json
@@ -70,4 +81,18 @@ def _tracker_gain(args) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=2)
+    return 0
+
+
+def _runtime_settings(args) -> int:
+    import json
+
+    from reforce_core.tracker.checkpoint import load_checkpoint, save_checkpoint
+    from reforce_core.tracker.runtime_settings import load_runtime_settings
+
+    payload = load_checkpoint(args.checkpoint)
+    if args.config:
+        payload["runtime_settings"] = load_runtime_settings(args.config)
+        print(f"wrote {save_checkpoint(args.out or args.checkpoint, payload)}")
+    print(json.dumps(payload.get("runtime_settings") or {}, indent=2))
     return 0

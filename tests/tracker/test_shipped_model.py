@@ -6,7 +6,8 @@ updates the runtime computed from it at commit c790c2f, the code the model was t
 BLAS thread as every test process runs (tests/conftest.py; a batched matrix product split over more
 threads rounds differently in the last bit). Any
 change to the runtime, the checkpoint reader or the controller adapter that moves an action by even
-one float32 ulp fails here. When a new model ships, `scripts/record_shipped_model_actions.py` re-records
+one float32 ulp fails here (the policy's own actions: the reference envelope, a runtime layer, is off
+here and checked on its own in test_reference_envelope.py). When a new model ships, `scripts/record_shipped_model_actions.py` re-records
 the outputs for the same input stream.
 """
 from __future__ import annotations
@@ -18,7 +19,9 @@ import numpy as np
 from reforce_core.controllers.base import ObservationBatch, ReferenceBatch
 from reforce_core.controllers.reforce import ReForceController
 from reforce_core.controllers.registry import default_checkpoint_path
+from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.runtime import ReForceTracker
+from reforce_core.tracker.runtime_settings import load_runtime_settings
 
 GOLDEN = Path(__file__).parent / "data" / "shipped_model_actions.npz"
 
@@ -38,10 +41,18 @@ def test_the_shipped_model_gives_the_actions_it_shipped_with(hand_spec):
                                     q_ref.reshape(-1, hand_spec.n_joints), force_ref.reshape(-1, hand_spec.n_fingers))
     np.testing.assert_array_equal(update, golden["predicted_updates"])
 
-    controller = ReForceController.from_checkpoint(default_checkpoint_path(), spec=hand_spec)
+    controller = ReForceController.from_checkpoint(default_checkpoint_path(), spec=hand_spec, envelope="off")
     controller.reset_batch(q_obs[0])
     batched = np.stack([controller.step_batch(ObservationBatch(q=q_obs[t], force=force[t],
                                                                stamp_s=np.full(batch, 0.01 * t)),
                                               ReferenceBatch(q=q_ref[t], force=force_ref[t])) for t in range(steps)])
     np.testing.assert_array_equal(batched, golden["batched_commands"])
     assert np.abs(golden["predicted_updates"]).max() > 0.01   # the stream exercises the policy, not just zeros
+
+
+def test_the_shipped_model_carries_the_runtime_settings_of_its_config_file():
+    """config/runtime/reforce_default.yaml is the one source of the shipped safety layers."""
+    config = Path(__file__).resolve().parents[2] / "config" / "runtime" / "reforce_default.yaml"
+    settings = load_checkpoint(default_checkpoint_path()).get("runtime_settings")
+    assert settings == load_runtime_settings(config)
+    assert settings["reference_envelope"] is not None

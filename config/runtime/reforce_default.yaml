@@ -1,0 +1,13 @@
+# Runtime safety layers of the shipped tracker (models/reforce_default.pt carries them as its
+# runtime_settings; tracker_node and `reforce eval` run them from the checkpoint).
+# Chosen on data/sim_v3's validation split (648 episodes, default suite); docs/RESULTS.md, "Force safety".
+# Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
+force_guard: null              # reforce_core/tracker/force_guard.py (off)
+reference_envelope:            # reforce_core/tracker/reference_envelope.py
+  lead_rate_rad: 0.004         # rad per control step the flexion command may move ahead of q*
+  lag_rate_rad: 0.004          # ... and behind it
+  excess_margin_n: 0.3         # above F* + 0.3 N: may open freely, may not close
+  deficit_margin_n: 0.05       # below F* - 0.05 N: may not open
+  free_space_n: 0.1            # reference and measurement under 0.1 N: free space
+  free_space_leak: 0.1         # a free finger's residual shrinks by 10 % per step
+  grip_margin: 0.05            # F* above free space is tracked 5 % higher (a grasp's margin against slip)

@@ -1,0 +1,153 @@
+"""The reference envelope: hand-computed on a batch, and inside ReForceController from the checkpoint."""
+import numpy as np
+import pytest
+import torch
+
+from reforce_core.controllers.base import Observation, ObservationBatch, Reference, ReferenceBatch
+from reforce_core.controllers.reforce import ReForceController
+from reforce_core.tracker.checkpoint import load_checkpoint, save_checkpoint
+from reforce_core.tracker.reference_envelope import ReferenceEnvelope, ReferenceEnvelopeConfig
+
+CONFIG = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.003, excess_margin_n=0.3, free_space_n=0.1,
+                                 free_space_leak=0.5)
+
+
+def _flexion_of(spec, finger):
+    return [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+
+
+def test_lead_and_lag_grow_at_most_their_rate_and_excess_force_may_open(hand_spec):
+    envelope = ReferenceEnvelope(CONFIG, hand_spec)
+    envelope.reset(3)
+    q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    force = np.full((3, hand_spec.n_fingers), 1.0)     # in contact: no free-space leak
+    force_ref = np.full((3, hand_spec.n_fingers), 1.0)
+    wanted = q_ref.copy()
+    wanted[0] += 0.05                                   # episode 0: the policy runs 0.05 rad ahead of q*
+    wanted[1] -= 0.05                                   # episode 1: 0.05 rad behind
+    wanted[2] -= 0.05                                   # episode 2: behind, thumb 0.4 N over its reference
+    force[2, 0] = force_ref[2, 0] + 0.4
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    flex = hand_spec.flexion_mask.astype(bool)
+    np.testing.assert_allclose(out[0, flex], q_ref[0, flex] + 0.004)
+    np.testing.assert_allclose(out[1, flex], q_ref[1, flex] - 0.003)
+    thumb = _flexion_of(hand_spec, 0)
+    others = [j for j in np.flatnonzero(flex) if j not in thumb]
+    np.testing.assert_allclose(out[2, thumb], wanted[2, thumb])          # the over-force thumb opens freely
+    np.testing.assert_allclose(out[2, others], q_ref[2, others] - 0.003)
+    np.testing.assert_array_equal(out[:, ~flex], hand_spec.clip(wanted)[:, ~flex])   # only flexion joints
+    # The next step grows from the residual reached: 0.004 + 0.004 ahead, 0.003 + 0.003 behind.
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    np.testing.assert_allclose(out[0, flex], q_ref[0, flex] + 0.008)
+    np.testing.assert_allclose(out[1, flex], q_ref[1, flex] - 0.006)
+    # A residual the policy gives back is not re-granted: the ceiling is max(previous, 0) + rate.
+    out = envelope.apply(q_ref, q_ref, force, force_ref)
+    np.testing.assert_allclose(out[0, flex], q_ref[0, flex])
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    np.testing.assert_allclose(out[0, flex], q_ref[0, flex] + 0.004)
+
+
+def test_free_space_residual_decays_toward_the_reference(hand_spec):
+    envelope = ReferenceEnvelope(CONFIG, hand_spec)
+    envelope.reset(1)
+    q_ref = hand_spec.clip(np.full((1, hand_spec.n_joints), 0.5))
+    force = np.zeros((1, hand_spec.n_fingers))
+    force_ref = np.zeros((1, hand_spec.n_fingers))
+    force[0, 1] = np.nan                                 # a missing reading counts as 0 N: free space too
+    force_ref[0, 2] = 0.5                                # the middle finger wants force: no leak
+    flex = hand_spec.flexion_mask.astype(bool)
+    wanted = q_ref + 0.05
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    middle = _flexion_of(hand_spec, 2)
+    free = [j for j in np.flatnonzero(flex) if j not in middle]
+    np.testing.assert_allclose(out[0, free], q_ref[0, free] + 0.5 * 0.004)   # lead-limited, then halved
+    np.testing.assert_allclose(out[0, middle], q_ref[0, middle] + 0.004)
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    np.testing.assert_allclose(out[0, free], q_ref[0, free] + 0.5 * (0.002 + 0.004))
+
+
+def test_commands_stay_inside_the_joint_limits_and_bad_configs_are_refused(hand_spec):
+    envelope = ReferenceEnvelope(ReferenceEnvelopeConfig(lead_rate_rad=10.0), hand_spec)
+    envelope.reset(1)
+    q_ref = hand_spec.upper[None].copy()
+    out = envelope.apply(q_ref + 1.0, q_ref, np.ones((1, hand_spec.n_fingers)), np.ones((1, hand_spec.n_fingers)))
+    assert np.all(out <= hand_spec.upper) and np.all(out >= hand_spec.lower)
+    with pytest.raises(ValueError, match="lead_rate_rad"):
+        ReferenceEnvelopeConfig(lead_rate_rad=-0.1)
+    with pytest.raises(ValueError, match="free_space_leak"):
+        ReferenceEnvelopeConfig(free_space_leak=1.5)
+    with pytest.raises(ValueError, match="unknown reference envelope field"):
+        ReferenceEnvelopeConfig.from_dict({"lead_rate": 0.1})
+    with pytest.raises(RuntimeError, match="reset"):
+        ReferenceEnvelope(CONFIG, hand_spec).apply(q_ref, q_ref, np.ones((1, 5)), np.ones((1, 5)))
+
+
+def test_the_checkpoints_runtime_setting_turns_the_envelope_on_in_both_paths(tiny_run, hand_spec, tmp_path):
+    torch.set_num_threads(1)
+    payload = load_checkpoint(tiny_run.final_checkpoint)
+    payload["runtime_settings"] = {"reference_envelope": CONFIG.to_dict()}
+    path = save_checkpoint(tmp_path / "enveloped.pt", payload)
+    assert ReForceController.from_checkpoint(tiny_run.final_checkpoint, hand_spec).envelope is None
+    controller = ReForceController.from_checkpoint(path, hand_spec)
+    assert controller.envelope == CONFIG
+    assert controller.runtime_settings()["reference_envelope"] == CONFIG.to_dict()
+    assert ReForceController.from_checkpoint(path, hand_spec, envelope="off").envelope is None
+    rng = np.random.default_rng(0)
+    q0 = hand_spec.clip(np.zeros(hand_spec.n_joints))
+    steps = [(hand_spec.clip(q0 + rng.uniform(0, 0.4, hand_spec.n_joints)), rng.uniform(0, 1, hand_spec.n_fingers),
+              hand_spec.clip(q0 + rng.uniform(0, 0.6, hand_spec.n_joints)), rng.uniform(0, 1, hand_spec.n_fingers))
+             for _ in range(20)]
+    controller.reset(q0)
+    single = [controller.step(Observation(q, f, 0.0), Reference(qr, fr)) for q, f, qr, fr in steps]
+    controller.reset_batch(q0[None].repeat(2, 0))
+    for (q, f, qr, fr), expected in zip(steps, single):
+        batch = controller.step_batch(ObservationBatch(q[None].repeat(2, 0), f[None].repeat(2, 0), np.zeros(2)),
+                                      ReferenceBatch(qr[None].repeat(2, 0), fr[None].repeat(2, 0)))
+        np.testing.assert_allclose(batch[0], expected, atol=1e-5)   # float32 policy on both paths
+        np.testing.assert_allclose(batch[1], expected, atol=1e-5)
+    # Every step stayed within the envelope's lead of its reference.
+    flex = hand_spec.flexion_mask.astype(bool)
+    residual = np.array([s - qr for s, (_, _, qr, _) in zip(single, steps)])[:, flex]
+    assert np.all(residual <= 0.004 * np.arange(1, 21)[:, None] + 1e-9)
+
+
+def test_the_command_never_moves_against_the_force_error(hand_spec):
+    envelope = ReferenceEnvelope(CONFIG, hand_spec)
+    envelope.reset(2)
+    q_ref = hand_spec.clip(np.full((2, hand_spec.n_joints), 0.5))
+    force_ref = np.full((2, hand_spec.n_fingers), 1.0)
+    flex = hand_spec.flexion_mask.astype(bool)
+    # Step 1 builds a residual of +0.004 (episode 0) and -0.003 (episode 1) at the reference force.
+    first = envelope.apply(q_ref + np.array([[0.05], [-0.05]]), q_ref, force_ref.copy(), force_ref)
+    np.testing.assert_allclose(first[:, flex] - q_ref[:, flex], np.array([[0.004], [-0.003]]).repeat(flex.sum(), 1))
+    # Step 2: episode 0 is 0.1 N short (a deficit beyond 0.05 N) and the policy opens: held at +0.004.
+    # Episode 1 is 0.4 N over (an excess beyond 0.3 N) and the policy closes: held at -0.003.
+    force = force_ref.copy()
+    force[0] -= 0.1
+    force[1] += 0.4
+    second = envelope.apply(q_ref + np.array([[-0.05], [0.05]]), q_ref, force, force_ref)
+    np.testing.assert_allclose(second[:, flex] - q_ref[:, flex], np.array([[0.004], [-0.003]]).repeat(flex.sum(), 1))
+
+
+def test_the_grip_margin_raises_only_references_above_free_space(hand_spec):
+    envelope = ReferenceEnvelope(ReferenceEnvelopeConfig(grip_margin=0.1, free_space_n=0.1), hand_spec)
+    np.testing.assert_allclose(envelope.grip_reference(np.array([0.0, 0.05, 0.1, 0.5, 2.0])),
+                               [0.0, 0.05, 0.1, 0.55, 2.2])
+    assert ReferenceEnvelope(CONFIG, hand_spec).grip_reference(np.array([0.5]))[0] == 0.5
+
+
+def test_runtime_settings_files_are_validated(tmp_path):
+    from reforce_core.tracker.runtime_settings import load_runtime_settings
+
+    good = tmp_path / "good.yaml"
+    good.write_text("force_guard: null\nreference_envelope: {lead_rate_rad: 0.002}\n")
+    settings = load_runtime_settings(good)
+    assert settings["force_guard"] is None
+    assert settings["reference_envelope"] == ReferenceEnvelopeConfig(lead_rate_rad=0.002).to_dict()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("reference_envelope: {lead_rate_rad: -1}\n")
+    with pytest.raises(ValueError, match="bad.yaml: reference_envelope: .*lead_rate_rad"):
+        load_runtime_settings(bad)
+    bad.write_text("force_cap: 1.0\n")
+    with pytest.raises(ValueError, match="unknown runtime layer"):
+        load_runtime_settings(bad)
