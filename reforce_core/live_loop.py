@@ -10,7 +10,11 @@
   its cap, that finger's flexion joints back off by ``cap_backoff_rad`` per tick
   and its force reference is clamped to the cap;
 * every command is clipped to the joint limits and to ``max_step_rad`` from the
-  previous command.
+  previous command;
+* ``revise(now)`` (with ``revisable``): step again in place of the last stepping tick, from the
+  controller state and command before it, with the newest inputs. A reference that arrives after
+  this control period's step then reaches the command the robot applies next, and the controller
+  still takes one step per period.
 
 Times are seconds on any monotonic clock the caller uses (ROS time in nodes).
 """
@@ -35,7 +39,8 @@ class LiveLoopConfig:
     to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap.
     cap_backoff_from_observed: back off from the lower of the last command and the observed joints
     (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
-    trips)."""
+    trips); revisable: keep the state before each step so that ``LiveLoop.revise`` can redo it (the
+    controller must provide ``get_state`` / ``set_state``)."""
 
     staleness_timeout_s: float = 0.25
     max_step_rad: float = DEFAULT_MAX_STEP_RAD
@@ -43,6 +48,7 @@ class LiveLoopConfig:
     cap_backoff_rad: float = 0.01
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
+    revisable: bool = False
 
     def __post_init__(self):
         if not self.staleness_timeout_s > 0:
@@ -97,6 +103,9 @@ class LiveLoop:
         self._holding = True
         self._reason = "waiting for inputs"
         self._started = False
+        self._before_step: tuple | None = None   # (controller state, last command) before the last step
+        if config.revisable:
+            controller.get_state()   # refuse a controller that cannot restore its state now
 
     # ---------------------------------------------------------------- inputs
     def update(self, which: str, value: np.ndarray, arrival_s: float) -> None:
@@ -112,6 +121,7 @@ class LiveLoop:
 
     # ------------------------------------------------------------------ tick
     def tick(self, now_s: float) -> TickResult:
+        """One control step at ``now_s`` (s): the controller's command, or the held one."""
         stale = self._stale_inputs(now_s)
         if stale:
             missing = [n for n in stale if n not in self._arrival]
@@ -119,8 +129,24 @@ class LiveLoop:
                 ("stale " + ", ".join(stale) + f" (older than {self.config.staleness_timeout_s:.3g} s)")
             changed = not self._holding
             self._holding, self._reason = True, reason
+            self._before_step = None
             return TickResult(None if self._last_cmd is None else self._last_cmd.copy(), True, reason, changed)
+        return self._step(now_s)
 
+    def revise(self, now_s: float) -> TickResult | None:
+        """Redo the last tick with the newest inputs, from the state before it (``revisable`` only).
+
+        None (nothing changed) when the last tick held or an input is stale now."""
+        if not self.config.revisable:
+            raise RuntimeError("LiveLoopConfig(revisable=True) is needed for revise()")
+        if self._before_step is None or self._holding or self._stale_inputs(now_s):
+            return None
+        state, last_cmd = self._before_step
+        self.controller.set_state(state)
+        self._last_cmd = last_cmd.copy()
+        return self._step(now_s)
+
+    def _step(self, now_s: float) -> TickResult:
         q_obs = self._values["joint_states"]
         force = self._values["fingertip_force"]
         q_ref = self._values["reference_joints"]
@@ -135,6 +161,8 @@ class LiveLoop:
             self.controller.reset(q_obs)
             self._last_cmd = self.spec.clip(q_obs.copy())
             self._started = True
+        if self.config.revisable:
+            self._before_step = (self.controller.get_state(), self._last_cmd.copy())
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
         if over.any():

@@ -65,6 +65,20 @@ class AdmittanceController(Controller):
         return self.step_batch(batch, ReferenceBatch(np.asarray(reference.q, dtype=float)[None, :],
                                                      np.asarray(reference.force, dtype=float)[None, :]))[0]
 
+    def get_state(self) -> dict:
+        """The admittance rule's integrator state and the previous command (copies)."""
+        rule = self.rule
+        return {"offset": rule.offset.copy(), "velocity": rule.velocity.copy(),
+                "previous_error": rule.previous_error.copy(), "error_rate": rule.error_rate.copy(),
+                "previous_cmd": None if self._previous_cmd is None else self._previous_cmd.copy()}
+
+    def set_state(self, state: dict) -> None:
+        rule = self.rule
+        rule.offset, rule.velocity = state["offset"].copy(), state["velocity"].copy()
+        rule.previous_error, rule.error_rate = state["previous_error"].copy(), state["error_rate"].copy()
+        rule.batch_shape = rule.offset.shape[:-2]
+        self._previous_cmd = None if state["previous_cmd"] is None else state["previous_cmd"].copy()
+
     def reset_batch(self, q_initial: np.ndarray) -> None:
         q_initial = np.asarray(q_initial, dtype=float)
         if q_initial.ndim != 2 or q_initial.shape[1] != self.spec.n_joints:

@@ -101,6 +101,17 @@ class Controller(ABC):
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
         """Return the joint command q_cmd [J] (rad), within the joint limits."""
 
+    def get_state(self):
+        """What ``step`` changes, as an opaque value for ``set_state`` (a copy: later steps do not alter it).
+
+        ``LiveLoop.revise`` uses the pair to step again from the same point with a newer reference.
+        Controllers that do not provide it raise NotImplementedError."""
+        raise NotImplementedError(f"the {self.name} controller cannot save and restore its state")
+
+    def set_state(self, state) -> None:
+        """Restore a state from ``get_state``: the next ``step`` continues from there."""
+        raise NotImplementedError(f"the {self.name} controller cannot save and restore its state")
+
     # ----------------------------------------------------------------- batched
     def spawn(self) -> "Controller":
         """An independent copy with the same settings (used by the default ``step_batch``)."""

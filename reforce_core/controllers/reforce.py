@@ -76,6 +76,14 @@ class ReForceController(Controller):
             return self.tracker.q_cmd
         return q_cmd
 
+    def get_state(self) -> np.ndarray | None:
+        """The accumulated command [J] (rad): the tracker's only per-step state (the guard keeps none)."""
+        return self.tracker.q_cmd
+
+    def set_state(self, state: np.ndarray | None) -> None:
+        if state is not None:
+            self.tracker.set_command(state)
+
     def reset_batch(self, q_initial: np.ndarray) -> None:
         q_initial = np.asarray(q_initial, dtype=float)
         if q_initial.ndim != 2 or q_initial.shape[1] != self.spec.n_joints:

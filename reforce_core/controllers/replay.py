@@ -17,6 +17,12 @@ class ReplayController(Controller):
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
         return self.spec.clip(np.asarray(reference.q, dtype=float))
 
+    def get_state(self) -> None:
+        return None   # stateless
+
+    def set_state(self, state) -> None:
+        pass
+
     def reset_batch(self, q_initial: np.ndarray) -> None:
         pass
 

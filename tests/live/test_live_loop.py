@@ -156,3 +156,47 @@ def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
         out[from_observed] = loop.tick(0.01).q_cmd
     np.testing.assert_allclose(out[False][flex], mid[flex] - 0.01)
     np.testing.assert_allclose(out[True][flex], lagging[flex] - 0.01)
+
+
+@pytest.mark.parametrize("name", ["reforce", "admittance", "replay"])
+def test_revise_redoes_the_last_step_as_if_the_newer_reference_had_come_first(hand_spec, name):
+    """A reference that arrives after a step: revise() gives exactly the command (and the later
+    trajectory) that stepping with that reference in the first place gives."""
+    from reforce_core.controllers.registry import make_controller
+
+    rng = np.random.default_rng(3)
+    mid = 0.5 * (hand_spec.lower + hand_spec.upper)
+    steps = [(mid + 0.1 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers),
+              mid + 0.2 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers))
+             for _ in range(12)]
+    late = [(mid + 0.2 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers))
+            for _ in steps]
+    config = LiveLoopConfig(max_step_rad=0.05, force_cap_n=0.8, revisable=True)
+    revised = LiveLoop(make_controller(name, hand_spec), hand_spec, config)
+    direct = LiveLoop(make_controller(name, hand_spec), hand_spec, config)
+    for k, ((q, f, rq, rf), (late_q, late_f)) in enumerate(zip(steps, late)):
+        now = 0.01 * k
+        _feed(revised, hand_spec, now, q, f, rq, rf)
+        revised.tick(now)                                  # this period's step, with the older reference
+        _feed(revised, hand_spec, now + 0.004, ref_q=late_q, ref_f=late_f, skip=("joint_states", "fingertip_force"))
+        got = revised.revise(now + 0.004)                  # ... redone once the newer one came
+        _feed(direct, hand_spec, now, q, f, late_q, late_f)
+        want = direct.tick(now + 0.004)
+        np.testing.assert_allclose(got.q_cmd, want.q_cmd, atol=1e-12)
+    if name != "replay":   # a controller with state: the revision did not step it twice
+        assert np.abs(revised.last_command - direct.last_command).max() < 1e-12
+
+
+def test_revise_does_nothing_while_holding_and_needs_a_revisable_loop(hand_spec):
+    loop = LiveLoop(JumpingController(hand_spec), hand_spec)
+    with pytest.raises(RuntimeError, match="revisable"):
+        loop.revise(0.0)
+    with pytest.raises(NotImplementedError, match="jumping"):
+        LiveLoop(JumpingController(hand_spec), hand_spec, LiveLoopConfig(revisable=True))
+    from reforce_core.controllers.replay import ReplayController
+
+    loop = LiveLoop(ReplayController(hand_spec), hand_spec, LiveLoopConfig(revisable=True, staleness_timeout_s=0.1))
+    assert loop.revise(0.0) is None                        # nothing stepped yet
+    _feed(loop, hand_spec, 0.0)
+    assert not loop.tick(0.0).holding and loop.revise(0.01) is not None
+    assert loop.tick(0.5).holding and loop.revise(0.5) is None   # stale: holding, no revision
