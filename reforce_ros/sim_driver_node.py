@@ -13,6 +13,16 @@ or ``real_time_factor`` times real time)
                          sensor model (noise, bias, latency of the scene's SimConfig)
   /clock                 rosgraph_msgs/Clock with the simulation time, when ``publish_clock``
 
+Lockstep (``lockstep:=true``, for runs that must not depend on the machine's timing): from the
+first command on, the simulation advances only once the command answering the last published
+measurement has arrived, that is, a joint command stamped at or after that measurement's stamp (an
+event-driven controller, ``tick_on_force:=true``, stamps its command with the joint states it
+answers; a timer-driven one with its clock). The timer still paces the steps (never faster than
+``real_time_factor``); a step waits at most ``lockstep_timeout_s`` (wall clock), then goes ahead
+with the held command and a throttled warning, counted in the shutdown report. Commands stamped
+before the newest one applied are dropped (``stale_command``). Off by default: the driver then
+steps on its timer whatever the controller does, as a real hand does.
+
 The scene comes from ``scene_file`` (the scene.json next to a reference bag, or a bag directory)
 or else a drawn object of ``object_family``. Before the first command the fingers hold the scene's
 initial joints; afterwards the last valid command is held until a new one arrives. The object's
@@ -93,6 +103,15 @@ class SimDriverNode(Node):
                                          "time; the physics step is unchanged)", read_only=True))
         if not 0.01 <= real_time_factor <= 100.0:
             raise ValueError(f"real_time_factor must be in 0.01..100, got {real_time_factor}")
+        self.lockstep = bool(declare(self, "lockstep", False, "advance the simulation only once the command "
+                                     "answering the last measurement (stamped at or after it) has arrived, from the "
+                                     "first command on; default false: step on the timer whatever comes",
+                                     read_only=True))
+        self.lockstep_timeout_s = float(declare(self, "lockstep_timeout_s", 1.0, "with lockstep: longest wait "
+                                                "(wall-clock s) for that command before stepping anyway with a "
+                                                "warning", read_only=True))
+        if not self.lockstep_timeout_s > 0:
+            raise ValueError(f"lockstep_timeout_s must be positive (s), got {self.lockstep_timeout_s}")
 
         scene = load_scene(scene_file) if scene_file else scene_for_family(family, int(scene_seed), self.spec)
         self.hand = ScriptedHandSim(scene, self.spec, control_rate_hz=float(rate_hz),
@@ -112,6 +131,12 @@ class SimDriverNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, topics.clock, clock_publisher_qos()) \
             if self.publish_clock else None
         self.add_on_set_parameters_callback(self._on_parameters)
+        self._measurement_ns: int | None = None   # stamp of the last published measurement (ns)
+        self._newest_command_ns: int | None = None
+        self._answered = True                     # the command for the last measurement arrived
+        self._waiting_since: float | None = None  # monotonic s at which a step began to wait for it
+        self.lockstep_waits = 0                   # timer ticks that found no answer yet
+        self.lockstep_timeouts = 0
         period_s = self.hand.control_dt_s / real_time_factor   # wall-clock period of one simulation step
         self.stats = TickStats(period_s)
         self.timer = self.create_timer(period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -137,8 +162,21 @@ class SimDriverNode(Node):
 
     def _on_command(self, msg: JointState) -> None:
         q = self.command_gate.parse(msg)
-        if q is not None and self.hand.command(q):
-            self.get_logger().info("first joint command: episode clock started")
+        if q is None:
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.lockstep and self._newest_command_ns is not None and stamp_ns < self._newest_command_ns:
+            self.command_gate.reject("stale_command", "stamped before the newest command applied")
+            return
+        self._newest_command_ns = stamp_ns
+        if self.hand.command(q):
+            self.get_logger().info("first joint command: episode clock started"
+                                   + (" (lockstep: each step waits for its command)" if self.lockstep else ""))
+            self._answered = True
+        elif self._measurement_ns is not None and stamp_ns >= self._measurement_ns:
+            self._answered = True
+        if self._answered and self._waiting_since is not None:
+            self._advance()   # a step that was waiting for this command goes now
 
     def _on_wrist_target(self, msg: PoseStamped) -> None:
         pose = self.wrist_gate.parse(msg)
@@ -148,7 +186,25 @@ class SimDriverNode(Node):
 
     # ------------------------------------------------------------------ tick
     def _tick(self) -> None:
-        self.stats.tick(time.monotonic())
+        now = time.monotonic()
+        self.stats.tick(now)
+        if self.lockstep and self.hand.script.first_command_s is not None and not self._answered:
+            if self._waiting_since is None:
+                self._waiting_since = now
+                self.lockstep_waits += 1
+            if now - self._waiting_since < self.lockstep_timeout_s:
+                return
+            self.lockstep_timeouts += 1
+            if self.lockstep_timeouts == 1 or self.lockstep_timeouts % 100 == 0:
+                self.get_logger().warning(
+                    f"lockstep: no command for the measurement at {self._measurement_ns * 1e-9:.3f} s within "
+                    f"{self.lockstep_timeout_s:g} s; stepping with the held command ({self.lockstep_timeouts} "
+                    "timeouts so far)")
+        self._advance()
+
+    def _advance(self) -> None:
+        """One simulation step with the held command; publish what it measured."""
+        self._waiting_since = None
         step = self.hand.step()
         for event in step.events:
             self.get_logger().info(event)
@@ -158,6 +214,9 @@ class SimDriverNode(Node):
         stamp = ns_to_time(int(round(step.time_s * 1e9))) if self.publish_clock else self.get_clock().now()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
+        self._measurement_ns = stamp.nanoseconds if hasattr(stamp, "nanoseconds") else \
+            stamp.sec * 1_000_000_000 + stamp.nanosec
+        self._answered = False
         self.joint_pub.publish(array_to_joint_state(step.q_obs, self.spec, stamp=stamp))
         if self.publish_force:
             self.force_pub.publish(force_array_to_msg(step.force_n, self.spec))
@@ -165,6 +224,8 @@ class SimDriverNode(Node):
     def on_shutdown(self) -> None:
         log = report_logger(self)
         report = {"node": self.get_name(), **self.stats.summary(), "sim_failures": self.hand.failures,
+                  **({"lockstep_waits": self.lockstep_waits, "lockstep_timeouts": self.lockstep_timeouts}
+                     if self.lockstep else {}),
                   "drops": {g.topic: g.drops.counts for g in (self.command_gate, self.wrist_gate)}}
         log.info(f"tick stats: {json.dumps(report)}")
 
