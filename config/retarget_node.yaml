@@ -9,4 +9,4 @@ retarget:
     force_gain: [1.0]                 # robot N per operator N: one value, or [thumb, index, middle, ring, pinky]
     max_force_n: 10.0                 # N: cap of F*
     resample: latest                  # latest (zero-order hold, least latency) | interpolate (one glove period behind)
-    publish_on_keypoints: false       # true: also publish as soon as a glove frame is retargeted (least latency)
+    publish_on_keypoints: true        # publish each glove frame as it is retargeted; the timer fills periods without one

@@ -15,8 +15,16 @@ every command is inside the joint limits and within ``max_step_rad`` of the prev
 Malformed messages (non-finite, wrong size, unknown / missing / duplicate joint names) are
 dropped, counted per reason and warned about at most every few seconds per reason.
 Arrival times come from the node clock, so ``use_sim_time:=true`` runs the loop on /clock.
-With ``tick_on_force:=true`` the node also steps as soon as a force message arrives (the
-driver's rate then paces the loop, with the least force-to-command latency).
+
+Callback structure. Timer mode (default): one step per ``rate_hz`` tick. ``tick_on_force:=true``
+(event-driven): the driver paces the loop, one step as soon as a driver sample is complete (joint
+states and fingertip forces both new since the last step), and the command is stamped with that
+sample's joint-state stamp (the measurement it answers; a lockstep sim_driver_node waits for it);
+the timer then only steps when no step came for 1.5 periods (node clock), so the hold logic still
+runs when the driver goes quiet. ``revise_on_reference:=true``: a new reference (q* and F*) that
+arrives after this period's step redoes that step from the controller state before it
+(``LiveLoop.revise``) and publishes the revised command, same stamp: still one controller step per
+period, and the command the driver applies next carries the newest reference.
 """
 from __future__ import annotations
 
@@ -67,15 +75,21 @@ class ControllerNode(Node):
                        "finger or one per finger in finger order", dynamic_typing=True, read_only=True)
         backoff = declare(self, "cap_backoff_rad", 0.01, "flexion back-off per tick of a finger above its cap (rad)",
                           read_only=True)
-        self.tick_on_force = bool(declare(self, "tick_on_force", False, "also step on each fingertip-force message "
-                                          "(lowest force-to-command latency); the rate_hz timer then only ticks "
-                                          "when no force message came for a period (hold logic keeps working)",
+        self.tick_on_force = bool(declare(self, "tick_on_force", False, "event-driven: step once per driver sample, "
+                                          "as soon as its joint states and fingertip forces have both arrived "
+                                          "(command stamped with the sample's stamp); the rate_hz timer then only "
+                                          "steps when none came for 1.5 periods (hold logic keeps working)",
                                           read_only=True))
+        self.revise_on_reference = bool(declare(self, "revise_on_reference", False, "when a new reference (q* "
+                                                "and F*) arrives after this period's step, redo that step with it "
+                                                "from the state before it and publish the revised command",
+                                                read_only=True))
         options = self._controller_options(controller, float(rate_hz), float(max_step))
         self.controller = make_controller(controller, self.spec, **options)
         self.loop = LiveLoop(self.controller, self.spec, LiveLoopConfig(
             staleness_timeout_s=float(staleness), max_step_rad=float(max_step),
-            force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff)))
+            force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff),
+            revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS
         inputs = (("joint_states", JointState, topics.xhand_joint_states, joint_state_to_array),
@@ -91,7 +105,11 @@ class ControllerNode(Node):
         self._capped: tuple[str, ...] = ()
         self._step_errors = 0
         self._started = False
-        self._last_step_s = -1.0
+        self._last_step_node_s = -float("inf")   # node-clock time of the last step (s)
+        self._new_since_step: set[str] = set()   # inputs that arrived since the last step or revision
+        self._joint_stamp = None                 # header stamp of the newest joint states
+        self._command_stamp = None               # stamp of the last command (a revision keeps it)
+        self.revisions = 0
         self.stats = TickStats(1.0 / float(rate_hz))
         self.timer = self.create_timer(1.0 / float(rate_hz), self._tick)
         cap = self.loop.config.force_cap_n
@@ -120,28 +138,55 @@ class ControllerNode(Node):
         return ", ".join(f"{k}={v}" for k, v in options.items()) or "defaults"
 
     # ------------------------------------------------------------- callbacks
+    DRIVER_SAMPLE = frozenset({"joint_states", "fingertip_force"})
+    REFERENCE = frozenset({"reference_joints", "reference_force"})
+
     def _on_input(self, which: str, msg) -> None:
         value = self.gates[which].parse(msg)
-        if value is not None:
-            self.loop.update(which, value, now_s(self))
-            if self.tick_on_force and which == "fingertip_force":
-                self._step()
+        if value is None:
+            return
+        self.loop.update(which, value, now_s(self))
+        if which == "joint_states":
+            self._joint_stamp = msg.header.stamp
+        self._new_since_step.add(which)
+        if self.tick_on_force and self.DRIVER_SAMPLE <= self._new_since_step:
+            self._step(self._joint_stamp)
+        elif self.revise_on_reference and self.REFERENCE <= self._new_since_step and self._command_stamp is not None:
+            self._new_since_step -= self.REFERENCE
+            self._revise()
 
     def _tick(self) -> None:
-        if self.tick_on_force and time.monotonic() - self._last_step_s < 1.5 * self.stats.period_s:
+        if self.tick_on_force and now_s(self) - self._last_step_node_s < 1.5 * self.stats.period_s:
             return
-        self._step()
+        self._step(None)
 
-    def _step(self) -> None:
-        self._last_step_s = time.monotonic()
-        self.stats.tick(self._last_step_s)
+    def _revise(self) -> None:
+        try:
+            result = self.loop.revise(now_s(self))
+        except ValueError as err:
+            self._count_step_error(err)
+            return
+        if result is not None:
+            self.revisions += 1
+            self.command_pub.publish(array_to_joint_state(result.q_cmd, self.spec, stamp=self._command_stamp))
+
+    def _count_step_error(self, err: ValueError) -> None:
+        self._step_errors += 1
+        if self._step_errors == 1 or self._step_errors % 500 == 0:
+            self.get_logger().error(f"{self.controller_name} step failed ({self._step_errors} so far): {err}")
+
+    def _step(self, sample_stamp) -> None:
+        """One control step; the command is stamped ``sample_stamp`` (the driver sample it answers) or now."""
+        self.stats.tick(time.monotonic())
         now = now_s(self)
+        self._last_step_node_s = now
+        # A timer step (no driver sample came) leaves a half-arrived sample pending, so the next
+        # event step still pairs joint states and forces of one driver period.
+        self._new_since_step -= self.REFERENCE if sample_stamp is None else self._new_since_step.copy()
         try:
             result = self.loop.tick(now)
         except ValueError as err:  # a controller refusing its input; hold the last command
-            self._step_errors += 1
-            if self._step_errors == 1 or self._step_errors % 500 == 0:
-                self.get_logger().error(f"{self.controller_name} step failed ({self._step_errors} so far): {err}")
+            self._count_step_error(err)
             result = None
         if result is not None and result.changed:
             if result.holding:
@@ -160,12 +205,14 @@ class ControllerNode(Node):
         q_cmd = self.loop.last_command if result is None else result.q_cmd
         if q_cmd is None:
             return
-        self.command_pub.publish(array_to_joint_state(q_cmd, self.spec, stamp=self.get_clock().now()))
+        self._command_stamp = sample_stamp if sample_stamp is not None else self.get_clock().now().to_msg()
+        self.command_pub.publish(array_to_joint_state(q_cmd, self.spec, stamp=self._command_stamp))
         self.published += 1
 
     def on_shutdown(self) -> None:
         log = report_logger(self)
         report = {"node": self.get_name(), "controller": self.controller_name, "commands": self.published,
+                  "revisions": self.revisions,
                   **self.stats.summary(), "drops": {g.topic: g.drops.counts for g in self.gates.values()}}
         log.info(f"inputs: {drop_summary(self.gates.values())}")
         log.info(f"tick stats: {json.dumps(report)}")

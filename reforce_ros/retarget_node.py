@@ -3,19 +3,22 @@
 Subscribes (sensor QoS)
   /human/hand_keypoints     geometry_msgs/PoseArray, 21 keypoints (m, hand frame), from glove_node
   /human/fingertip_force    std_msgs/Float32MultiArray, the operator's fingertip forces (N), from fsr_node
-Publishes (sensor QoS), every 1/rate_hz s
+Publishes (sensor QoS), at least once every 1/rate_hz s
   /reforce/reference/joint_states     sensor_msgs/JointState, q* (rad), always inside the joint limits;
                                       stamped with the glove sample time of the keypoints it came from
   /reforce/reference/fingertip_force  std_msgs/Float32MultiArray, F* = clip(gain * F_human, 0, max_force_n) N
 
 Each keypoint frame is retargeted when it arrives (``reforce_core.retarget``, config
-``retarget_config``); the 100 Hz timer resamples the glove stream (``resample``: ``latest`` = the
-newest frame, ``interpolate`` = joint-space interpolation one glove period back). With
-``publish_on_keypoints`` the reference is also published as soon as a frame is retargeted (least
-latency; the timer then only fills in when no frame came for a period). When an input is older
-than ``staleness_timeout_s`` the last reference is held (published unchanged) and the node warns
-once; it resumes when both inputs are fresh. Bad keypoints (NaN, wrong size) and bad forces are
-dropped, counted and warned about (throttled). The logic is ``reforce_core.human.teleop_reference``.
+``retarget_config``); a ``rate_hz`` timer resamples the glove stream onto the control rate
+(``resample``: ``latest`` = the newest frame, ``interpolate`` = joint-space interpolation one glove
+period back). With ``publish_on_keypoints`` (default, ``latest`` only) each frame's reference is
+published the moment it is retargeted, and the timer publishes only in a control period that had
+no frame: every period still gets a reference (a 90 Hz glove gives 100 references a second), with
+no wait for a tick. Without it (or with ``interpolate``) the timer publishes every period. When an
+input is older than ``staleness_timeout_s`` the last reference is held (published unchanged) and
+the node warns once; it resumes when both inputs are fresh. Bad keypoints (NaN, wrong size) and
+bad forces are dropped, counted and warned about (throttled). The logic is
+``reforce_core.human.teleop_reference``.
 """
 from __future__ import annotations
 
@@ -75,8 +78,10 @@ class RetargetNode(Node):
         max_force = float(declare(self, "max_force_n", 10.0, "cap of F* (N)", read_only=True))
         resample = str(declare(self, "resample", "latest", f"glove -> control rate resampling: "
                                f"{' or '.join(RESAMPLE_MODES)}", read_only=True))
-        self.publish_on_keypoints = bool(declare(self, "publish_on_keypoints", False, "also publish as soon as a "
-                                                 "keypoint frame is retargeted (least latency)", read_only=True))
+        self.publish_on_keypoints = bool(declare(
+            self, "publish_on_keypoints", True, "publish each frame's reference as soon as it is retargeted (least "
+            "latency; resample latest only); the rate_hz timer then fills in the control periods without a frame",
+            read_only=True)) and resample == "latest"
         gains = tuple(float(g) for g in np.atleast_1d(np.asarray(gain, dtype=float)))
         self.config_path = config_path or default_retarget_config()
         retargeter = RetargetConfig.from_yaml(self.config_path).build(self.spec)
@@ -94,12 +99,14 @@ class RetargetNode(Node):
         self.joint_pub = self.create_publisher(JointState, topics.reference_joint_states, sensor_qos())
         self.force_pub = self.create_publisher(Float32MultiArray, topics.reference_fingertip_force, sensor_qos())
         self._stamp_ns = 0          # glove sample time of the newest retargeted frame (ns)
-        self._last_publish = -1.0
+        self._published_this_period = False   # a frame's reference went out since the last timer tick
         self.published = 0
         self.stats = TickStats(1.0 / rate_hz)
         self.timer = self.create_timer(1.0 / rate_hz, self._tick)
         self.get_logger().info(
-            f"retargeting at {rate_hz:g} Hz ({self.config_path}, resample {resample}, force gain "
+            f"retargeting at {rate_hz:g} Hz ({self.config_path}, resample {resample}, "
+            f"{'publishing on each keypoint frame' if self.publish_on_keypoints else 'publishing on the timer'}, "
+            "force gain "
             f"{[float(g) for g in self.reference.config.gains(self.spec.n_fingers)]}, staleness {staleness:g} s); "
             "waiting for hand keypoints and fingertip forces")
 
@@ -115,7 +122,8 @@ class RetargetNode(Node):
             return
         self._stamp_ns = sample.stamp_ns
         if self.publish_on_keypoints:
-            self._step()
+            self._publish()
+            self._published_this_period = True
 
     def _on_force(self, msg) -> None:
         force = self.force_gate.parse(msg)
@@ -123,13 +131,14 @@ class RetargetNode(Node):
             self.reference.add_force(force, now_s(self))
 
     def _tick(self) -> None:
-        if self.publish_on_keypoints and time.monotonic() - self._last_publish < 1.5 * self.stats.period_s:
+        """The control-rate clock: a period without a frame's reference gets the resampled one now."""
+        self.stats.tick(time.monotonic())
+        if self._published_this_period:
+            self._published_this_period = False
             return
-        self._step()
+        self._publish()
 
-    def _step(self) -> None:
-        self._last_publish = time.monotonic()
-        self.stats.tick(self._last_publish)
+    def _publish(self) -> None:
         tick = self.reference.tick(now_s(self))
         if tick.changed:
             if tick.holding:

@@ -1,0 +1,96 @@
+"""The controller node event-driven over DDS (``tick_on_force`` + ``revise_on_reference``), with the replay
+controller (q_cmd = q*, so each command says which reference it used):
+
+- one step per complete driver sample (joint states AND forces), stamped with its joint-state stamp;
+- a reference that arrives after that step redoes it: a second command with the same stamp and the new q*.
+
+``rate_hz`` is 1 Hz, so the timer (which steps only when no driver sample came for 1.5 periods) does
+not step between the probe's messages.
+"""
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from ros_helpers import NodeProcess, Probe, wait_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray
+
+from reforce_core.hand import load_hand_spec
+from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array
+from reforce_msgs_py.qos import recording_qos, sensor_qos
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+
+DOMAIN = 221   # Fast DDS refuses domain ids above 232
+
+
+def test_event_driven_controller_steps_per_driver_sample_and_revises_on_a_late_reference(log_dir):
+    spec = load_hand_spec()
+    probe = Probe(DOMAIN)
+    commands: list[JointState] = []
+    probe.node.create_subscription(JointState, DEFAULT_TOPICS.xhand_joint_command,
+                                   lambda m: commands.append(m), recording_qos())
+    pubs = {topic: probe.node.create_publisher(msg_type, topic, sensor_qos()) for topic, msg_type in (
+        (DEFAULT_TOPICS.xhand_joint_states, JointState), (DEFAULT_TOPICS.xhand_fingertip_force, Float32MultiArray),
+        (DEFAULT_TOPICS.reference_joint_states, JointState),
+        (DEFAULT_TOPICS.reference_fingertip_force, Float32MultiArray))}
+    node = NodeProcess("graph_runner", DOMAIN, log_dir, {"tick_on_force": True, "revise_on_reference": True,
+                                                         "rate_hz": 1.0, "staleness_timeout_s": 30.0},
+                       args=["--controller", "replay", "--no-driver", "--no-player"])
+    mid = 0.5 * (spec.lower + spec.upper)
+    q_a, q_b = mid, spec.clip(mid + 0.03)
+    force = np.full(spec.n_fingers, 0.2)
+
+    def send_reference(q) -> None:
+        pubs[DEFAULT_TOPICS.reference_joint_states].publish(array_to_joint_state(q, spec))
+        pubs[DEFAULT_TOPICS.reference_fingertip_force].publish(force_array_to_msg(force, spec))
+
+    def send_joints(k: int) -> None:
+        pubs[DEFAULT_TOPICS.xhand_joint_states].publish(array_to_joint_state(mid, spec, stamp=Time(sec=1000 + k)))
+
+    def send_force() -> None:
+        pubs[DEFAULT_TOPICS.xhand_fingertip_force].publish(force_array_to_msg(force, spec))
+
+    def stamped(k: int) -> list[np.ndarray]:
+        with probe.lock:
+            return [joint_state_to_array(m, spec) for m in list(commands) if m.header.stamp.sec == 1000 + k]
+
+    try:
+        node.wait_for_log("replay controller at")
+        wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 60, "the controller's inputs")
+        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_command) > 0, 60, "its commands")
+        # Reference A, then driver samples until the loop runs (the first may race discovery).
+        k = 0
+        while not stamped(k):
+            k += 1
+            send_reference(q_a)
+            send_joints(k)
+            send_force()
+            try:
+                wait_until(lambda: stamped(k), 1.0, "a command for the sample")
+            except AssertionError:
+                assert k < 60, node.output()[-3000:]
+        np.testing.assert_allclose(stamped(k)[-1], q_a, atol=1e-6)
+        # (Messages that arrive together are taken in subscription order, so each step below waits for its effect.)
+
+        # A new reference after the step of sample k redoes that step with it, under the same stamp.
+        n_k = len(stamped(k))
+        send_reference(q_b)
+        wait_until(lambda: len(stamped(k)) == n_k + 1, 30, "the revised command for sample k")
+        np.testing.assert_allclose(stamped(k)[-1], q_b, atol=1e-6)
+
+        # Half a driver sample is not a step: after joint states alone, a reference still revises sample k.
+        send_joints(k + 1)
+        send_reference(q_a)
+        wait_until(lambda: len(stamped(k)) == n_k + 2, 30, "a second revision for sample k")
+        np.testing.assert_allclose(stamped(k)[-1], q_a, atol=1e-6)
+        assert not stamped(k + 1), "the controller stepped on joint states without their forces"
+        send_force()             # ... completes sample k + 1: one step, with the newest reference
+        wait_until(lambda: stamped(k + 1), 30, "the command for sample k + 1")
+        assert len(stamped(k + 1)) == 1
+        np.testing.assert_allclose(stamped(k + 1)[0], q_a, atol=1e-6)
+        code = node.interrupt()
+    finally:
+        node.kill()
+        probe.close()
+    assert code == 0, node.output()[-3000:]
+    assert '"revisions": ' in node.output() and '"revisions": 0' not in node.output()
