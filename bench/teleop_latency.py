@@ -26,6 +26,7 @@ event-driven callback structure (retarget_node ``publish_on_keypoints``, tracker
 p99, control deadlines missed by sim_driver, retarget_node and tracker_node (their own tick
 statistics, printed at Ctrl-C), each node's CPU use (percent of one core over the run) and resident
 memory (MiB) at the start and end. Prints figures, never passes or fails; ends with one JSON line.
+Each run's arrivals (time s, stamp ns per topic) are kept in the logs folder as ``EXECUTOR_arrivals.npz``.
 """
 from __future__ import annotations
 
@@ -253,7 +254,7 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
         "glove_node": [],
         "fsr_node": ["-p", f"port:={link}", "-p", f"calibration_file:={bag / 'fsr_calibration.yaml'}"],
         "retarget": ["-p", f"retarget_config:={bag / 'retarget.yaml'}", "-p", "publish_on_keypoints:=true"],
-        "tracker": ["-p", f"checkpoint:={checkpoint}", "-p", "tick_on_force:=true"],
+        "tracker": ["-p", f"checkpoint:={checkpoint}", "-p", "tick_on_force:=true", "-p", "revise_on_reference:=true"],
     }
     logs = {name: work / f"{executor}_{name}.log" for name in list(params) + ["raw_relay", "raw_source"]}
     procs = {}
@@ -306,6 +307,8 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
         probe.destroy_node()
         context.try_shutdown()
     codes = {name: stop(p) for name, p in procs.items()}
+    np.savez(work / f"{executor}_arrivals.npz", **{f"{k}_{part}": v[i] for k, v in snap.items()
+                                                   for i, part in enumerate(("t_s", "stamp_ns"))})
     ticks = {name: tick_stats(logs[name]) for name in ("sim_driver", "retarget", "tracker")}
     missed = sum(t["missed_deadlines"] for t in ticks.values() if t)
     deadlines = sum(t["missed_deadlines"] + t["ticks"] for t in ticks.values() if t)

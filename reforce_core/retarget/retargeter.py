@@ -4,6 +4,15 @@ Built by ``RetargetConfig.build(spec)``. Each call rotates the keypoints by the 
 operator-to-hand rotation, turns them into the objective's target vectors, and solves a
 box-constrained Levenberg-Marquardt problem warm-started from the previous frame's solution,
 with a small pull toward it; an optional first-order low-pass filter smooths the output.
+
+Restarts. A frame that ends with a vector error above ``restart_error_m`` is solved again from
+other starts (a local minimum on a joint bound, the thumb's other branch). When none of them
+lowers the cost by at least ``FUTILE_RESTART_GAIN``, the error is the pose's reach floor (an
+operator's hand that the robot's cannot match there), not a wrong basin: the following frames,
+warm-started in that basin, skip the restarts while their error stays within ``restart_error_m``
+of that floor, so a stretch of unreachable poses does not pay three extra solves a frame. A frame
+whose error leaves that band restarts (and sets the floor anew); a restart that helps, or
+``reset``, clears it.
 """
 from __future__ import annotations
 
@@ -17,6 +26,9 @@ from reforce_core.retarget.keypoints import FINGERTIPS, WRIST, check_keypoints
 from reforce_core.retarget.objectives import DexPilotObjective, VectorObjective
 from reforce_core.retarget.robot_keypoints import RobotKeypointModel
 from reforce_core.retarget.solver import BoxLevenbergMarquardt
+
+FUTILE_RESTART_GAIN = 0.1
+"""Restarts that lower a frame's cost by less than this fraction found no better basin (see the module docstring)."""
 
 
 class Retargeter:
@@ -53,6 +65,8 @@ class Retargeter:
         self.flat_q = spec.clip(np.zeros(spec.n_joints))
         """The robot's flat hand (rad): every joint at zero (clipped into the limits)."""
         self._previous: np.ndarray | None = None
+        self._reach_floor_m: float | None = None
+        """Worst restart-vector error (m) of the last frame whose restarts were futile; None: restart as usual."""
         self.last_iterations = 0
         """Solver trial steps the last frame took."""
         self.last_cost = 0.0
@@ -62,6 +76,7 @@ class Retargeter:
     def reset(self) -> None:
         """Forget the warm start, the filter state and the pinch state (not the hand-scale calibration)."""
         self._previous = None
+        self._reach_floor_m = None
         self.objective.reset()
         if self.filter is not None:
             self.filter.reset()
@@ -115,17 +130,24 @@ class Retargeter:
         restart = self.config.restart_error_m
         smallest_weight = weights[weights > 0].min()
         starts = self.restart_poses if self._previous is not None else self.restart_poses[1:]
-        for start in starts:
-            # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
-            if result.error_cost <= restart * restart * smallest_weight \
-                    or result.worst_error_m(self.objective.restart_vectors()) <= restart:
-                break
-            # A local minimum, typically on a joint bound (a finger folded the wrong way after a bad frame,
-            # the thumb's other branch): try another start and keep whichever reaches the lower cost.
-            other = self.solver.solve(targets_base, weights, start, previous)
-            iterations += other.iterations
-            if other.cost < result.cost:
-                result = other
+        # Cheap bound first: no vector error can exceed sqrt(error_cost / smallest weight).
+        worst = 0.0 if result.error_cost <= restart * restart * smallest_weight \
+            else result.worst_error_m(self.objective.restart_vectors())
+        floor = self._reach_floor_m
+        if worst > restart and (floor is None or abs(worst - floor) > restart or self._previous is None):
+            warm_cost = result.cost
+            for start in starts:
+                # A local minimum, typically on a joint bound (a finger folded the wrong way after a bad frame,
+                # the thumb's other branch): try another start and keep whichever reaches the lower cost.
+                other = self.solver.solve(targets_base, weights, start, previous)
+                iterations += other.iterations
+                if other.cost < result.cost:
+                    result = other
+                    worst = result.worst_error_m(self.objective.restart_vectors())
+                    if worst <= restart:
+                        break
+            futile = result.cost > (1.0 - FUTILE_RESTART_GAIN) * warm_cost
+            self._reach_floor_m = worst if futile and worst > restart else None
         q = result.q if np.isfinite(result.q).all() else previous
         self._previous = q
         self.last_iterations = iterations

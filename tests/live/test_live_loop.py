@@ -3,6 +3,8 @@ import numpy as np
 import pytest
 
 from reforce_core.controllers.base import Controller
+from reforce_core.controllers.registry import make_controller
+from reforce_core.controllers.replay import ReplayController
 from reforce_core.live_loop import LiveLoop, LiveLoopConfig
 
 
@@ -162,8 +164,6 @@ def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
 def test_revise_redoes_the_last_step_as_if_the_newer_reference_had_come_first(hand_spec, name):
     """A reference that arrives after a step: revise() gives exactly the command (and the later
     trajectory) that stepping with that reference in the first place gives."""
-    from reforce_core.controllers.registry import make_controller
-
     rng = np.random.default_rng(3)
     mid = 0.5 * (hand_spec.lower + hand_spec.upper)
     steps = [(mid + 0.1 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers),
@@ -193,8 +193,6 @@ def test_revise_does_nothing_while_holding_and_needs_a_revisable_loop(hand_spec)
         loop.revise(0.0)
     with pytest.raises(NotImplementedError, match="jumping"):
         LiveLoop(JumpingController(hand_spec), hand_spec, LiveLoopConfig(revisable=True))
-    from reforce_core.controllers.replay import ReplayController
-
     loop = LiveLoop(ReplayController(hand_spec), hand_spec, LiveLoopConfig(revisable=True, staleness_timeout_s=0.1))
     assert loop.revise(0.0) is None                        # nothing stepped yet
     _feed(loop, hand_spec, 0.0)

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+import reforce_core.retarget.retargeter as retargeter_module
 from reforce_core.retarget.config import RetargetConfig
 from reforce_core.retarget.keypoints import FINGER_KEYPOINTS, FINGER_ORDER, FINGERTIPS, N_KEYPOINTS, WRIST
 from reforce_core.retarget.robot_keypoints import robot_keypoints
@@ -211,3 +212,55 @@ def test_wrist_keypoint_offset_does_not_change_the_result(hand_spec):
     b = RetargetConfig().build(hand_spec).retarget(keypoints + np.array([0.3, -0.1, 0.2]))
     assert np.allclose(a, b, atol=1e-9)
     assert WRIST == 0
+
+
+def _counting_solves(retargeter) -> list[int]:
+    """Wrap the retargeter's solver so that each frame's number of solves is recorded (one list entry per frame)."""
+    solve = retargeter.solver.solve
+    counts: list[int] = []
+
+    def counted(*args, **kwargs):
+        counts[-1] += 1
+        return solve(*args, **kwargs)
+
+    retargeter.solver.solve = counted
+    return counts
+
+
+def test_futile_restarts_are_not_repeated_on_unreachable_poses_but_a_jump_still_restarts(hand_spec):
+    """Fingers 30 % longer than the robot's (scale 1): every frame ends above restart_error_m, and restarts
+    cannot help. After the first frame's restarts prove futile, most frames that follow are solved once,
+    to the same residual as restarting every frame; a frame whose error jumps restarts again."""
+    q_true = _smooth_trajectory(hand_spec, frames=60)
+    robot = robot_keypoints(hand_spec, q_true)
+    wrist = robot[:, [WRIST]]
+    keypoints = wrist + 1.3 * (robot - wrist)
+    config = RetargetConfig(objective="vector")
+    results = {}
+    for name, gain in (("memory", None), ("always", -1e9)):
+        saved = retargeter_module.FUTILE_RESTART_GAIN
+        if gain is not None:
+            retargeter_module.FUTILE_RESTART_GAIN = gain   # never futile: restart every frame above the threshold
+        try:
+            retargeter = config.build(hand_spec)
+            counts = _counting_solves(retargeter)
+            residuals = []
+            for frame in keypoints:
+                counts.append(0)
+                q = retargeter.retarget(frame)
+                residuals.append(retargeter.vector_error(q, frame).mean())
+        finally:
+            retargeter_module.FUTILE_RESTART_GAIN = saved
+        results[name] = (counts, np.array(residuals), retargeter)
+    always_counts, always_residual = np.array(results["always"][0]), results["always"][1]
+    solves, residual, retargeter = results["memory"]
+    counts = np.array(solves)
+    assert np.all(always_counts[1:] > 1), "the poses must be unreachable: every frame restarts without the memory"
+    # The error drifts as the pose moves: a frame that leaves the floor's band restarts and sets it anew.
+    assert counts[0] > 1 and counts[1:].mean() < 1.5 < 3 < always_counts[1:].mean(), (counts, always_counts)
+    assert residual.mean() <= 1.02 * always_residual.mean()
+    # A jump: a frame of a far-away pose leaves the floor's band and is restarted.
+    solves.append(0)
+    far = robot_keypoints(hand_spec, hand_spec.lower + 0.1 * (hand_spec.upper - hand_spec.lower))
+    retargeter.retarget(wrist[0] + 1.3 * (far - far[[WRIST]]))
+    assert solves[-1] > 1
