@@ -10,7 +10,10 @@
 Messages keep the bag's order and recorded spacing (record timestamps) on the node clock
 (``use_sim_time:=true`` plays on /clock). ``autostart``, ``start_delay_s``, ``loop`` and the
 ``~/start`` / ``~/stop`` services work as for reference_player_node; with ``min_subscribers`` an
-autostarted playback waits until /manus/skeleton has that many matched subscriptions.
+autostarted playback waits until /manus/skeleton has that many matched subscriptions. A ``~/start``
+begins the playback at the node clock's next tick, not at the time of the call: on /clock the node's
+time may still be stale then (before its first /clock messages arrive), and every sample "due" in
+between would go out in one burst that keep-last subscribers mostly drop.
 """
 from __future__ import annotations
 
@@ -73,6 +76,7 @@ class HumanBagPlayerNode(Node):
             f"({self.bag.duration_s:.2f} s) from {self.bag_path}; FSR serial device {self.fsr_device.device_path}"
             + (f" (link {link})" if link else ""))
         self._pending = None
+        self._start_on_tick = False   # ~/start was called: the next timer tick starts the playback
         if autostart:
             self._pending = self.create_timer(0.02, self._try_autostart, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -108,12 +112,16 @@ class HumanBagPlayerNode(Node):
         self.timer.reset()
 
     def _on_start(self, request, response):
-        self._start(self._now_ns())
-        response.success, response.message = True, f"playing {self.bag_path} from the start"
+        self.schedule.t0_ns = None
+        self._start_on_tick = True
+        self.timer.timer_period_ns = MIN_WAIT_NS
+        self.timer.reset()
+        response.success, response.message = True, f"playing {self.bag_path} from the start (next clock tick)"
         return response
 
     def _on_stop(self, request, response):
-        was = self.schedule.playing
+        was = self.schedule.playing or self._start_on_tick
+        self._start_on_tick = False
         self.schedule.t0_ns = None
         self.timer.cancel()
         response.success, response.message = True, "stopped" if was else "was not playing"
@@ -121,6 +129,10 @@ class HumanBagPlayerNode(Node):
 
     def _tick(self) -> None:
         now = self._now_ns()
+        if self._start_on_tick:
+            self._start_on_tick = False
+            self._start(now)
+            return
         for kind, index, due_ns in self.schedule.due(now):
             if kind == SKELETON:
                 msg = self.messages[index]

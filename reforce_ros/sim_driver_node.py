@@ -20,7 +20,10 @@ event-driven controller, ``tick_on_force:=true``, stamps its command with the jo
 answers; a timer-driven one with its clock). The timer still paces the steps (never faster than
 ``real_time_factor``); a step waits at most ``lockstep_timeout_s`` (wall clock), then goes ahead
 with the held command and a throttled warning, counted in the shutdown report. Commands stamped
-before the newest one applied are dropped (``stale_command``). Off by default: the driver then
+before the newest one applied are dropped (``stale_command``). Until the first command the scene is
+held in its initial state (published every period with the clock running; no physics step, so no
+sensor noise drawn): the episode starts from exactly the state an offline rollout starts from,
+however long the driver waited (simulation stamps: the held time plus the simulation time). Off by default: the driver then
 steps on its timer whatever the controller does, as a real hand does.
 
 The scene comes from ``scene_file`` (the scene.json next to a reference bag, or a bag directory)
@@ -135,6 +138,7 @@ class SimDriverNode(Node):
         self._newest_command_ns: int | None = None
         self._answered = True                     # the command for the last measurement arrived
         self._waiting_since: float | None = None  # monotonic s at which a step began to wait for it
+        self.held_s = 0.0                         # lockstep: simulated s the scene was held before the first command
         self.lockstep_waits = 0                   # timer ticks that found no answer yet
         self.lockstep_timeouts = 0
         period_s = self.hand.control_dt_s / real_time_factor   # wall-clock period of one simulation step
@@ -205,13 +209,18 @@ class SimDriverNode(Node):
     def _advance(self) -> None:
         """One simulation step with the held command; publish what it measured."""
         self._waiting_since = None
-        step = self.hand.step()
+        if self.lockstep and self.hand.script.first_command_s is None:
+            self.held_s += self.hand.control_dt_s   # held in the initial state until the first command
+            step = self.hand.measure()
+        else:
+            step = self.hand.step()
         for event in step.events:
             self.get_logger().info(event)
         if step.failure is not None:
             self.get_logger().error(step.failure)
             return
-        stamp = ns_to_time(int(round(step.time_s * 1e9))) if self.publish_clock else self.get_clock().now()
+        stamp = ns_to_time(int(round((self.held_s + step.time_s) * 1e9))) if self.publish_clock \
+            else self.get_clock().now()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
         self._measurement_ns = stamp.nanoseconds if hasattr(stamp, "nanoseconds") else \

@@ -161,6 +161,10 @@ class ScriptedHandSim:
         """See ``EpisodeScript.set_wrist_target``."""
         return self.script.set_wrist_target(position_m, quat_wxyz)
 
+    def measure(self) -> SimTick:
+        """What the hand reads now (joints rad, sensor forces N), without stepping: ``time_s`` stays."""
+        return SimTick(self.sim.time_s, self.sim.q_obs(), self.sim.force())
+
     def step(self) -> SimTick:
         """Apply the script, advance one control period with the held command and measure."""
         action = self.script.step(self.sim.time_s, self.sim.object_supported)

@@ -1,6 +1,7 @@
-"""sim_driver_node with ``lockstep:=true`` as a process: after the first command each simulation step
-waits for the command that answers the last measurement (stamped at or after it), goes ahead with a
-warning after ``lockstep_timeout_s``, and drops commands stamped before the newest one applied."""
+"""sim_driver_node with ``lockstep:=true`` as a process: the scene is held (no physics step) until the
+first command, then each simulation step waits for the command that answers the last measurement
+(stamped at or after it), goes ahead with a warning after ``lockstep_timeout_s``, and drops commands
+stamped before the newest one applied."""
 from __future__ import annotations
 
 import time
@@ -44,6 +45,12 @@ def test_lockstep_driver_waits_for_each_answer_then_times_out_and_drops_stale_co
         recorder.wait_matched("joints")
         wait_until(lambda: pub_cmd.get_subscription_count() > 0, 60, "the driver's command subscription")
         wait_until(lambda: recorder.count("joints") > 20, 60, "joint states before the first command (free-running)")
+        # Before the first command the scene is held: the same measurement every period, the clock running.
+        _, held_q = recorder.arrays("joints")
+        _, held_f = recorder.arrays("force")
+        assert np.all(held_q == held_q[0]) and np.all(held_f == held_f[0]), "the scene moved before the first command"
+        held_stamps = [stamp_s(m) for _, m in measurements()]
+        assert np.all(np.diff(held_stamps) > 0), "the clock must run while the scene is held"
         pub_cmd.publish(array_to_joint_state(q0, spec, stamp=measurements()[-1][1].header.stamp))
         driver.wait_for_log("first joint command")
 

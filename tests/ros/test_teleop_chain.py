@@ -1,4 +1,4 @@
-"""Teleoperation end to end over Fast DDS, on its own domains, on simulation time.
+"""Teleoperation end to end over Fast DDS, on its own domains, on simulation time, in lockstep.
 
 Three processes: sim_driver, the human side (graph_runner --human-bag --no-controller) and the
 controller. The shipped human bag (bags/cylinder_human: the held-out demonstration through the
@@ -6,11 +6,20 @@ synthetic operator) drives human_bag_player -> /manus/skeleton -> glove_node -> 
 counts go as serial lines through a pseudo-terminal that fsr_node reads -> /human/fingertip_force
 -> retarget_node -> (q*, F*) -> the controller -> sim_driver (a separate process). Both ReForce and
 kinematic replay of the same retargeted reference close the hand onto the object with the operator's
-force in F*, and no command leaves the joint limits. Which controller has the lower E_F over DDS depends
-on the shared machine's timing (ReForce 0.33-0.68 N, replay 0.42-0.61 N in runs on 16 Dec, against
-0.40 N for a hand that never touches), so that ordering is asserted where it is deterministic: the same
-human bag through the same retargeting and FSR path, closed loop in process
-(tests/bags/test_translate_human.py).
+force in F*, no command leaves the joint limits, and ReForce tracks the demonstration's force better
+(lower E_F) than replay.
+
+The comparison is deterministic enough to assert because nothing in the loop depends on the machine's
+timing: the driver runs in lockstep (``lockstep:=true``: it holds the scene in its initial state until
+the first command, then each simulation step waits for the command that answers the last measurement),
+the controller is event-driven (``tick_on_force:=true``: one step per driver sample, stamped with it)
+and takes a reference that arrives after its step into that step (``revise_on_reference:=true``), and
+every node runs on the driver's /clock. The loop is then the offline closed loop's
+(tests/bags/test_translate_human.py: ReForce 0.298 N, replay 0.420 N): 0.31-0.32 N against 0.43 N here
+on 16 Dec. That ordering is fragile in the simulation itself: one command period of delay, or one
+simulation step (hence sensor-noise draw) before the episode starts, makes ReForce lose this grasp
+(E_F 0.44 N offline), which is why the run without lockstep moved with the machine's load (ReForce
+0.33-0.68 N, replay 0.42-0.61 N).
 """
 from __future__ import annotations
 
@@ -19,6 +28,7 @@ import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
 from std_srvs.srv import Trigger
 
+from reforce_core.evaluation.force_tracking import score_recording
 from reforce_core.hand import load_hand_spec
 from reforce_core.sim.scene_file import load_scene
 from reforce_msgs_py.topics import DEFAULT_TOPICS
@@ -29,6 +39,9 @@ DOMAINS = {"reforce": 142, "replay": 143}
 # four, with a retargeting solve per glove frame) share CI's two loaded cores, and on sim time a slower
 # clock gives every node the CPU its control period needs instead of starving the chain.
 REAL_TIME_FACTOR = 0.25
+# What makes the run independent of the machine's timing (see the module docstring).
+LOCKSTEP_DRIVER = {"lockstep": True, "lockstep_timeout_s": 5.0}
+EVENT_DRIVEN_CONTROLLER = {"tick_on_force": True, "revise_on_reference": True}
 # Each controller in its own process, as in the reference-bag closed-loop test.
 CONTROLLERS = {"reforce": ("tracker_node", {}, []),
                "replay": ("graph_runner", {}, ["--controller", "replay", "--no-driver", "--no-player"])}
@@ -43,12 +56,14 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
     probe = Probe(domain, sim_time=True)
     recorder = Recorder(probe, spec)
     module, params, args = CONTROLLERS[controller]
+    params = {**params, **EVENT_DRIVEN_CONTROLLER}
     if controller == "reforce":
         params = {**params, "checkpoint": str(checkpoint)}
     processes = []
     try:
         driver = NodeProcess("sim_driver_node", domain, log_dir, {"scene_file": str(bag), "publish_clock": True,
-                                                                  "real_time_factor": REAL_TIME_FACTOR})
+                                                                  "real_time_factor": REAL_TIME_FACTOR,
+                                                                  **LOCKSTEP_DRIVER})
         control = NodeProcess(module, domain, log_dir, {**params, "use_sim_time": True}, args=args)
         # autostart:=false reaches the player only (no other node declares it): the test starts the bag.
         human_logs = log_dir / f"human_{controller}"
@@ -70,7 +85,7 @@ def run_teleop(controller: str, checkpoint, log_dir) -> tuple[dict, dict, str]:
         codes = {p.module: p.interrupt() for p in processes}
         recording = recorder.recording()
         recording["reference_force_n"] = recorder.arrays("reference_force")[1]
-        return recording, codes, control.output()[-3000:] + teleop.output()[-3000:]
+        return recording, codes, control.output()[-3000:] + teleop.output()[-3000:] + driver.output()[-2000:]
     finally:
         for p in processes:
             p.kill()
@@ -97,3 +112,13 @@ def test_the_chain_runs_over_dds_and_commands_stay_in_limits(runs):
         assert np.ptp(command, axis=0).max() > 0.1, name
         # fsr_node read the pty: the operator's force (only fsr_node publishes it) reached F*.
         assert np.max(run["reference_force_n"]) > 0.3, f"{name}: no human force in F*\n{log_tail}"
+
+
+def test_reforce_tracks_the_operators_force_better_than_replay(runs):
+    scene = load_scene(default_human_bag())
+    e_f = {name: score_recording(run, scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
+           for name, (run, _, _) in runs.items()}
+    print(f"teleop over DDS, lockstep: E_F {e_f}")
+    assert e_f["reforce"] < e_f["replay"], (e_f, runs["reforce"][2][-3000:])
+    for name, (_, _, log_tail) in runs.items():   # lockstep held: no step went ahead without its command
+        assert "lockstep: no command" not in log_tail, f"{name}\n{log_tail}"
