@@ -21,11 +21,12 @@ per glove sample (matched by its header stamp):
 
 Both configurations the chain can take are measured by running the graph once each:
 rclpy's SingleThreadedExecutor and its EventsExecutor (``rclpy.experimental``), with the
-event-driven callback structure (retarget_node ``publish_on_keypoints``, tracker
-``tick_on_force``; their 100 Hz timers then only fill in). Per run: hop p50/p99 (ms) and p99 / raw
-p99, control deadlines missed by sim_driver, retarget_node and tracker_node (their own tick
-statistics, printed at Ctrl-C), each node's CPU use (percent of one core over the run) and resident
-memory (MiB) at the start and end. Prints figures, never passes or fails; ends with one JSON line.
+event-driven callback structure (retarget_node ``publish_on_keypoints`` (its default), tracker
+``tick_on_force`` and ``revise_on_reference``; their 100 Hz timers then only fill in). Per run: hop
+p50/p99 (ms) and p99 / raw p99, control deadlines missed (from the nodes' own tick statistics,
+printed at Ctrl-C: a sim_driver or retarget_node timer period that passed without its tick, a driver
+sample the tracker never stepped on; and, stricter, every tick more than half a period late), each
+node's CPU use (percent of one core over the run) and resident memory (MiB) at the start and end. Prints figures, never passes or fails; ends with one JSON line.
 Each run's arrivals (time s, stamp ns per topic) are kept in the logs folder as ``EXECUTOR_arrivals.npz``.
 """
 from __future__ import annotations
@@ -310,8 +311,9 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     np.savez(work / f"{executor}_arrivals.npz", **{f"{k}_{part}": v[i] for k, v in snap.items()
                                                    for i, part in enumerate(("t_s", "stamp_ns"))})
     ticks = {name: tick_stats(logs[name]) for name in ("sim_driver", "retarget", "tracker")}
-    missed = sum(t["missed_deadlines"] for t in ticks.values() if t)
-    deadlines = sum(t["missed_deadlines"] + t["ticks"] for t in ticks.values() if t)
+    missed, deadlines = control_deadlines(ticks)
+    late = sum(t["missed_deadlines"] for t in ticks.values() if t)
+    late_of = sum(t["missed_deadlines"] + t["ticks"] for t in ticks.values() if t)
     hops = latencies(snap)
     raw_p99 = hops["raw_hop"]["p99_ms"]
     ratios = {f"{k}_p99_ratio_to_raw_hop": hops[k]["p99_ms"] / raw_p99 for k in ("glove", "retarget", "tracker")}
@@ -319,9 +321,27 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
             "glove_to_command_p99_ratio_to_raw_hop": hops["glove_to_command"]["p99_ms"] / raw_p99,
             "missed_deadlines": missed, "deadlines": deadlines,
             "missed_deadline_fraction": missed / deadlines if deadlines else float("nan"),
+            "late_ticks": late, "late_tick_fraction": late / late_of if late_of else float("nan"),
             "deadlines_per_node": ticks, "cpu_percent_of_one_core": cpu,
             "rss_mib_start": memory_start, "rss_mib_end": memory_end, "exit_codes": codes,
             "messages": {k: int(v[0].size) for k, v in snap.items()}}
+
+
+def control_deadlines(ticks: dict) -> tuple[int, int]:
+    """(missed, all) control deadlines of the run: a timer's period that passed without its tick
+    (``periods_without_tick``: sim_driver, retarget_node), and for the event-driven tracker a driver
+    sample it never stepped on (``unanswered_driver_samples``; its timer-mode ticks otherwise)."""
+    missed = total = 0
+    for name, t in ticks.items():
+        if not t:
+            continue
+        if "unanswered_driver_samples" in t:
+            missed += t["unanswered_driver_samples"]
+            total += t["ticks"] + t["unanswered_driver_samples"]
+        elif "periods_without_tick" in t:
+            missed += t["periods_without_tick"]
+            total += t["ticks"] + t["periods_without_tick"]
+    return missed, total
 
 
 def print_run(r: dict) -> None:
@@ -331,7 +351,8 @@ def print_run(r: dict) -> None:
         ratio = h[k]["p99_ms"] / h["raw_hop"]["p99_ms"]
         print(f"  {k:<20s} {h[k]['p50_ms']:8.3f} {h[k]['p99_ms']:8.3f} {ratio:8.2f}   (n {h[k]['n']})")
     print(f"  missed deadlines {r['missed_deadlines']} of {r['deadlines']} "
-          f"({100 * r['missed_deadline_fraction']:.3f} %)")
+          f"({100 * r['missed_deadline_fraction']:.3f} %; periods without a tick, driver samples not answered); "
+          f"ticks over half a period late {r['late_ticks']} ({100 * r['late_tick_fraction']:.3f} %)")
     print("  CPU % of one core / RSS MiB start -> end: " + ", ".join(
         f"{n} {r['cpu_percent_of_one_core'][n]:.0f}% {r['rss_mib_start'][n]:.0f}->{r['rss_mib_end'][n]:.0f}"
         for n in r["cpu_percent_of_one_core"]), flush=True)

@@ -8,4 +8,6 @@ admittance:
     staleness_timeout_s: 0.25
     max_step_rad: 0.088
     cap_backoff_rad: 0.01             # rad per tick of flexion back-off above the cap
-    tick_on_force: false              # true: also step on each force message (least latency)
+    tick_on_force: false              # true: event-driven, one step per driver sample (joint states + forces),
+                                      #   command stamped with the sample's stamp (teleoperation: see docs/teleoperation.md)
+    revise_on_reference: false        # true: a reference arriving after this period's step redoes that step with it

@@ -14,3 +14,6 @@ sim_driver:
     publish_force: true               # false = a dead tactile sensor (tests the tracker's hold)
     sensor_seed: -1                   # force sensor noise seed; negative = the scene's
     real_time_factor: 1.0             # simulated s per wall s; < 1 slows the sim (a loaded machine on sim time)
+    lockstep: false                   # true: hold the scene until the first command, then each step waits for the
+                                      #   command answering the last measurement (reproducible runs)
+    lockstep_timeout_s: 1.0           # s (wall): longest lockstep wait before stepping anyway, with a warning

@@ -13,11 +13,19 @@ from typing import Callable, Iterable, Sequence
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from reforce_core.hand.spec import DEFAULT_HAND, HandSpec, load_hand_spec
 from reforce_msgs_py.drops import DropCounter
 from reforce_msgs_py.errors import MessageRejected
+
+EXECUTORS = {"single": SingleThreadedExecutor, "events": EventsExecutor}
+"""The executors a node process can spin on (``--executor NAME`` before ``--ros-args``)."""
+CHAIN_EXECUTOR = "events"
+"""The teleoperation chain's nodes (glove, fsr, retarget, controller, sim_driver) spin on rclpy's EventsExecutor:
+measured by bench/teleop_latency.py (both executors, one run each), it halves their CPU use and cuts every
+hop's p99 several-fold against the SingleThreadedExecutor on the same graph."""
 
 DROP_WARN_PERIOD_S = 5.0
 """At most one warning per drop reason and topic in this many seconds."""
@@ -144,10 +152,26 @@ def _stop_on_signal(signum, frame) -> None:
         raise KeyboardInterrupt
 
 
+def executor_choice(args: Sequence[str], default: str = "single") -> Callable:
+    """The executor class named by ``--executor NAME`` among the non-ROS ``args`` (else ``default``)."""
+    user = list(args[:list(args).index("--ros-args")] if "--ros-args" in args else args)
+    name = default
+    if "--executor" in user:
+        at = user.index("--executor")
+        name = user[at + 1] if at + 1 < len(user) else ""
+    if name not in EXECUTORS:
+        print(f"error: --executor must be one of {', '.join(EXECUTORS)}, got {name!r}", file=sys.stderr)
+        raise SystemExit(2)
+    return EXECUTORS[name]
+
+
 def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None = None,
               executor_factory: Callable = SingleThreadedExecutor,
               should_stop: Callable[[], bool] | None = None, spin_period_s: float = 0.1) -> int:
     """Init rclpy, build the nodes, spin them on one executor until Ctrl-C (or ``should_stop()``), clean up.
+
+    A node's console script passes ``executor_choice(args, default)`` as ``executor_factory``, so
+    ``--executor single|events`` (before ``--ros-args``) picks the executor of that process.
 
     SIGINT / SIGTERM and an external ``rclpy.shutdown`` end the spin without a
     traceback; nodes are destroyed and the context shut down. Returns the exit
@@ -222,21 +246,31 @@ def main_guard(main: Callable[[], int]) -> Callable[[], int]:
 
 
 class TickStats:
-    """Timing of a periodic callback: a control deadline is missed when a period passes without a tick.
+    """Timing of a periodic callback: control periods that passed without a tick.
 
-    ``tick(t)`` with a monotonic time in s at the start of each callback. An
-    interval longer than 1.5 periods counts round(interval / period) − 1
-    missed deadlines.
+    ``tick(t, next_due_in_s)`` with a monotonic time in s at the start of each callback and, for a
+    timer's callback, ``timer.time_until_next_call()`` in s. Two counts:
+
+    - ``periods_without_tick`` (timer callbacks; None otherwise): the definition, exactly. rcl keeps
+      a timer on its absolute schedule (a late call does not shift the next ones; a call more than a
+      period late skips the calls it missed), so the due times passed between two callbacks are
+      known, and every one beyond the first got no tick of its own. A tick up to a period late still
+      made its period.
+    - ``missed_deadlines``: the older, stricter approximation from intervals alone: an interval
+      longer than 1.5 periods counts round(interval / period) - 1, so one tick more than half a
+      period late counts once.
     """
 
     def __init__(self, period_s: float):
         self.period_s = float(period_s)
         self.ticks = 0
         self.missed = 0
+        self.periods_without_tick: int | None = None
         self.max_interval_s = 0.0
         self._last: float | None = None
+        self._next_due: float | None = None
 
-    def tick(self, t_s: float) -> None:
+    def tick(self, t_s: float, next_due_in_s: float | None = None) -> None:
         self.ticks += 1
         if self._last is not None:
             interval = t_s - self._last
@@ -244,9 +278,31 @@ class TickStats:
             if interval > 1.5 * self.period_s:
                 self.missed += int(round(interval / self.period_s)) - 1
         self._last = t_s
+        if next_due_in_s is not None:
+            due = t_s + float(next_due_in_s)
+            if self._next_due is None:
+                self.periods_without_tick = 0
+            else:
+                self.periods_without_tick += max(0, int(round((due - self._next_due) / self.period_s)) - 1)
+            self._next_due = due
 
     def summary(self) -> dict:
         deadlines = self.ticks + self.missed
-        return {"period_s": self.period_s, "ticks": self.ticks, "missed_deadlines": self.missed,
-                "missed_deadline_fraction": self.missed / deadlines if deadlines else 0.0,
-                "max_interval_s": self.max_interval_s}
+        out = {"period_s": self.period_s, "ticks": self.ticks, "missed_deadlines": self.missed,
+               "missed_deadline_fraction": self.missed / deadlines if deadlines else 0.0,
+               "max_interval_s": self.max_interval_s}
+        if self.periods_without_tick is not None:
+            periods = self.ticks + self.periods_without_tick
+            out.update(periods_without_tick=self.periods_without_tick,
+                       periods_without_tick_fraction=self.periods_without_tick / periods if periods else 0.0)
+        return out
+
+
+def timer_due_in_s(timer) -> float | None:
+    """Seconds until ``timer``'s next call (rcl's schedule, wall clock); None when it is cancelled or runs on
+    simulation time (/clock), whose seconds are not the monotonic ones ``TickStats`` counts in."""
+    clock = timer.clock
+    if getattr(clock, "ros_time_is_active", False):
+        return None
+    remaining = timer.time_until_next_call()
+    return None if remaining is None else remaining * 1e-9

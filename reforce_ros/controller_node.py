@@ -29,6 +29,7 @@ period, and the command the driver applies next carries the newest reference.
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 from rclpy.node import Node
@@ -41,17 +42,20 @@ from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array
 from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (
+    CHAIN_EXECUTOR,
     InputGate,
     TickStats,
     declare,
     declare_hand,
     drop_summary,
+    executor_choice,
     force_caps,
     main_guard,
     now_s,
     report_logger,
     resolved,
     run_nodes,
+    timer_due_in_s,
 )
 
 NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
@@ -110,6 +114,8 @@ class ControllerNode(Node):
         self._joint_stamp = None                 # header stamp of the newest joint states
         self._command_stamp = None               # stamp of the last command (a revision keeps it)
         self.revisions = 0
+        self.unanswered_samples = 0              # tick_on_force: driver samples superseded before a step
+        self._sample_pending = False
         self.stats = TickStats(1.0 / float(rate_hz))
         self.timer = self.create_timer(1.0 / float(rate_hz), self._tick)
         cap = self.loop.config.force_cap_n
@@ -148,6 +154,8 @@ class ControllerNode(Node):
         self.loop.update(which, value, now_s(self))
         if which == "joint_states":
             self._joint_stamp = msg.header.stamp
+            self.unanswered_samples += int(self.tick_on_force and self._sample_pending)
+            self._sample_pending = True
         self._new_since_step.add(which)
         if self.tick_on_force and self.DRIVER_SAMPLE <= self._new_since_step:
             self._step(self._joint_stamp)
@@ -158,7 +166,7 @@ class ControllerNode(Node):
     def _tick(self) -> None:
         if self.tick_on_force and now_s(self) - self._last_step_node_s < 1.5 * self.stats.period_s:
             return
-        self._step(None)
+        self._step(None, timer_due_in_s(self.timer))
 
     def _revise(self) -> None:
         try:
@@ -175,9 +183,12 @@ class ControllerNode(Node):
         if self._step_errors == 1 or self._step_errors % 500 == 0:
             self.get_logger().error(f"{self.controller_name} step failed ({self._step_errors} so far): {err}")
 
-    def _step(self, sample_stamp) -> None:
-        """One control step; the command is stamped ``sample_stamp`` (the driver sample it answers) or now."""
-        self.stats.tick(time.monotonic())
+    def _step(self, sample_stamp, next_due_in_s: float | None = None) -> None:
+        """One control step; the command is stamped ``sample_stamp`` (the driver sample it answers) or now.
+        ``next_due_in_s``: the timer's, on a timer step (for the deadline statistics)."""
+        self.stats.tick(time.monotonic(), None if self.tick_on_force else next_due_in_s)
+        if sample_stamp is not None:
+            self._sample_pending = False
         now = now_s(self)
         self._last_step_node_s = now
         # A timer step (no driver sample came) leaves a half-arrived sample pending, so the next
@@ -213,6 +224,7 @@ class ControllerNode(Node):
         log = report_logger(self)
         report = {"node": self.get_name(), "controller": self.controller_name, "commands": self.published,
                   "revisions": self.revisions,
+                  **({"unanswered_driver_samples": self.unanswered_samples} if self.tick_on_force else {}),
                   **self.stats.summary(), "drops": {g.topic: g.drops.counts for g in self.gates.values()}}
         log.info(f"inputs: {drop_summary(self.gates.values())}")
         log.info(f"tick stats: {json.dumps(report)}")
@@ -227,7 +239,8 @@ def controller_main(controller: str):
 
     @main_guard
     def main(args: list[str] | None = None) -> int:
-        return run_nodes(lambda: [ControllerNode(controller)], args)
+        return run_nodes(lambda: [ControllerNode(controller)], args,
+                     executor_factory=executor_choice(sys.argv if args is None else args, CHAIN_EXECUTOR))
 
     main.__doc__ = f"Run the {controller} controller node until Ctrl-C."
     return main

@@ -26,6 +26,7 @@ reconnect_max_s); the node never exits for it.
 """
 from __future__ import annotations
 
+import sys
 import threading
 
 import numpy as np
@@ -44,9 +45,11 @@ from reforce_msgs_py.human import fsr_counts_to_msg, saturation_flags_to_msg
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (
+    CHAIN_EXECUTOR,
     DROP_WARN_PERIOD_S,
     declare,
     declare_hand,
+    executor_choice,
     main_guard,
     report_logger,
     run_nodes,
@@ -214,7 +217,8 @@ class FsrNode(Node):
 @main_guard
 def main(args: list[str] | None = None) -> int:
     """Run the FSR node (``fsr_node --ros-args -p port:=/dev/ttyACM0 -p calibration_file:=CALIB.yaml``)."""
-    return run_nodes(lambda: [FsrNode()], args)
+    return run_nodes(lambda: [FsrNode()], args,
+                     executor_factory=executor_choice(sys.argv if args is None else args, CHAIN_EXECUTOR))
 
 
 if __name__ == "__main__":

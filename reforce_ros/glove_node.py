@@ -16,6 +16,8 @@ The conversion is ``reforce_core.human.glove_skeleton.glove_sample_to_hand``.
 """
 from __future__ import annotations
 
+import sys
+
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -33,7 +35,17 @@ from reforce_msgs_py.errors import MessageRejected
 from reforce_msgs_py.human import keypoints_to_pose_array, pose_array_to_skeleton, wrist_to_pose_stamped
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
-from reforce_ros.common import InputGate, declare, declare_hand, drop_summary, main_guard, report_logger, run_nodes
+from reforce_ros.common import (
+    CHAIN_EXECUTOR,
+    InputGate,
+    declare,
+    declare_hand,
+    drop_summary,
+    executor_choice,
+    main_guard,
+    report_logger,
+    run_nodes,
+)
 
 NODE_NAME = "glove_node"
 
@@ -121,7 +133,8 @@ class GloveNode(Node):
 @main_guard
 def main(args: list[str] | None = None) -> int:
     """Run the glove node (``glove_node --ros-args --params-file config/glove.yaml``)."""
-    return run_nodes(lambda: [GloveNode()], args)
+    return run_nodes(lambda: [GloveNode()], args,
+                     executor_factory=executor_choice(sys.argv if args is None else args, CHAIN_EXECUTOR))
 
 
 if __name__ == "__main__":

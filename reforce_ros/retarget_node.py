@@ -23,6 +23,7 @@ bad forces are dropped, counted and warned about (throttled). The logic is
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -38,16 +39,19 @@ from reforce_msgs_py.human import pose_array_to_keypoints
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (
+    CHAIN_EXECUTOR,
     InputGate,
     TickStats,
     declare,
     declare_hand,
     drop_summary,
+    executor_choice,
     main_guard,
     now_s,
     report_logger,
     resolved,
     run_nodes,
+    timer_due_in_s,
 )
 
 NODE_NAME = "retarget"
@@ -132,7 +136,7 @@ class RetargetNode(Node):
 
     def _tick(self) -> None:
         """The control-rate clock: a period without a frame's reference gets the resampled one now."""
-        self.stats.tick(time.monotonic())
+        self.stats.tick(time.monotonic(), timer_due_in_s(self.timer))
         if self._published_this_period:
             self._published_this_period = False
             return
@@ -164,7 +168,8 @@ class RetargetNode(Node):
 @main_guard
 def main(args: list[str] | None = None) -> int:
     """Run retarget_node (``retarget_node --ros-args --params-file config/retarget_node.yaml``)."""
-    return run_nodes(lambda: [RetargetNode()], args)
+    return run_nodes(lambda: [RetargetNode()], args,
+                     executor_factory=executor_choice(sys.argv if args is None else args, CHAIN_EXECUTOR))
 
 
 if __name__ == "__main__":

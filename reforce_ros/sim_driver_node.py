@@ -37,6 +37,7 @@ by ``reforce_msgs_py.validation.pose_stamped_to_arrays``.
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -61,14 +62,17 @@ from reforce_msgs_py.conversions import (
 from reforce_msgs_py.qos import clock_publisher_qos, command_subscription_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (
+    CHAIN_EXECUTOR,
     InputGate,
     TickStats,
     declare,
     declare_hand,
+    executor_choice,
     main_guard,
     report_logger,
     resolved,
     run_nodes,
+    timer_due_in_s,
 )
 
 NODE_NAME = "sim_driver"
@@ -191,7 +195,7 @@ class SimDriverNode(Node):
     # ------------------------------------------------------------------ tick
     def _tick(self) -> None:
         now = time.monotonic()
-        self.stats.tick(now)
+        self.stats.tick(now, timer_due_in_s(self.timer))
         if self.lockstep and self.hand.script.first_command_s is not None and not self._answered:
             if self._waiting_since is None:
                 self._waiting_since = now
@@ -242,7 +246,8 @@ class SimDriverNode(Node):
 @main_guard
 def main(args: list[str] | None = None) -> int:
     """Run the simulation driver (``sim_driver_node --ros-args -p scene_file:=bags/NAME``)."""
-    return run_nodes(lambda: [SimDriverNode()], args)
+    return run_nodes(lambda: [SimDriverNode()], args,
+                     executor_factory=executor_choice(sys.argv if args is None else args, CHAIN_EXECUTOR))
 
 
 if __name__ == "__main__":
