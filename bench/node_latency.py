@@ -5,8 +5,8 @@
 
 1. Raw hop: this process sends a Float32MultiArray (5 forces) to an echo process that answers
    with a 12-joint JointState (pure rclpy, no ReForce code); round trip p50 / p99 (ms).
-2. Tracker: the same round trip through tracker_node (force message in, the joint command it
-   causes out), with every other input fresh. Event-driven (``tick_on_force:=true``): the
+2. Tracker: the same round trip through tracker_node (a driver sample in: joint states, then the
+   force message; the joint command it causes out), with every other input fresh. Event-driven (``tick_on_force:=true``): the
    command comes from the force message itself; ``p99_ratio_to_raw_hop`` = tracker p99 / raw
    p99 (goal <= 2). The default timer mode is also measured: it adds up to one control
    period (10 ms) of waiting for the next tick, reported as ``timer_mode_*``.
@@ -99,10 +99,14 @@ class PingPong:
         node.create_subscription(JointState, reply_topic, lambda m: self.reply.set(),
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.inputs = []
+        self.joint_states = None
         if inputs:  # the tracker's other inputs, kept fresh at 100 Hz
             mid = 0.5 * (spec.lower + spec.upper)
             pubs = [(node.create_publisher(JointState, t, sensor_qos()), array_to_joint_state(mid, spec))
                     for t in (DEFAULT_TOPICS.xhand_joint_states, DEFAULT_TOPICS.reference_joint_states)]
+            # Each ping is a driver sample: its joint states go just before its forces (an event-driven
+            # tracker steps once both of a sample have arrived).
+            self.joint_states = pubs[0]
             pubs.append((node.create_publisher(Float32MultiArray, DEFAULT_TOPICS.reference_fingertip_force,
                                                sensor_qos()), force_array_to_msg(np.full(spec.n_fingers, 0.3), spec)))
             self._fresh = node.create_timer(0.01, lambda: [p.publish(m) for p, m in pubs])
@@ -119,6 +123,8 @@ class PingPong:
             self.reply.clear()
             msg = self.force_msg(np.full(self.spec.n_fingers, 0.1 + 0.001 * (k % 100)), self.spec)
             t0 = time.perf_counter()
+            if self.joint_states is not None:
+                self.joint_states[0].publish(self.joint_states[1])
             self.pub.publish(msg)
             if self.reply.wait(timeout_s):
                 if k >= warmup:
