@@ -103,13 +103,17 @@ class ReForceController(Controller):
             return self.tracker.q_cmd
         return q_cmd
 
-    def get_state(self) -> np.ndarray | None:
-        """The accumulated command [J] (rad): the tracker's only per-step state (the guard keeps none)."""
-        return self.tracker.q_cmd
+    def get_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(accumulated command [J] rad, the envelope's residual [1, J] rad or None): what a step changes
+        (the force guard keeps no state). Copies."""
+        return self.tracker.q_cmd, None if self._envelope is None else self._envelope.get_residual()
 
-    def set_state(self, state: np.ndarray | None) -> None:
-        if state is not None:
-            self.tracker.set_command(state)
+    def set_state(self, state: tuple[np.ndarray | None, np.ndarray | None]) -> None:
+        command, residual = state
+        if command is not None:
+            self.tracker.set_command(command)
+        if self._envelope is not None and residual is not None:
+            self._envelope.set_residual(residual)
 
     def reset_batch(self, q_initial: np.ndarray) -> None:
         q_initial = np.asarray(q_initial, dtype=float)

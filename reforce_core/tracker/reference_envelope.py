@@ -110,6 +110,14 @@ class ReferenceEnvelope:
         """Start ``batch`` episodes with a zero residual (the command starts on the reference)."""
         self._residual = np.zeros((int(batch), self.spec.n_joints))
 
+    def get_residual(self) -> np.ndarray | None:
+        """The previous residual per row [B, J] (rad), a copy (None before ``reset``)."""
+        return None if self._residual is None else self._residual.copy()
+
+    def set_residual(self, residual: np.ndarray) -> None:
+        """Restore a residual from ``get_residual`` (the live loop's revise redoes a step from it)."""
+        self._residual = np.array(residual, dtype=np.float64)
+
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None) -> np.ndarray:
         """The enveloped command [B', J] (rad, within the joint limits) for the policy's command ``q_cmd``
