@@ -13,6 +13,7 @@ epoch time, as a live recording has), never 1970.
 """
 from __future__ import annotations
 
+import shutil
 import time
 from array import array
 from dataclasses import dataclass
@@ -392,6 +393,43 @@ def _rejected(path: Path, topic: str, index: int, ns: int, err: MessageRejected)
     return BagError(f"bag {path}: message {index} on {topic} at {ns} ns rejected: {err}", reason=err.reason)
 
 
+def _check_reference_topics(path: Path, joint_topic: str, force_topic: str) -> None:
+    found = bag_topics(path)
+    for topic, msgtype in ((joint_topic, JOINT_STATE_TYPE), (force_topic, FORCE_ARRAY_TYPE)):
+        if topic not in found:
+            raise BagError(f"bag {path} lacks topic {topic}; it has: {', '.join(sorted(found)) or 'none'}")
+        if found[topic] != msgtype:
+            raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
+
+
+class _ReferenceParser:
+    """Reference messages (raw CDR) -> q [J] rad or F [F] N, through the fast CDR readers once their layout is learnt."""
+
+    def __init__(self, path: Path, spec: HandSpec, joint_topic: str):
+        self.path, self.joint_topic = path, joint_topic
+        self.joints_fast, self.forces_fast = JointStateReader(spec), ForceArrayReader(spec)
+        self.spec = spec
+
+    def parse(self, item: BagMessage, index: int) -> tuple[bool, np.ndarray]:
+        """(is a joint state, its value); ``index``: the message's place on its topic (for the error)."""
+        is_joint = item.topic == self.joint_topic
+        fast = self.joints_fast if is_joint else self.forces_fast
+        parsed = fast.parse(item.msg)   # the CDR bytes: their name list / layout validated before
+        if parsed is not None:
+            return is_joint, parsed[1] if is_joint else parsed
+        try:
+            msg = TYPESTORE.deserialize_cdr(item.msg, item.msgtype)
+        except Exception as err:   # CDR that does not decode
+            raise BagError(f"cannot read bag {self.path}: {item.topic} message at {item.timestamp_ns} ns does not "
+                           f"decode: {type(err).__name__}: {err}") from err
+        try:
+            value = joint_state_to_array(msg, self.spec) if is_joint else force_msg_to_array(msg, self.spec)
+        except MessageRejected as err:
+            raise _rejected(self.path, item.topic, index, item.timestamp_ns, err) from err
+        fast.learn(item.msg, msg)
+        return is_joint, value
+
+
 def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) -> ReferenceTrack:
     """Read the reference track written by ``write_reference_bag`` (or recorded live).
 
@@ -401,37 +439,16 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
     force message are left out. Raises ``BagError`` (with ``reason`` set for a
     rejected message) for a missing path, a corrupt bag, a missing topic or
     wrong message type, an empty topic, wrong sizes or unknown joint names.
+    ``iter_reference_samples`` gives the same samples one by one.
     """
     path = Path(path)
     joint_topic, force_topic = topics.reference_joint_states, topics.reference_fingertip_force
-    found = bag_topics(path)
-    for topic, msgtype in ((joint_topic, JOINT_STATE_TYPE), (force_topic, FORCE_ARRAY_TYPE)):
-        if topic not in found:
-            raise BagError(f"bag {path} lacks topic {topic}; it has: {', '.join(sorted(found)) or 'none'}")
-        if found[topic] != msgtype:
-            raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
-
+    _check_reference_topics(path, joint_topic, force_topic)
     q_times, f_times = array("q"), array("q")
     q_rows, f_rows = _GrowingRows(spec.n_joints), _GrowingRows(spec.n_fingers)
-    joints_fast, forces_fast = JointStateReader(spec), ForceArrayReader(spec)
+    parser = _ReferenceParser(path, spec, joint_topic)
     for item in iter_bag_messages(path, (joint_topic, force_topic), raw=True):
-        is_joint = item.topic == joint_topic
-        fast = joints_fast if is_joint else forces_fast
-        parsed = fast.parse(item.msg)   # the CDR bytes: their name list / layout validated before
-        if parsed is None:
-            try:
-                msg = TYPESTORE.deserialize_cdr(item.msg, item.msgtype)
-            except Exception as err:   # CDR that does not decode
-                raise BagError(f"cannot read bag {path}: {item.topic} message at {item.timestamp_ns} ns does not "
-                               f"decode: {type(err).__name__}: {err}") from err
-            try:
-                value = joint_state_to_array(msg, spec) if is_joint else force_msg_to_array(msg, spec)
-            except MessageRejected as err:
-                index = len(q_rows) if is_joint else len(f_rows)
-                raise _rejected(path, item.topic, index, item.timestamp_ns, err) from err
-            fast.learn(item.msg, msg)
-        else:
-            value = parsed[1] if is_joint else parsed
+        is_joint, value = parser.parse(item, len(q_rows) if item.topic == joint_topic else len(f_rows))
         (q_rows if is_joint else f_rows).append(value)
         (q_times if is_joint else f_times).append(item.timestamp_ns)
     for topic, rows in ((joint_topic, q_rows), (force_topic, f_rows)):
@@ -451,6 +468,50 @@ def read_reference_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS)
     start_ns = int(min(q_ns[0], f_ns[0]))
     return ReferenceTrack(times_s=(q_ns[keep] - start_ns) / NS_PER_S, q_ref=q[keep], force_ref=f[held[keep]],
                           start_ns=start_ns)
+
+
+def iter_reference_samples(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) \
+        -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """``read_reference_bag``'s samples one at a time, reading the bag as they are asked for (memory: one
+    message, not the bag): (log time ns since the epoch, q* [J] rad, F* [F] N, the latest force at or
+    before that time). The bag's messages must come in time order (rosbags reads both storages so);
+    the same errors as ``read_reference_bag``, plus one for a message out of time order."""
+    path = Path(path)
+    joint_topic, force_topic = topics.reference_joint_states, topics.reference_fingertip_force
+    _check_reference_topics(path, joint_topic, force_topic)
+    parser = _ReferenceParser(path, spec, joint_topic)
+    counts = {joint_topic: 0, force_topic: 0}
+    force: np.ndarray | None = None
+    pending: list[np.ndarray] = []   # joint states at time pending_ns (a force at the same time counts before them)
+    pending_ns = None
+    kept = 0
+    for item in iter_bag_messages(path, (joint_topic, force_topic), raw=True):
+        ns = item.timestamp_ns
+        if pending_ns is not None and ns < pending_ns:
+            raise BagError(f"bag {path}: {item.topic} message at {ns} ns comes after one at {pending_ns} ns "
+                           f"(not in time order)")
+        if pending and ns > pending_ns:
+            if force is not None:
+                for q in pending:
+                    kept += 1
+                    yield pending_ns, q, force
+            pending = []
+        pending_ns = ns
+        is_joint, value = parser.parse(item, counts[item.topic])
+        counts[item.topic] += 1
+        if is_joint:
+            pending.append(value)
+        else:
+            force = value
+    if force is not None:
+        for q in pending:
+            kept += 1
+            yield pending_ns, q, force
+    for topic, count in counts.items():
+        if not count:
+            raise BagError(f"bag {path} has no messages on {topic}")
+    if not kept:
+        raise BagError(f"bag {path}: every joint state on {joint_topic} precedes the first force on {force_topic}")
 
 
 # ------------------------------------------------------- robot bags (q, F, q_cmd, reference)
@@ -474,50 +535,111 @@ def write_robot_bag(path, times_s, q_obs, q_cmd, force, spec: HandSpec, *, q_ref
     joints ``q_obs`` [T, J] rad (JointState stamped t_k), forces ``force`` [T, F] N and, when given, the
     reference ``q_ref`` / ``force_ref``; the command ``q_cmd`` [T, J] rad ``command_delay_s`` later
     (the controller's answer to that reading, stamped with its own time). Header stamps equal log times.
+    ``RobotBagWriter`` writes the same bag chunk by chunk.
     """
     path = Path(path)
-    times = np.asarray(times_s, dtype=np.float64)
-    if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
-        raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
-    start_ns = default_start_ns() if start_ns is None else int(start_ns)
-    if start_ns < 0:
-        raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {start_ns}")
-    stamps = start_ns + seconds_to_ns(times)
-    delay_ns = int(round(command_delay_s * NS_PER_S))
-    if np.any(np.diff(stamps) <= delay_ns) or delay_ns < 0:
-        raise ValueError("times_s must increase by more than command_delay_s at every step")
-    arrays = {"q_obs": q_obs, "q_cmd": q_cmd, "force": force, "q_ref": q_ref, "force_ref": force_ref}
-    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if v is not None}
-    for label, arr in arrays.items():
-        if arr.ndim != 2 or arr.shape[0] != len(times):
-            raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
-    for role, arr in arrays.items():   # the contract's checks, on whole arrays at once
-        width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
-        if arr.shape[1] != width:
-            raise MessageRejected(WRONG_SIZE, f"{role} has {arr.shape[1]} columns, hand {spec.name} needs {width}")
-        with np.errstate(over="ignore"):
-            finite = np.isfinite(arr if width == spec.n_joints else arr.astype(np.float32))
-        if not finite.all():
-            row = int(np.flatnonzero(~finite.all(axis=1))[0])
-            raise MessageRejected(NON_FINITE, f"{role}[{row}] is not finite")
-    names = {role: getattr(topics, ROBOT_ROLES[role][0]) for role in arrays}
-    writers = {}
-    for role in arrays:
-        if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
-            template = joint_state_message(arrays[role][0], spec, int(stamps[0]))
-            writers[role] = JointStateWriter(TYPESTORE.serialize_cdr(template, JOINT_STATE_TYPE)).serialize
-        else:
-            template = force_message(arrays[role][0], spec)
-            force_writer = ForceArrayWriter(TYPESTORE.serialize_cdr(template, FORCE_ARRAY_TYPE)).serialize
-            writers[role] = lambda ns, f, w=force_writer: w(f)
-    order = [role for role in ("q_obs", "force", "q_ref", "force_ref") if role in arrays]
-    with BagRecorder(path, {names[role]: ROBOT_ROLES[role][1] for role in arrays}, storage=storage) as bag:
-        for k, ns in enumerate(stamps.tolist()):
-            for role in order:
-                bag.write_raw(names[role], ns, writers[role](ns, arrays[role][k]))
-            command_ns = ns + delay_ns
-            bag.write_raw(names["q_cmd"], command_ns, writers["q_cmd"](command_ns, arrays["q_cmd"][k]))
+    roles = [role for role, arr in (("q_ref", q_ref), ("force_ref", force_ref)) if arr is not None]
+    writer = RobotBagWriter(path, spec, reference_roles=roles, storage=storage, topics=topics, start_ns=start_ns,
+                            command_delay_s=command_delay_s)
+    try:
+        writer.write(times_s, q_obs, q_cmd, force, q_ref=q_ref, force_ref=force_ref)
+    except BaseException:
+        writer.close()
+        shutil.rmtree(path, ignore_errors=True)   # checked before writing: the bag is empty, nothing is lost
+        raise
+    writer.close()
     return path
+
+
+class RobotBagWriter:
+    """A robot bag (``write_robot_bag``'s layout) written chunk by chunk: memory is one chunk, not the run.
+
+    ``reference_roles``: which of "q_ref", "force_ref" every chunk carries. ``write`` takes each chunk's
+    times (s since ``start_ns``, increasing across chunks by more than ``command_delay_s``) and arrays;
+    the bag is finished on ``close`` (or leaving the ``with`` block). Refuses an existing ``path``.
+    """
+
+    def __init__(self, path, spec: HandSpec, *, reference_roles=("q_ref", "force_ref"), storage: str = "mcap",
+                 topics: Topics = DEFAULT_TOPICS, start_ns: int | None = None, command_delay_s: float = 0.002):
+        self.path, self.spec = Path(path), spec
+        unknown = set(reference_roles) - {"q_ref", "force_ref"}
+        if unknown:
+            raise ValueError(f"reference_roles are q_ref and force_ref, got {sorted(unknown)}")
+        self.roles = ("q_obs", "q_cmd", "force", *[r for r in ("q_ref", "force_ref") if r in reference_roles])
+        self.start_ns = default_start_ns() if start_ns is None else int(start_ns)
+        if self.start_ns < 0:
+            raise ValueError(f"start_ns must be >= 0 ns since the epoch, got {self.start_ns}")
+        self.delay_ns = int(round(command_delay_s * NS_PER_S))
+        if self.delay_ns < 0:
+            raise ValueError("command_delay_s must be >= 0 s")
+        self.names = {role: getattr(topics, ROBOT_ROLES[role][0]) for role in self.roles}
+        self._order = [role for role in ("q_obs", "force", "q_ref", "force_ref") if role in self.roles]
+        self._writers: dict | None = None
+        self._last_ns: int | None = None
+        self.steps = 0
+        self._bag = BagRecorder(self.path, {self.names[role]: ROBOT_ROLES[role][1] for role in self.roles},
+                                storage=storage)
+
+    def _serializers(self, arrays: dict, first_ns: int) -> dict:
+        writers = {}
+        for role, arr in arrays.items():
+            if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE:
+                template = joint_state_message(arr[0], self.spec, first_ns)
+                writers[role] = JointStateWriter(TYPESTORE.serialize_cdr(template, JOINT_STATE_TYPE)).serialize
+            else:
+                template = force_message(arr[0], self.spec)
+                force_writer = ForceArrayWriter(TYPESTORE.serialize_cdr(template, FORCE_ARRAY_TYPE)).serialize
+                writers[role] = lambda ns, f, w=force_writer: w(f)
+        return writers
+
+    def write(self, times_s, q_obs, q_cmd, force, *, q_ref=None, force_ref=None) -> None:
+        """Write k steps: times_s [k] s since ``start_ns``; q_obs, q_cmd [k, J] rad; force [k, F] N; the
+        reference roles named at construction ([k, J] rad / [k, F] N). Checked whole before any is written."""
+        spec = self.spec
+        times = np.asarray(times_s, dtype=np.float64)
+        if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
+            raise ValueError("times_s must be a non-empty 1-D array of finite times >= 0 s")
+        stamps = self.start_ns + seconds_to_ns(times)
+        steps = stamps if self._last_ns is None else np.concatenate([[self._last_ns], stamps])
+        if np.any(np.diff(steps) <= self.delay_ns):
+            raise ValueError("times_s must increase by more than command_delay_s at every step")
+        given = {"q_obs": q_obs, "q_cmd": q_cmd, "force": force, "q_ref": q_ref, "force_ref": force_ref}
+        for role in ("q_ref", "force_ref"):
+            if (given[role] is not None) != (role in self.roles):
+                raise ValueError(f"{role} must be given exactly when it is one of the bag's reference roles")
+        arrays = {role: np.asarray(given[role], dtype=np.float64) for role in self.roles}
+        for label, arr in arrays.items():
+            if arr.ndim != 2 or arr.shape[0] != len(times):
+                raise ValueError(f"{label} must be [T, n] with T = {len(times)} samples, got shape {arr.shape}")
+        for role, arr in arrays.items():   # the contract's checks, on whole arrays at once
+            width = spec.n_joints if ROBOT_ROLES[role][1] == JOINT_STATE_TYPE else spec.n_fingers
+            if arr.shape[1] != width:
+                raise MessageRejected(WRONG_SIZE, f"{role} has {arr.shape[1]} columns, hand {spec.name} needs {width}")
+            with np.errstate(over="ignore"):
+                finite = np.isfinite(arr if width == spec.n_joints else arr.astype(np.float32))
+            if not finite.all():
+                row = int(np.flatnonzero(~finite.all(axis=1))[0])
+                raise MessageRejected(NON_FINITE, f"{role}[{self.steps + row}] is not finite")
+        if self._writers is None:
+            self._writers = self._serializers(arrays, int(stamps[0]))
+        writers, names, bag = self._writers, self.names, self._bag
+        for k, ns in enumerate(stamps.tolist()):
+            for role in self._order:
+                bag.write_raw(names[role], ns, writers[role](ns, arrays[role][k]))
+            command_ns = ns + self.delay_ns
+            bag.write_raw(names["q_cmd"], command_ns, writers["q_cmd"](command_ns, arrays["q_cmd"][k]))
+        self._last_ns = int(stamps[-1])
+        self.steps += len(times)
+
+    def close(self) -> None:
+        """Finish the bag (idempotent)."""
+        self._bag.close()
+
+    def __enter__(self) -> "RobotBagWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def read_robot_streams(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS,

@@ -12,9 +12,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
-from reforce_core.bags.align import AlignmentError, TopicStream, align_stream, control_clock, stream_report
+from reforce_core.bags.align import AlignmentError, AsOfClock, TopicStream, align_stream, control_clock, stream_report
 from reforce_core.bags.dataset import (
     ROLES,
     BagDatasetConfig,
@@ -25,13 +26,18 @@ from reforce_core.bags.dataset import (
 )
 from reforce_core.bags.human import HumanReference, human_reference
 from reforce_core.evaluation.evaluate import EvalConfig, controller_options
-from reforce_core.evaluation.translate import translate
+from reforce_core.evaluation.translate import array_chunks, translate_stream
 from reforce_core.hand.spec import HandSpec, load_hand_spec
 from reforce_core.human.fsr_calibration import FsrCalibration
 from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.retarget.config import RetargetConfig
 from reforce_core.sim.scene_file import SCENE_FILE, load_scene
-from reforce_msgs_py.bags import bag_topics, read_reference_bag, read_robot_streams, write_robot_bag
+from reforce_msgs_py.bags import (
+    RobotBagWriter,
+    bag_topics,
+    iter_reference_samples,
+    read_robot_streams,
+)
 from reforce_msgs_py.errors import BagError
 from reforce_msgs_py.human_bags import read_human_bag
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
@@ -102,6 +108,33 @@ def resample_reference(track, rate_hz: float, max_age_s: float = 0.05):
     return clock, q, f
 
 
+TRANSLATE_CHUNK_STEPS = 1000
+"""Control steps ``translate_bag`` holds at a time (10 s at 100 Hz): its memory does not grow with the bag."""
+
+
+def reference_bag_chunks(bag, spec: HandSpec, rate_hz: float, chunk_steps: int = TRANSLATE_CHUNK_STEPS,
+                         max_age_s: float = 0.05, topics: Topics = DEFAULT_TOPICS):
+    """``resample_reference(read_reference_bag(bag))`` as chunks of (clock [k] ns, q* [k, J] rad, F* [k, F] N),
+    the bag read only as far as the chunks asked for so far need (``iter_reference_samples``, ``AsOfClock``)."""
+    if int(chunk_steps) < 1:
+        raise ValueError(f"chunk_steps must be >= 1, got {chunk_steps}")
+    clock = AsOfClock(topics.reference_joint_states, rate_hz, max_age_s, where=f"bag {bag}: ")
+    ticks: list = []
+
+    def stacked(rows):
+        return (np.array([t for t, _ in rows], dtype=np.int64), np.stack([v[0] for _, v in rows]),
+                np.stack([v[1] for _, v in rows]))
+
+    for ns, q, f in iter_reference_samples(bag, spec, topics=topics):
+        ticks.extend(clock.push(ns, (q, f)))
+        while len(ticks) >= chunk_steps:
+            yield stacked(ticks[:chunk_steps])
+            del ticks[:chunk_steps]
+    ticks.extend(clock.finish())
+    for lo in range(0, len(ticks), chunk_steps):
+        yield stacked(ticks[lo:lo + chunk_steps])
+
+
 RETARGET_FILE = "retarget.yaml"
 FSR_CALIBRATION_FILE = "fsr_calibration.yaml"
 
@@ -149,13 +182,17 @@ def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
 def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | None = None,
                   admittance_gains: str | None = None, metric_force: str = "true", storage: str = "mcap",
                   retarget_config: str | None = None, fsr_calibration: str | None = None,
-                  command_delay_steps: int = 0, spec: HandSpec | None = None) -> dict:
+                  command_delay_steps: int = 0, spec: HandSpec | None = None,
+                  chunk_steps: int = TRANSLATE_CHUNK_STEPS) -> dict:
     """Translate one bag offline into a robot bag at ``out``; return its metrics (JSON-ready).
 
     The bag is a reference bag (q*, F*, e.g. ``reforce make-bag``) or a human bag (glove skeleton and
     FSR counts, e.g. ``reforce make-human-bag``), which is first turned into (q*, F*) as the live graph
     does (``reference_of_human_bag``). ``command_delay_steps``: 0 runs the evaluation's timing (as
     ``reforce eval``), 1 the ROS graph's (a command lands one control period after the reading it answers).
+    It streams: a reference bag is read, rolled out, written and scored ``chunk_steps`` control steps at
+    a time (``translate_stream``), so memory does not grow with the bag; a human bag is retargeted whole
+    first (its reference, 17 numbers a step, then streams the same way).
 
     The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
     (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
@@ -170,30 +207,41 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
     if is_human_bag(bag):
         human = reference_of_human_bag(bag, spec, scene_description.control_rate_hz, retarget_config=retarget_config,
                                        fsr_calibration=fsr_calibration)
-        clock, q_ref, f_ref = human.clock_ns, human.q_ref, human.force_ref
+        chunks = array_chunks(human.clock_ns, human.q_ref, human.force_ref, chunk_steps)
         source = {"kind": "human", "dropped_skeletons": human.dropped_skeletons, "held_ticks": human.held_ticks,
                   "retarget_config": str(retarget_config or _beside(bag, RETARGET_FILE) or "shipped"),
                   "fsr_calibration": str(fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE))}
     else:
-        track = read_reference_bag(bag, spec)
-        clock, q_ref, f_ref = resample_reference(track, scene_description.control_rate_hz)
+        chunks = reference_bag_chunks(bag, spec, scene_description.control_rate_hz, chunk_steps)
     options = controller_options(controller, EvalConfig(data=str(bag), controllers=(controller,),
                                                         checkpoint=checkpoint, admittance_gains=admittance_gains),
                                  scene_description.control_rate_hz)
-    scenario, trajectory, outcome = translate(scene_description, q_ref, f_ref, controller, spec, options,
-                                              metric_force, command_delay_steps=command_delay_steps)
-    n = trajectory.q_obs.shape[0]
     out.parent.mkdir(parents=True, exist_ok=True)
     temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    written = temporary / "bag"
+    writer: RobotBagWriter | None = None
+
+    def write_chunk(clock_ns, q_ref, f_ref, trajectory) -> None:
+        nonlocal writer
+        if writer is None:   # the robot bag starts at the reference's first tick
+            writer = RobotBagWriter(written, spec, storage=storage, start_ns=int(clock_ns[0]))
+        writer.write((clock_ns - writer.start_ns) / 1e9, trajectory.q_obs, trajectory.q_cmd, trajectory.force,
+                     q_ref=q_ref, force_ref=f_ref)
+
     try:
-        written = write_robot_bag(temporary / "bag", (clock[:n] - clock[0]) / 1e9, trajectory.q_obs,
-                                  trajectory.q_cmd, trajectory.force, spec, q_ref=q_ref[:n], force_ref=f_ref[:n],
-                                  storage=storage, start_ns=int(clock[0]))
+        try:
+            streamed = translate_stream(scene_description, chunks, controller, spec, options, metric_force,
+                                        command_delay_steps=command_delay_steps, on_chunk=write_chunk)
+        finally:
+            if writer is not None:
+                writer.close()
+        n = streamed.steps
         scene_description.write(written / SCENE_FILE)
         result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller, "source": source,
-                  "metric_force": metric_force, "command_delay_steps": int(command_delay_steps), "control_rate_hz": scene_description.control_rate_hz,
+                  "metric_force": metric_force, "command_delay_steps": int(command_delay_steps),
+                  "control_rate_hz": scene_description.control_rate_hz,
                   "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
-                  "physics_s": trajectory.physics_s, "metrics": outcome.to_dict(),
+                  "physics_s": streamed.physics_s, "metrics": streamed.outcome.to_dict(),
                   "checkpoint": options.get("checkpoint"),
                   "metric": "E_F = mean |F - F_ref| over steps and fingertips (N); F_ref: the scene's "
                             "demonstration force (force_true for metric_force 'true')"}

@@ -108,6 +108,63 @@ def control_clock(start_ns: int, end_ns: int, rate_hz: float) -> np.ndarray:
     return int(start_ns) + np.round(np.arange(n) * period).astype(np.int64)
 
 
+class AsOfClock:
+    """As-of sampling of one stream onto a control clock while its samples arrive: what ``align_stream``
+    gives on ``control_clock(first, last, rate_hz)`` (the first to the last sample's time) without holding
+    the stream. ``push`` each sample (time ns, any value) in time order; it returns the ticks it settles,
+    as (tick ns, value) pairs: every tick before the new sample takes the newest earlier one, and a tick
+    whose newest sample is older than ``max_age_s`` is an ``AlignmentError``. ``finish`` settles the rest."""
+
+    def __init__(self, topic: str, rate_hz: float, max_age_s: float, where: str = ""):
+        if rate_hz <= 0:
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        self.topic, self.where, self.max_age_s = topic, where, float(max_age_s)
+        self._period = NS_PER_S / float(rate_hz)
+        self._max_age_ns = int(round(max_age_s * NS_PER_S))
+        self._start: int | None = None
+        self._next = 0                     # index of the first tick not settled
+        self._newest: tuple[int, object] | None = None
+
+    def _tick(self, k: int) -> int:
+        return self._start + int(np.round(k * self._period))
+
+    def _settle(self, before_ns: int | None, end_ns: int | None = None) -> list:
+        settled = []
+        newest_ns, value = self._newest
+        while True:
+            tick = self._tick(self._next)
+            if (before_ns is not None and tick >= before_ns) or (end_ns is not None and not self._in_clock(end_ns)):
+                return settled
+            if tick - newest_ns > self._max_age_ns:
+                gap = f"; a gap of {(before_ns - newest_ns) / NS_PER_S:.3f} s" if before_ns is not None else ""
+                raise AlignmentError(f"{self.where}{self.topic}: no value within the maximum age {self.max_age_s:.3f} s "
+                                     f"at {(tick - self._start) / NS_PER_S:.3f} s on the control clock (newest: "
+                                     f"{(tick - newest_ns) / NS_PER_S:.3f} s old{gap})")
+            settled.append((tick, value))
+            self._next += 1
+
+    def _in_clock(self, end_ns: int) -> bool:
+        """Is tick ``self._next`` on ``control_clock(start, end_ns)``? (its count formula)."""
+        return self._next < int(np.floor((end_ns - self._start) / self._period + 1e-9)) + 1
+
+    def push(self, time_ns: int, value) -> list:
+        time_ns = int(time_ns)
+        if self._newest is not None and time_ns < self._newest[0]:
+            raise AlignmentError(f"{self.where}{self.topic}: times are not in order ({time_ns} ns after "
+                                 f"{self._newest[0]} ns)")
+        settled = [] if self._newest is None else self._settle(time_ns)
+        if self._start is None:
+            self._start = time_ns
+        self._newest = (time_ns, value)
+        return settled
+
+    def finish(self) -> list:
+        """The ticks up to and including the last sample's time."""
+        if self._newest is None:
+            return []
+        return self._settle(None, end_ns=self._newest[0])
+
+
 def stream_report(stream: TopicStream) -> dict:
     """Timing of one stream: messages, median rate (Hz), gaps (intervals > 1.5 median periods), the
     longest interval (s), the time source and what was dropped while reading."""

@@ -35,6 +35,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from reforce_core.data.hold import hold_from_displacement, hold_window
+
 CONTACT_THRESHOLD_N = 0.05
 SEVERE_MISSING_FINGERS = 3
 
@@ -106,7 +108,12 @@ def over_force_phase(force_true: np.ndarray, threshold_n: float, timeline_s: dic
     above = np.flatnonzero(np.max(np.asarray(force_true), axis=1) >= threshold_n)
     if above.size == 0 or timeline_s is None:
         return None
-    t = above[0] / float(control_rate_hz)
+    return step_phase(int(above[0]), timeline_s, control_rate_hz)
+
+
+def step_phase(step: int, timeline_s: dict, control_rate_hz: float) -> str:
+    """The phase ("onset", "hold" or "release", as ``over_force_phase``) control step ``step`` falls in."""
+    t = step / float(control_rate_hz)
     return "onset" if t < timeline_s["squeeze_end"] else "hold" if t < timeline_s["hold_end"] else "release"
 
 
@@ -174,6 +181,84 @@ def score_episode(controller: str, episode_index: int, object_family: str, pertu
         over_force_phase=over_force_phase(force_true, threshold_n, timeline_s, control_rate_hz) if over else None,
         severe_missing=severe, held=held,
         object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
+
+
+class EpisodeScoreAccumulator:
+    """``score_episode``'s metrics of one rollout gathered chunk by chunk of control steps, so that a long
+    rollout (offline translation of an hour-long bag) is scored without holding its trajectory.
+
+    It keeps a few numbers per fingertip, the first step at or over the threshold, and the object's
+    position relative to the palm at ``watch_steps`` (the steps the hold metric may read: those of the
+    episode's timeline) and at the last step seen. Forces N, positions m, rate Hz.
+    """
+
+    def __init__(self, n_fingers: int, threshold_n: float, control_rate_hz: float, watch_steps=()):
+        self.n_fingers, self.threshold_n, self.control_rate_hz = int(n_fingers), float(threshold_n), float(control_rate_hz)
+        self.watch_steps = {int(s) for s in watch_steps}
+        self.n_steps = 0
+        self._abs_error_sum = np.zeros(self.n_fingers)
+        self._max_force = -np.inf
+        self._touched = np.zeros(self.n_fingers, dtype=bool)
+        self._contacts = 0              # fingers in contact, summed over steps
+        self._first_over: int | None = None
+        self._relative: dict[int, np.ndarray] = {}
+        self._last_relative: np.ndarray | None = None
+
+    def update(self, force: np.ndarray, force_ref: np.ndarray, force_true: np.ndarray, object_pose: np.ndarray,
+               palm_pose: np.ndarray) -> None:
+        """Add the next k steps: force, force_ref (the metric's F_ref), force_true [k, F] N; poses [k, 7]."""
+        force, force_ref = np.asarray(force, dtype=float), np.asarray(force_ref, dtype=float)
+        force_true = np.asarray(force_true, dtype=float)
+        k = force.shape[0]
+        for label, arr in (("force", force), ("force_ref", force_ref), ("force_true", force_true)):
+            if arr.shape != (k, self.n_fingers):
+                raise ValueError(f"{label} must be [{k}, {self.n_fingers}], got {arr.shape}")
+        if k == 0:
+            return
+        self._abs_error_sum += np.sum(np.abs(force - force_ref), axis=0)
+        self._max_force = max(self._max_force, float(np.max(force_true)))
+        in_contact = force_true > CONTACT_THRESHOLD_N
+        self._touched |= np.any(in_contact, axis=0)
+        self._contacts += int(np.sum(in_contact))
+        if self._first_over is None:
+            above = np.flatnonzero(np.max(force_true, axis=1) >= self.threshold_n)
+            if above.size:
+                self._first_over = self.n_steps + int(above[0])
+        relative = np.asarray(object_pose)[:, :3] - np.asarray(palm_pose)[:, :3]
+        for step in self.watch_steps:
+            if self.n_steps <= step < self.n_steps + k:
+                self._relative[step] = relative[step - self.n_steps].copy()
+        self._last_relative = relative[-1].copy()
+        self.n_steps += k
+
+    def _relative_at(self, step: int) -> np.ndarray:
+        if step == self.n_steps - 1:
+            return self._last_relative
+        if step not in self._relative:
+            raise ValueError(f"the hold metric needs step {step}, which was not among the watched steps")
+        return self._relative[step]
+
+    def outcome(self, controller: str, episode_index: int, object_family: str, perturbation: str, seed: int,
+                timeline_s: dict) -> EpisodeOutcome:
+        """The ``EpisodeOutcome`` ``score_episode`` gives on the whole arrays (timeline_s: phase times, s)."""
+        if self.n_steps == 0:
+            raise ValueError("no steps were scored")
+        start, end = hold_window(timeline_s, self.control_rate_hz, self.n_steps)
+        hold = hold_from_displacement(self._relative_at(start), self._relative_at(end))
+        severe = is_severe_missing_contact(self._touched)
+        over = self._max_force >= self.threshold_n
+        held = bool(hold["held"])
+        per_finger = self._abs_error_sum / self.n_steps
+        return EpisodeOutcome(
+            controller=controller, episode_index=int(episode_index), object_family=object_family,
+            perturbation=perturbation, seed=int(seed), n_steps=self.n_steps,
+            e_f=float(self._abs_error_sum.sum() / (self.n_steps * self.n_fingers)),
+            per_finger_e_f=[float(v) for v in per_finger], max_force_n=float(self._max_force),
+            threshold_n=self.threshold_n, over_force=over, active_fingers=[bool(a) for a in self._touched],
+            active_fingers_time_avg=self._contacts / self.n_steps,
+            over_force_phase=step_phase(self._first_over, timeline_s, self.control_rate_hz) if over else None,
+            severe_missing=severe, held=held, object_slip_m=float(hold["object_slip_m"]),
+            success=held and not over and not severe)
 
 
 def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | list[str]) -> dict:

@@ -138,6 +138,84 @@ def rollout_batch(controller: Controller, scenarios: list[Scenario], spec, model
     return out
 
 
+class ScenarioStepper:
+    """One scenario's closed loop stepped a chunk of control steps at a time, in ``rollout_batch``'s order
+    and arithmetic (a batch of one), so that concatenating the chunks gives ``rollout_batch``'s trajectory.
+
+    It holds the simulation and the controller, not the trajectory: offline translation of a long bag
+    keeps a chunk in memory, not the bag. The scenario gives the world, initial joints, sensor seed,
+    hold start and control rate; the reference and palm lift come with each chunk.
+    """
+
+    def __init__(self, controller: Controller, scenario: Scenario, spec, model=None):
+        self.controller, self.spec = controller, spec
+        self.sim = HandSim(spec, scenario.obj, scenario.placement, scenario.sim_config,
+                           sensor_seed=scenario.sensor_seed, model=model)
+        self.sim.reset(scenario.q_initial)
+        self.control_rate_hz = float(scenario.control_rate_hz)
+        self.hold_start_s = float(scenario.hold_start_s)
+        self._palm_home = np.asarray(scenario.placement.palm_position_m, dtype=float)
+        self._last_palm: np.ndarray | None = None
+        self._released = False
+        self.steps = 0
+        self.failure: tuple[str, int] | None = None
+        controller.reset_batch(self.sim.q_obs()[None])
+
+    @property
+    def failed(self) -> bool:
+        return self.failure is not None
+
+    def run(self, q_ref: np.ndarray, force_ref: np.ndarray, lift_m: np.ndarray) -> Trajectory:
+        """Step the next k control steps: reference q_ref [k, J] rad, force_ref [k, F] N, palm lift [k] m.
+
+        Returns those steps' ``Trajectory`` (cut at a diverged simulation, which ends the run: ``failed``;
+        later calls return nothing)."""
+        n_joints, n_fingers = self.spec.n_joints, self.spec.n_fingers
+        k = 0 if self.failed else int(q_ref.shape[0])
+        recorded = {"q_obs": np.zeros((k, n_joints)), "q_cmd": np.zeros((k, n_joints)),
+                    "force": np.zeros((k, n_fingers)), "force_true": np.zeros((k, n_fingers)),
+                    "palm_pose": np.zeros((k, 7)), "object_pose": np.zeros((k, 7))}
+        sim, active, done = self.sim, np.ones(1, dtype=bool), k
+        for i in range(k):
+            t = self.steps
+            sim.read_into(recorded["q_obs"][i], recorded["force"][i], recorded["force_true"][i],
+                          recorded["palm_pose"][i], recorded["object_pose"][i])
+            q_cmd = self.controller.step_batch(
+                ObservationBatch(recorded["q_obs"][i][None].copy(), recorded["force"][i][None].copy(),
+                                 np.array([t / self.control_rate_hz])),
+                ReferenceBatch(np.asarray(q_ref[i], dtype=float)[None].copy(),
+                               np.asarray(force_ref[i], dtype=float)[None].copy()), active.copy())
+            q_cmd = np.asarray(q_cmd, dtype=float)
+            if q_cmd.shape != (1, n_joints):
+                raise ValueError(f"{type(self.controller).__name__}.step_batch returned {q_cmd.shape}, "
+                                 f"not {(1, n_joints)}")
+            recorded["q_cmd"][i] = q_cmd[0]
+            finite = bool(np.isfinite(q_cmd).all())
+            q_cmd = self.spec.clip(q_cmd)
+            palm = self._palm_home.copy()
+            palm[2] += lift_m[i]
+            if not self._released and t * sim.config.control_dt_s >= self.hold_start_s:
+                sim.set_object_supported(False)
+                self._released = True
+            if self._last_palm is None or np.any(palm != self._last_palm):
+                sim.set_palm_pose(palm)
+            self._last_palm = palm
+            self.steps += 1
+            try:
+                if not finite:
+                    raise ValueError(f"the controller's command at step {t} is not finite")
+                sim.step_clipped(q_cmd[0])
+            except (SimulationUnstable, ValueError) as err:
+                self.failure = (str(err) or type(err).__name__, t)
+                done = i + 1
+                break
+        arrays = {key: value[:done] for key, value in recorded.items()}
+        if self.failure is None:
+            return Trajectory(**arrays, physics_s=sim.physics_s)
+        return Trajectory(**arrays, failed=True, failure_reason=self.failure[0], failed_at_step=self.failure[1],
+                          physics_s=sim.physics_s)
+
+
 def score_rollout(controller_name: str, scenario: Scenario, trajectory: Trajectory,
                   metric_force: str = "true") -> EpisodeOutcome:
     """The paper's per-episode metrics of one rollout (see ``evaluation.metrics``)."""
