@@ -108,6 +108,21 @@ def _translate_command(args) -> int:
     return 0
 
 
+def _translate_live_command(args) -> int:
+    from pathlib import Path
+
+    from reforce_core.controllers.registry import check_controller_name
+    from reforce_ros.translate_live import LIVE_FILE, translate_live
+
+    check_controller_name(args.controller)
+    result = translate_live(args.bag, args.out, args.controller, domain_id=args.domain_id, checkpoint=args.checkpoint,
+                            real_time_factor=args.real_time_factor, timeout_s=args.timeout)
+    print(f"{args.bag} with {args.controller} ({result['steps']} steps): E_F live {result['e_f_live_n']:.4f} N, "
+          f"offline {result['e_f_offline_n']:.4f} N (difference {result['difference_n']:+.4f} N); "
+          f"wrote {Path(args.out) / LIVE_FILE}")
+    return 0
+
+
 def register(sub) -> None:
     from reforce_msgs_py.bags import RECORD_TOPICS, STORAGES
 
@@ -172,6 +187,21 @@ def register(sub) -> None:
     add_parallel_arguments(t)
     t.set_defaults(func=_translate_command)
 
+    import os
 
-
-
+    live = sub.add_parser("translate-live", help="a bag translated offline and live through the ROS graph, compared",
+                          description="Translate a reference or human bag offline (the graph's timing, E_F on the "
+                                      "measured force), then play the reference it tracked through the ROS graph "
+                                      "(reference_player_node -> controller node -> sim_driver_node on simulation "
+                                      "time) with recorder_node recording, and print both E_F.")
+    live.add_argument("bag", help="a reference bag or a human bag (glove skeleton + FSR counts)")
+    live.add_argument("--out", required=True, help="new folder: offline/ (robot bag), live/ (recorded bag), "
+                                                   "translate_live.json, logs")
+    live.add_argument("--controller", required=True, help=f"one of {', '.join(CONTROLLER_NAMES)}")
+    live.add_argument("--checkpoint", default=None, help="ReForce checkpoint (default models/reforce_default.pt)")
+    live.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                      help="DDS domain of the graph (default $ROS_DOMAIN_ID or 0)")
+    live.add_argument("--real-time-factor", type=float, default=1.0,
+                      help="the driver's simulated s per wall s (< 1 on a loaded machine keeps the 100 Hz periods)")
+    live.add_argument("--timeout", type=float, default=600.0, help="wall-clock cap of the graph run (s)")
+    live.set_defaults(func=_translate_live_command)

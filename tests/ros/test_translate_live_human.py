@@ -1,0 +1,62 @@
+"""``reforce translate-live`` on the shipped human bag: the offline translation (glove skeleton + FSR counts
+retargeted, then executed closed loop in MuJoCo) against the same reference played live through the ROS graph
+(reference_player_node -> controller node -> sim_driver_node over Fast DDS, on simulation time) and recorded by
+recorder_node. The figures agree within DDS timing: in the graph a command lands one period after the reading
+it answers or, when messages arrive in time, on the next step (zero periods) or, late, two; offline it lands
+a fixed number of periods late (``command_delay_steps``).
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from reforce_msgs_py.bags import bag_topics, iter_bag_messages
+from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_ros.bag_pipeline import translate_bag
+from reforce_ros.cli import main
+from reforce_ros.demo import default_human_bag
+from reforce_ros.translate_live import LIVE_FILE, LIVE_TOPICS, translate_live
+
+DOMAINS = {"replay": 214, "reforce": 215}
+SLOW_GRAPH = 0.25        # a quarter of real time: a loaded 2-core machine keeps its 100 Hz periods
+REPLAY_TOLERANCE_N = 0.03
+BAND_MARGIN_N = 0.03     # around the offline figures for command latencies of 0-2 periods
+
+
+def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
+    bag = default_human_bag()
+    out = tmp_path / "replay"
+    assert main(["translate-live", str(bag), "--out", str(out), "--controller", "replay", "--domain-id",
+                 str(DOMAINS["replay"]), "--real-time-factor", str(SLOW_GRAPH)]) == 0
+    assert "E_F live" in capsys.readouterr().out
+    result = json.loads((out / LIVE_FILE).read_text())
+    assert abs(result["difference_n"]) < REPLAY_TOLERANCE_N, result
+    # The live bag is a recorder_node bag of the graph: every topic, the whole reference, real commands.
+    assert set(bag_topics(out / "live")) == set(LIVE_TOPICS)
+    assert result["live_messages"]["reference"] == result["steps"]
+    assert result["live_messages"]["command"] >= result["steps"]
+    for message in iter_bag_messages(out / "live", DEFAULT_TOPICS.reference_joint_states):
+        stamp = message.msg.header.stamp   # the player's stamps: simulation time, as the recorder's log times
+        assert abs(stamp.sec * 10**9 + stamp.nanosec - message.timestamp_ns) < 50_000_000
+    # The offline half is `reforce translate` of the human bag with the graph's timing.
+    offline = json.loads((out / "offline" / "translation.json").read_text())
+    assert offline["source"]["kind"] == "human" and offline["command_delay_steps"] == 1
+    assert offline["metrics"]["e_f"] == result["e_f_offline_n"]
+    # A second run replaces its own folder; a foreign folder is refused.
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("x")
+    with pytest.raises(FileExistsError):
+        translate_live(bag, foreign, "replay", domain_id=DOMAINS["replay"])
+
+
+def test_reforce_live_lies_within_the_offline_figures_for_dds_latencies(tmp_path, tracker_checkpoint):
+    bag = default_human_bag()
+    result = translate_live(bag, tmp_path / "reforce", "reforce", domain_id=DOMAINS["reforce"],
+                            checkpoint=str(tracker_checkpoint), real_time_factor=SLOW_GRAPH)
+    offline = [translate_bag(bag, tmp_path / f"delay{d}", "reforce", checkpoint=str(tracker_checkpoint),
+                             metric_force="measured", command_delay_steps=d)["metrics"]["e_f"] for d in (0, 1, 2)]
+    assert offline[1] == pytest.approx(result["e_f_offline_n"])
+    low, high = min(offline) - BAND_MARGIN_N, max(offline) + BAND_MARGIN_N
+    assert low <= result["e_f_live_n"] <= high, (result["e_f_live_n"], offline)
