@@ -6,7 +6,7 @@ import sys
 from reforce_core.cli import main as core_main
 
 ROS_SUBCOMMAND_MODULES = ("reforce_ros.demo", "reforce_ros.human_bag_cli", "reforce_ros.bag_commands",
-                         "reforce_ros.act_demos_cli")
+                         "reforce_ros.act_demos_cli", "reforce_ros.learned_cli")
 
 
 def main(argv: list[str] | None = None) -> int:

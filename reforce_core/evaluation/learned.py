@@ -35,6 +35,7 @@ for counts, a seeded bootstrap 95 % for means.
 from __future__ import annotations
 
 import json
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -87,6 +88,7 @@ class LearnedEvalConfig:
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
     history_source: str = "commanded"
+    command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
     recency: float = DEFAULT_RECENCY
     act_checkpoint: str | None = None
@@ -106,6 +108,8 @@ class LearnedEvalConfig:
         if self.history_source not in HISTORY_SOURCES:
             raise ValueError(f"history_source must be one of {', '.join(HISTORY_SOURCES)}, "
                              f"got {self.history_source!r}")
+        if int(self.command_delay_steps) < 0:
+            raise ValueError(f"command_delay_steps must be >= 0, got {self.command_delay_steps}")
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
         self.parallel   # validates workers, backend and ray_address
@@ -141,6 +145,7 @@ class TrialWorld:
     timeline_s: dict
     lift_m: np.ndarray
     joint_offset: np.ndarray
+    lift_height_m: float = 0.0   # the palm lift's height (m): lift_m rises to it over LIFT_DURATION_S
 
 
 def joint_offset_of(perturbation: Perturbation, spec: HandSpec) -> np.ndarray:
@@ -166,9 +171,39 @@ def trial_world(task: TaskSpec, policy: ACTReferencePolicy, trial: int, seed: in
     fractions = policy.timeline_fractions
     timeline = {"squeeze_end": fractions.get("squeeze_end", 0.45) * duration,
                 "hold_end": fractions.get("hold_end", 0.8) * duration}
-    lift = palm_lift_profile(n_steps, rate, timeline["squeeze_end"], float(drawn.plan_params["lift_height_m"]))
+    height = float(drawn.plan_params["lift_height_m"])
+    lift = palm_lift_profile(n_steps, rate, timeline["squeeze_end"], height)
     return TrialWorld(trial, perturbation, obj, placement, sim_config, drawn.sensor_seed, drawn.q_plan[0].copy(),
-                      n_steps, timeline, lift, joint_offset_of(perturbation, spec))
+                      n_steps, timeline, lift, joint_offset_of(perturbation, spec), height)
+
+
+def trial_rows(n_steps: int, spec: HandSpec) -> dict[str, np.ndarray]:
+    """What a trial records per control step (zeros): joints (rad), forces (N), poses [7], the tongs' item (m)."""
+    return {k: np.zeros((n_steps, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
+                                                  ("force", spec.n_fingers), ("force_true", spec.n_fingers),
+                                                  ("palm_pose", 7), ("object_pose", 7),
+                                                  ("force_ref", spec.n_fingers), ("item", 3))}
+
+
+def score_trial(rows: dict, world: TrialWorld, composition: str, task: TaskSpec, steps: int, failure: str | None,
+                act_stats: dict) -> dict:
+    """A trial's metrics (module docstring) from its ``trial_rows`` (the first ``steps`` filled): the
+    in-process run's and the ROS graph's (``reforce_ros.learned_graph``) alike."""
+    common = {"composition": composition, "trial": world.trial, "perturbation": world.perturbation.family,
+              "steps": steps, "act": act_stats}
+    if failure is not None:
+        return dict(common, failed=True, failure_reason=failure, success=False)
+    force_true = rows["force_true"]
+    active = contact_fingers(force_true)
+    over = is_over_force(force_true, task.force_threshold_n)
+    severe = is_severe_missing_contact(active)
+    done, details = task_completed(task, rows["object_pose"], rows["palm_pose"], rows["item"], world.timeline_s,
+                                   world.sim_config.control_rate_hz)
+    return dict(common, failed=False, e_f=float(np.mean(np.abs(force_true - rows["force_ref"]))),
+                max_force_n=float(force_true.max()), over_force=bool(over), severe_missing=bool(severe),
+                active_fingers=int(active.sum()),
+                active_fingers_time_avg=active_fingers_time_avg(force_true),
+                completed=bool(done), **details, success=bool(done and not over and not severe))
 
 
 def run_trial(world: TrialWorld, composition: str, controller, policy: ACTReferencePolicy, task: TaskSpec,
@@ -183,13 +218,12 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
                                                      cap_hold_fraction=config.cap_hold_fraction,
                                                      cap_backoff_from_observed=config.cap_backoff_from_observed))
     n, dt = world.n_steps, world.sim_config.control_dt_s
-    rows = {k: np.zeros((n, w)) for k, w in (("q_obs", spec.n_joints), ("q_cmd", spec.n_joints),
-                                            ("force", spec.n_fingers), ("force_true", spec.n_fingers),
-                                            ("palm_pose", 7), ("object_pose", 7), ("force_ref", spec.n_fingers),
-                                            ("item", 3))}
+    rows = trial_rows(n, spec)
     palm_home = np.asarray(world.placement.palm_position_m, dtype=float)
     runtime.reset(world.q_initial, start_s=0.0)
     q_prev_cmd = world.q_initial.copy()
+    # Commands land config.command_delay_steps periods late; until the first does, the hand holds its start.
+    in_flight = deque([world.q_initial.copy()] * config.command_delay_steps)
     failure = None
     steps = n
     for t in range(n):
@@ -208,29 +242,16 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
         q_cmd = loop.tick(now).q_cmd
         rows["q_cmd"][t] = q_cmd
         q_prev_cmd = q_cmd
+        in_flight.append(q_cmd)
         if now >= world.timeline_s["squeeze_end"]:
             sim.set_object_supported(False)
         sim.set_palm_pose(palm_home + np.array([0.0, 0.0, world.lift_m[t]]))
         try:
-            sim.step(q_cmd)
+            sim.step(in_flight.popleft())
         except SimulationUnstable as err:
             failure, steps = str(err), t + 1
             break
-    common = {"composition": composition, "trial": world.trial, "perturbation": world.perturbation.family,
-              "steps": steps, "act": runtime.stats()}
-    if failure is not None:
-        return dict(common, failed=True, failure_reason=failure, success=False)
-    force_true = rows["force_true"]
-    active = contact_fingers(force_true)
-    over = is_over_force(force_true, task.force_threshold_n)
-    severe = is_severe_missing_contact(active)
-    done, details = task_completed(task, rows["object_pose"], rows["palm_pose"], rows["item"], world.timeline_s,
-                                   world.sim_config.control_rate_hz)
-    return dict(common, failed=False, e_f=float(np.mean(np.abs(force_true - rows["force_ref"]))),
-                max_force_n=float(force_true.max()), over_force=bool(over), severe_missing=bool(severe),
-                active_fingers=int(active.sum()),
-                active_fingers_time_avg=active_fingers_time_avg(force_true),
-                completed=bool(done), **details, success=bool(done and not over and not severe))
+    return score_trial(rows, world, composition, task, steps, failure, runtime.stats())
 
 
 # ------------------------------------------------------------------ workers
