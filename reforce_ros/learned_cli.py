@@ -15,9 +15,10 @@ def _eval_learned_ros(args) -> int:
                                seed=args.seed, suite=args.suite, history_source=args.history_source,
                                act_checkpoint=args.act_checkpoint, reforce_checkpoint=args.checkpoint)
     print(f"task {config.task}, {config.trials} trial(s) per composition, suite {config.suite}, seed {config.seed}: "
-          f"ROS graph on domain {args.domain_id} at {args.real_time_factor:g}x real time, then in process")
+          f"ROS graph on domain {args.domain_id} at {args.real_time_factor:g}x real time "
+          f"({'timer-driven driver' if args.no_lockstep else 'lockstep'}), then in process")
     results = evaluate_learned_via_ros(config, domain_id=args.domain_id, real_time_factor=args.real_time_factor,
-                                       timeout_s=args.timeout, work_dir=args.work_dir)
+                                       timeout_s=args.timeout, work_dir=args.work_dir, lockstep=not args.no_lockstep)
     print(format_comparison(results))
     if args.json:
         path = Path(args.json)
@@ -54,6 +55,9 @@ def register(sub) -> None:
                    help="DDS domain of the graphs (default $ROS_DOMAIN_ID or 0)")
     p.add_argument("--real-time-factor", type=float, default=0.5,
                    help="the driver's simulated s per wall s (default 0.5: a loaded machine keeps the periods)")
+    p.add_argument("--no-lockstep", action="store_true",
+                   help="the driver steps on its timer (a real hand's timing) and the in-process run takes one "
+                        "period of command latency; default: driver lockstep, event-driven controller")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-clock cap of one trial's graph (s)")
     p.add_argument("--work-dir", default=None, help="folder for per-trial outcomes and logs (default a temporary one)")
     p.add_argument("--json", default=None, help="write the comparison here")

@@ -29,6 +29,7 @@ import os
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -134,19 +135,28 @@ class GroundTruthTap:
         return tick
 
 
+def check_graph_trial(world: TrialWorld, config: LearnedEvalConfig) -> None:
+    """Refuse (ValueError, one line) a trial the graph cannot run as the in-process loop does."""
+    if np.any(world.joint_offset):
+        raise ValueError(f"trial {world.trial} of suite {config.suite!r} has a joint_offset perturbation, which "
+                         f"act_node cannot add to q*; pick a suite without it (e.g. nominal)")
+    if config.force_cap_n is not None:
+        raise ValueError("the ROS run compares without a force cap (the controller nodes' cap has its own "
+                         "parameters); leave the force cap out")
+
+
 def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, real_time_factor: float = 1.0,
-                    args: list[str] | None = None) -> dict:
-    """One composition on one trial world through the ROS graph in this process (rclpy on $ROS_DOMAIN_ID)."""
+                    args: list[str] | None = None, lockstep: bool = False) -> dict:
+    """One composition on one trial world through the ROS graph in this process (rclpy on $ROS_DOMAIN_ID).
+
+    ``lockstep``: the driver steps only once the command answering its last measurement arrived
+    (``lockstep:=true``), the controller steps on each driver sample and redoes the step when a newer
+    reference comes (``tick_on_force``, ``revise_on_reference``): the in-process loop's timing."""
     spec = load_hand_spec()
     task = task_spec(config.task)
     policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task=task.name, spec=spec)
     world = trial_world(task, policy, trial, config.seed, config.suite, spec)
-    if np.any(world.joint_offset):
-        raise ValueError(f"trial {trial} of suite {config.suite!r} has a joint_offset perturbation, which act_node "
-                         f"cannot add to q*; pick a suite without it (e.g. nominal)")
-    if config.force_cap_n is not None:
-        raise ValueError("the ROS run compares without a force cap (the controller nodes' cap has its own "
-                         "parameters); leave --force-cap out")
+    check_graph_trial(world, config)
     workdir = Path(tempfile.mkdtemp(prefix="reforce_learned_graph_"))
     scene_path = workdir / SCENE_FILE
     trial_scene(world, spec, task.name).write(scene_path)
@@ -161,11 +171,14 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
                       Parameter("history_source", value=config.history_source), *sim_time]
         nodes["act"] = ACTNode(parameter_overrides=act_params)
         controller_params = list(sim_time)
+        if lockstep:
+            controller_params += [Parameter("tick_on_force", value=True), Parameter("revise_on_reference", value=True)]
         if COMPOSITIONS[composition] == "reforce" and config.reforce_checkpoint:
             controller_params.append(Parameter("checkpoint", value=str(config.reforce_checkpoint)))
         nodes["controller"] = ControllerNode(COMPOSITIONS[composition], parameter_overrides=controller_params)
         driver = SimDriverNode(parameter_overrides=[Parameter("scene_file", value=str(scene_path)),
                                                     Parameter("publish_clock", value=True),
+                                                    Parameter("lockstep", value=bool(lockstep)),
                                                     Parameter("real_time_factor", value=float(real_time_factor))])
         nodes["tap"] = driver.hand = GroundTruthTap(driver.hand, world.n_steps, spec, lambda: nodes["probe"].latest)
         nodes["driver"] = driver
@@ -183,18 +196,27 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
 
 
 def _trial_command(config: LearnedEvalConfig, trial: int, composition: str, out: Path,
-                   real_time_factor: float) -> list[str]:
+                   real_time_factor: float, lockstep: bool) -> list[str]:
     return [sys.executable, "-m", "reforce_ros.learned_graph", "--config", json.dumps(config.to_dict()),
             "--trial", str(trial), "--composition", composition, "--out", str(out),
-            "--real-time-factor", f"{real_time_factor:g}"]
+            "--real-time-factor", f"{real_time_factor:g}", *(["--lockstep"] if lockstep else [])]
 
 
 def evaluate_learned_via_ros(config: LearnedEvalConfig, domain_id: int = DEFAULT_DOMAIN_ID,
                              real_time_factor: float = 0.5, timeout_s: float = 600.0, work_dir=None,
-                             echo=print) -> dict:
+                             echo=print, lockstep: bool = True) -> dict:
     """Every (trial, composition) of ``config`` through the ROS graph, each in a child process on
     ``domain_id``, and the same trials in process (``evaluate_learned``); both Table 2 rows and the
-    per-trial pairs. JSON-ready."""
+    per-trial pairs. JSON-ready.
+
+    ``lockstep`` (default): the graph runs in lockstep (``run_graph_trial``) and the in-process run keeps
+    its own timing; without it the graph's driver steps on its timer and the in-process run takes the
+    graph's usual latency (``command_delay_steps=1``)."""
+    config = replace(config, command_delay_steps=0 if lockstep else 1)
+    spec, task = load_hand_spec(), task_spec(config.task)
+    policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task=task.name, spec=spec)
+    for trial in range(config.trials):
+        check_graph_trial(trial_world(task, policy, trial, config.seed, config.suite, spec), config)
     work_dir = Path(work_dir or tempfile.mkdtemp(prefix="reforce_eval_learned_ros_"))
     work_dir.mkdir(parents=True, exist_ok=True)
     env = ros_child_env(domain_id)
@@ -204,7 +226,8 @@ def evaluate_learned_via_ros(config: LearnedEvalConfig, domain_id: int = DEFAULT
             out = work_dir / f"trial{trial}_{composition}.json"
             log = work_dir / f"trial{trial}_{composition}.log"
             with open(log, "w") as handle:
-                proc = subprocess.run(_trial_command(config, trial, composition, out, real_time_factor), env=env,
+                proc = subprocess.run(_trial_command(config, trial, composition, out, real_time_factor, lockstep),
+                                      env=env,
                                       stdout=handle, stderr=subprocess.STDOUT, timeout=timeout_s)
             if proc.returncode != 0 or not out.exists():
                 raise RuntimeError(f"trial {trial} ({composition}) through the ROS graph failed (exit "
@@ -224,7 +247,7 @@ def evaluate_learned_via_ros(config: LearnedEvalConfig, domain_id: int = DEFAULT
                                                              "active_fingers", "active_fingers_time_avg", "completed")
                          for side, row in (("ros", o), ("in_process", twin))}})
     return {"task": config.task, "config": config.to_dict(), "domain_id": domain_id,
-            "real_time_factor": real_time_factor,
+            "real_time_factor": real_time_factor, "lockstep": bool(lockstep),
             "compositions": {name: {"ros": {k: ros_rows[name][k] for k in COMPARED},
                                     "in_process": {k: in_process["compositions"][name][k] for k in COMPARED}}
                              for name in config.compositions},
@@ -251,10 +274,11 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument("--composition", choices=tuple(COMPOSITIONS), required=True)
     parser.add_argument("--out", required=True, help="outcome JSON to write")
     parser.add_argument("--real-time-factor", type=float, default=1.0)
+    parser.add_argument("--lockstep", action="store_true", help="driver lockstep, event-driven controller")
     opts = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     data = json.loads(opts.config)
     config = LearnedEvalConfig(**{**data, "compositions": tuple(data["compositions"])})
-    outcome = run_graph_trial(config, opts.trial, opts.composition, opts.real_time_factor, argv)
+    outcome = run_graph_trial(config, opts.trial, opts.composition, opts.real_time_factor, argv, opts.lockstep)
     Path(opts.out).write_text(json.dumps(outcome, indent=1) + "\n")
     return 0
 

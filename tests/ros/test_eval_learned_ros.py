@@ -1,9 +1,11 @@
 """``reforce eval-learned-ros``: the learned-reference evaluation through the ROS graph (act_node with the
-shipped models/act_paper_cup.pt -> replay_controller / admittance_node / tracker_node -> sim_driver_node, over
-Fast DDS on simulation time) gives the in-process run's figures within DDS timing, on one paper-cup trial.
+shipped models/act_paper_cup.pt -> replay_controller / admittance_node / tracker_node -> sim_driver_node in
+lockstep, over Fast DDS on simulation time) gives the in-process run's figures within DDS timing, on one
+paper-cup trial.
 
-Seed 3's first world is one where the compositions differ (+ admittance completes the grasp with all five
-fingers, + ReForce touches with two, the policy alone with none), so agreement is not agreement on zeros.
+Seed 3's first world is one where the compositions differ (the policy alone crushes the cup with five
+fingers, + admittance completes the grasp force-safe, + ReForce touches with two), so agreement is not
+agreement on zeros.
 """
 from __future__ import annotations
 
@@ -16,9 +18,11 @@ from reforce_ros.learned_graph import COMPARED
 
 DOMAIN = 216
 SEED = 3
-# DDS timing: the ACT phase clock starts a period or two before the first command and a command may land a
-# period late, so contact starts a step or so apart; E_F and the time-averaged contact count move a little.
-E_F_TOLERANCE_N = 0.01
+# DDS timing, with the driver in lockstep: the ACT phase clock starts a period or two before the first command,
+# and the policy's commanded history is the newest command on the wire at its query, so q* (and where the
+# fingers close) move by a step or so. The policy replayed alone crushes this cup: E_F is the sensitive figure
+# there (measured on seed 3, two trials: 0.70 N graph, 0.62 N in process); the counts agree exactly.
+E_F_RELATIVE_TOLERANCE = 0.25
 TIME_AVG_FINGERS_TOLERANCE = 0.3
 EXACT = ("force_safe_success", "over_force", "severe_missing_contact", "completed")
 
@@ -28,15 +32,16 @@ def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_che
     assert main(["eval-learned-ros", "--task", "paper_cup", "--trials", "1", "--seed", str(SEED),
                  "--checkpoint", str(tracker_checkpoint), "--domain-id", str(DOMAIN), "--work-dir",
                  str(tmp_path / "work"), "--json", str(out)]) == 0
-    assert "ROS graph" in capsys.readouterr().out
+    assert "lockstep" in capsys.readouterr().out
     results = json.loads(out.read_text())
+    assert results["lockstep"] and results["config"]["command_delay_steps"] == 0
     assert set(results["compositions"]) == {"reference", "admittance", "reforce"}
     for name, row in results["compositions"].items():
         ros, local = row["ros"], row["in_process"]
         assert set(ros) == set(COMPARED)
         for key in EXACT:
             assert ros[key] == local[key], (name, key, ros, local)
-        assert ros["e_f_n"] == pytest.approx(local["e_f_n"], abs=E_F_TOLERANCE_N), (name, ros, local)
+        assert ros["e_f_n"] == pytest.approx(local["e_f_n"], rel=E_F_RELATIVE_TOLERANCE), (name, ros, local)
         assert abs(ros["mean_active_fingers"] - local["mean_active_fingers"]) <= 1, (name, ros, local)
         assert abs(ros["mean_active_fingers_time_avg"] - local["mean_active_fingers_time_avg"]) \
             <= TIME_AVG_FINGERS_TOLERANCE, (name, ros, local)
@@ -49,11 +54,11 @@ def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_che
     assert results["compositions"]["admittance"]["in_process"]["mean_active_fingers"] >= 3
 
 
-def test_a_joint_offset_suite_is_refused(tmp_path):
+def test_a_joint_offset_suite_is_refused_before_any_graph_runs(tmp_path):
     from reforce_core.evaluation.learned import LearnedEvalConfig
     from reforce_ros.learned_graph import evaluate_learned_via_ros
 
     config = LearnedEvalConfig(task="paper_cup", trials=1, suite="joint_offset", compositions=("reference",))
-    with pytest.raises(RuntimeError, match="failed"):
-        evaluate_learned_via_ros(config, domain_id=DOMAIN + 1, work_dir=tmp_path, echo=lambda *_: None)
-    assert "joint_offset" in (tmp_path / "trial0_reference.log").read_text()
+    with pytest.raises(ValueError, match="trial 0 of suite 'joint_offset' has a joint_offset perturbation"):
+        evaluate_learned_via_ros(config, domain_id=DOMAIN, work_dir=tmp_path, echo=lambda *_: None)
+    assert not list(tmp_path.iterdir())
