@@ -116,7 +116,8 @@ def _translate_live_command(args) -> int:
 
     check_controller_name(args.controller)
     result = translate_live(args.bag, args.out, args.controller, domain_id=args.domain_id, checkpoint=args.checkpoint,
-                            real_time_factor=args.real_time_factor, timeout_s=args.timeout)
+                            real_time_factor=args.real_time_factor, timeout_s=args.timeout,
+                            lockstep=not args.no_lockstep)
     print(f"{args.bag} with {args.controller} ({result['steps']} steps): E_F live {result['e_f_live_n']:.4f} N, "
           f"offline {result['e_f_offline_n']:.4f} N (difference {result['difference_n']:+.4f} N); "
           f"wrote {Path(args.out) / LIVE_FILE}")
@@ -203,5 +204,8 @@ def register(sub) -> None:
                       help="DDS domain of the graph (default $ROS_DOMAIN_ID or 0)")
     live.add_argument("--real-time-factor", type=float, default=1.0,
                       help="the driver's simulated s per wall s (< 1 on a loaded machine keeps the 100 Hz periods)")
+    live.add_argument("--no-lockstep", action="store_true",
+                      help="the driver steps on its timer (a real hand's timing; figures then vary with DDS "
+                           "timing); default: driver lockstep, event-driven controller (repeatable)")
     live.add_argument("--timeout", type=float, default=600.0, help="wall-clock cap of the graph run (s)")
     live.set_defaults(func=_translate_live_command)

@@ -10,14 +10,20 @@ recorder_node, and the two paths' figures side by side.
 2. On its own DDS domain: ``recorder_node`` (simulation time) records the robot and reference topics into
    ``OUT/live``, and ``graph_runner --sim-time`` runs ``sim_driver_node`` (the scene), ``reference_player_node``
    (the reference of ``OUT/offline``) and the controller node (tracker / admittance / replay) until the
-   reference has been played; then the recorder is stopped with SIGINT, which closes the bag.
+   reference has been played; then the recorder is stopped with SIGINT, which closes the bag. By default the
+   graph runs in lockstep: the driver steps only once the command answering its last measurement arrived
+   (``sim_driver_node lockstep:=true``; the controller steps on each driver sample and redoes the step for a
+   later reference: ``tick_on_force``, ``revise_on_reference``), so the run does not depend on the machine's
+   timing and repeats to 1e-4 N. The reference player publishes each sample on the clock tick whose
+   measurement the controller answers, and the driver applies the first command of a period, so the reference
+   reaches the hand one period late: the same timing as ``command_delay_steps=1``.
 3. The live bag is scored as the offline rollout is: the measured force, as-of sampled on the control clock
    from the first reference message, against the same F_ref (the scene's demonstration force, held past its
    end) over the same number of steps. ``OUT/translate_live.json`` holds both figures and their difference.
 
-The two differ by DDS timing: in the graph a command lands one or two periods after the reading it answers,
-depending on when messages arrive; offline it is exactly one. The module imports no rclpy: the nodes run in
-child processes.
+Without lockstep (``lockstep=False``: the driver steps on its timer, as a real hand does) the two differ by
+DDS timing: a command lands zero, one or two periods after the reading it answers, depending on when
+messages arrive; offline it is exactly one. The module imports no rclpy: the nodes run in child processes.
 """
 from __future__ import annotations
 
@@ -44,6 +50,8 @@ LIVE_FILE = "translate_live.json"
 START_DELAY_S = 1.5        # simulated s between the first /clock and the reference's start: DDS discovery
 TAIL_S = 0.3               # simulated s the graph runs on after the reference's last message
 RECORDER_READY = "recording"   # recorder_node's log line once its subscriptions exist
+LOCKSTEP_ROS_ARGS = ("-p", "lockstep:=true", "-p", "tick_on_force:=true", "-p", "revise_on_reference:=true")
+"""Parameters every node of the graph gets in lockstep (the driver and the controller declare them)."""
 LIVE_TOPICS = (DEFAULT_TOPICS.xhand_joint_states, DEFAULT_TOPICS.xhand_fingertip_force,
                DEFAULT_TOPICS.xhand_joint_command, DEFAULT_TOPICS.reference_joint_states,
                DEFAULT_TOPICS.reference_fingertip_force)
@@ -143,7 +151,7 @@ def run_live(reference_bag: Path, live_bag: Path, controller: str, domain_id: in
 
 def translate_live(bag, out, controller: str, *, domain_id: int, checkpoint: str | None = None,
                    real_time_factor: float = 1.0, timeout_s: float = 600.0, spec: HandSpec | None = None,
-                   extra_ros_args: tuple[str, ...] = ()) -> dict:
+                   lockstep: bool = True, extra_ros_args: tuple[str, ...] = ()) -> dict:
     """The offline and the live translation of ``bag`` with ``controller`` (module docstring); the comparison,
     also written to ``OUT/translate_live.json``. ``OUT`` is a new folder or one this command wrote."""
     spec = spec or load_hand_spec()
@@ -154,8 +162,9 @@ def translate_live(bag, out, controller: str, *, domain_id: int, checkpoint: str
                                   f"to replace it")
         shutil.rmtree(out)
     out.mkdir(parents=True)
+    delay = 1
     offline = translate_bag(bag, out / "offline", controller, checkpoint=checkpoint, metric_force="measured",
-                            command_delay_steps=1, spec=spec)
+                            command_delay_steps=delay, spec=spec)
     if offline["metrics"]["failed"]:
         raise RuntimeError(f"the offline translation of {bag} failed: {offline['metrics']['failure_reason']}")
     scene = load_scene(out / "offline")
@@ -163,11 +172,12 @@ def translate_live(bag, out, controller: str, *, domain_id: int, checkpoint: str
         raise ValueError(f"the scene of {bag} holds no demonstration force to score against")
     live_bag = run_live(out / "offline", out / "live", controller, domain_id, checkpoint=checkpoint,
                         real_time_factor=real_time_factor, timeout_s=timeout_s, log_dir=out,
-                        extra_ros_args=extra_ros_args)
+                        extra_ros_args=(*(LOCKSTEP_ROS_ARGS if lockstep else ()), *extra_ros_args))
     live = score_live_bag(live_bag, metric_reference(scene, offline["steps"]), scene.control_rate_hz, spec)
     e_f_offline = float(offline["metrics"]["e_f"])
     result = {"bag": str(bag), "controller": controller, "steps": offline["steps"],
               "control_rate_hz": scene.control_rate_hz, "real_time_factor": real_time_factor,
+              "lockstep": bool(lockstep), "command_delay_steps": delay,
               "e_f_live_n": live["e_f_n"], "e_f_offline_n": e_f_offline,
               "difference_n": live["e_f_n"] - e_f_offline,
               "per_finger_e_f_live_n": live["per_finger_e_f_n"],
@@ -175,6 +185,6 @@ def translate_live(bag, out, controller: str, *, domain_id: int, checkpoint: str
               "live_messages": live["messages"], "offline_bag": str(out / "offline"),
               "offline_translation": str(out / "offline" / TRANSLATION_FILE), "live_bag": str(live_bag),
               "metric": "E_F = mean |F - F_ref| over control steps and fingertips (N), F the measured (sensor) "
-                        "force, F_ref the scene's demonstration sensor force; offline with command_delay_steps 1"}
+                        "force, F_ref the scene's demonstration sensor force"}
     (out / LIVE_FILE).write_text(json.dumps(result, indent=1) + "\n")
     return result

@@ -1,9 +1,12 @@
 """``reforce translate-live`` on the shipped human bag: the offline translation (glove skeleton + FSR counts
-retargeted, then executed closed loop in MuJoCo) against the same reference played live through the ROS graph
-(reference_player_node -> controller node -> sim_driver_node over Fast DDS, on simulation time) and recorded by
-recorder_node. The figures agree within DDS timing: in the graph a command lands one period after the reading
-it answers or, when messages arrive in time, on the next step (zero periods) or, late, two; offline it lands
-a fixed number of periods late (``command_delay_steps``).
+retargeted, then executed closed loop in MuJoCo with a command landing one period late) against the same
+reference played live through the ROS graph (reference_player_node -> controller node -> sim_driver_node over
+Fast DDS, on simulation time) and recorded by recorder_node.
+
+In lockstep (the default) the graph's timing is the offline run's and repeats run to run (measured: ReForce
+0.4367 N live, 0.4403 N offline; replay 0.4398 / 0.4199; admittance 0.3680 / 0.3760). Without lockstep the
+driver steps on its timer and a command lands zero, one or two periods late with DDS timing: the live figure
+then lies among the offline ones for those latencies.
 """
 from __future__ import annotations
 
@@ -18,9 +21,9 @@ from reforce_ros.cli import main
 from reforce_ros.demo import default_human_bag
 from reforce_ros.translate_live import LIVE_FILE, LIVE_TOPICS, translate_live
 
-DOMAINS = {"replay": 214, "reforce": 215}
-SLOW_GRAPH = 0.25        # a quarter of real time: a loaded 2-core machine keeps its 100 Hz periods
-REPLAY_TOLERANCE_N = 0.03
+DOMAINS = {"replay": 214, "reforce": 215, "timer": 214}
+SLOW_GRAPH = 0.5         # half real time: a loaded 2-core machine keeps its 100 Hz periods
+LOCKSTEP_TOLERANCE_N = 0.03
 BAND_MARGIN_N = 0.03     # around the offline figures for command latencies of 0-2 periods
 
 
@@ -31,7 +34,7 @@ def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
                  str(DOMAINS["replay"]), "--real-time-factor", str(SLOW_GRAPH)]) == 0
     assert "E_F live" in capsys.readouterr().out
     result = json.loads((out / LIVE_FILE).read_text())
-    assert abs(result["difference_n"]) < REPLAY_TOLERANCE_N, result
+    assert result["lockstep"] and abs(result["difference_n"]) < LOCKSTEP_TOLERANCE_N, result
     # The live bag is a recorder_node bag of the graph: every topic, the whole reference, real commands.
     assert set(bag_topics(out / "live")) == set(LIVE_TOPICS)
     assert result["live_messages"]["reference"] == result["steps"]
@@ -51,12 +54,18 @@ def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
         translate_live(bag, foreign, "replay", domain_id=DOMAINS["replay"])
 
 
-def test_reforce_live_lies_within_the_offline_figures_for_dds_latencies(tmp_path, tracker_checkpoint):
-    bag = default_human_bag()
-    result = translate_live(bag, tmp_path / "reforce", "reforce", domain_id=DOMAINS["reforce"],
+def test_reforce_live_in_lockstep_matches_the_offline_translation(tmp_path, tracker_checkpoint):
+    result = translate_live(default_human_bag(), tmp_path / "reforce", "reforce", domain_id=DOMAINS["reforce"],
                             checkpoint=str(tracker_checkpoint), real_time_factor=SLOW_GRAPH)
+    assert abs(result["difference_n"]) < LOCKSTEP_TOLERANCE_N, result
+
+
+def test_reforce_live_on_the_timer_lies_within_the_offline_figures_for_dds_latencies(tmp_path, tracker_checkpoint):
+    bag = default_human_bag()
+    result = translate_live(bag, tmp_path / "reforce", "reforce", domain_id=DOMAINS["timer"],
+                            checkpoint=str(tracker_checkpoint), real_time_factor=SLOW_GRAPH, lockstep=False)
     offline = [translate_bag(bag, tmp_path / f"delay{d}", "reforce", checkpoint=str(tracker_checkpoint),
                              metric_force="measured", command_delay_steps=d)["metrics"]["e_f"] for d in (0, 1, 2)]
-    assert offline[1] == pytest.approx(result["e_f_offline_n"])
+    assert not result["lockstep"] and offline[1] == pytest.approx(result["e_f_offline_n"])
     low, high = min(offline) - BAND_MARGIN_N, max(offline) + BAND_MARGIN_N
     assert low <= result["e_f_live_n"] <= high, (result["e_f_live_n"], offline)
