@@ -56,8 +56,9 @@ def register(sub) -> None:
     p.add_argument("--real-time-factor", type=float, default=0.5,
                    help="the driver's simulated s per wall s (default 0.5: a loaded machine keeps the periods)")
     p.add_argument("--no-lockstep", action="store_true",
-                   help="the driver steps on its timer (a real hand's timing) and the in-process run takes one "
-                        "period of command latency; default: driver lockstep, event-driven controller")
+                   help="the driver steps on its timer (a real hand's timing; figures then vary with DDS timing) "
+                        "and the in-process run takes one period of command latency; default: driver lockstep, "
+                        "event-driven controller (repeatable), against eval-learned's own timing")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-clock cap of one trial's graph (s)")
     p.add_argument("--work-dir", default=None, help="folder for per-trial outcomes and logs (default a temporary one)")
     p.add_argument("--json", default=None, help="write the comparison here")

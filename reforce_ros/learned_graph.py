@@ -209,9 +209,9 @@ def evaluate_learned_via_ros(config: LearnedEvalConfig, domain_id: int = DEFAULT
     ``domain_id``, and the same trials in process (``evaluate_learned``); both Table 2 rows and the
     per-trial pairs. JSON-ready.
 
-    ``lockstep`` (default): the graph runs in lockstep (``run_graph_trial``) and the in-process run keeps
-    its own timing; without it the graph's driver steps on its timer and the in-process run takes the
-    graph's usual latency (``command_delay_steps=1``)."""
+    ``lockstep`` (default): the graph runs in lockstep (``run_graph_trial``), repeatable run to run, against
+    ``reforce eval-learned`` as it runs (its own timing, ``command_delay_steps=0``); without it the driver
+    steps on its timer and the in-process run takes one period of command latency (``command_delay_steps=1``)."""
     config = replace(config, command_delay_steps=0 if lockstep else 1)
     spec, task = load_hand_spec(), task_spec(config.task)
     policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task=task.name, spec=spec)
