@@ -11,7 +11,7 @@ wire).
 ``translate`` holds the reference and the trajectory as whole arrays (the yardstick);
 ``translate_stream`` steps the same closed loop chunk by chunk of the reference and scores it as it
 goes (``EpisodeScoreAccumulator``), so memory is bounded by a chunk, not by the bag's length, and
-gives the same figures (``tests/evaluation/test_translate_stream.py``).
+gives the same figures (``tests/bags/test_translate_stream.py``).
 
 Timing: step k is at k / control_rate_hz s after the reference's first sample; the support is
 released at the scene's ``release_support_after_s`` and the palm lifted from then on, as the sim
