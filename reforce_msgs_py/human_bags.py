@@ -127,6 +127,23 @@ def write_human_bag(path, skeleton_ns, skeleton_m, fsr_ns, fsr_counts, spec: Han
 def read_human_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) -> HumanBag:
     """Read a human bag (``write_human_bag``'s or a live recording); raises BagError naming what is wrong
     (missing path or topic, wrong type, a skeleton of other than 25 nodes, counts of the wrong size)."""
+    sk_ns, sk_stamp, sk_pos, f_ns, f_counts = [], [], [], [], []
+    for kind, log_ns, time_ns, value in iter_human_bag(path, spec, topics=topics):
+        if kind == SKELETON:
+            sk_ns.append(log_ns)
+            sk_stamp.append(time_ns)
+            sk_pos.append(value)
+        else:
+            f_ns.append(log_ns)
+            f_counts.append(value)
+    return HumanBag(np.array(sk_ns, dtype=np.int64), np.array(sk_stamp, dtype=np.int64),
+                    np.stack(sk_pos), np.array(f_ns, dtype=np.int64), np.stack(f_counts))
+
+
+def iter_human_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS):
+    """A human bag's messages one at a time in record order, read as they are asked for: (``SKELETON``,
+    record time ns, header stamp ns, [25, 3] m) or (``FSR``, record time ns, record time ns, [F] int counts).
+    The same errors as ``read_human_bag`` (a bag without skeletons or FSR counts once it is read through)."""
     path = Path(path)
     found = bag_topics(path)
     wanted = ((topics.glove_skeleton, POSE_ARRAY_TYPE), (topics.human_fsr_counts, INT32_ARRAY_TYPE))
@@ -135,27 +152,25 @@ def read_human_bag(path, spec: HandSpec, *, topics: Topics = DEFAULT_TOPICS) -> 
             raise BagError(f"bag {path} lacks topic {topic}; it has: {', '.join(sorted(found)) or 'none'}")
         if found[topic] != msgtype:
             raise BagError(f"bag {path}: {topic} holds {found[topic]}, expected {msgtype}")
-    sk_ns, sk_stamp, sk_pos, f_ns, f_counts = [], [], [], [], []
+    counts = {SKELETON: 0, FSR: 0}
     for item in iter_bag_messages(path, [t for t, _ in wanted]):
         if item.topic == topics.glove_skeleton:
             poses = item.msg.poses
             if len(poses) != N_SKELETON_NODES:
                 raise BagError(f"bag {path}: skeleton at {item.timestamp_ns} ns has {len(poses)} poses, "
                                f"expected {N_SKELETON_NODES}")
-            sk_ns.append(item.timestamp_ns)
-            sk_stamp.append(stamp_to_ns(item.msg.header.stamp))
-            sk_pos.append([(p.position.x, p.position.y, p.position.z) for p in poses])
+            counts[SKELETON] += 1
+            yield SKELETON, item.timestamp_ns, stamp_to_ns(item.msg.header.stamp), \
+                np.array([(p.position.x, p.position.y, p.position.z) for p in poses], dtype=float)
         else:
             data = np.asarray(item.msg.data)
             if data.shape != (spec.n_fingers,):
                 raise BagError(f"bag {path}: FSR counts at {item.timestamp_ns} ns have {data.size} values, "
                                f"hand {spec.name} has {spec.n_fingers} fingers")
-            f_ns.append(item.timestamp_ns)
-            f_counts.append(data.astype(np.int64))
-    if not sk_ns or not f_ns:
-        raise BagError(f"bag {path} has no {'skeleton' if not sk_ns else 'FSR'} messages")
-    return HumanBag(np.array(sk_ns, dtype=np.int64), np.array(sk_stamp, dtype=np.int64),
-                    np.array(sk_pos, dtype=float), np.array(f_ns, dtype=np.int64), np.stack(f_counts))
+            counts[FSR] += 1
+            yield FSR, item.timestamp_ns, item.timestamp_ns, data.astype(np.int64)
+    if not counts[SKELETON] or not counts[FSR]:
+        raise BagError(f"bag {path} has no {'skeleton' if not counts[SKELETON] else 'FSR'} messages")
 
 
 SKELETON, FSR = 0, 1

@@ -24,7 +24,14 @@ from reforce_core.bags.dataset import (
     segment_bounds,
     write_bag_dataset,
 )
-from reforce_core.bags.human import HumanReference, human_reference
+from reforce_core.bags.human import (
+    FSR_EVENT,
+    SKELETON_EVENT,
+    HumanReference,
+    HumanReferenceStream,
+    StreamOutOfOrder,
+    human_reference,
+)
 from reforce_core.evaluation.evaluate import EvalConfig, controller_options
 from reforce_core.evaluation.translate import array_chunks, translate_stream
 from reforce_core.hand.spec import HandSpec, load_hand_spec
@@ -39,7 +46,7 @@ from reforce_msgs_py.bags import (
     read_robot_streams,
 )
 from reforce_msgs_py.errors import BagError
-from reforce_msgs_py.human_bags import read_human_bag
+from reforce_msgs_py.human_bags import FSR, SKELETON, iter_human_bag, read_human_bag
 from reforce_msgs_py.topics import DEFAULT_TOPICS, Topics
 
 
@@ -150,24 +157,75 @@ def is_human_bag(bag) -> bool:
     return DEFAULT_TOPICS.glove_skeleton in topics and DEFAULT_TOPICS.reference_joint_states not in topics
 
 
-def reference_of_human_bag(bag, spec: HandSpec, control_rate_hz: float, *, retarget_config=None,
-                           fsr_calibration=None) -> HumanReference:
-    """(q*, F*) of a human bag on the control clock (``reforce_core.bags.human``): the retargeting config
-    and FSR calibration default to ``retarget.yaml`` / ``fsr_calibration.yaml`` beside the bag (the shipped
+def _human_bag_inputs(bag: Path, spec: HandSpec, retarget_config=None, fsr_calibration=None):
+    """(retargeting config, FSR calibration) of a human bag: the files given, else beside the bag (the shipped
     retargeting config when there is none); a missing calibration is an error naming the bag."""
-    bag = Path(bag)
     calibration_path = fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE)
     if calibration_path is None:
         raise BagError(f"bag {bag} is a human bag but has no {FSR_CALIBRATION_FILE} beside it; pass --fsr-calibration")
     config_path = retarget_config or _beside(bag, RETARGET_FILE)
     config = RetargetConfig.from_yaml(config_path) if config_path else RetargetConfig.shipped(spec.name)
+    return config, FsrCalibration.from_yaml(calibration_path)
+
+
+def reference_of_human_bag(bag, spec: HandSpec, control_rate_hz: float, *, retarget_config=None,
+                           fsr_calibration=None) -> HumanReference:
+    """(q*, F*) of a human bag on the control clock (``reforce_core.bags.human``), the whole bag at once; the
+    retargeting config and FSR calibration as ``_human_bag_inputs`` finds them."""
+    bag = Path(bag)
+    config, calibration = _human_bag_inputs(bag, spec, retarget_config, fsr_calibration)
     recorded = read_human_bag(bag, spec)
     try:
         return human_reference(recorded.skeleton_stamp_ns, recorded.skeleton_m, recorded.fsr_ns, recorded.fsr_counts,
-                               spec, config, FsrCalibration.from_yaml(calibration_path),
-                               control_rate_hz=control_rate_hz)
+                               spec, config, calibration, control_rate_hz=control_rate_hz)
     except ValueError as err:
         raise BagError(f"bag {bag}: {err}") from None
+
+
+class HumanBagChunks:
+    """``reference_of_human_bag`` as ``translate_stream`` chunks, the bag read as they are asked for
+    (``iter_human_bag`` into ``HumanReferenceStream``); ``dropped_skeletons`` and ``held_ticks`` once read
+    through. Raises ``StreamOutOfOrder`` for a bag whose skeleton stamps trail their record times by more
+    than the stream's window (``translate_bag`` then takes the whole-bag path)."""
+
+    def __init__(self, bag, spec: HandSpec, control_rate_hz: float, chunk_steps: int = TRANSLATE_CHUNK_STEPS, *,
+                 retarget_config=None, fsr_calibration=None):
+        self.bag, self.spec, self.chunk_steps = Path(bag), spec, int(chunk_steps)
+        if self.chunk_steps < 1:
+            raise ValueError(f"chunk_steps must be >= 1, got {chunk_steps}")
+        config, calibration = _human_bag_inputs(self.bag, spec, retarget_config, fsr_calibration)
+        self.stream = HumanReferenceStream(spec, config, calibration, control_rate_hz=control_rate_hz)
+
+    @property
+    def dropped_skeletons(self) -> int:
+        return self.stream.dropped_skeletons
+
+    @property
+    def held_ticks(self) -> int:
+        return self.stream.held_ticks
+
+    def _stacked(self, rows):
+        return (np.array([t for t, _, _ in rows], dtype=np.int64), np.stack([q for _, q, _ in rows]),
+                np.stack([f for _, _, f in rows]))
+
+    def __iter__(self):
+        kinds = {SKELETON: SKELETON_EVENT, FSR: FSR_EVENT}
+        ticks: list = []
+        try:
+            for kind, record_ns, time_ns, value in iter_human_bag(self.bag, self.spec):
+                ticks.extend(self.stream.push(kinds[kind], record_ns, time_ns, value))
+                while len(ticks) >= self.chunk_steps:
+                    yield self._stacked(ticks[:self.chunk_steps])
+                    del ticks[:self.chunk_steps]
+            ticks.extend(self.stream.finish())
+        except StreamOutOfOrder:   # a ValueError too, but one translate_bag answers by reading the bag whole
+            raise
+        except ValueError as err:
+            raise BagError(f"bag {self.bag}: {err}") from None
+        if not self.stream.ticks:
+            raise BagError(f"bag {self.bag}: no control tick has both a retargeted glove frame and an FSR force")
+        for lo in range(0, len(ticks), self.chunk_steps):
+            yield self._stacked(ticks[lo:lo + self.chunk_steps])
 
 
 def _replace_dir(temporary: Path, out: Path, marker: str) -> None:
@@ -190,9 +248,10 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
     FSR counts, e.g. ``reforce make-human-bag``), which is first turned into (q*, F*) as the live graph
     does (``reference_of_human_bag``). ``command_delay_steps``: 0 runs the evaluation's timing (as
     ``reforce eval``), 1 the ROS graph's (a command lands one control period after the reading it answers).
-    It streams: a reference bag is read, rolled out, written and scored ``chunk_steps`` control steps at
-    a time (``translate_stream``), so memory does not grow with the bag; a human bag is retargeted whole
-    first (its reference, 17 numbers a step, then streams the same way).
+    It streams: the bag is read, retargeted (a human bag: ``HumanBagChunks``), rolled out, written and
+    scored ``chunk_steps`` control steps at a time (``translate_stream``), so memory does not grow with
+    the bag. A human bag whose skeleton stamps trail their record times by more than a second is
+    retargeted whole first instead (``source.streamed`` false), which orders every event exactly.
 
     The robot bag holds /xhand/joint_states (q), /xhand/fingertip_force (F), /xhand/joint_command
     (q_cmd) and the reference (q*, F*) on the reference's own clock (its start time), header stamps
@@ -204,43 +263,59 @@ def translate_bag(bag, out, controller: str, *, scene=None, checkpoint: str | No
     scene_path = Path(scene) if scene else bag
     scene_description = load_scene(scene_path)
     source = {"kind": "reference"}
-    if is_human_bag(bag):
-        human = reference_of_human_bag(bag, spec, scene_description.control_rate_hz, retarget_config=retarget_config,
-                                       fsr_calibration=fsr_calibration)
-        chunks = array_chunks(human.clock_ns, human.q_ref, human.force_ref, chunk_steps)
-        source = {"kind": "human", "dropped_skeletons": human.dropped_skeletons, "held_ticks": human.held_ticks,
-                  "retarget_config": str(retarget_config or _beside(bag, RETARGET_FILE) or "shipped"),
-                  "fsr_calibration": str(fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE))}
-    else:
-        chunks = reference_bag_chunks(bag, spec, scene_description.control_rate_hz, chunk_steps)
     options = controller_options(controller, EvalConfig(data=str(bag), controllers=(controller,),
                                                         checkpoint=checkpoint, admittance_gains=admittance_gains),
                                  scene_description.control_rate_hz)
+    rate = scene_description.control_rate_hz
+    human = None
+    if is_human_bag(bag):
+        human = HumanBagChunks(bag, spec, rate, chunk_steps, retarget_config=retarget_config,
+                               fsr_calibration=fsr_calibration)
+        chunks = human
+        source = {"kind": "human", "retarget_config": str(retarget_config or _beside(bag, RETARGET_FILE) or "shipped"),
+                  "fsr_calibration": str(fsr_calibration or _beside(bag, FSR_CALIBRATION_FILE))}
+    else:
+        chunks = reference_bag_chunks(bag, spec, rate, chunk_steps)
     out.parent.mkdir(parents=True, exist_ok=True)
     temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     written = temporary / "bag"
-    writer: RobotBagWriter | None = None
 
-    def write_chunk(clock_ns, q_ref, f_ref, trajectory) -> None:
-        nonlocal writer
-        if writer is None:   # the robot bag starts at the reference's first tick
-            writer = RobotBagWriter(written, spec, storage=storage, start_ns=int(clock_ns[0]))
-        writer.write((clock_ns - writer.start_ns) / 1e9, trajectory.q_obs, trajectory.q_cmd, trajectory.force,
-                     q_ref=q_ref, force_ref=f_ref)
+    def run(chunks):
+        writer: RobotBagWriter | None = None
 
-    try:
+        def write_chunk(clock_ns, q_ref, f_ref, trajectory) -> None:
+            nonlocal writer
+            if writer is None:   # the robot bag starts at the reference's first tick
+                writer = RobotBagWriter(written, spec, storage=storage, start_ns=int(clock_ns[0]))
+            writer.write((clock_ns - writer.start_ns) / 1e9, trajectory.q_obs, trajectory.q_cmd, trajectory.force,
+                         q_ref=q_ref, force_ref=f_ref)
+
         try:
-            streamed = translate_stream(scene_description, chunks, controller, spec, options, metric_force,
-                                        command_delay_steps=command_delay_steps, on_chunk=write_chunk)
+            return translate_stream(scene_description, chunks, controller, spec, options, metric_force,
+                                    command_delay_steps=command_delay_steps, on_chunk=write_chunk)
         finally:
             if writer is not None:
                 writer.close()
+
+    try:
+        try:
+            streamed = run(chunks)
+        except StreamOutOfOrder:
+            # Skeleton stamps far behind their record times: the whole-bag path orders every event first.
+            shutil.rmtree(written, ignore_errors=True)
+            human = reference_of_human_bag(bag, spec, rate, retarget_config=retarget_config,
+                                           fsr_calibration=fsr_calibration)
+            streamed = run(array_chunks(human.clock_ns, human.q_ref, human.force_ref, chunk_steps))
+            source["streamed"] = False
+        if human is not None:
+            source.update(dropped_skeletons=human.dropped_skeletons, held_ticks=human.held_ticks)
+            source.setdefault("streamed", True)
         n = streamed.steps
         scene_description.write(written / SCENE_FILE)
         result = {"source_bag": str(bag), "robot_bag": str(out), "controller": controller, "source": source,
                   "metric_force": metric_force, "command_delay_steps": int(command_delay_steps),
-                  "control_rate_hz": scene_description.control_rate_hz,
-                  "steps": int(n), "simulated_s": n / scene_description.control_rate_hz,
+                  "control_rate_hz": rate,
+                  "steps": int(n), "simulated_s": n / rate,
                   "physics_s": streamed.physics_s, "metrics": streamed.outcome.to_dict(),
                   "checkpoint": options.get("checkpoint"),
                   "metric": "E_F = mean |F - F_ref| over steps and fingertips (N); F_ref: the scene's "

@@ -12,6 +12,7 @@ Times ns since the epoch; q* rad, F* N.
 """
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,3 +88,108 @@ def human_reference(skeleton_ns: np.ndarray, skeleton_m: np.ndarray, fsr_ns: np.
     if not ticks:
         raise ValueError("no control tick has both a retargeted glove frame and an FSR force")
     return HumanReference(np.asarray(ticks, dtype=np.int64), np.stack(q_rows), np.stack(f_rows), dropped, held)
+
+
+SKELETON_EVENT, FSR_EVENT = 0, 1
+"""Event kinds of ``HumanReferenceStream.push`` (at equal times a skeleton goes first, as in ``human_reference``)."""
+REORDER_WINDOW_S = 1.0
+"""How far (s) a skeleton's header stamp may trail its record time for the stream to stay exact."""
+
+
+class StreamOutOfOrder(ValueError):
+    """A skeleton stamped at or before a tick the stream already settled: only the whole-bag path is exact."""
+
+
+class HumanReferenceStream:
+    """``human_reference`` on events pushed one at a time in record order, settling control ticks as it goes,
+    so a long human bag is turned into (q*, F*) holding a window of events, not the bag.
+
+    ``push(kind, record_ns, time_ns, value)``: a skeleton (``SKELETON_EVENT``, its header stamp as
+    ``time_ns``, [25, 3] m) or FSR counts (``FSR_EVENT``, time = record time, [F]). A tick is settled once the
+    record times have passed it by ``window_s``: every event up to it has then arrived, unless a skeleton's
+    stamp trails its record time by more, which raises ``StreamOutOfOrder`` (the caller falls back to the
+    whole bag). ``push`` and ``finish`` return the settled ticks as (tick ns, q* [J] rad, F* [F] N); after
+    ``finish``, ``dropped_skeletons`` and ``held_ticks`` are ``human_reference``'s.
+    """
+
+    def __init__(self, spec: HandSpec, retarget_config: RetargetConfig, calibration: FsrCalibration, *,
+                 control_rate_hz: float = 100.0, glove_config: GloveSkeletonConfig | None = None,
+                 teleop_config: TeleopReferenceConfig | None = None, window_s: float = REORDER_WINDOW_S):
+        calibration.check_fingers(spec.finger_names)
+        if control_rate_hz <= 0:
+            raise ValueError(f"control_rate_hz must be > 0, got {control_rate_hz}")
+        self.spec, self.calibration = spec, calibration
+        self.glove_config = glove_config or GloveSkeletonConfig()
+        self.reference = TeleopReference(retarget_config.build(spec).retarget, spec,
+                                         teleop_config or TeleopReferenceConfig())
+        self.period_ns = NS_PER_S / float(control_rate_hz)
+        self.window_ns = int(round(window_s * NS_PER_S))
+        self.dropped_skeletons = self.held_ticks = self.ticks = 0
+        self._first = {SKELETON_EVENT: None, FSR_EVENT: None}
+        self._last = {SKELETON_EVENT: None, FSR_EVENT: None}
+        self._events: list = []          # heap of (time ns, kind, sequence, value)
+        self._sequence = 0
+        self._cursor_ns: int | None = None
+        self._next_tick = 0
+        self._settled_ns: int | None = None
+
+    @property
+    def _started(self) -> bool:
+        return None not in self._first.values()
+
+    def _tick_ns(self, k: int) -> int:
+        return int(max(self._first.values())) + int(np.round(k * self.period_ns))
+
+    def push(self, kind: int, record_ns: int, time_ns: int, value) -> list:
+        time_ns = int(time_ns)
+        if self._settled_ns is not None and time_ns <= self._settled_ns:
+            raise StreamOutOfOrder(f"an event stamped {time_ns} ns arrived after the tick at {self._settled_ns} ns "
+                                   f"was settled (stamp more than {self.window_ns / NS_PER_S:g} s behind its record time)")
+        if self._first[kind] is None:
+            self._first[kind] = time_ns
+        self._last[kind] = time_ns
+        heapq.heappush(self._events, (time_ns, kind, self._sequence, value))
+        self._sequence += 1
+        self._cursor_ns = int(record_ns) if self._cursor_ns is None else max(self._cursor_ns, int(record_ns))
+        if not self._started:
+            return []
+        return self._settle(lambda tick: tick <= self._cursor_ns - self.window_ns)
+
+    def finish(self) -> list:
+        """The ticks up to the last event (``control_clock(start, end)`` of ``human_reference``)."""
+        if not self._started:
+            raise ValueError("a human demonstration needs glove skeletons and FSR samples")
+        start, end = max(self._first.values()), max(self._last.values())
+        n = int(np.floor((end - start) / self.period_ns + 1e-9)) + 1 if end >= start else 0
+        if self._next_tick > n:
+            raise StreamOutOfOrder("ticks past the bag's last event were settled (a skeleton stamp far behind "
+                                   "its record time)")
+        return self._settle(lambda tick: self._next_tick < n)
+
+    def _settle(self, may_settle) -> list:
+        settled = []
+        origin = min(self._first.values())
+        while True:
+            tick = self._tick_ns(self._next_tick)
+            if not may_settle(tick):
+                return settled
+            while self._events and self._events[0][0] <= tick:
+                time_ns, kind, _, value = heapq.heappop(self._events)
+                at_s = (time_ns - origin) / NS_PER_S
+                if kind == SKELETON_EVENT:
+                    try:
+                        sample = glove_sample_to_hand(value, IDENTITY_QUATERNION_XYZW, self.glove_config)
+                        self.reference.add_keypoints(sample.keypoints, at_s)
+                    except (GloveSkeletonError, ValueError):
+                        self.dropped_skeletons += 1
+                else:
+                    self.reference.add_force(self.calibration.counts_to_newtons(
+                        np.asarray(value, dtype=np.float64)[None])[0], at_s)
+            self._next_tick += 1
+            self._settled_ns = tick
+            result = self.reference.tick((tick - origin) / NS_PER_S)
+            if result.q_ref is None:
+                continue
+            self.held_ticks += int(result.holding)
+            self.ticks += 1
+            settled.append((tick, self.spec.clip(result.q_ref), result.force_ref))

@@ -164,3 +164,81 @@ def test_the_accumulator_is_score_episode_on_uneven_chunks():
     assert_same_outcome(streamed.to_dict(), whole.to_dict())
     with pytest.raises(ValueError, match="watched"):
         scorer.outcome("c", 1, "cup", "nominal", 0, {"squeeze_end": 2.0, "hold_end": 4.5})
+
+
+# ------------------------------------------------------------------ human bags
+def _human_reference_whole(bag, spec):
+    from reforce_ros.bag_pipeline import reference_of_human_bag
+
+    return reference_of_human_bag(bag, spec, 100.0)
+
+
+def _write_human_bag_with_lag(path, source, spec, lag_ns: int):
+    """The shipped human bag's messages re-recorded with each skeleton's header stamp ``lag_ns`` before its
+    record time (a glove stamping at capture, the recorder logging at arrival)."""
+    import shutil
+
+    from reforce_msgs_py.bags import BagRecorder
+    from reforce_msgs_py.human_bags import (
+        FSR,
+        INT32_ARRAY_TYPE,
+        POSE_ARRAY_TYPE,
+        SKELETON,
+        _counts_array,
+        _pose_array,
+        iter_human_bag,
+    )
+    from reforce_msgs_py.topics import DEFAULT_TOPICS
+
+    topics = {DEFAULT_TOPICS.glove_skeleton: POSE_ARRAY_TYPE, DEFAULT_TOPICS.human_fsr_counts: INT32_ARRAY_TYPE}
+    with BagRecorder(path, topics) as bag:
+        for kind, record_ns, _, value in iter_human_bag(source, spec):
+            if kind == SKELETON:
+                bag.write_message(DEFAULT_TOPICS.glove_skeleton, record_ns,
+                                  _pose_array(value, record_ns - lag_ns, "glove"))
+            else:
+                assert kind == FSR
+                bag.write_message(DEFAULT_TOPICS.human_fsr_counts, record_ns, _counts_array(value))
+    for name in ("scene.json", "retarget.yaml", "fsr_calibration.yaml"):
+        shutil.copyfile(source / name, path / name)
+    return path
+
+
+@pytest.mark.parametrize("chunk_steps", [1, 64, 1000])
+def test_human_bag_chunks_are_the_whole_bag_reference(shipped, chunk_steps):
+    from reforce_core.paths import bags_dir
+    from reforce_ros.bag_pipeline import HumanBagChunks
+
+    spec = shipped[0]
+    bag = bags_dir() / "cylinder_human"
+    whole = _human_reference_whole(bag, spec)
+    chunks = HumanBagChunks(bag, spec, 100.0, chunk_steps)
+    parts = list(chunks)
+    for i, key in enumerate(("clock_ns", "q_ref", "force_ref")):
+        np.testing.assert_array_equal(np.concatenate([p[i] for p in parts]), getattr(whole, key), key)
+    assert (chunks.dropped_skeletons, chunks.held_ticks) == (whole.dropped_skeletons, whole.held_ticks)
+
+
+def test_skeleton_stamps_behind_their_record_times(shipped, tmp_path):
+    """Within the stream's window (30 ms) the streamed reference is exact; far behind (2 s) translate_bag
+    notices and takes the whole-bag path, with the same result."""
+    from reforce_core.bags.human import StreamOutOfOrder
+    from reforce_core.paths import bags_dir
+    from reforce_ros.bag_pipeline import HumanBagChunks
+
+    spec = shipped[0]
+    source = bags_dir() / "cylinder_human"
+    near = _write_human_bag_with_lag(tmp_path / "near", source, spec, 30_000_000)
+    whole = _human_reference_whole(near, spec)
+    parts = list(HumanBagChunks(near, spec, 100.0, 50))
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts]), whole.q_ref)
+    np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), whole.clock_ns)
+
+    far = _write_human_bag_with_lag(tmp_path / "far", source, spec, 2_000_000_000)
+    with pytest.raises(StreamOutOfOrder):
+        list(HumanBagChunks(far, spec, 100.0, 50))
+    result = translate_bag(far, tmp_path / "far_robot", "replay", spec=spec)
+    assert result["source"]["streamed"] is False
+    assert result["steps"] == len(_human_reference_whole(far, spec).clock_ns)
+    streamed = translate_bag(near, tmp_path / "near_robot", "replay", spec=spec, chunk_steps=64)
+    assert streamed["source"]["streamed"] is True and streamed["steps"] == len(whole.clock_ns)
