@@ -191,8 +191,8 @@ def register(sub) -> None:
     import os
 
     live = sub.add_parser("translate-live", help="a bag translated offline and live through the ROS graph, compared",
-                          description="Translate a reference or human bag offline (the graph's timing, E_F on the "
-                                      "measured force), then play the reference it tracked through the ROS graph "
+                          description="Translate a reference or human bag offline (E_F on the measured force), "
+                                      "then play the reference it tracked through the ROS graph "
                                       "(reference_player_node -> controller node -> sim_driver_node on simulation "
                                       "time) with recorder_node recording, and print both E_F.")
     live.add_argument("bag", help="a reference bag or a human bag (glove skeleton + FSR counts)")
@@ -206,6 +206,7 @@ def register(sub) -> None:
                       help="the driver's simulated s per wall s (< 1 on a loaded machine keeps the 100 Hz periods)")
     live.add_argument("--no-lockstep", action="store_true",
                       help="the driver steps on its timer (a real hand's timing; figures then vary with DDS "
-                           "timing); default: driver lockstep, event-driven controller (repeatable)")
+                           "timing) and the offline run takes one period of command latency; default: driver "
+                           "lockstep, event-driven controller (repeatable), against the offline run's own timing")
     live.add_argument("--timeout", type=float, default=600.0, help="wall-clock cap of the graph run (s)")
     live.set_defaults(func=_translate_live_command)

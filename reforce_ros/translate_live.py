@@ -3,8 +3,10 @@ recorder_node, and the two paths' figures side by side.
 
     reforce translate-live bags/cylinder_human --out runs/live_check --controller reforce
 
-1. ``reforce translate`` of the bag (``bag_pipeline.translate_bag``) with the graph's timing (a command lands
-   one control period late: ``command_delay_steps=1``) and E_F on the measured force, into ``OUT/offline``.
+1. ``reforce translate`` of the bag (``bag_pipeline.translate_bag``) with the graph's timing and E_F on the
+   measured force, into ``OUT/offline``: in lockstep (below) that is the evaluation's own timing
+   (``command_delay_steps=0``); with the driver on its timer a command lands about one period late
+   (``command_delay_steps=1``).
    That robot bag holds the reference the rollout tracked (for a human bag: its retargeted q*, F*) and the
    scene, so it is what the live graph plays.
 2. On its own DDS domain: ``recorder_node`` (simulation time) records the robot and reference topics into
@@ -14,9 +16,8 @@ recorder_node, and the two paths' figures side by side.
    graph runs in lockstep: the driver steps only once the command answering its last measurement arrived
    (``sim_driver_node lockstep:=true``; the controller steps on each driver sample and redoes the step for a
    later reference: ``tick_on_force``, ``revise_on_reference``), so the run does not depend on the machine's
-   timing and repeats to 1e-4 N. The reference player publishes each sample on the clock tick whose
-   measurement the controller answers, and the driver applies the first command of a period, so the reference
-   reaches the hand one period late: the same timing as ``command_delay_steps=1``.
+   timing and repeats to 1e-4 N; the driver holds the scene still until the first command, so the episode
+   starts as the offline rollout does.
 3. The live bag is scored as the offline rollout is: the measured force, as-of sampled on the control clock
    from the first reference message, against the same F_ref (the scene's demonstration force, held past its
    end) over the same number of steps. ``OUT/translate_live.json`` holds both figures and their difference.
@@ -162,7 +163,7 @@ def translate_live(bag, out, controller: str, *, domain_id: int, checkpoint: str
                                   f"to replace it")
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    delay = 1
+    delay = 0 if lockstep else 1
     offline = translate_bag(bag, out / "offline", controller, checkpoint=checkpoint, metric_force="measured",
                             command_delay_steps=delay, spec=spec)
     if offline["metrics"]["failed"]:

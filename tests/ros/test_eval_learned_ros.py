@@ -21,8 +21,8 @@ SEED = 3
 # DDS timing, with the driver in lockstep: the ACT phase clock starts a period or two before the first command,
 # and the policy's commanded history is the newest command on the wire at its query, so q* (and where the
 # fingers close) move by a step or so. The policy replayed alone crushes this cup: E_F is the sensitive figure
-# there (measured on seed 3, two trials: 0.70 N graph, 0.62 N in process); the counts agree exactly.
-E_F_RELATIVE_TOLERANCE = 0.25
+# there (measured on seed 3, two trials: 0.672 N graph, 0.620 N in process); the counts agree exactly.
+E_F_RELATIVE_TOLERANCE = 0.2
 TIME_AVG_FINGERS_TOLERANCE = 0.3
 EXACT = ("force_safe_success", "over_force", "severe_missing_contact", "completed")
 

@@ -1,12 +1,12 @@
 """``reforce translate-live`` on the shipped human bag: the offline translation (glove skeleton + FSR counts
-retargeted, then executed closed loop in MuJoCo with a command landing one period late) against the same
-reference played live through the ROS graph (reference_player_node -> controller node -> sim_driver_node over
-Fast DDS, on simulation time) and recorded by recorder_node.
+retargeted, then executed closed loop in MuJoCo) against the same reference played live through the ROS graph
+(reference_player_node -> controller node -> sim_driver_node over Fast DDS, on simulation time) and recorded by
+recorder_node.
 
-In lockstep (the default) the graph's timing is the offline run's and repeats run to run (measured: ReForce
-0.4367 N live, 0.4403 N offline; replay 0.4398 / 0.4199; admittance 0.3680 / 0.3760). Without lockstep the
-driver steps on its timer and a command lands zero, one or two periods late with DDS timing: the live figure
-then lies among the offline ones for those latencies.
+In lockstep (the default) the graph's timing is the offline run's own and repeats run to run (measured: ReForce
+0.3099 / 0.3100 N live, 0.2979 N offline; replay 0.4325 / 0.4198; admittance 0.3737 / 0.3592). Without
+lockstep the driver steps on its timer and a command lands zero, one or two periods late with DDS timing: the
+live figure then lies among the offline ones for those latencies.
 """
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
         assert abs(stamp.sec * 10**9 + stamp.nanosec - message.timestamp_ns) < 50_000_000
     # The offline half is `reforce translate` of the human bag with the graph's timing.
     offline = json.loads((out / "offline" / "translation.json").read_text())
-    assert offline["source"]["kind"] == "human" and offline["command_delay_steps"] == 1
+    assert offline["source"]["kind"] == "human" and offline["command_delay_steps"] == 0
     assert offline["metrics"]["e_f"] == result["e_f_offline_n"]
     # A second run replaces its own folder; a foreign folder is refused.
     foreign = tmp_path / "foreign"
