@@ -250,7 +250,7 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     link = work / f"fsr_{executor}"
     params = {
         "sim_driver": ["-p", f"scene_file:={bag}"],
-        "human_bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "start_delay_s:=2.0",
+        "human_bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "autostart:=false",
                              "-p", f"fsr_device_link:={link}"],
         "glove_node": [],
         "fsr_node": ["-p", f"port:={link}", "-p", f"calibration_file:={bag / 'fsr_calibration.yaml'}"],
@@ -285,9 +285,23 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
-        # Start-up (imports, model loading), discovery and the player's start delay are not part of the
-        # run: it starts once commands have flowed for WARMUP_S.
+        # Start-up (imports, model loading) and discovery are not part of the run: the bag starts once every
+        # node is up (the nodes' deadline statistics count from their first input, so none of them counts
+        # the start-up of another), and the run once commands have flowed for WARMUP_S.
+        from std_srvs.srv import Trigger
+
+        from reforce_msgs_py.topics import DEFAULT_TOPICS
+
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        client = probe.create_client(Trigger, "/human_bag_player/start")
+        while time.monotonic() < deadline and not (
+                probe.count_publishers(DEFAULT_TOPICS.xhand_joint_command) and
+                probe.count_publishers(DEFAULT_TOPICS.reference_joint_states) and
+                probe.count_publishers(DEFAULT_TOPICS.human_hand_keypoints) and
+                probe.count_publishers(DEFAULT_TOPICS.human_fingertip_force) and client.service_is_ready()):
+            time.sleep(0.2)
+        time.sleep(1.0)   # the last node's first callbacks
+        client.call_async(Trigger.Request())
         while time.monotonic() < deadline and not arrivals.snapshot()["command"][0].size:
             time.sleep(0.5)
         time.sleep(WARMUP_S)

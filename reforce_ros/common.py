@@ -5,6 +5,7 @@ hand arrays to ``reforce_core`` and publish what comes back.
 """
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import time
@@ -194,6 +195,12 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     try:
         _StopRequest.spinning = True
         nodes = list(make_nodes())
+        # Everything built so far (modules, models, the nodes) lives as long as the process: move it out
+        # of the cyclic collector's reach, so a full collection while spinning scans only what the
+        # callbacks made (a full collection over a tracker process with torch loaded takes ~70 ms, seven
+        # control periods).
+        gc.collect()
+        gc.freeze()
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)

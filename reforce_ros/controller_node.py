@@ -205,6 +205,8 @@ class ControllerNode(Node):
             elif self._started:
                 self.get_logger().info("inputs fresh again: resumed control")
             else:
+                self.stats = TickStats(self.stats.period_s)   # deadlines count from the start of control
+                self.unanswered_samples = 0
                 self.get_logger().info("all inputs received: control started")
             self._started = self._started or not result.holding
         if result is not None and result.capped != self._capped:
@@ -223,6 +225,7 @@ class ControllerNode(Node):
     def on_shutdown(self) -> None:
         log = report_logger(self)
         report = {"node": self.get_name(), "controller": self.controller_name, "commands": self.published,
+                  "counted_from": "control start",
                   "revisions": self.revisions,
                   **({"unanswered_driver_samples": self.unanswered_samples} if self.tick_on_force else {}),
                   **self.stats.summary(), "drops": {g.topic: g.drops.counts for g in self.gates.values()}}

@@ -148,6 +148,8 @@ class RetargetNode(Node):
             if tick.holding:
                 self.get_logger().warning(f"holding the last reference: {tick.reason}")
             else:
+                if self.published == 0:
+                    self.stats = TickStats(self.stats.period_s)   # deadlines count from the first reference
                 self.get_logger().info("hand keypoints and fingertip forces fresh: publishing the reference"
                                        if self.published == 0 else "inputs fresh again: resumed")
         if tick.q_ref is None:
@@ -160,7 +162,8 @@ class RetargetNode(Node):
     def on_shutdown(self) -> None:
         log = report_logger(self)
         log.info(f"inputs: {drop_summary([self.keypoint_gate, self.force_gate])}")
-        report = {"node": self.get_name(), "references": self.published, **self.stats.summary(),
+        report = {"node": self.get_name(), "references": self.published, "counted_from": "the first reference",
+                  **self.stats.summary(),
                   "drops": {g.topic: g.drops.counts for g in (self.keypoint_gate, self.force_gate)}}
         log.info(f"tick stats: {json.dumps(report)}")
 

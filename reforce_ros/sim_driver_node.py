@@ -178,6 +178,7 @@ class SimDriverNode(Node):
             return
         self._newest_command_ns = stamp_ns
         if self.hand.command(q):
+            self.stats = TickStats(self.stats.period_s)   # deadlines count from the start of control
             self.get_logger().info("first joint command: episode clock started"
                                    + (" (lockstep: each step waits for its command)" if self.lockstep else ""))
             self._answered = True
@@ -236,7 +237,8 @@ class SimDriverNode(Node):
 
     def on_shutdown(self) -> None:
         log = report_logger(self)
-        report = {"node": self.get_name(), **self.stats.summary(), "sim_failures": self.hand.failures,
+        report = {"node": self.get_name(), "counted_from": "the first command", **self.stats.summary(),
+                  "sim_failures": self.hand.failures,
                   **({"lockstep_waits": self.lockstep_waits, "lockstep_timeouts": self.lockstep_timeouts}
                      if self.lockstep else {}),
                   "drops": {g.topic: g.drops.counts for g in (self.command_gate, self.wrist_gate)}}
