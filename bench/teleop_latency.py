@@ -26,7 +26,9 @@ event-driven callback structure (retarget_node ``publish_on_keypoints`` (its def
 p50/p99 (ms) and p99 / raw p99, control deadlines missed (from the nodes' own tick statistics,
 printed at Ctrl-C: a sim_driver or retarget_node timer period that passed without its tick, a driver
 sample the tracker never stepped on; and, stricter, every tick more than half a period late), each
-node's CPU use (percent of one core over the run) and resident memory (MiB) at the start and end. Prints figures, never passes or fails; ends with one JSON line.
+node's CPU use (percent of one core over the run) and resident memory (MiB) at the start and end.
+Start-up is not measured: the bag starts (``~/start``) once every node is up, the nodes count
+deadlines from the start of control, and the window opens WARMUP_S after commands flow. Prints figures, never passes or fails; ends with one JSON line.
 Each run's arrivals (time s, stamp ns per topic) are kept in the logs folder as ``EXECUTOR_arrivals.npz``.
 """
 from __future__ import annotations
