@@ -14,7 +14,8 @@ with ``reforce_msgs_py.bags.write_reference_bag`` and the scene file beside it.
 player + controller node) once per controller, each in its own process on its
 own DDS domain (``python -m reforce_ros.graph_runner --sim-time``: the driver
 publishes /clock, so a loaded machine slows the graph instead of
-desynchronising it), then scores the
+desynchronising it; in lockstep, ``LOCKSTEP_PARAMETERS``, so the figures repeat and match offline
+``reforce translate``), then scores the
 measured forces against the demonstration's (``reforce_core.evaluation.force_tracking``). It lives in reforce_ros because
 it writes bags through the wire contract and runs the nodes; it imports no
 rclpy itself: the graph runs in a child process and hands back an ``.npz``
@@ -124,12 +125,20 @@ def default_human_bag() -> Path:
     return bags_dir() / DEFAULT_HUMAN_BAG_NAME
 
 
+LOCKSTEP_PARAMETERS = ("lockstep:=true", "tick_on_force:=true", "revise_on_reference:=true")
+"""What makes a demo run reproducible and equal to offline ``reforce translate``: the driver in lockstep (the
+scene held until the first command, then each step waits for the command answering the last measurement),
+the controller event-driven (one step per driver sample) taking a reference that arrives after its step
+into that step. Each node of the graph's process reads the ones it declares."""
+
+
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
               checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0,
-              human: bool = False, real_time_factor: float = 1.0) -> Path:
+              human: bool = False, real_time_factor: float = 1.0, lockstep: bool = True) -> Path:
     """Run ``reforce_ros.graph_runner`` in a child process on its own DDS domain; return its recording.
 
-    ``human``: ``bag`` is a human bag, played through the teleoperation chain (``--human-bag``)."""
+    ``human``: ``bag`` is a human bag, played through the teleoperation chain (``--human-bag``).
+    ``lockstep``: run with ``LOCKSTEP_PARAMETERS`` (default; False: the free-running timers)."""
     cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--human-bag" if human else "--bag", str(bag),
            "--controller", controller,
            "--sim-time", "--until-bag-end", f"{DEMO_TAIL_S}", "--duration", f"{duration_s:.3f}",
@@ -137,6 +146,8 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
            "--real-time-factor", f"{real_time_factor:g}"]
     if checkpoint:
         cmd += ["--checkpoint", str(checkpoint)]
+    if lockstep:
+        cmd += ["--ros-args", *(arg for parameter in LOCKSTEP_PARAMETERS for arg in ("-p", parameter))]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"), PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)

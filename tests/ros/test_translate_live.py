@@ -1,6 +1,8 @@
 """The offline translation and the live ROS graph (driver + reference player + controller node over Fast
-DDS) give the same E_F on the shipped bag, within DDS timing, when the offline run takes the graph's
-timing (a command lands one control period late: --command-delay-steps 1)."""
+DDS) give the same E_F on the shipped bag. The live graph runs as ``reforce demo`` runs it, in lockstep
+(``reforce_ros.demo.LOCKSTEP_PARAMETERS``: the driver holds the scene until the first command and waits
+for each step's command; the controller steps once per driver sample and takes a later reference into
+that step), which is the offline run's own timing (--command-delay-steps 0)."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +15,9 @@ from reforce_ros.demo import default_bag, run_graph
 
 DOMAIN_BASE = 159
 SLOW_GRAPH = 0.25    # the graph at a quarter of real time: a loaded 2-core machine keeps its 100 Hz periods
-# A command lands one or two periods late in the graph, depending on DDS timing; offline it is exactly one.
-TOLERANCE_N = {"replay": 0.03, "reforce": 0.06}
+# What is left between the two: the scoring's alignment on the first reference's arrival, and the
+# reference's own timing on /clock (16 Dec: replay 1.863 vs 1.852 N, reforce 0.256 vs 0.241 N).
+TOLERANCE_N = {"replay": 0.03, "reforce": 0.03}
 
 
 @pytest.mark.parametrize("controller", ["replay", "reforce"])
@@ -28,5 +31,5 @@ def test_offline_translation_matches_the_live_graph(tmp_path, tracker_checkpoint
     with np.load(recording_path) as data:
         live = score_recording({k: data[k] for k in data.files}, scene.demo_force_n, scene.control_rate_hz)["e_f_n"]
     offline = translate_bag(bag, tmp_path / "robot", controller, checkpoint=checkpoint, metric_force="measured",
-                            command_delay_steps=1)["metrics"]["e_f"]
+                            command_delay_steps=0)["metrics"]["e_f"]
     assert abs(live - offline) < TOLERANCE_N[controller], f"live {live:.4f} N, offline {offline:.4f} N"
