@@ -16,8 +16,9 @@ the controller is event-driven (``tick_on_force:=true``: one step per driver sam
 and takes a reference that arrives after its step into that step (``revise_on_reference:=true``), and
 every node runs on the driver's /clock. The loop is then the offline closed loop's
 (tests/bags/test_translate_human.py: ReForce 0.298 N, replay 0.420 N): 0.31-0.35 N against 0.43 N here
-on 16 Dec. That ordering is fragile in the simulation itself: one command period of delay, or one
-simulation step (hence sensor-noise draw) before the episode starts, makes ReForce lose this grasp
+on 16 Dec, before the reference envelope. That ordering is fragile in the simulation itself: one command
+period of delay, or one simulation step (hence sensor-noise draw) before the episode starts, makes
+ReForce lose this grasp
 (E_F 0.44 N offline), which is why the run without lockstep moved with the machine's load (ReForce
 0.33-0.68 N, replay 0.42-0.61 N).
 """
