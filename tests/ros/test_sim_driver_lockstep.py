@@ -54,19 +54,21 @@ def test_lockstep_driver_waits_for_each_answer_then_times_out_and_drops_stale_co
         pub_cmd.publish(array_to_joint_state(q0, spec, stamp=measurements()[-1][1].header.stamp))
         driver.wait_for_log("first joint command")
 
-        # Answer each new measurement, late, with a command carrying its stamp.
-        answered = measurements()[-1][1].header.stamp
+        # The first command answered a held measurement: the driver steps once, then waits for an answer. (Held
+        # measurements sent before it took the command may still be in flight: let them land first.)
+        time.sleep(0.3)
         first_answered_index = len(measurements())
+        pending = measurements()[-1][1].header.stamp
+        # Answer each new measurement, late, with a command carrying its stamp.
         for _ in range(ANSWERS):
-            wait_until(lambda: stamp_s(measurements()[-1][1]) > stamp_s_of(answered), 30, "the next measurement")
-            answered = measurements()[-1][1].header.stamp
             time.sleep(ANSWER_DELAY_S)
-            pub_cmd.publish(array_to_joint_state(q0, spec, stamp=answered))
-        wait_until(lambda: stamp_s(measurements()[-1][1]) > stamp_s_of(answered), 30, "the measurement after the last")
+            pub_cmd.publish(array_to_joint_state(q0, spec, stamp=pending))
+            wait_until(lambda: stamp_s(measurements()[-1][1]) > stamp_s_of(pending), 30, "the next measurement")
+            pending = measurements()[-1][1].header.stamp
         time.sleep(5 * ANSWER_DELAY_S)   # anything a free-running driver would publish meanwhile
         during = [stamp_s(m) for _, m in measurements()[first_answered_index:]]
-        # One step per answer: consecutive control periods, and no more measurements than answers (+ the one after).
-        assert len(during) <= ANSWERS + 1, f"{len(during)} measurements for {ANSWERS} answers: the driver did not wait"
+        # One step per answer: consecutive control periods, and no more measurements than answers.
+        assert len(during) <= ANSWERS, f"{len(during)} measurements for {ANSWERS} answers: the driver did not wait"
         assert np.allclose(np.diff(during), period_s, atol=1e-6), np.diff(during)
 
         # No answer: the driver goes ahead after the timeout, with a warning, and keeps stepping.
