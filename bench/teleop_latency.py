@@ -26,7 +26,9 @@ event-driven callback structure (retarget_node ``publish_on_keypoints`` (its def
 p50/p99 (ms) and p99 / raw p99, control deadlines missed (from the nodes' own tick statistics,
 printed at Ctrl-C: a sim_driver or retarget_node timer period that passed without its tick, a driver
 sample the tracker never stepped on; and, stricter, every tick more than half a period late), each
-node's CPU use (percent of one core over the run) and resident memory (MiB) at the start and end. Prints figures, never passes or fails; ends with one JSON line.
+node's CPU use (percent of one core over the run) and resident memory (MiB) at the start and end.
+Start-up is not measured: the bag starts (``~/start``) once every node is up, the nodes count
+deadlines from the start of control, and the window opens WARMUP_S after commands flow. Prints figures, never passes or fails; ends with one JSON line.
 Each run's arrivals (time s, stamp ns per topic) are kept in the logs folder as ``EXECUTOR_arrivals.npz``.
 """
 from __future__ import annotations
@@ -250,7 +252,7 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     link = work / f"fsr_{executor}"
     params = {
         "sim_driver": ["-p", f"scene_file:={bag}"],
-        "human_bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "start_delay_s:=2.0",
+        "human_bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "autostart:=false",
                              "-p", f"fsr_device_link:={link}"],
         "glove_node": [],
         "fsr_node": ["-p", f"port:={link}", "-p", f"calibration_file:={bag / 'fsr_calibration.yaml'}"],
@@ -285,9 +287,23 @@ def run_graph(executor: str, duration_s: float, checkpoint: str, bag: Path, work
     thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
-        # Start-up (imports, model loading), discovery and the player's start delay are not part of the
-        # run: it starts once commands have flowed for WARMUP_S.
+        # Start-up (imports, model loading) and discovery are not part of the run: the bag starts once every
+        # node is up (the nodes' deadline statistics count from their first input, so none of them counts
+        # the start-up of another), and the run once commands have flowed for WARMUP_S.
+        from std_srvs.srv import Trigger
+
+        from reforce_msgs_py.topics import DEFAULT_TOPICS
+
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        client = probe.create_client(Trigger, "/human_bag_player/start")
+        while time.monotonic() < deadline and not (
+                probe.count_publishers(DEFAULT_TOPICS.xhand_joint_command) and
+                probe.count_publishers(DEFAULT_TOPICS.reference_joint_states) and
+                probe.count_publishers(DEFAULT_TOPICS.human_hand_keypoints) and
+                probe.count_publishers(DEFAULT_TOPICS.human_fingertip_force) and client.service_is_ready()):
+            time.sleep(0.2)
+        time.sleep(1.0)   # the last node's first callbacks
+        client.call_async(Trigger.Request())
         while time.monotonic() < deadline and not arrivals.snapshot()["command"][0].size:
             time.sleep(0.5)
         time.sleep(WARMUP_S)
