@@ -16,6 +16,8 @@ command arrives the commanded history holds the first observed joints. A skipped
 query that took longer than its period is a missed deadline: counted, warned about (throttled),
 reported at shutdown. Invalid messages are dropped and counted (``InputGate``). Service ``~/restart``
 (std_srvs/Trigger) starts a new episode at the next joint state (history and phase clock reset).
+With ``phase_from_first_command`` the phase clock restarts at the first /xhand/joint_command (a lockstep
+sim_driver_node holds the scene until then).
 """
 from __future__ import annotations
 
@@ -76,6 +78,11 @@ class ACTNode(Node):
                                 "(LeRobot's default)", read_only=True))
         duration = float(declare(self, "nominal_duration_s", 0.0, "task duration over which the phase goes "
                                  "from 0 to 1 (s); 0: the checkpoint's mean demonstration length", read_only=True))
+        self.phase_from_first_command = bool(declare(
+            self, "phase_from_first_command", False, "restart the phase clock (and the history) at the first "
+            "/xhand/joint_command instead of keeping it from the first joint state: a lockstep sim_driver_node "
+            "holds the scene until its first command, so the phase then counts from the hand's first step",
+            read_only=True))
         path = checkpoint or str(models_dir() / task_spec(str(task)).checkpoint_file)
         self.policy = ACTReferencePolicy.from_checkpoint(path, task=str(task), spec=self.spec)
         self.runtime = ACTRuntime(self.policy, control_rate_hz=rate_hz, query_rate_hz=query_rate, recency=recency,
@@ -84,7 +91,7 @@ class ACTNode(Node):
         self.gates = {"observed": InputGate(self, resolved(self, topics.xhand_joint_states), joint_state_to_array,
                                             self.spec)}
         self.create_subscription(JointState, topics.xhand_joint_states, self._on_observed, sensor_qos())
-        if self.history_source == "commanded":
+        if self.history_source == "commanded" or self.phase_from_first_command:
             self.gates["commanded"] = InputGate(self, resolved(self, topics.xhand_joint_command),
                                                 joint_state_to_array, self.spec)
             self.create_subscription(JointState, topics.xhand_joint_command, self._on_commanded, sensor_qos())
@@ -92,7 +99,9 @@ class ACTNode(Node):
         self.force_pub = self.create_publisher(Float32MultiArray, topics.reference_fingertip_force, sensor_qos())
         self.create_service(Trigger, "~/restart", self._on_restart)
         self._history_q = None
+        self._observed_q = None
         self._started = False
+        self._commanded = False
         self._reported_missed = 0
         self._last_missed_warn = -1e9
         self.published = 0
@@ -113,16 +122,24 @@ class ACTNode(Node):
             self.runtime.reset(q, start_s=now_s(self))
             self._started = True
             self.get_logger().info("first joint state: episode started (phase clock running)")
+        self._observed_q = q
         if self.history_source == "observed" or self._history_q is None:
             self._history_q = q
 
     def _on_commanded(self, msg) -> None:
         q = self.gates["commanded"].parse(msg)
-        if q is not None:
+        if q is None:
+            return
+        if self.phase_from_first_command and self._started and not self._commanded:
+            self.runtime.reset(self._observed_q, start_s=now_s(self))
+            self.get_logger().info("first command: phase clock restarted at the hand's first step")
+        self._commanded = True
+        if self.history_source == "commanded":
             self._history_q = q
 
     def _on_restart(self, request, response):
         self._started = False
+        self._commanded = False
         self._history_q = None
         response.success, response.message = True, "the next joint state starts a new episode"
         self.get_logger().info(response.message)

@@ -13,9 +13,11 @@ duration, as in the in-process run (``reforce_core.evaluation.learned.run_trial`
 The figures need what the topics do not carry (the contact solver's force, the object's and the tongs'
 item's poses): a ``GroundTruthTap`` wraps the driver's simulation in this process and, before each step
 after the first command, reads the same rows the in-process run reads, with F* the newest reference force
-on the wire. ``learned.score_trial`` then scores both runs alike. The ROS and in-process figures differ by
-DDS timing: the ACT phase clock starts at the first joint state act_node receives, a few periods before the
-first command, and a command lands a period or so late.
+on the wire. ``learned.score_trial`` then scores both runs alike. In lockstep act_node restarts its phase
+clock at the first command (``phase_from_first_command``), when the held scene starts stepping, as the
+in-process run's phase starts at its first step; before that fix the phase started at the first joint
+state, a startup-dependent few periods early, and the open-loop policy's E_F moved by up to 20 %. The
+figures still differ by DDS timing (the commanded history is the newest command on the wire at a query).
 
 The joint-offset perturbation adds a retargeting error to q* inside the in-process loop; act_node has no
 such input, so trials whose perturbation is a joint offset are refused (use a suite without it, e.g. the
@@ -169,6 +171,8 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
                       Parameter("query_rate_hz", value=float(config.query_rate_hz)),
                       Parameter("recency", value=float(config.recency)),
                       Parameter("history_source", value=config.history_source), *sim_time]
+        if lockstep:   # the driver holds the scene until its first command: count the phase from there
+            act_params.append(Parameter("phase_from_first_command", value=True))
         nodes["act"] = ACTNode(parameter_overrides=act_params)
         controller_params = list(sim_time)
         if lockstep:

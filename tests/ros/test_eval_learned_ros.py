@@ -4,8 +4,8 @@ lockstep, over Fast DDS on simulation time) gives the in-process run's figures w
 paper-cup trial.
 
 Seed 3's first world is one where the compositions differ (the policy alone crushes the cup with five
-fingers, + admittance completes the grasp force-safe, + ReForce touches with two), so agreement is not
-agreement on zeros.
+fingers, + admittance and + ReForce complete the grasp force-safe at different errors), so agreement is
+not agreement on zeros.
 """
 from __future__ import annotations
 
@@ -18,10 +18,11 @@ from reforce_ros.learned_graph import COMPARED
 
 DOMAIN = 216
 SEED = 3
-# DDS timing, with the driver in lockstep: the ACT phase clock starts a period or two before the first command,
-# and the policy's commanded history is the newest command on the wire at its query, so q* (and where the
-# fingers close) move by a step or so. The policy replayed alone crushes this cup: E_F is the sensitive figure
-# there (measured on seed 3, two trials: 0.672 N graph, 0.620 N in process); the counts agree exactly.
+# DDS timing, with the driver in lockstep and act_node's phase clock restarted at the first command: the
+# policy's commanded history is the newest command on the wire at its query, so q* (and where the fingers
+# close) can move by a step. The policy replayed alone crushes this cup and is the sensitive figure (seed 3,
+# trial 0, three runs: 0.527-0.539 N graph, 0.563 N in process; before the phase restart 0.678 N); the counts
+# agree exactly.
 E_F_RELATIVE_TOLERANCE = 0.2
 TIME_AVG_FINGERS_TOLERANCE = 0.3
 EXACT = ("force_safe_success", "over_force", "severe_missing_contact", "completed")
