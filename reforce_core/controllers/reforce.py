@@ -26,13 +26,15 @@ from reforce_core.tracker.checkpoint import load_checkpoint
 from reforce_core.tracker.force_guard import ForceGuard, ForceGuardConfig
 from reforce_core.tracker.reference_envelope import ReferenceEnvelope, ReferenceEnvelopeConfig
 from reforce_core.tracker.runtime import ReForceTracker
+from reforce_core.tracker.runtime_settings import RUNTIME_LAYERS
 
 FROM_CHECKPOINT = "checkpoint"   # force_guard / envelope: the checkpoint's runtime setting (the shipped default)
 
 
-def _runtime_setting(choice, payload: dict, key: str, config_type):
-    """A runtime safety layer's config: ``choice`` "checkpoint" (the checkpoint's ``runtime_settings[key]``),
-    "off" / None (none) or a config dict."""
+def _runtime_setting(choice, payload: dict, key: str):
+    """The config of runtime layer ``key`` (of ``RUNTIME_LAYERS``): ``choice`` "checkpoint" (the checkpoint's
+    ``runtime_settings[key]``), "off" / None (none) or a config dict."""
+    config_type = RUNTIME_LAYERS[key]
     if choice == FROM_CHECKPOINT:
         return config_type.from_dict((payload.get("runtime_settings") or {}).get(key))
     if choice in (None, "off"):
@@ -69,14 +71,14 @@ class ReForceController(Controller):
         "off" / None (none) or a ``ForceGuardConfig`` / ``ReferenceEnvelopeConfig`` dict."""
         payload = load_checkpoint(path)
         tracker = ReForceTracker.from_payload(payload, hand_spec=spec, source=str(path))
-        guard = _runtime_setting(force_guard, payload, "force_guard", ForceGuardConfig)
-        envelope_config = _runtime_setting(envelope, payload, "reference_envelope", ReferenceEnvelopeConfig)
-        return cls(tracker, spec, guard, envelope_config)
+        return cls(tracker, spec, _runtime_setting(force_guard, payload, "force_guard"),
+                   _runtime_setting(envelope, payload, "reference_envelope"))
 
     def runtime_settings(self) -> dict:
-        """The runtime safety layers this controller runs (JSON-ready; None where off)."""
-        return {"force_guard": None if self.force_guard is None else self.force_guard.to_dict(),
-                "reference_envelope": None if self.envelope is None else self.envelope.to_dict()}
+        """The runtime safety layers this controller runs, keyed as ``RUNTIME_LAYERS`` (JSON-ready; None where
+        off)."""
+        layers = {"force_guard": self.force_guard, "reference_envelope": self.envelope}
+        return {key: None if layers[key] is None else layers[key].to_dict() for key in RUNTIME_LAYERS}
 
     def reset(self, q_initial: np.ndarray) -> None:
         self.tracker.reset(q_initial)
@@ -84,7 +86,7 @@ class ReForceController(Controller):
             self._envelope.reset(1)
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
-        previous = self.tracker.q_cmd
+        previous = None if self._guard is None else self.tracker.q_cmd   # the guard backs off from it
         force_ref = reference.force if self._envelope is None else self._envelope.grip_reference(reference.force)
         q_cmd = self.tracker.step(observation.q, observation.force, reference.q, force_ref)
         if self._guard is None and self._envelope is None:

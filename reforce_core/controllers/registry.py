@@ -4,9 +4,10 @@
 - ``admittance``: ``gains`` (AdmittanceGains or dict), ``gains_path`` (JSON;
   default models/admittance_gains.json when present), ``control_rate_hz``,
   ``max_step_rad``.
-- ``reforce``: ``checkpoint`` (path; default models/reforce_default.pt) and
-  ``force_guard`` ("checkpoint": its runtime setting, the default; "off"; or a
-  ``ForceGuardConfig`` dict). The checkpoint's HandSpec must match ``spec``.
+- ``reforce``: ``checkpoint`` (path; default models/reforce_default.pt),
+  ``force_guard`` and ``envelope`` (each "checkpoint": its runtime setting, the
+  default; "off"; or a ``ForceGuardConfig`` / ``ReferenceEnvelopeConfig`` dict).
+  The checkpoint's HandSpec must match ``spec``.
 """
 from __future__ import annotations
 
