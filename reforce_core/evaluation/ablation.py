@@ -219,9 +219,10 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     settings = _cell_settings(config)
     finished, todo = {}, []
-    for m in config.mixtures:
-        for v in config.variants:
-            for seed in config.seeds:
+    # Seed-major order: a grid cut off after k x (mixtures x variants) cells is a whole table for k seeds.
+    for seed in config.seeds:
+        for m in config.mixtures:
+            for v in config.variants:
                 name = cell_name(m, v, seed)
                 cell = _finished_cell(out / "cells" / f"{name}.json", settings)
                 if cell is not None:

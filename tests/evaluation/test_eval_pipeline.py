@@ -166,14 +166,16 @@ def test_a_resumed_ablation_skips_finished_cells_and_gives_the_uninterrupted_tab
     assert whole["cells_run"] == 4 and whole["cells_pending"] == []
     # "Interrupted" after two cells: the first run stops there, the second finishes the grid.
     first = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), max_cells=2, **tiny), progress=False)
-    assert first["cells_run"] == 2 and len(first["cells_pending"]) == 2 and "—" in first["markdown"]
+    assert first["cells_run"] == 2 and len(first["cells_pending"]) == 2 and "(1 of 2 seeds)" in first["markdown"]
+    # Seed-major order: the two cells run first are seed 0 of both mixtures, a whole one-seed table.
+    assert sorted((r["mixture"], r["seed"]) for r in first["runs"]) == [("base", 0), ("stall", 0)]
     ran = []
     original = ablation.run_cell
     monkeypatch.setattr(ablation, "run_cell", lambda task: ran.append(task["seed"]) or original(task))
     table = tmp_path / "table3.json"
     second = run_ablation(AblationConfig(out_dir=str(tmp_path / "parts"), table_json=str(table), **tiny),
                           progress=False)
-    assert second["cells_reused"] == 2 and second["cells_run"] == 2 and len(ran) == 2
+    assert second["cells_reused"] == 2 and second["cells_run"] == 2 and ran == [1, 1]
     assert second["markdown"] == whole["markdown"]
     assert [r["e_f_n"] for r in second["runs"]] == [r["e_f_n"] for r in whole["runs"]]
     entries = json.loads(table.read_text())["entries"]
