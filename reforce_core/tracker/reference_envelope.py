@@ -23,6 +23,12 @@ policy's update and before the joint limits, per control step:
 4. free-space leak: while a finger's reference and measured force are both under ``free_space_n``
    (nothing to regulate), its residual decays by the fraction ``free_space_leak`` per step: the
    finger follows q*, as replay would.
+5. closing-gain cap (``closing_gain_rad_per_n``, 0 = off): a finger's residual may rise by at most
+   that gain times its force deficit max(F* - F, 0) per step, so the policy closes no faster than an
+   integral force controller of that gain and not at all once the force has reached F*. The policy
+   answers a force error with about twice the demonstrator's gain (``reforce tracker-gain``), which
+   on stiff objects and delayed or noisy sensors overshoots F* during the hold; opening is not
+   capped (backing off is the safe direction).
 
 A grip margin (``grip_margin``, a fraction) raises the force reference the policy tracks, where it is
 above ``free_space_n``, to F* (1 + grip_margin): the usual safety factor of a grasp against slip (a
@@ -51,7 +57,8 @@ class ReferenceEnvelopeConfig:
     close; deficit_margin_n (N): below F* - this margin a finger may not open; free_space_n (N): below
     it (reference and measurement) a finger is in free space; free_space_leak (fraction per step,
     0-1): how fast a free finger's residual returns to q*; grip_margin (fraction): F* above
-    free_space_n is tracked as F* (1 + grip_margin)."""
+    free_space_n is tracked as F* (1 + grip_margin); closing_gain_rad_per_n (rad per N per control
+    step, 0 = no cap): the largest rise of a flexion residual per newton of force deficit."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -60,6 +67,7 @@ class ReferenceEnvelopeConfig:
     free_space_n: float = 0.1
     free_space_leak: float = 0.1
     grip_margin: float = 0.0
+    closing_gain_rad_per_n: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -144,6 +152,9 @@ class ReferenceEnvelope:
         limited = np.where(excess, limited, np.maximum(limited, floor))
         limited = np.where(deficit, np.maximum(limited, previous), limited)         # no opening in a deficit
         limited = np.where(excess, np.minimum(limited, previous), limited)          # no closing in an excess
+        if c.closing_gain_rad_per_n:                                                 # closing-gain cap
+            deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of.astype(np.float64)   # [B', J]
+            limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         out = self.spec.clip(np.where(flexion, q_ref + limited, q_cmd))

@@ -151,3 +151,30 @@ def test_runtime_settings_files_are_validated(tmp_path):
     bad.write_text("force_cap: 1.0\n")
     with pytest.raises(ValueError, match="unknown runtime layer"):
         load_runtime_settings(bad)
+
+
+def test_the_closing_gain_cap_closes_in_proportion_to_the_deficit_and_not_past_the_reference(hand_spec):
+    capped = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     free_space_n=0.1, free_space_leak=0.1, closing_gain_rad_per_n=0.002)
+    envelope = ReferenceEnvelope(capped, hand_spec)
+    envelope.reset(3)
+    q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    force_ref = np.full((3, hand_spec.n_fingers), 1.0)
+    force = force_ref.copy()
+    force[0] -= 0.5         # episode 0: 0.5 N short -> may close 0.002 * 0.5 = 0.001 rad this step
+    force[1] += 0.1         # episode 1: 0.1 N over (inside the excess margin) -> may not close at all
+    force[2] -= 5.0         # episode 2: 5 N short -> the cap (0.01 rad) is above the lead rate (0.004)
+    flex = hand_spec.flexion_mask.astype(bool)
+    out = envelope.apply(q_ref + 0.05, q_ref, force, force_ref)
+    residual = out[:, flex] - q_ref[:, flex]
+    np.testing.assert_allclose(residual[0], 0.001)
+    np.testing.assert_allclose(residual[1], 0.0)
+    np.testing.assert_allclose(residual[2], 0.004)
+    # Opening is not capped: with the same forces, a policy that backs off 0.003 rad gets it.
+    out = envelope.apply(q_ref - 0.003, q_ref, force, force_ref)
+    np.testing.assert_allclose(out[1, flex] - q_ref[1, flex], -0.003)
+    # The default (0) is no cap: the same first step leads by the full lead rate.
+    free = ReferenceEnvelope(ReferenceEnvelopeConfig(), hand_spec)
+    free.reset(1)
+    out = free.apply(q_ref[:1] + 0.05, q_ref[:1], force[1:2], force_ref[1:2])
+    np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], ReferenceEnvelopeConfig().lead_rate_rad)
