@@ -1,11 +1,12 @@
 # Runtime safety layers of the shipped tracker (models/reforce_default.pt carries them as its
 # runtime_settings; tracker_node and `reforce eval` run them from the checkpoint).
-# Chosen on data/sim_v3's validation split (648 episodes, default suite); docs/RESULTS.md, "Force safety".
+# Chosen on validation only: data/sim_v3's validation split (648 episodes) and the rates on the
+# validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md, "Hold-phase study".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
-  lead_rate_rad: 0.004         # rad per control step the flexion command may move ahead of q*
-  lag_rate_rad: 0.004          # ... and behind it
+  lead_rate_rad: 0.005         # rad per control step the flexion command may move ahead of q*
+  lag_rate_rad: 0.005          # ... and behind it
   excess_margin_n: 0.3         # above F* + 0.3 N: may open freely, may not close
   deficit_margin_n: 0.05       # below F* - 0.05 N: may not open
   free_space_n: 0.1            # reference and measurement under 0.1 N: free space
