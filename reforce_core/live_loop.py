@@ -6,9 +6,12 @@
 * stale or missing input (no joint states, forces or reference for longer than
   ``staleness_timeout_s``): hold the last published command, report the change
   once, resume when every input is fresh again;
-* an optional per-finger force cap: while a finger's measured force exceeds
-  its cap, that finger's flexion joints back off by ``cap_backoff_rad`` per tick
-  and its force reference is clamped to the cap;
+* an optional per-finger force cap (``LiveLoopConfig``): a finger whose measured force, or
+  its prediction ``force + cap_lookahead_steps x this tick's rise``, exceeds its cap backs its
+  flexion joints off by ``cap_backoff_rad + cap_backoff_gain_rad_per_n x excess`` per tick; above
+  ``cap_hold_fraction`` of the cap it may not close further; with ``cap_max_lead_rad`` no flexion
+  command leads its observed joint by more than that (a position servo's push, and the impact of a
+  fast-closing finger, grow with that lead); the force reference is clamped to the cap;
 * every command is clipped to the joint limits and to ``max_step_rad`` from the
   previous command;
 * ``revise(now)`` (with ``revisable``): step again in place of the last stepping tick, from the
@@ -31,16 +34,30 @@ from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 @dataclass(frozen=True)
 class LiveLoopConfig:
-    """staleness_timeout_s (s); max_step_rad (rad per tick); force_cap_n: None, one cap for every
-    finger or one per finger (N); cap_backoff_rad: flexion back-off per tick while over the cap;
-    cap_hold_fraction: while a finger's force is above this fraction of its cap (and not over it),
-    its flexion joints may not close further (1.0: no hold band, the back-off alone). Without a
-    band a controller that keeps pushing re-closes a finger as soon as it dips under the cap, at up
-    to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap.
-    cap_backoff_from_observed: back off from the lower of the last command and the observed joints
-    (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
-    trips); revisable: keep the state before each step so that ``LiveLoop.revise`` can redo it (the
-    controller must provide ``get_state`` / ``set_state``)."""
+    """staleness_timeout_s (s); max_step_rad (rad per tick); revisable: keep the state before each step
+    so that ``LiveLoop.revise`` can redo it (the controller must provide ``get_state`` / ``set_state``).
+
+    The force cap (all off with ``force_cap_n=None``; flexion joints only, closing = increasing angle):
+
+    * force_cap_n: one cap for every finger or one per finger (N).
+    * cap_lookahead_steps (ticks, >= 0): the cap acts on the predicted force
+      ``F + cap_lookahead_steps * max(F - F_previous_tick, 0)`` (measured forces, N), so a finger
+      whose force rises fast stops before it reaches the cap; 0: on the measured force alone.
+    * cap_backoff_rad (rad per tick, >= 0) and cap_backoff_gain_rad_per_n (rad per N, >= 0): while a
+      finger's predicted force is over its cap, its flexion joints back off by
+      ``cap_backoff_rad + cap_backoff_gain_rad_per_n * (predicted - cap)`` per tick.
+    * cap_backoff_from_observed: back off from the lower of the last command and the observed joints
+      (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
+      trips).
+    * cap_hold_fraction (0, 1]: while a finger's predicted force is above this fraction of its cap (and
+      not over it), its flexion joints may not close further (1.0: no hold band, the back-off alone).
+      Without a band a controller that keeps pushing re-closes a finger as soon as it dips under the
+      cap, at up to max_step_rad per tick, against the back-off: a limit cycle over the cap.
+    * cap_max_lead_rad (rad, > 0, or None: no limit): no flexion command may exceed its observed
+      joint by more than this. A position servo presses a finger on a contact with a torque that grows
+      with that lead, and a finger that closes fast (large lead) hits with a force spike the measured
+      force sees only after it happened; this bounds both, at the price of slower free closing.
+    """
 
     staleness_timeout_s: float = 0.25
     max_step_rad: float = DEFAULT_MAX_STEP_RAD
@@ -48,6 +65,9 @@ class LiveLoopConfig:
     cap_backoff_rad: float = 0.01
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
+    cap_lookahead_steps: float = 0.0
+    cap_backoff_gain_rad_per_n: float = 0.0
+    cap_max_lead_rad: float | None = None
     revisable: bool = False
 
     def __post_init__(self):
@@ -55,8 +75,18 @@ class LiveLoopConfig:
             raise ValueError(f"staleness_timeout_s must be positive, got {self.staleness_timeout_s}")
         if not self.max_step_rad > 0:
             raise ValueError(f"max_step_rad must be positive, got {self.max_step_rad}")
-        if self.cap_backoff_rad < 0:
-            raise ValueError("cap_backoff_rad must be non-negative")
+        if not self.cap_backoff_rad >= 0:
+            raise ValueError(f"cap_backoff_rad must be non-negative (rad per tick), got {self.cap_backoff_rad}")
+        if not (np.isfinite(self.cap_lookahead_steps) and self.cap_lookahead_steps >= 0):
+            raise ValueError(f"cap_lookahead_steps must be a non-negative number of ticks, "
+                             f"got {self.cap_lookahead_steps}")
+        if not (np.isfinite(self.cap_backoff_gain_rad_per_n) and self.cap_backoff_gain_rad_per_n >= 0):
+            raise ValueError(f"cap_backoff_gain_rad_per_n must be non-negative (rad per N), "
+                             f"got {self.cap_backoff_gain_rad_per_n}")
+        if self.cap_max_lead_rad is not None and not (np.isfinite(self.cap_max_lead_rad)
+                                                      and self.cap_max_lead_rad > 0):
+            raise ValueError(f"cap_max_lead_rad must be positive (rad) or None for no limit, "
+                             f"got {self.cap_max_lead_rad}")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
@@ -103,7 +133,8 @@ class LiveLoop:
         self._holding = True
         self._reason = "waiting for inputs"
         self._started = False
-        self._before_step: tuple | None = None   # (controller state, last command) before the last step
+        self._before_step: tuple | None = None   # (controller state, last command, force) before the last step
+        self._previous_force: np.ndarray | None = None   # measured force (N) of the last stepping tick
         if config.revisable:
             controller.get_state()   # refuse a controller that cannot restore its state now
 
@@ -141,10 +172,18 @@ class LiveLoop:
             raise RuntimeError("LiveLoopConfig(revisable=True) is needed for revise()")
         if self._before_step is None or self._holding or self._stale_inputs(now_s):
             return None
-        state, last_cmd = self._before_step
+        state, last_cmd, previous_force = self._before_step
         self.controller.set_state(state)
         self._last_cmd = last_cmd.copy()
+        self._previous_force = None if previous_force is None else previous_force.copy()
         return self._step(now_s)
+
+    def predicted_force(self, force: np.ndarray) -> np.ndarray:
+        """[F] N: the force the cap acts on, ``force + cap_lookahead_steps * max(rise, 0)`` with the rise
+        since the last stepping tick (zero on the first)."""
+        if self._previous_force is None or self.config.cap_lookahead_steps == 0:
+            return force.copy()
+        return force + self.config.cap_lookahead_steps * np.maximum(force - self._previous_force, 0.0)
 
     def _step(self, now_s: float) -> TickResult:
         q_obs = self._values["joint_states"]
@@ -154,30 +193,22 @@ class LiveLoop:
         over = np.zeros(self.spec.n_fingers, dtype=bool)
         near = over
         if self._caps is not None:
-            over = force > self._caps
-            near = (force > self.config.cap_hold_fraction * self._caps) & ~over
+            predicted = self.predicted_force(force)
+            over = predicted > self._caps
+            near = (predicted > self.config.cap_hold_fraction * self._caps) & ~over
             force_ref = np.minimum(force_ref, self._caps)
         if not self._started:
             self.controller.reset(q_obs)
             self._last_cmd = self.spec.clip(q_obs.copy())
             self._started = True
         if self.config.revisable:
-            self._before_step = (self.controller.get_state(), self._last_cmd.copy())
+            self._before_step = (self.controller.get_state(), self._last_cmd.copy(),
+                                 None if self._previous_force is None else self._previous_force.copy())
+        self._previous_force = force.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
-        if over.any():
-            flex = self.spec.flexion_mask
-            for finger in np.flatnonzero(over):
-                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-                start = self._last_cmd[joints]
-                if self.config.cap_backoff_from_observed:
-                    start = np.minimum(start, q_obs[joints])
-                q_cmd[joints] = np.minimum(q_cmd[joints], start - self.config.cap_backoff_rad)
-        if near.any():
-            flex = self.spec.flexion_mask
-            for finger in np.flatnonzero(near):
-                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-                q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
+        if self._caps is not None:
+            q_cmd = self._apply_cap(q_cmd, q_obs, predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         changed = self._holding
@@ -185,6 +216,27 @@ class LiveLoop:
         self._last_cmd = q_cmd
         capped = tuple(self.spec.finger_names[i] for i in np.flatnonzero(over))
         return TickResult(q_cmd.copy(), False, "", changed, capped)
+
+    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, predicted: np.ndarray, over: np.ndarray,
+                   near: np.ndarray) -> np.ndarray:
+        """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
+        of the fingers ``over``, no closing for those ``near`` the cap, and the lead limit for all."""
+        flex = self.spec.flexion_mask
+        config = self.config
+        for finger in np.flatnonzero(over):
+            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+            start = self._last_cmd[joints]
+            if config.cap_backoff_from_observed:
+                start = np.minimum(start, q_obs[joints])
+            backoff = config.cap_backoff_rad + config.cap_backoff_gain_rad_per_n * (predicted[finger] -
+                                                                                    self._caps[finger])
+            q_cmd[joints] = np.minimum(q_cmd[joints], start - backoff)
+        for finger in np.flatnonzero(near):
+            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+            q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
+        if config.cap_max_lead_rad is not None:
+            q_cmd[flex] = np.minimum(q_cmd[flex], q_obs[flex] + config.cap_max_lead_rad)
+        return q_cmd
 
     @property
     def holding(self) -> bool:

@@ -299,6 +299,8 @@ def _eval_learned(args) -> int:
                                seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
                                cap_hold_fraction=args.cap_hold_fraction,
                                cap_backoff_from_observed=args.cap_from_observed,
+                               cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
+                               cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
                                history_source=args.history_source, query_rate_hz=args.query_rate,
                                recency=args.recency, act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint, workers=args.workers,
@@ -306,7 +308,10 @@ def _eval_learned(args) -> int:
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     cap = "none" if config.force_cap_n is None else \
-        f"{config.force_cap_n:g} N (hold band from {config.cap_hold_fraction:g} of it)"
+        (f"{config.force_cap_n:g} N (hold band from {config.cap_hold_fraction:g} of it, look-ahead "
+         f"{config.cap_lookahead_steps:g} ticks, back-off {config.cap_backoff_rad:g} rad + "
+         f"{config.cap_backoff_gain_rad_per_n:g} rad/N, lead limit "
+         f"{'none' if config.cap_max_lead_rad is None else f'{config.cap_max_lead_rad:g} rad'})")
     print(f"task {config.task} (threshold {results['force_threshold_n']:g} N), {config.trials} trials per "
           f"composition, suite {config.suite}, seed {config.seed}, force cap {cap}, history {config.history_source}, "
           f"ACT {config.act_checkpoint_path}")
@@ -354,6 +359,17 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-from-observed", action="store_true",
                    help="with --force-cap: back a capped finger off from its observed joints when they lag the "
                         "command (default: from the last command)")
+    p.add_argument("--cap-backoff", type=float, default=0.01,
+                   help="with --force-cap: flexion back-off per tick of a finger over its cap (rad, default 0.01)")
+    p.add_argument("--cap-backoff-gain", type=float, default=0.0,
+                   help="with --force-cap: extra back-off per tick per Newton of predicted force over the cap "
+                        "(rad/N, default 0)")
+    p.add_argument("--cap-lookahead", type=float, default=0.0,
+                   help="with --force-cap: act on the force predicted this many ticks ahead from its rise since "
+                        "the last tick (ticks, default 0: the measured force)")
+    p.add_argument("--cap-max-lead", type=float, default=None,
+                   help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
+                        "default no limit); bounds the servo's push and the impact of a fast-closing finger")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

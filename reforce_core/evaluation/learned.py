@@ -76,8 +76,10 @@ BOOTSTRAP_RESAMPLES = 2000
 @dataclass(frozen=True)
 class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
-    composition, cap_hold_fraction its hold band (``LiveLoopConfig``); act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the
-    shipped tracker."""
+    composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
+    cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks) and
+    cap_max_lead_rad (rad or None): the cap's settings, as ``LiveLoopConfig`` documents them;
+    act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
     task: str
     trials: int = 20
@@ -87,6 +89,10 @@ class LearnedEvalConfig:
     force_cap_n: float | None = None
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
+    cap_backoff_rad: float = 0.01
+    cap_backoff_gain_rad_per_n: float = 0.0
+    cap_lookahead_steps: float = 0.0
+    cap_max_lead_rad: float | None = None
     history_source: str = "commanded"
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
@@ -112,7 +118,17 @@ class LearnedEvalConfig:
             raise ValueError(f"command_delay_steps must be >= 0, got {self.command_delay_steps}")
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
+        self.live_loop_config   # validates the cap's settings
         self.parallel   # validates workers, backend and ray_address
+
+    @property
+    def live_loop_config(self) -> LiveLoopConfig:
+        """The nodes' loop every composition runs behind: step bound and this evaluation's force cap."""
+        return LiveLoopConfig(force_cap_n=self.force_cap_n, cap_hold_fraction=self.cap_hold_fraction,
+                              cap_backoff_rad=self.cap_backoff_rad,
+                              cap_backoff_gain_rad_per_n=self.cap_backoff_gain_rad_per_n,
+                              cap_backoff_from_observed=self.cap_backoff_from_observed,
+                              cap_lookahead_steps=self.cap_lookahead_steps, cap_max_lead_rad=self.cap_max_lead_rad)
 
     @property
     def parallel(self) -> ParallelConfig:
@@ -214,9 +230,7 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
     parts = TaskParts(sim)
     runtime = ACTRuntime(policy, control_rate_hz=world.sim_config.control_rate_hz,
                          query_rate_hz=config.query_rate_hz, recency=config.recency)
-    loop = LiveLoop(controller, spec, LiveLoopConfig(force_cap_n=config.force_cap_n,
-                                                     cap_hold_fraction=config.cap_hold_fraction,
-                                                     cap_backoff_from_observed=config.cap_backoff_from_observed))
+    loop = LiveLoop(controller, spec, config.live_loop_config)
     n, dt = world.n_steps, world.sim_config.control_dt_s
     rows = trial_rows(n, spec)
     palm_home = np.asarray(world.placement.palm_position_m, dtype=float)
