@@ -56,7 +56,12 @@ class LiveLoopConfig:
     * cap_max_lead_rad (rad, > 0, or None: no limit): no flexion command may exceed its observed
       joint by more than this. A position servo presses a finger on a contact with a torque that grows
       with that lead, and a finger that closes fast (large lead) hits with a force spike the measured
-      force sees only after it happened; this bounds both, at the price of slower free closing.
+      force sees only after it happened; this bounds both, at the price of slower closing.
+    * cap_lead_above_n (N, >= 0, or None): the lead limit holds only for fingers whose measured force or
+      force reference is above this (in contact, or expected to be), so free fingers close at full
+      speed; None: for every finger always. In contact it also stops the limit cycle of a controller
+      whose own command ran ahead while the cap held the finger: released, it would re-close by up to
+      max_step_rad in one tick.
     """
 
     staleness_timeout_s: float = 0.25
@@ -68,6 +73,7 @@ class LiveLoopConfig:
     cap_lookahead_steps: float = 0.0
     cap_backoff_gain_rad_per_n: float = 0.0
     cap_max_lead_rad: float | None = None
+    cap_lead_above_n: float | None = None
     revisable: bool = False
 
     def __post_init__(self):
@@ -87,6 +93,10 @@ class LiveLoopConfig:
                                                       and self.cap_max_lead_rad > 0):
             raise ValueError(f"cap_max_lead_rad must be positive (rad) or None for no limit, "
                              f"got {self.cap_max_lead_rad}")
+        if self.cap_lead_above_n is not None and not (np.isfinite(self.cap_lead_above_n)
+                                                      and self.cap_lead_above_n >= 0):
+            raise ValueError(f"cap_lead_above_n must be non-negative Newtons or None (every finger), "
+                             f"got {self.cap_lead_above_n}")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
@@ -208,7 +218,7 @@ class LiveLoop:
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
         if self._caps is not None:
-            q_cmd = self._apply_cap(q_cmd, q_obs, predicted, over, near)
+            q_cmd = self._apply_cap(q_cmd, q_obs, force, force_ref, predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         changed = self._holding
@@ -217,8 +227,8 @@ class LiveLoop:
         capped = tuple(self.spec.finger_names[i] for i in np.flatnonzero(over))
         return TickResult(q_cmd.copy(), False, "", changed, capped)
 
-    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, predicted: np.ndarray, over: np.ndarray,
-                   near: np.ndarray) -> np.ndarray:
+    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
+                   predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
         of the fingers ``over``, no closing for those ``near`` the cap, and the lead limit for all."""
         flex = self.spec.flexion_mask
@@ -235,7 +245,11 @@ class LiveLoop:
             joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
             q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
         if config.cap_max_lead_rad is not None:
-            q_cmd[flex] = np.minimum(q_cmd[flex], q_obs[flex] + config.cap_max_lead_rad)
+            limited = flex.copy()
+            if config.cap_lead_above_n is not None:
+                touching = np.maximum(force, force_ref) > config.cap_lead_above_n
+                limited &= touching[self.spec.joint_finger]
+            q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
         return q_cmd
 
     @property

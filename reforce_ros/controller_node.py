@@ -10,7 +10,8 @@ Publishes (command QoS), once per period of a ``rate_hz`` timer on the node cloc
 
 Each tick goes through ``reforce_core.live_loop.LiveLoop``: with an input older than
 ``staleness_timeout_s`` (or never received) it holds the last command (logged once when it
-starts holding and once when it resumes); ``force_cap_n`` backs off fingers above their cap;
+starts holding and once when it resumes); ``force_cap_n`` backs off fingers above their cap (the
+``cap_*`` parameters: look-ahead, hold band, back-off, lead limit; see ``LiveLoopConfig``);
 every command is inside the joint limits and within ``max_step_rad`` of the previous one.
 Malformed messages (non-finite, wrong size, unknown / missing / duplicate joint names) are
 dropped, counted per reason and warned about at most every few seconds per reason.
@@ -79,6 +80,20 @@ class ControllerNode(Node):
                        "finger or one per finger in finger order", dynamic_typing=True, read_only=True)
         backoff = declare(self, "cap_backoff_rad", 0.01, "flexion back-off per tick of a finger above its cap (rad)",
                           read_only=True)
+        backoff_gain = declare(self, "cap_backoff_gain_rad_per_n", 0.0, "extra flexion back-off per tick per Newton "
+                               "of predicted force over the cap (rad/N)", read_only=True)
+        hold_fraction = declare(self, "cap_hold_fraction", 1.0, "above this fraction of its cap a finger's flexion "
+                                "joints may not close further (1.0: no hold band)", read_only=True)
+        from_observed = declare(self, "cap_backoff_from_observed", False, "back a capped finger off from the lower "
+                                "of its last command and its observed joints (false: from the last command)",
+                                read_only=True)
+        lookahead = declare(self, "cap_lookahead_steps", 0.0, "the cap acts on the measured force plus this many "
+                            "ticks of its rise since the last tick (ticks; 0: the measured force)", read_only=True)
+        max_lead = declare(self, "cap_max_lead_rad", 0.0, "with a force cap: no flexion command may exceed its "
+                           "observed joint by more than this (rad; 0: no limit)", read_only=True)
+        lead_above = declare(self, "cap_lead_above_n", -1.0, "with cap_max_lead_rad: limit the lead only of fingers "
+                             "whose measured force or force reference is above this (N; negative: every finger "
+                             "always)", read_only=True)
         self.tick_on_force = bool(declare(self, "tick_on_force", False, "event-driven: step once per driver sample, "
                                           "as soon as its joint states and fingertip forces have both arrived "
                                           "(command stamped with the sample's stamp); the rate_hz timer then only "
@@ -93,6 +108,10 @@ class ControllerNode(Node):
         self.loop = LiveLoop(self.controller, self.spec, LiveLoopConfig(
             staleness_timeout_s=float(staleness), max_step_rad=float(max_step),
             force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff),
+            cap_backoff_gain_rad_per_n=float(backoff_gain), cap_hold_fraction=float(hold_fraction),
+            cap_backoff_from_observed=bool(from_observed), cap_lookahead_steps=float(lookahead),
+            cap_max_lead_rad=float(max_lead) if float(max_lead) > 0 else None,
+            cap_lead_above_n=float(lead_above) if float(lead_above) >= 0 else None,
             revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS

@@ -301,6 +301,7 @@ def _eval_learned(args) -> int:
                                cap_backoff_from_observed=args.cap_from_observed,
                                cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
                                cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
+                               cap_lead_above_n=args.cap_lead_above,
                                history_source=args.history_source, query_rate_hz=args.query_rate,
                                recency=args.recency, act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint, workers=args.workers,
@@ -311,7 +312,8 @@ def _eval_learned(args) -> int:
         (f"{config.force_cap_n:g} N (hold band from {config.cap_hold_fraction:g} of it, look-ahead "
          f"{config.cap_lookahead_steps:g} ticks, back-off {config.cap_backoff_rad:g} rad + "
          f"{config.cap_backoff_gain_rad_per_n:g} rad/N, lead limit "
-         f"{'none' if config.cap_max_lead_rad is None else f'{config.cap_max_lead_rad:g} rad'})")
+         f"{'none' if config.cap_max_lead_rad is None else f'{config.cap_max_lead_rad:g} rad'}"
+         f"{'' if config.cap_lead_above_n is None else f' above {config.cap_lead_above_n:g} N'})")
     print(f"task {config.task} (threshold {results['force_threshold_n']:g} N), {config.trials} trials per "
           f"composition, suite {config.suite}, seed {config.seed}, force cap {cap}, history {config.history_source}, "
           f"ACT {config.act_checkpoint_path}")
@@ -370,6 +372,9 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-max-lead", type=float, default=None,
                    help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
                         "default no limit); bounds the servo's push and the impact of a fast-closing finger")
+    p.add_argument("--cap-lead-above", type=float, default=None,
+                   help="with --cap-max-lead: limit the lead only of fingers whose measured force or force "
+                        "reference is above this (N, default: every finger always)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

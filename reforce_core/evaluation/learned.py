@@ -77,8 +77,9 @@ BOOTSTRAP_RESAMPLES = 2000
 class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
     composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
-    cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks) and
-    cap_max_lead_rad (rad or None): the cap's settings, as ``LiveLoopConfig`` documents them;
+    cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks),
+    cap_max_lead_rad (rad or None) and cap_lead_above_n (N or None): the cap's settings, as
+    ``LiveLoopConfig`` documents them;
     act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
     task: str
@@ -93,6 +94,7 @@ class LearnedEvalConfig:
     cap_backoff_gain_rad_per_n: float = 0.0
     cap_lookahead_steps: float = 0.0
     cap_max_lead_rad: float | None = None
+    cap_lead_above_n: float | None = None
     history_source: str = "commanded"
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
@@ -128,7 +130,8 @@ class LearnedEvalConfig:
                               cap_backoff_rad=self.cap_backoff_rad,
                               cap_backoff_gain_rad_per_n=self.cap_backoff_gain_rad_per_n,
                               cap_backoff_from_observed=self.cap_backoff_from_observed,
-                              cap_lookahead_steps=self.cap_lookahead_steps, cap_max_lead_rad=self.cap_max_lead_rad)
+                              cap_lookahead_steps=self.cap_lookahead_steps, cap_max_lead_rad=self.cap_max_lead_rad,
+                              cap_lead_above_n=self.cap_lead_above_n)
 
     @property
     def parallel(self) -> ParallelConfig:
