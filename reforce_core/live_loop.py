@@ -62,6 +62,15 @@ class LiveLoopConfig:
       speed; None: for every finger always. In contact it also stops the limit cycle of a controller
       whose own command ran ahead while the cap held the finger: released, it would re-close by up to
       max_step_rad in one tick.
+    * cap_contact_step_rad (rad per tick, > 0, or None: max_step_rad): the largest closing step of a
+      flexion command of a finger under the lead limit. A servo's push on a contact changes with its
+      command at once, so a finger released by the cap that re-closes by a large step presses its
+      force back over the cap in one tick.
+    * cap_lead_hold_s (s, >= 0): a finger stays lead-limited this long after its force (or force
+      reference) was last above cap_lead_above_n: a contact that breaks for a moment (a lift, a slip)
+      is not re-made at full speed.
+    * cap_lead_whole_hand: one finger in contact lead-limits every finger (the others are about to
+      touch the same object).
     """
 
     staleness_timeout_s: float = 0.25
@@ -74,6 +83,9 @@ class LiveLoopConfig:
     cap_backoff_gain_rad_per_n: float = 0.0
     cap_max_lead_rad: float | None = None
     cap_lead_above_n: float | None = None
+    cap_contact_step_rad: float | None = None
+    cap_lead_hold_s: float = 0.0
+    cap_lead_whole_hand: bool = False
     revisable: bool = False
 
     def __post_init__(self):
@@ -97,6 +109,12 @@ class LiveLoopConfig:
                                                       and self.cap_lead_above_n >= 0):
             raise ValueError(f"cap_lead_above_n must be non-negative Newtons or None (every finger), "
                              f"got {self.cap_lead_above_n}")
+        if self.cap_contact_step_rad is not None and not (np.isfinite(self.cap_contact_step_rad)
+                                                          and self.cap_contact_step_rad > 0):
+            raise ValueError(f"cap_contact_step_rad must be positive (rad per tick) or None, "
+                             f"got {self.cap_contact_step_rad}")
+        if not (np.isfinite(self.cap_lead_hold_s) and self.cap_lead_hold_s >= 0):
+            raise ValueError(f"cap_lead_hold_s must be non-negative seconds, got {self.cap_lead_hold_s}")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
@@ -145,6 +163,7 @@ class LiveLoop:
         self._started = False
         self._before_step: tuple | None = None   # (controller state, last command, force) before the last step
         self._previous_force: np.ndarray | None = None   # measured force (N) of the last stepping tick
+        self._last_touch_s = np.full(spec.n_fingers, -np.inf)   # when each finger's force last gated its lead (s)
         if config.revisable:
             controller.get_state()   # refuse a controller that cannot restore its state now
 
@@ -182,10 +201,11 @@ class LiveLoop:
             raise RuntimeError("LiveLoopConfig(revisable=True) is needed for revise()")
         if self._before_step is None or self._holding or self._stale_inputs(now_s):
             return None
-        state, last_cmd, previous_force = self._before_step
+        state, last_cmd, previous_force, last_touch_s = self._before_step
         self.controller.set_state(state)
         self._last_cmd = last_cmd.copy()
         self._previous_force = None if previous_force is None else previous_force.copy()
+        self._last_touch_s = last_touch_s.copy()
         return self._step(now_s)
 
     def predicted_force(self, force: np.ndarray) -> np.ndarray:
@@ -213,12 +233,13 @@ class LiveLoop:
             self._started = True
         if self.config.revisable:
             self._before_step = (self.controller.get_state(), self._last_cmd.copy(),
-                                 None if self._previous_force is None else self._previous_force.copy())
+                                 None if self._previous_force is None else self._previous_force.copy(),
+                                 self._last_touch_s.copy())
         self._previous_force = force.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
         if self._caps is not None:
-            q_cmd = self._apply_cap(q_cmd, q_obs, force, force_ref, predicted, over, near)
+            q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         changed = self._holding
@@ -227,7 +248,21 @@ class LiveLoop:
         capped = tuple(self.spec.finger_names[i] for i in np.flatnonzero(over))
         return TickResult(q_cmd.copy(), False, "", changed, capped)
 
-    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
+    def _lead_limited(self, now_s: float, force: np.ndarray, force_ref: np.ndarray) -> np.ndarray:
+        """[F] bool: the fingers whose flexion commands the lead limit bounds this tick (all without a gate)."""
+        config = self.config
+        if config.cap_max_lead_rad is None and config.cap_contact_step_rad is None:
+            return np.zeros(self.spec.n_fingers, dtype=bool)
+        if config.cap_lead_above_n is None:
+            return np.ones(self.spec.n_fingers, dtype=bool)
+        touching = np.maximum(force, force_ref) > config.cap_lead_above_n
+        self._last_touch_s[touching] = now_s
+        limited = now_s - self._last_touch_s <= config.cap_lead_hold_s
+        if config.cap_lead_whole_hand and limited.any():
+            limited[:] = True
+        return limited
+
+    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, lead_limited: np.ndarray,
                    predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
         of the fingers ``over``, no closing for those ``near`` the cap, and the lead limit for all."""
@@ -244,12 +279,12 @@ class LiveLoop:
         for finger in np.flatnonzero(near):
             joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
             q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
-        if config.cap_max_lead_rad is not None:
-            limited = flex.copy()
-            if config.cap_lead_above_n is not None:
-                touching = np.maximum(force, force_ref) > config.cap_lead_above_n
-                limited &= touching[self.spec.joint_finger]
-            q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
+        if lead_limited.any():
+            limited = flex & lead_limited[self.spec.joint_finger]
+            if config.cap_max_lead_rad is not None:
+                q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
+            if config.cap_contact_step_rad is not None:
+                q_cmd[limited] = np.minimum(q_cmd[limited], self._last_cmd[limited] + config.cap_contact_step_rad)
         return q_cmd
 
     @property

@@ -78,7 +78,9 @@ class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
     composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
     cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks),
-    cap_max_lead_rad (rad or None) and cap_lead_above_n (N or None): the cap's settings, as
+    cap_max_lead_rad (rad or None), cap_lead_above_n (N or None), cap_contact_step_rad (rad per tick
+    or None), cap_lead_hold_s (s) and
+    cap_lead_whole_hand: the cap's settings, as
     ``LiveLoopConfig`` documents them;
     act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
@@ -95,6 +97,9 @@ class LearnedEvalConfig:
     cap_lookahead_steps: float = 0.0
     cap_max_lead_rad: float | None = None
     cap_lead_above_n: float | None = None
+    cap_contact_step_rad: float | None = None
+    cap_lead_hold_s: float = 0.0
+    cap_lead_whole_hand: bool = False
     history_source: str = "commanded"
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
@@ -131,7 +136,9 @@ class LearnedEvalConfig:
                               cap_backoff_gain_rad_per_n=self.cap_backoff_gain_rad_per_n,
                               cap_backoff_from_observed=self.cap_backoff_from_observed,
                               cap_lookahead_steps=self.cap_lookahead_steps, cap_max_lead_rad=self.cap_max_lead_rad,
-                              cap_lead_above_n=self.cap_lead_above_n)
+                              cap_lead_above_n=self.cap_lead_above_n,
+                              cap_contact_step_rad=self.cap_contact_step_rad, cap_lead_hold_s=self.cap_lead_hold_s,
+                              cap_lead_whole_hand=self.cap_lead_whole_hand)
 
     @property
     def parallel(self) -> ParallelConfig:
