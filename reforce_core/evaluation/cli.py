@@ -292,6 +292,21 @@ def _make_task_demos(args) -> int:
     return 0
 
 
+def _describe_cap(config) -> str:
+    """The force cap's settings of a LearnedEvalConfig in words (units as LiveLoopConfig's)."""
+    parts = [f"hold band from {config.cap_hold_fraction:g} of it", f"look-ahead {config.cap_lookahead_steps:g} ticks",
+             f"back-off {config.cap_backoff_rad:g} rad + {config.cap_backoff_gain_rad_per_n:g} rad/N"
+             + (" from the observed joints" if config.cap_backoff_from_observed else "")]
+    if config.cap_max_lead_rad is not None:
+        parts.append(f"lead limit {config.cap_max_lead_rad:g} rad")
+    if config.cap_contact_step_rad is not None:
+        parts.append(f"contact step {config.cap_contact_step_rad:g} rad")
+    if config.cap_lead_above_n is not None:
+        parts.append(f"for fingers above {config.cap_lead_above_n:g} N (held {config.cap_lead_hold_s:g} s"
+                     + (", whole hand)" if config.cap_lead_whole_hand else ")"))
+    return ", ".join(parts)
+
+
 def _eval_learned(args) -> int:
     from reforce_core.evaluation.learned import LearnedEvalConfig, evaluate_learned, format_table, write_json
 
@@ -301,19 +316,15 @@ def _eval_learned(args) -> int:
                                cap_backoff_from_observed=args.cap_from_observed,
                                cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
                                cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
-                               cap_lead_above_n=args.cap_lead_above,
+                               cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
+                               cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
                                history_source=args.history_source, query_rate_hz=args.query_rate,
                                recency=args.recency, act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint, workers=args.workers,
                                backend=args.backend, ray_address=args.ray_address)
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
-    cap = "none" if config.force_cap_n is None else \
-        (f"{config.force_cap_n:g} N (hold band from {config.cap_hold_fraction:g} of it, look-ahead "
-         f"{config.cap_lookahead_steps:g} ticks, back-off {config.cap_backoff_rad:g} rad + "
-         f"{config.cap_backoff_gain_rad_per_n:g} rad/N, lead limit "
-         f"{'none' if config.cap_max_lead_rad is None else f'{config.cap_max_lead_rad:g} rad'}"
-         f"{'' if config.cap_lead_above_n is None else f' above {config.cap_lead_above_n:g} N'})")
+    cap = "none" if config.force_cap_n is None else f"{config.force_cap_n:g} N ({_describe_cap(config)})"
     print(f"task {config.task} (threshold {results['force_threshold_n']:g} N), {config.trials} trials per "
           f"composition, suite {config.suite}, seed {config.seed}, force cap {cap}, history {config.history_source}, "
           f"ACT {config.act_checkpoint_path}")
@@ -375,6 +386,14 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-lead-above", type=float, default=None,
                    help="with --cap-max-lead: limit the lead only of fingers whose measured force or force "
                         "reference is above this (N, default: every finger always)")
+    p.add_argument("--cap-contact-step", type=float, default=None,
+                   help="with --force-cap: the largest closing step per tick of a finger under the lead gate (rad, "
+                        "default the step bound)")
+    p.add_argument("--cap-lead-hold", type=float, default=0.0,
+                   help="with --cap-lead-above: a finger stays gated this long after its force last exceeded it "
+                        "(s, default 0)")
+    p.add_argument("--cap-lead-whole-hand", action="store_true",
+                   help="with --cap-lead-above: one finger in contact gates every finger")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

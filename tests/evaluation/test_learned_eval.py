@@ -34,6 +34,10 @@ def test_config_is_validated():
         LearnedEvalConfig(task="tongs", history_source="reference")
     with pytest.raises(ValueError, match="force_cap_n"):
         LearnedEvalConfig(task="tongs", force_cap_n=0.0)
+    with pytest.raises(ValueError, match="cap_max_lead_rad"):
+        LearnedEvalConfig(task="tongs", force_cap_n=1.0, cap_max_lead_rad=0.0)
+    with pytest.raises(ValueError, match="cap_lookahead_steps"):
+        LearnedEvalConfig(task="tongs", force_cap_n=1.0, cap_lookahead_steps=-2.0)
 
 
 def test_the_rate_interval_brackets_the_rate():
@@ -62,6 +66,19 @@ def test_eval_learned_writes_the_three_compositions(cup_policy, tmp_path, capsys
         by_trial.setdefault(o["trial"], set()).add(o["perturbation"])
     assert all(len(p) == 1 for p in by_trial.values())
     assert results["force_threshold_n"] == 1.0
+
+
+def test_eval_learned_cap_flags_reach_the_live_loop(cup_policy, tmp_path, capsys):
+    out = tmp_path / "capped.json"
+    assert main(["eval-learned", "--task", "paper_cup", "--trials", "1", "--compositions", "reforce",
+                 "--act-checkpoint", str(cup_policy.checkpoint), "--force-cap", "0.8", "--cap-lookahead", "2",
+                 "--cap-backoff-gain", "0.05", "--cap-max-lead", "0.03", "--cap-lead-above", "0.05",
+                 "--cap-contact-step", "0.01", "--json", str(out), "--quiet"]) == 0
+    assert "look-ahead 2 ticks" in capsys.readouterr().out
+    config = LearnedEvalConfig(**{**json.loads(out.read_text())["config"], "compositions": ("reforce",)})
+    loop = config.live_loop_config
+    assert (loop.force_cap_n, loop.cap_lookahead_steps, loop.cap_backoff_gain_rad_per_n, loop.cap_max_lead_rad,
+            loop.cap_lead_above_n, loop.cap_contact_step_rad) == (0.8, 2.0, 0.05, 0.03, 0.05, 0.01)
 
 
 def test_outcomes_are_reproducible(cup_policy):

@@ -171,7 +171,9 @@ def test_revise_redoes_the_last_step_as_if_the_newer_reference_had_come_first(ha
              for _ in range(12)]
     late = [(mid + 0.2 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers))
             for _ in steps]
-    config = LiveLoopConfig(max_step_rad=0.05, force_cap_n=0.8, revisable=True)
+    config = LiveLoopConfig(max_step_rad=0.05, force_cap_n=0.8, revisable=True, cap_lookahead_steps=2.0,
+                            cap_backoff_gain_rad_per_n=0.05, cap_max_lead_rad=0.05, cap_lead_above_n=0.3,
+                            cap_contact_step_rad=0.02, cap_lead_hold_s=0.02)
     revised = LiveLoop(make_controller(name, hand_spec), hand_spec, config)
     direct = LiveLoop(make_controller(name, hand_spec), hand_spec, config)
     for k, ((q, f, rq, rf), (late_q, late_f)) in enumerate(zip(steps, late)):
@@ -198,3 +200,115 @@ def test_revise_does_nothing_while_holding_and_needs_a_revisable_loop(hand_spec)
     _feed(loop, hand_spec, 0.0)
     assert not loop.tick(0.0).holding and loop.revise(0.01) is not None
     assert loop.tick(0.5).holding and loop.revise(0.5) is None   # stale: holding, no revision
+
+
+def _index_flexion(hand_spec):
+    index = hand_spec.finger_names.index("index")
+    return index, [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+
+
+def test_look_ahead_stops_a_rising_force_before_the_cap_and_backs_off_by_the_excess(hand_spec):
+    # The index force rises 0.2 N per tick (0.1, 0.3, 0.5, 0.7) under a 1 N cap; the controller always closes.
+    # Look-ahead 2 ticks: predicted 0.1, 0.7, 0.9, 1.1 N. Hold band from 0.8 N, back-off 0.01 + 0.5 rad/N x excess.
+    index, flex = _index_flexion(hand_spec)
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    assert np.all(mid[flex] + 0.2 < hand_spec.upper[flex])
+    forces = (0.1, 0.3, 0.5, 0.7)
+
+    def run(lookahead):
+        loop = LiveLoop(JumpingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=1.0, cap_hold_fraction=0.8, cap_lookahead_steps=lookahead,
+                                       cap_backoff_rad=0.01, cap_backoff_gain_rad_per_n=0.5, max_step_rad=0.1))
+        out = []
+        for k, value in enumerate(forces):
+            force = np.zeros(hand_spec.n_fingers)
+            force[index] = value
+            _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=mid)
+            out.append(loop.tick(0.01 * k))
+        return out
+
+    ahead = run(2.0)
+    got = [r.q_cmd[flex] - mid[flex] for r in ahead]
+    np.testing.assert_allclose(got[0], 0.1)     # predicted 0.1 N: closes by the step bound
+    np.testing.assert_allclose(got[1], 0.2)     # 0.3 + 2 x 0.2 = 0.7 N: still closes
+    np.testing.assert_allclose(got[2], 0.2)     # 0.5 + 2 x 0.2 = 0.9 N > 0.8 N: holds, 0.5 N under the cap
+    np.testing.assert_allclose(got[3], 0.2 - (0.01 + 0.5 * 0.1))   # 1.1 N: backs off 0.06 rad
+    assert [r.capped for r in ahead] == [(), (), (), ("index",)]
+    other = [j for j in range(hand_spec.n_joints) if hand_spec.joint_finger[j] != index]
+    assert np.all(ahead[3].q_cmd[other] >= ahead[2].q_cmd[other])   # the other fingers are free
+    # On the measured force alone the same sequence closes on every tick (0.7 N < 0.8 N).
+    np.testing.assert_allclose(run(0.0)[3].q_cmd[flex] - mid[flex], 0.4)
+
+
+def test_lead_and_contact_step_limits_bind_fingers_in_contact_only_inside_the_joint_limits(hand_spec):
+    index, flex = _index_flexion(hand_spec)
+    middle = hand_spec.finger_names.index("middle")
+    ring = hand_spec.finger_names.index("ring")
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    force = np.zeros(hand_spec.n_fingers)
+    force[index] = 0.2                          # in contact (over the 0.05 N gate)
+    force_ref = np.zeros(hand_spec.n_fingers)
+    force_ref[middle] = 0.1                     # expected contact: gated too
+    config = LiveLoopConfig(force_cap_n=5.0, cap_max_lead_rad=0.03, cap_lead_above_n=0.05,
+                            cap_contact_step_rad=0.01)
+    loop = LiveLoop(FollowingController(hand_spec), hand_spec, config)
+    closing = {index: [], middle: [], ring: []}
+    for k in range(5):
+        _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=hand_spec.upper, ref_f=force_ref)
+        q_cmd = loop.tick(0.01 * k).q_cmd
+        assert np.all(q_cmd <= hand_spec.upper) and np.all(q_cmd >= hand_spec.lower)
+        for finger in closing:
+            joint = [j for j in hand_spec.finger_joint_indices[finger] if hand_spec.flexion_mask[j]][0]
+            closing[finger].append(q_cmd[joint] - mid[joint])
+    # 0.01 rad per tick until the lead over the (still) observed joints reaches 0.03 rad.
+    np.testing.assert_allclose(closing[index], [0.01, 0.02, 0.03, 0.03, 0.03])
+    np.testing.assert_allclose(closing[middle], [0.01, 0.02, 0.03, 0.03, 0.03])
+    ring_joint = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]][0]
+    free = [min(0.088 * (k + 1), hand_spec.upper[ring_joint] - mid[ring_joint]) for k in range(5)]
+    np.testing.assert_allclose(closing[ring], free)            # a free finger closes at the step bound
+    # Near the upper limit the lead limit does not push a command past it.
+    near_top = hand_spec.upper - 0.005
+    loop = LiveLoop(FollowingController(hand_spec), hand_spec, LiveLoopConfig(force_cap_n=5.0, cap_max_lead_rad=0.03))
+    _feed(loop, hand_spec, 0.0, q=near_top, ref_q=hand_spec.upper + 1.0)
+    np.testing.assert_allclose(loop.tick(0.0).q_cmd, hand_spec.upper)
+
+
+def test_lead_gate_holds_after_the_contact_breaks_and_can_take_the_whole_hand(hand_spec):
+    index, flex = _index_flexion(hand_spec)
+    ring = hand_spec.finger_names.index("ring")
+    ring_flex = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]]
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+
+    def lead(whole_hand):
+        loop = LiveLoop(FollowingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=5.0, cap_max_lead_rad=0.02, cap_lead_above_n=0.05,
+                                       cap_lead_hold_s=0.025, cap_lead_whole_hand=whole_hand))
+        out = []
+        for k in range(5):
+            force = np.zeros(hand_spec.n_fingers)
+            force[index] = 0.2 if k == 0 else 0.0   # touches at 0 s, then free
+            q = mid + 0.05 * k                      # the joints follow, so the step bound never binds
+            _feed(loop, hand_spec, 0.01 * k, q=q, force=force, ref_q=hand_spec.upper, ref_f=np.zeros(5))
+            q_cmd = loop.tick(0.01 * k).q_cmd
+            out.append((q_cmd - q)[flex + ring_flex])
+        return np.array(out)
+
+    alone = lead(False)
+    assert np.all(alone[:3, :len(flex)] <= 0.02 + 1e-12)    # 0, 0.01, 0.02 s: within 0.025 s of the touch
+    assert np.all(alone[3:, :len(flex)] > 0.02)             # 0.03 s on: free again
+    assert np.all(alone[:, len(flex):] > 0.02)              # the ring finger never touched
+    hand = lead(True)
+    assert np.all(hand[:3] <= 0.02 + 1e-12) and np.all(hand[3:] > 0.02)
+
+
+def test_bad_cap_settings_are_refused():
+    for kwargs, name in ((dict(cap_lookahead_steps=-1.0), "cap_lookahead_steps"),
+                         (dict(cap_backoff_gain_rad_per_n=-0.1), "cap_backoff_gain_rad_per_n"),
+                         (dict(cap_backoff_rad=float("nan")), "cap_backoff_rad"),
+                         (dict(cap_max_lead_rad=0.0), "cap_max_lead_rad"),
+                         (dict(cap_max_lead_rad=float("nan")), "cap_max_lead_rad"),
+                         (dict(cap_lead_above_n=-0.1), "cap_lead_above_n"),
+                         (dict(cap_contact_step_rad=0.0), "cap_contact_step_rad"),
+                         (dict(cap_lead_hold_s=-1.0), "cap_lead_hold_s")):
+        with pytest.raises(ValueError, match=name):
+            LiveLoopConfig(force_cap_n=1.0, **kwargs)
