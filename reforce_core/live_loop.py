@@ -121,6 +121,22 @@ class LiveLoopConfig:
         if np.any(~np.isfinite(caps)) or np.any(caps <= 0):
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
 
+    def describe_cap(self) -> str:
+        """The force cap and its settings in words (for logs): "none" without a cap."""
+        if self.force_cap_n is None:
+            return "none"
+        parts = [f"hold band from {self.cap_hold_fraction:g} of it", f"look-ahead {self.cap_lookahead_steps:g} ticks",
+                 f"back-off {self.cap_backoff_rad:g} rad + {self.cap_backoff_gain_rad_per_n:g} rad/N"
+                 + (" from the observed joints" if self.cap_backoff_from_observed else "")]
+        if self.cap_max_lead_rad is not None:
+            parts.append(f"lead limit {self.cap_max_lead_rad:g} rad")
+        if self.cap_contact_step_rad is not None:
+            parts.append(f"contact step {self.cap_contact_step_rad:g} rad")
+        if self.cap_lead_above_n is not None:
+            parts.append(f"for fingers above {self.cap_lead_above_n:g} N (held {self.cap_lead_hold_s:g} s"
+                         + (", whole hand)" if self.cap_lead_whole_hand else ")"))
+        return f"{self.force_cap_n} N ({', '.join(parts)})"
+
     def caps(self, n_fingers: int) -> np.ndarray | None:
         if self.force_cap_n is None:
             return None

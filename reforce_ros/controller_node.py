@@ -94,6 +94,12 @@ class ControllerNode(Node):
         lead_above = declare(self, "cap_lead_above_n", -1.0, "with cap_max_lead_rad: limit the lead only of fingers "
                              "whose measured force or force reference is above this (N; negative: every finger "
                              "always)", read_only=True)
+        contact_step = declare(self, "cap_contact_step_rad", 0.0, "with a force cap: the largest closing step per "
+                               "tick of a finger under the lead gate (rad; 0: max_step_rad)", read_only=True)
+        lead_hold = declare(self, "cap_lead_hold_s", 0.0, "a finger stays under the lead gate this long after its "
+                            "force or force reference was last above cap_lead_above_n (s)", read_only=True)
+        lead_whole_hand = declare(self, "cap_lead_whole_hand", False, "one finger under the lead gate puts every "
+                                  "finger under it", read_only=True)
         self.tick_on_force = bool(declare(self, "tick_on_force", False, "event-driven: step once per driver sample, "
                                           "as soon as its joint states and fingertip forces have both arrived "
                                           "(command stamped with the sample's stamp); the rate_hz timer then only "
@@ -110,8 +116,10 @@ class ControllerNode(Node):
             force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff),
             cap_backoff_gain_rad_per_n=float(backoff_gain), cap_hold_fraction=float(hold_fraction),
             cap_backoff_from_observed=bool(from_observed), cap_lookahead_steps=float(lookahead),
-            cap_max_lead_rad=float(max_lead) if float(max_lead) > 0 else None,
+            cap_max_lead_rad=None if float(max_lead) == 0 else float(max_lead),
             cap_lead_above_n=float(lead_above) if float(lead_above) >= 0 else None,
+            cap_contact_step_rad=None if float(contact_step) == 0 else float(contact_step),
+            cap_lead_hold_s=float(lead_hold), cap_lead_whole_hand=bool(lead_whole_hand),
             revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS
@@ -137,10 +145,9 @@ class ControllerNode(Node):
         self._sample_pending = False
         self.stats = TickStats(1.0 / float(rate_hz))
         self.timer = self.create_timer(1.0 / float(rate_hz), self._tick)
-        cap = self.loop.config.force_cap_n
         self.get_logger().info(f"{controller} controller at {rate_hz:g} Hz ({self._describe(options)}; "
                                f"max step {float(max_step):g} rad, staleness {float(staleness):g} s, "
-                               f"force cap {'none' if cap is None else cap} N); "
+                               f"force cap {self.loop.config.describe_cap()}); "
                                f"waiting for joint states, forces and the reference")
 
     # ------------------------------------------------------------- set-up

@@ -292,21 +292,6 @@ def _make_task_demos(args) -> int:
     return 0
 
 
-def _describe_cap(config) -> str:
-    """The force cap's settings of a LearnedEvalConfig in words (units as LiveLoopConfig's)."""
-    parts = [f"hold band from {config.cap_hold_fraction:g} of it", f"look-ahead {config.cap_lookahead_steps:g} ticks",
-             f"back-off {config.cap_backoff_rad:g} rad + {config.cap_backoff_gain_rad_per_n:g} rad/N"
-             + (" from the observed joints" if config.cap_backoff_from_observed else "")]
-    if config.cap_max_lead_rad is not None:
-        parts.append(f"lead limit {config.cap_max_lead_rad:g} rad")
-    if config.cap_contact_step_rad is not None:
-        parts.append(f"contact step {config.cap_contact_step_rad:g} rad")
-    if config.cap_lead_above_n is not None:
-        parts.append(f"for fingers above {config.cap_lead_above_n:g} N (held {config.cap_lead_hold_s:g} s"
-                     + (", whole hand)" if config.cap_lead_whole_hand else ")"))
-    return ", ".join(parts)
-
-
 def _eval_learned(args) -> int:
     from reforce_core.evaluation.learned import LearnedEvalConfig, evaluate_learned, format_table, write_json
 
@@ -324,7 +309,7 @@ def _eval_learned(args) -> int:
                                backend=args.backend, ray_address=args.ray_address)
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
-    cap = "none" if config.force_cap_n is None else f"{config.force_cap_n:g} N ({_describe_cap(config)})"
+    cap = config.live_loop_config.describe_cap()
     print(f"task {config.task} (threshold {results['force_threshold_n']:g} N), {config.trials} trials per "
           f"composition, suite {config.suite}, seed {config.seed}, force cap {cap}, history {config.history_source}, "
           f"ACT {config.act_checkpoint_path}")
