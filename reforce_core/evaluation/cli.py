@@ -292,21 +292,28 @@ def _make_task_demos(args) -> int:
     return 0
 
 
-def _eval_learned(args) -> int:
-    from reforce_core.evaluation.learned import LearnedEvalConfig, evaluate_learned, format_table, write_json
+def learned_config_from_args(args):
+    """The LearnedEvalConfig of parsed ``eval-learned`` arguments (also used by scripts/diagnose_force_cap.py)."""
+    from reforce_core.evaluation.learned import LearnedEvalConfig
 
-    config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
-                               seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
-                               cap_hold_fraction=args.cap_hold_fraction,
-                               cap_backoff_from_observed=args.cap_from_observed,
-                               cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
-                               cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
-                               cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
-                               cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
-                               history_source=args.history_source, query_rate_hz=args.query_rate,
-                               recency=args.recency, act_checkpoint=args.act_checkpoint,
-                               reforce_checkpoint=args.checkpoint, workers=args.workers,
-                               backend=args.backend, ray_address=args.ray_address)
+    return LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
+                             seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
+                             cap_hold_fraction=args.cap_hold_fraction,
+                             cap_backoff_from_observed=args.cap_from_observed,
+                             cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
+                             cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
+                             cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
+                             cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
+                             history_source=args.history_source, query_rate_hz=args.query_rate,
+                             recency=args.recency, act_checkpoint=args.act_checkpoint,
+                             reforce_checkpoint=args.checkpoint, workers=args.workers,
+                             backend=args.backend, ray_address=args.ray_address)
+
+
+def _eval_learned(args) -> int:
+    from reforce_core.evaluation.learned import evaluate_learned, format_table, write_json
+
+    config = learned_config_from_args(args)
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     cap = config.live_loop_config.describe_cap()

@@ -235,6 +235,14 @@ def score_trial(rows: dict, world: TrialWorld, composition: str, task: TaskSpec,
 def run_trial(world: TrialWorld, composition: str, controller, policy: ACTReferencePolicy, task: TaskSpec,
               spec: HandSpec, config: LearnedEvalConfig) -> dict:
     """One composition on one world; the trial's metrics (see the module docstring)."""
+    rows, steps, failure, act_stats = simulate_trial(world, controller, policy, spec, config)
+    return score_trial(rows, world, composition, task, steps, failure, act_stats)
+
+
+def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, spec: HandSpec,
+                   config: LearnedEvalConfig) -> tuple[dict, int, str | None, dict]:
+    """Run one world closed loop: (its ``trial_rows``, the steps filled, the divergence message or None,
+    the ACT runtime's stats)."""
     sim = HandSim(spec, world.obj, world.placement, world.sim_config, sensor_seed=world.sensor_seed)
     sim.reset(world.q_initial)
     parts = TaskParts(sim)
@@ -275,7 +283,7 @@ def run_trial(world: TrialWorld, composition: str, controller, policy: ACTRefere
         except SimulationUnstable as err:
             failure, steps = str(err), t + 1
             break
-    return score_trial(rows, world, composition, task, steps, failure, runtime.stats())
+    return rows, steps, failure, runtime.stats()
 
 
 # ------------------------------------------------------------------ workers
