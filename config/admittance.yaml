@@ -8,6 +8,19 @@ admittance:
     staleness_timeout_s: 0.25
     max_step_rad: 0.088
     cap_backoff_rad: 0.01             # rad per tick of flexion back-off above the cap
+    # The force cap's other settings (reforce_core.live_loop.LiveLoopConfig; docs/act.md "Force cap"):
+    cap_backoff_gain_rad_per_n: 0.0   # rad/N: extra back-off per Newton of predicted force over the cap
+    cap_hold_fraction: 1.0            # above this fraction of the cap a finger may not close further (1.0: none)
+    cap_backoff_from_observed: false  # back off from min(last command, observed joints)
+    cap_lookahead_steps: 0.0          # ticks: act on force + this many ticks of its rise (0: the force)
+    cap_max_lead_rad: 0.0             # rad: largest flexion lead of the command over the observed joints (0: none)
+    cap_lead_above_n: -1.0            # N: lead limit only for fingers whose force or F* is above this (<0: all)
+    cap_contact_step_rad: 0.0         # rad per tick: largest closing step of a finger under the lead gate (0: none)
+    cap_lead_hold_s: 0.0              # s: a finger stays gated this long after its force dropped
+    cap_lead_whole_hand: false        # one gated finger gates the whole hand
+    # the paper cup's evaluated setting: force_cap_n 0.8, cap_hold_fraction 0.6, cap_backoff_from_observed true,
+    #   cap_lookahead_steps 2.0, cap_backoff_gain_rad_per_n 0.05, cap_max_lead_rad 0.03, cap_lead_above_n 0.05,
+    #   cap_contact_step_rad 0.01
     tick_on_force: false              # true: event-driven, one step per driver sample (joint states + forces),
                                       #   command stamped with the sample's stamp (teleoperation: see docs/teleoperation.md)
     revise_on_reference: false        # true: a reference arriving after this period's step redoes that step with it

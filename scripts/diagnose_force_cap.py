@@ -75,7 +75,7 @@ def main(argv: list[str]) -> int:
     for lo, hi in zip(SPEED_BINS_RAD[:-1], SPEED_BINS_RAD[1:]):
         inside = contacts[(contacts[:, 0] >= lo) & (contacts[:, 0] < hi), 1] if len(contacts) else np.zeros(0)
         if inside.size:
-            bins.append({"speed_rad_per_step": [lo, hi], "contacts": int(inside.size),
+            bins.append({"speed_rad_per_step": [lo, None if np.isinf(hi) else hi], "contacts": int(inside.size),
                          "first_sample_force_mean_n": float(inside.mean()),
                          "first_sample_force_max_n": float(inside.max())})
     summary["first_contact_force_by_closing_speed"] = bins
