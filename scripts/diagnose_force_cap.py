@@ -15,6 +15,7 @@ import json
 import sys
 
 import numpy as np
+import torch
 
 from reforce_core.act.runtime import ACTReferencePolicy
 from reforce_core.controllers.registry import make_controller
@@ -36,6 +37,7 @@ def main(argv: list[str]) -> int:
     if len(config.compositions) != 1:
         parser.error("give one composition (--compositions reforce)")
     composition = config.compositions[0]
+    torch.set_num_threads(1)   # as eval-learned's workers: one thread per process
     spec = load_hand_spec()
     task = task_spec(config.task)
     policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task=task.name, spec=spec)
