@@ -11,7 +11,9 @@
   flexion joints off by ``cap_backoff_rad + cap_backoff_gain_rad_per_n x excess`` per tick; above
   ``cap_hold_fraction`` of the cap it may not close further; with ``cap_max_lead_rad`` no flexion
   command leads its observed joint by more than that (a position servo's push, and the impact of a
-  fast-closing finger, grow with that lead); the force reference is clamped to the cap;
+  fast-closing finger, grow with that lead) and with ``cap_contact_step_rad`` none closes by more
+  than that per tick, for every finger or (``cap_lead_above_n``) those in contact; the force
+  reference is clamped to the cap;
 * every command is clipped to the joint limits and to ``max_step_rad`` from the
   previous command;
 * ``revise(now)`` (with ``revisable``): step again in place of the last stepping tick, from the
@@ -57,15 +59,15 @@ class LiveLoopConfig:
       joint by more than this. A position servo presses a finger on a contact with a torque that grows
       with that lead, and a finger that closes fast (large lead) hits with a force spike the measured
       force sees only after it happened; this bounds both, at the price of slower closing.
-    * cap_lead_above_n (N, >= 0, or None): the lead limit holds only for fingers whose measured force or
-      force reference is above this (in contact, or expected to be), so free fingers close at full
-      speed; None: for every finger always. In contact it also stops the limit cycle of a controller
-      whose own command ran ahead while the cap held the finger: released, it would re-close by up to
-      max_step_rad in one tick.
+    * cap_lead_above_n (N, >= 0, or None): the lead gate: the lead limit and the contact step hold
+      only for fingers whose measured force or (clamped) force reference is above this (in contact, or
+      expected to be), so free fingers close at full speed; None: every finger always. In contact it
+      also stops the limit cycle of a controller whose own command ran ahead while the cap held the
+      finger: released, it would re-close by up to max_step_rad in one tick.
     * cap_contact_step_rad (rad per tick, > 0, or None: max_step_rad): the largest closing step of a
-      flexion command of a finger under the lead limit. A servo's push on a contact changes with its
-      command at once, so a finger released by the cap that re-closes by a large step presses its
-      force back over the cap in one tick.
+      flexion command of a finger under the lead gate (every finger without cap_lead_above_n). A
+      servo's push on a contact changes with its command at once, so a finger released by the cap
+      that re-closes by a large step presses its force back over the cap in one tick.
     * cap_lead_hold_s (s, >= 0): a finger stays lead-limited this long after its force (or force
       reference) was last above cap_lead_above_n: a contact that breaks for a moment (a lift, a slip)
       is not re-made at full speed.
@@ -177,7 +179,8 @@ class LiveLoop:
         self._holding = True
         self._reason = "waiting for inputs"
         self._started = False
-        self._before_step: tuple | None = None   # (controller state, last command, force) before the last step
+        # (controller state, last command, previous force, last touch times) before the last step
+        self._before_step: tuple | None = None
         self._previous_force: np.ndarray | None = None   # measured force (N) of the last stepping tick
         self._last_touch_s = np.full(spec.n_fingers, -np.inf)   # when each finger's force last gated its lead (s)
         if config.revisable:
@@ -281,7 +284,8 @@ class LiveLoop:
     def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, lead_limited: np.ndarray,
                    predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
-        of the fingers ``over``, no closing for those ``near`` the cap, and the lead limit for all."""
+        of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
+        those ``lead_limited``."""
         flex = self.spec.flexion_mask
         config = self.config
         for finger in np.flatnonzero(over):
