@@ -6,9 +6,14 @@
 * stale or missing input (no joint states, forces or reference for longer than
   ``staleness_timeout_s``): hold the last published command, report the change
   once, resume when every input is fresh again;
-* an optional per-finger force cap: while a finger's measured force exceeds
-  its cap, that finger's flexion joints back off by ``cap_backoff_rad`` per tick
-  and its force reference is clamped to the cap;
+* an optional per-finger force cap (``LiveLoopConfig``): a finger whose measured force, or
+  its prediction ``force + cap_lookahead_steps x this tick's rise``, exceeds its cap backs its
+  flexion joints off by ``cap_backoff_rad + cap_backoff_gain_rad_per_n x excess`` per tick; above
+  ``cap_hold_fraction`` of the cap it may not close further; with ``cap_max_lead_rad`` no flexion
+  command leads its observed joint by more than that (a position servo's push, and the impact of a
+  fast-closing finger, grow with that lead) and with ``cap_contact_step_rad`` none closes by more
+  than that per tick, for every finger or (``cap_lead_above_n``) those in contact; the force
+  reference is clamped to the cap;
 * every command is clipped to the joint limits and to ``max_step_rad`` from the
   previous command;
 * ``revise(now)`` (with ``revisable``): step again in place of the last stepping tick, from the
@@ -31,16 +36,44 @@ from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 @dataclass(frozen=True)
 class LiveLoopConfig:
-    """staleness_timeout_s (s); max_step_rad (rad per tick); force_cap_n: None, one cap for every
-    finger or one per finger (N); cap_backoff_rad: flexion back-off per tick while over the cap;
-    cap_hold_fraction: while a finger's force is above this fraction of its cap (and not over it),
-    its flexion joints may not close further (1.0: no hold band, the back-off alone). Without a
-    band a controller that keeps pushing re-closes a finger as soon as it dips under the cap, at up
-    to max_step_rad per tick, against a back-off of cap_backoff_rad: a limit cycle over the cap.
-    cap_backoff_from_observed: back off from the lower of the last command and the observed joints
-    (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
-    trips); revisable: keep the state before each step so that ``LiveLoop.revise`` can redo it (the
-    controller must provide ``get_state`` / ``set_state``)."""
+    """staleness_timeout_s (s); max_step_rad (rad per tick); revisable: keep the state before each step
+    so that ``LiveLoop.revise`` can redo it (the controller must provide ``get_state`` / ``set_state``).
+
+    The force cap (all off with ``force_cap_n=None``; flexion joints only, closing = increasing angle):
+
+    * force_cap_n: one cap for every finger or one per finger (N).
+    * cap_lookahead_steps (ticks, >= 0): the cap acts on the predicted force
+      ``F + cap_lookahead_steps * max(F - F_previous_tick, 0)`` (measured forces, N), so a finger
+      whose force rises fast stops before it reaches the cap; 0: on the measured force alone.
+    * cap_backoff_rad (rad per tick, >= 0) and cap_backoff_gain_rad_per_n (rad per N, >= 0): while a
+      finger's predicted force is over its cap, its flexion joints back off by
+      ``cap_backoff_rad + cap_backoff_gain_rad_per_n * (predicted - cap)`` per tick.
+    * cap_backoff_from_observed: back off from the lower of the last command and the observed joints
+      (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
+      trips).
+    * cap_hold_fraction (0, 1]: while a finger's predicted force is above this fraction of its cap (and
+      not over it), its flexion joints may not close further (1.0: no hold band, the back-off alone).
+      Without a band a controller that keeps pushing re-closes a finger as soon as it dips under the
+      cap, at up to max_step_rad per tick, against the back-off: a limit cycle over the cap.
+    * cap_max_lead_rad (rad, > 0, or None: no limit): no flexion command may exceed its observed
+      joint by more than this. A position servo presses a finger on a contact with a torque that grows
+      with that lead, and a finger that closes fast (large lead) hits with a force spike the measured
+      force sees only after it happened; this bounds both, at the price of slower closing.
+    * cap_lead_above_n (N, >= 0, or None): the lead gate: the lead limit and the contact step hold
+      only for fingers whose measured force or (clamped) force reference is above this (in contact, or
+      expected to be), so free fingers close at full speed; None: every finger always. In contact it
+      also stops the limit cycle of a controller whose own command ran ahead while the cap held the
+      finger: released, it would re-close by up to max_step_rad in one tick.
+    * cap_contact_step_rad (rad per tick, > 0, or None: max_step_rad): the largest closing step of a
+      flexion command of a finger under the lead gate (every finger without cap_lead_above_n). A
+      servo's push on a contact changes with its command at once, so a finger released by the cap
+      that re-closes by a large step presses its force back over the cap in one tick.
+    * cap_lead_hold_s (s, >= 0): a finger stays lead-limited this long after its force (or force
+      reference) was last above cap_lead_above_n: a contact that breaks for a moment (a lift, a slip)
+      is not re-made at full speed.
+    * cap_lead_whole_hand: one finger in contact lead-limits every finger (the others are about to
+      touch the same object).
+    """
 
     staleness_timeout_s: float = 0.25
     max_step_rad: float = DEFAULT_MAX_STEP_RAD
@@ -48,6 +81,13 @@ class LiveLoopConfig:
     cap_backoff_rad: float = 0.01
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
+    cap_lookahead_steps: float = 0.0
+    cap_backoff_gain_rad_per_n: float = 0.0
+    cap_max_lead_rad: float | None = None
+    cap_lead_above_n: float | None = None
+    cap_contact_step_rad: float | None = None
+    cap_lead_hold_s: float = 0.0
+    cap_lead_whole_hand: bool = False
     revisable: bool = False
 
     def __post_init__(self):
@@ -55,13 +95,49 @@ class LiveLoopConfig:
             raise ValueError(f"staleness_timeout_s must be positive, got {self.staleness_timeout_s}")
         if not self.max_step_rad > 0:
             raise ValueError(f"max_step_rad must be positive, got {self.max_step_rad}")
-        if self.cap_backoff_rad < 0:
-            raise ValueError("cap_backoff_rad must be non-negative")
+        if not self.cap_backoff_rad >= 0:
+            raise ValueError(f"cap_backoff_rad must be non-negative (rad per tick), got {self.cap_backoff_rad}")
+        if not (np.isfinite(self.cap_lookahead_steps) and self.cap_lookahead_steps >= 0):
+            raise ValueError(f"cap_lookahead_steps must be a non-negative number of ticks, "
+                             f"got {self.cap_lookahead_steps}")
+        if not (np.isfinite(self.cap_backoff_gain_rad_per_n) and self.cap_backoff_gain_rad_per_n >= 0):
+            raise ValueError(f"cap_backoff_gain_rad_per_n must be non-negative (rad per N), "
+                             f"got {self.cap_backoff_gain_rad_per_n}")
+        if self.cap_max_lead_rad is not None and not (np.isfinite(self.cap_max_lead_rad)
+                                                      and self.cap_max_lead_rad > 0):
+            raise ValueError(f"cap_max_lead_rad must be positive (rad) or None for no limit, "
+                             f"got {self.cap_max_lead_rad}")
+        if self.cap_lead_above_n is not None and not (np.isfinite(self.cap_lead_above_n)
+                                                      and self.cap_lead_above_n >= 0):
+            raise ValueError(f"cap_lead_above_n must be non-negative Newtons or None (every finger), "
+                             f"got {self.cap_lead_above_n}")
+        if self.cap_contact_step_rad is not None and not (np.isfinite(self.cap_contact_step_rad)
+                                                          and self.cap_contact_step_rad > 0):
+            raise ValueError(f"cap_contact_step_rad must be positive (rad per tick) or None, "
+                             f"got {self.cap_contact_step_rad}")
+        if not (np.isfinite(self.cap_lead_hold_s) and self.cap_lead_hold_s >= 0):
+            raise ValueError(f"cap_lead_hold_s must be non-negative seconds, got {self.cap_lead_hold_s}")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
         if np.any(~np.isfinite(caps)) or np.any(caps <= 0):
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
+
+    def describe_cap(self) -> str:
+        """The force cap and its settings in words (for logs): "none" without a cap."""
+        if self.force_cap_n is None:
+            return "none"
+        parts = [f"hold band from {self.cap_hold_fraction:g} of it", f"look-ahead {self.cap_lookahead_steps:g} ticks",
+                 f"back-off {self.cap_backoff_rad:g} rad + {self.cap_backoff_gain_rad_per_n:g} rad/N"
+                 + (" from the observed joints" if self.cap_backoff_from_observed else "")]
+        if self.cap_max_lead_rad is not None:
+            parts.append(f"lead limit {self.cap_max_lead_rad:g} rad")
+        if self.cap_contact_step_rad is not None:
+            parts.append(f"contact step {self.cap_contact_step_rad:g} rad")
+        if self.cap_lead_above_n is not None:
+            parts.append(f"for fingers above {self.cap_lead_above_n:g} N (held {self.cap_lead_hold_s:g} s"
+                         + (", whole hand)" if self.cap_lead_whole_hand else ")"))
+        return f"{self.force_cap_n} N ({', '.join(parts)})"
 
     def caps(self, n_fingers: int) -> np.ndarray | None:
         if self.force_cap_n is None:
@@ -103,7 +179,10 @@ class LiveLoop:
         self._holding = True
         self._reason = "waiting for inputs"
         self._started = False
-        self._before_step: tuple | None = None   # (controller state, last command) before the last step
+        # (controller state, last command, previous force, last touch times) before the last step
+        self._before_step: tuple | None = None
+        self._previous_force: np.ndarray | None = None   # measured force (N) of the last stepping tick
+        self._last_touch_s = np.full(spec.n_fingers, -np.inf)   # when each finger's force last gated its lead (s)
         if config.revisable:
             controller.get_state()   # refuse a controller that cannot restore its state now
 
@@ -141,10 +220,19 @@ class LiveLoop:
             raise RuntimeError("LiveLoopConfig(revisable=True) is needed for revise()")
         if self._before_step is None or self._holding or self._stale_inputs(now_s):
             return None
-        state, last_cmd = self._before_step
+        state, last_cmd, previous_force, last_touch_s = self._before_step
         self.controller.set_state(state)
         self._last_cmd = last_cmd.copy()
+        self._previous_force = None if previous_force is None else previous_force.copy()
+        self._last_touch_s = last_touch_s.copy()
         return self._step(now_s)
+
+    def predicted_force(self, force: np.ndarray) -> np.ndarray:
+        """[F] N: the force the cap acts on, ``force + cap_lookahead_steps * max(rise, 0)`` with the rise
+        since the last stepping tick (zero on the first)."""
+        if self._previous_force is None or self.config.cap_lookahead_steps == 0:
+            return force.copy()
+        return force + self.config.cap_lookahead_steps * np.maximum(force - self._previous_force, 0.0)
 
     def _step(self, now_s: float) -> TickResult:
         q_obs = self._values["joint_states"]
@@ -154,30 +242,23 @@ class LiveLoop:
         over = np.zeros(self.spec.n_fingers, dtype=bool)
         near = over
         if self._caps is not None:
-            over = force > self._caps
-            near = (force > self.config.cap_hold_fraction * self._caps) & ~over
+            predicted = self.predicted_force(force)
+            over = predicted > self._caps
+            near = (predicted > self.config.cap_hold_fraction * self._caps) & ~over
             force_ref = np.minimum(force_ref, self._caps)
         if not self._started:
             self.controller.reset(q_obs)
             self._last_cmd = self.spec.clip(q_obs.copy())
             self._started = True
         if self.config.revisable:
-            self._before_step = (self.controller.get_state(), self._last_cmd.copy())
+            self._before_step = (self.controller.get_state(), self._last_cmd.copy(),
+                                 None if self._previous_force is None else self._previous_force.copy(),
+                                 self._last_touch_s.copy())
+        self._previous_force = force.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
-        if over.any():
-            flex = self.spec.flexion_mask
-            for finger in np.flatnonzero(over):
-                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-                start = self._last_cmd[joints]
-                if self.config.cap_backoff_from_observed:
-                    start = np.minimum(start, q_obs[joints])
-                q_cmd[joints] = np.minimum(q_cmd[joints], start - self.config.cap_backoff_rad)
-        if near.any():
-            flex = self.spec.flexion_mask
-            for finger in np.flatnonzero(near):
-                joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-                q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
+        if self._caps is not None:
+            q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         changed = self._holding
@@ -185,6 +266,46 @@ class LiveLoop:
         self._last_cmd = q_cmd
         capped = tuple(self.spec.finger_names[i] for i in np.flatnonzero(over))
         return TickResult(q_cmd.copy(), False, "", changed, capped)
+
+    def _lead_limited(self, now_s: float, force: np.ndarray, force_ref: np.ndarray) -> np.ndarray:
+        """[F] bool: the fingers whose flexion commands the lead limit bounds this tick (all without a gate)."""
+        config = self.config
+        if config.cap_max_lead_rad is None and config.cap_contact_step_rad is None:
+            return np.zeros(self.spec.n_fingers, dtype=bool)
+        if config.cap_lead_above_n is None:
+            return np.ones(self.spec.n_fingers, dtype=bool)
+        touching = np.maximum(force, force_ref) > config.cap_lead_above_n
+        self._last_touch_s[touching] = now_s
+        limited = now_s - self._last_touch_s <= config.cap_lead_hold_s
+        if config.cap_lead_whole_hand and limited.any():
+            limited[:] = True
+        return limited
+
+    def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, lead_limited: np.ndarray,
+                   predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
+        of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
+        those ``lead_limited``."""
+        flex = self.spec.flexion_mask
+        config = self.config
+        for finger in np.flatnonzero(over):
+            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+            start = self._last_cmd[joints]
+            if config.cap_backoff_from_observed:
+                start = np.minimum(start, q_obs[joints])
+            backoff = config.cap_backoff_rad + config.cap_backoff_gain_rad_per_n * (predicted[finger] -
+                                                                                    self._caps[finger])
+            q_cmd[joints] = np.minimum(q_cmd[joints], start - backoff)
+        for finger in np.flatnonzero(near):
+            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
+            q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
+        if lead_limited.any():
+            limited = flex & lead_limited[self.spec.joint_finger]
+            if config.cap_max_lead_rad is not None:
+                q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
+            if config.cap_contact_step_rad is not None:
+                q_cmd[limited] = np.minimum(q_cmd[limited], self._last_cmd[limited] + config.cap_contact_step_rad)
+        return q_cmd
 
     @property
     def holding(self) -> bool:

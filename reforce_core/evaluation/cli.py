@@ -294,21 +294,31 @@ def _make_task_demos(args) -> int:
     return 0
 
 
-def _eval_learned(args) -> int:
-    from reforce_core.evaluation.learned import LearnedEvalConfig, evaluate_learned, format_table, write_json
+def learned_config_from_args(args):
+    """The LearnedEvalConfig of parsed ``eval-learned`` arguments (also used by scripts/diagnose_force_cap.py)."""
+    from reforce_core.evaluation.learned import LearnedEvalConfig
 
-    config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
-                               seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
-                               cap_hold_fraction=args.cap_hold_fraction,
-                               cap_backoff_from_observed=args.cap_from_observed,
-                               history_source=args.history_source, query_rate_hz=args.query_rate,
-                               recency=args.recency, act_checkpoint=args.act_checkpoint,
-                               reforce_checkpoint=args.checkpoint, workers=args.workers,
-                               backend=args.backend, ray_address=args.ray_address)
+    return LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
+                             seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
+                             cap_hold_fraction=args.cap_hold_fraction,
+                             cap_backoff_from_observed=args.cap_from_observed,
+                             cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
+                             cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
+                             cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
+                             cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
+                             history_source=args.history_source, query_rate_hz=args.query_rate,
+                             recency=args.recency, act_checkpoint=args.act_checkpoint,
+                             reforce_checkpoint=args.checkpoint, workers=args.workers,
+                             backend=args.backend, ray_address=args.ray_address)
+
+
+def _eval_learned(args) -> int:
+    from reforce_core.evaluation.learned import evaluate_learned, format_table, write_json
+
+    config = learned_config_from_args(args)
     results = evaluate_learned(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
-    cap = "none" if config.force_cap_n is None else \
-        f"{config.force_cap_n:g} N (hold band from {config.cap_hold_fraction:g} of it)"
+    cap = config.live_loop_config.describe_cap()
     print(f"task {config.task} (threshold {results['force_threshold_n']:g} N), {config.trials} trials per "
           f"composition, suite {config.suite}, seed {config.seed}, force cap {cap}, history {config.history_source}, "
           f"ACT {config.act_checkpoint_path}")
@@ -356,6 +366,28 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-from-observed", action="store_true",
                    help="with --force-cap: back a capped finger off from its observed joints when they lag the "
                         "command (default: from the last command)")
+    p.add_argument("--cap-backoff", type=float, default=0.01,
+                   help="with --force-cap: flexion back-off per tick of a finger over its cap (rad, default 0.01)")
+    p.add_argument("--cap-backoff-gain", type=float, default=0.0,
+                   help="with --force-cap: extra back-off per tick per Newton of predicted force over the cap "
+                        "(rad/N, default 0)")
+    p.add_argument("--cap-lookahead", type=float, default=0.0,
+                   help="with --force-cap: act on the force predicted this many ticks ahead from its rise since "
+                        "the last tick (ticks, default 0: the measured force)")
+    p.add_argument("--cap-max-lead", type=float, default=None,
+                   help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
+                        "default no limit); bounds the servo's push and the impact of a fast-closing finger")
+    p.add_argument("--cap-lead-above", type=float, default=None,
+                   help="with --cap-max-lead: limit the lead only of fingers whose measured force or force "
+                        "reference is above this (N, default: every finger always)")
+    p.add_argument("--cap-contact-step", type=float, default=None,
+                   help="with --force-cap: the largest closing step per tick of a finger under the lead gate (rad, "
+                        "default the step bound)")
+    p.add_argument("--cap-lead-hold", type=float, default=0.0,
+                   help="with --cap-lead-above: a finger stays gated this long after its force last exceeded it "
+                        "(s, default 0)")
+    p.add_argument("--cap-lead-whole-hand", action="store_true",
+                   help="with --cap-lead-above: one finger in contact gates every finger")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",
