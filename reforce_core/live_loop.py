@@ -34,6 +34,15 @@ from reforce_core.hand import HandSpec
 from reforce_core.step_bound import DEFAULT_MAX_STEP_RAD
 
 
+def _require_number(name: str, value, what: str, positive: bool = False, optional: bool = False) -> None:
+    """Refuse (ValueError naming ``name``) a setting that is not a finite number >= 0 (> 0 with ``positive``);
+    None passes when ``optional``."""
+    if value is None and optional:
+        return
+    if not (value is not None and np.isfinite(value) and (value > 0 if positive else value >= 0)):
+        raise ValueError(f"{name} must be {what}, got {value}")
+
+
 @dataclass(frozen=True)
 class LiveLoopConfig:
     """staleness_timeout_s (s); max_step_rad (rad per tick); revisable: keep the state before each step
@@ -97,26 +106,15 @@ class LiveLoopConfig:
             raise ValueError(f"max_step_rad must be positive, got {self.max_step_rad}")
         if not self.cap_backoff_rad >= 0:
             raise ValueError(f"cap_backoff_rad must be non-negative (rad per tick), got {self.cap_backoff_rad}")
-        if not (np.isfinite(self.cap_lookahead_steps) and self.cap_lookahead_steps >= 0):
-            raise ValueError(f"cap_lookahead_steps must be a non-negative number of ticks, "
-                             f"got {self.cap_lookahead_steps}")
-        if not (np.isfinite(self.cap_backoff_gain_rad_per_n) and self.cap_backoff_gain_rad_per_n >= 0):
-            raise ValueError(f"cap_backoff_gain_rad_per_n must be non-negative (rad per N), "
-                             f"got {self.cap_backoff_gain_rad_per_n}")
-        if self.cap_max_lead_rad is not None and not (np.isfinite(self.cap_max_lead_rad)
-                                                      and self.cap_max_lead_rad > 0):
-            raise ValueError(f"cap_max_lead_rad must be positive (rad) or None for no limit, "
-                             f"got {self.cap_max_lead_rad}")
-        if self.cap_lead_above_n is not None and not (np.isfinite(self.cap_lead_above_n)
-                                                      and self.cap_lead_above_n >= 0):
-            raise ValueError(f"cap_lead_above_n must be non-negative Newtons or None (every finger), "
-                             f"got {self.cap_lead_above_n}")
-        if self.cap_contact_step_rad is not None and not (np.isfinite(self.cap_contact_step_rad)
-                                                          and self.cap_contact_step_rad > 0):
-            raise ValueError(f"cap_contact_step_rad must be positive (rad per tick) or None, "
-                             f"got {self.cap_contact_step_rad}")
-        if not (np.isfinite(self.cap_lead_hold_s) and self.cap_lead_hold_s >= 0):
-            raise ValueError(f"cap_lead_hold_s must be non-negative seconds, got {self.cap_lead_hold_s}")
+        _require_number("cap_lookahead_steps", self.cap_lookahead_steps, "a non-negative number of ticks")
+        _require_number("cap_backoff_gain_rad_per_n", self.cap_backoff_gain_rad_per_n, "non-negative (rad per N)")
+        _require_number("cap_max_lead_rad", self.cap_max_lead_rad, "positive (rad) or None for no limit",
+                        positive=True, optional=True)
+        _require_number("cap_lead_above_n", self.cap_lead_above_n, "non-negative Newtons or None (every finger)",
+                        optional=True)
+        _require_number("cap_contact_step_rad", self.cap_contact_step_rad, "positive (rad per tick) or None",
+                        positive=True, optional=True)
+        _require_number("cap_lead_hold_s", self.cap_lead_hold_s, "non-negative seconds")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
@@ -173,6 +171,8 @@ class LiveLoop:
         self.spec = spec
         self.config = config
         self._caps = config.caps(spec.n_fingers)
+        self._flexion = spec.flexion_mask          # [J] bool
+        self._joint_finger = spec.joint_finger     # [J] finger index of each joint
         self._values: dict[str, np.ndarray] = {}
         self._arrival: dict[str, float] = {}
         self._last_cmd: np.ndarray | None = None
@@ -286,21 +286,16 @@ class LiveLoop:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
         of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
         those ``lead_limited``."""
-        flex = self.spec.flexion_mask
-        config = self.config
-        for finger in np.flatnonzero(over):
-            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-            start = self._last_cmd[joints]
-            if config.cap_backoff_from_observed:
-                start = np.minimum(start, q_obs[joints])
-            backoff = config.cap_backoff_rad + config.cap_backoff_gain_rad_per_n * (predicted[finger] -
-                                                                                    self._caps[finger])
-            q_cmd[joints] = np.minimum(q_cmd[joints], start - backoff)
-        for finger in np.flatnonzero(near):
-            joints = [j for j in self.spec.finger_joint_indices[finger] if flex[j]]
-            q_cmd[joints] = np.minimum(q_cmd[joints], self._last_cmd[joints])
+        flex, finger_of, config = self._flexion, self._joint_finger, self.config
+        backing = flex & over[finger_of]
+        if backing.any():
+            start = np.minimum(self._last_cmd, q_obs) if config.cap_backoff_from_observed else self._last_cmd
+            backoff = config.cap_backoff_rad + config.cap_backoff_gain_rad_per_n * (predicted - self._caps)[finger_of]
+            q_cmd[backing] = np.minimum(q_cmd[backing], (start - backoff)[backing])
+        holding = flex & near[finger_of]
+        q_cmd[holding] = np.minimum(q_cmd[holding], self._last_cmd[holding])
         if lead_limited.any():
-            limited = flex & lead_limited[self.spec.joint_finger]
+            limited = flex & lead_limited[finger_of]
             if config.cap_max_lead_rad is not None:
                 q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
             if config.cap_contact_step_rad is not None:

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import json
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +73,10 @@ WORLD_SEED_BASE = 1000
 BOOTSTRAP_RESAMPLES = 2000
 
 
+# LiveLoopConfig's force-cap settings, which LearnedEvalConfig carries under the same names.
+CAP_FIELDS = tuple(f.name for f in fields(LiveLoopConfig) if f.name == "force_cap_n" or f.name.startswith("cap_"))
+
+
 @dataclass(frozen=True)
 class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
@@ -89,17 +93,18 @@ class LearnedEvalConfig:
     compositions: tuple[str, ...] = tuple(COMPOSITIONS)
     seed: int = 0
     suite: str = "default"
-    force_cap_n: float | None = None
-    cap_hold_fraction: float = 1.0
-    cap_backoff_from_observed: bool = False
-    cap_backoff_rad: float = 0.01
-    cap_backoff_gain_rad_per_n: float = 0.0
-    cap_lookahead_steps: float = 0.0
-    cap_max_lead_rad: float | None = None
-    cap_lead_above_n: float | None = None
-    cap_contact_step_rad: float | None = None
-    cap_lead_hold_s: float = 0.0
-    cap_lead_whole_hand: bool = False
+    # The force cap: LiveLoopConfig's fields of the same names, with its defaults (CAP_FIELDS).
+    force_cap_n: float | None = LiveLoopConfig.force_cap_n
+    cap_hold_fraction: float = LiveLoopConfig.cap_hold_fraction
+    cap_backoff_from_observed: bool = LiveLoopConfig.cap_backoff_from_observed
+    cap_backoff_rad: float = LiveLoopConfig.cap_backoff_rad
+    cap_backoff_gain_rad_per_n: float = LiveLoopConfig.cap_backoff_gain_rad_per_n
+    cap_lookahead_steps: float = LiveLoopConfig.cap_lookahead_steps
+    cap_max_lead_rad: float | None = LiveLoopConfig.cap_max_lead_rad
+    cap_lead_above_n: float | None = LiveLoopConfig.cap_lead_above_n
+    cap_contact_step_rad: float | None = LiveLoopConfig.cap_contact_step_rad
+    cap_lead_hold_s: float = LiveLoopConfig.cap_lead_hold_s
+    cap_lead_whole_hand: bool = LiveLoopConfig.cap_lead_whole_hand
     history_source: str = "commanded"
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
@@ -131,14 +136,7 @@ class LearnedEvalConfig:
     @property
     def live_loop_config(self) -> LiveLoopConfig:
         """The nodes' loop every composition runs behind: step bound and this evaluation's force cap."""
-        return LiveLoopConfig(force_cap_n=self.force_cap_n, cap_hold_fraction=self.cap_hold_fraction,
-                              cap_backoff_rad=self.cap_backoff_rad,
-                              cap_backoff_gain_rad_per_n=self.cap_backoff_gain_rad_per_n,
-                              cap_backoff_from_observed=self.cap_backoff_from_observed,
-                              cap_lookahead_steps=self.cap_lookahead_steps, cap_max_lead_rad=self.cap_max_lead_rad,
-                              cap_lead_above_n=self.cap_lead_above_n,
-                              cap_contact_step_rad=self.cap_contact_step_rad, cap_lead_hold_s=self.cap_lead_hold_s,
-                              cap_lead_whole_hand=self.cap_lead_whole_hand)
+        return LiveLoopConfig(**{name: getattr(self, name) for name in CAP_FIELDS})
 
     @property
     def parallel(self) -> ParallelConfig:

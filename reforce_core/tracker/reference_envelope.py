@@ -104,6 +104,7 @@ class ReferenceEnvelope:
             for j in joints:
                 self._flexion_of[finger, j] = bool(spec.flexion_mask[j])
         self._flexion = self._flexion_of.any(axis=0)
+        self._flexion_of_float = self._flexion_of.astype(np.float64)   # [F, J] for per-joint force sums
         self._residual: np.ndarray | None = None
 
     def grip_reference(self, force_ref: np.ndarray) -> np.ndarray:
@@ -153,7 +154,7 @@ class ReferenceEnvelope:
         limited = np.where(deficit, np.maximum(limited, previous), limited)         # no opening in a deficit
         limited = np.where(excess, np.minimum(limited, previous), limited)          # no closing in an excess
         if c.closing_gain_rad_per_n:                                                 # closing-gain cap
-            deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of.astype(np.float64)   # [B', J]
+            deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
             limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
