@@ -11,7 +11,9 @@ Publishes (sensor QoS), once per period of a ``rate_hz`` timer on the node clock
 The runtime is ``reforce_core.act.runtime.ACTRuntime``: a query every ``rate_hz / query_rate_hz``
 ticks on the history (H frames), temporal ensembling of every active chunk (weights
 exp(−recency · age): the newest query weighs most for recency > 0), the phase clock over
-``nominal_duration_s`` (0: the checkpoint's mean demonstration length) saturating at 1. Until a
+``nominal_duration_s`` (0: the checkpoint's mean demonstration length) saturating at 1. With
+``approach_rate_rad`` > 0, q*'s flexion joints of a finger whose F* forecast expects contact close no
+faster than that rate (``reforce_core.act.approach``; off by default). Until a
 command arrives the commanded history holds the first observed joints. A skipped query slot or a
 query that took longer than its period is a missed deadline: counted, warned about (throttled),
 reported at shutdown. Invalid messages are dropped and counted (``InputGate``). Service ``~/restart``
@@ -29,6 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 from std_srvs.srv import Trigger
 
+from reforce_core.act.approach import ApproachLimitConfig
 from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
 from reforce_core.evaluation.tasks import TASK_NAMES, task_spec
@@ -83,10 +86,18 @@ class ACTNode(Node):
             "/xhand/joint_command instead of keeping it from the first joint state: a lockstep sim_driver_node "
             "holds the scene until its first command, so the phase then counts from the hand's first step",
             read_only=True))
+        approach = ApproachLimitConfig(
+            closing_rate_rad=float(declare(self, "approach_rate_rad", 0.0, "slow approach: the fastest q*'s "
+                                           "flexion joints of a finger that expects contact may close (rad per "
+                                           "control step; 0 = off)", read_only=True)),
+            expect_force_n=float(declare(self, "approach_force_n", 0.05, "slow approach: the F* forecast at which "
+                                         "a finger expects contact (N)", read_only=True)),
+            preview_steps=int(declare(self, "approach_preview_steps", 20, "slow approach: control steps the F* "
+                                      "forecast looks ahead", read_only=True)))
         path = checkpoint or str(models_dir() / task_spec(str(task)).checkpoint_file)
         self.policy = ACTReferencePolicy.from_checkpoint(path, task=str(task), spec=self.spec)
         self.runtime = ACTRuntime(self.policy, control_rate_hz=rate_hz, query_rate_hz=query_rate, recency=recency,
-                                  nominal_duration_s=duration if duration > 0 else None)
+                                  nominal_duration_s=duration if duration > 0 else None, approach=approach)
         topics = DEFAULT_TOPICS
         self.gates = {"observed": InputGate(self, resolved(self, topics.xhand_joint_states), joint_state_to_array,
                                             self.spec)}
@@ -110,7 +121,8 @@ class ACTNode(Node):
         self.timer = self.create_timer(1.0 / rate_hz, self._tick)
         self.get_logger().info(
             f"ACT reference server for task {task} ({path}) at {rate_hz:g} Hz, queries at {query_rate:g} Hz, "
-            f"history {self.history_source}, recency {recency:g}, nominal duration "
+            f"history {self.history_source}, recency {recency:g}, "
+            f"slow approach {approach.closing_rate_rad:g} rad/step (0 = off), nominal duration "
             f"{self.runtime.nominal_duration_s:.2f} s; waiting for joint states")
 
     # ------------------------------------------------------------- callbacks

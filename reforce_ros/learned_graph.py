@@ -170,6 +170,9 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
         act_params = [Parameter("task", value=task.name), Parameter("checkpoint", value=str(config.act_checkpoint_path)),
                       Parameter("query_rate_hz", value=float(config.query_rate_hz)),
                       Parameter("recency", value=float(config.recency)),
+                      Parameter("approach_rate_rad", value=float(config.approach_rate_rad)),
+                      Parameter("approach_force_n", value=float(config.approach_force_n)),
+                      Parameter("approach_preview_steps", value=int(config.approach_preview_steps)),
                       Parameter("history_source", value=config.history_source), *sim_time]
         if lockstep:   # the driver holds the scene until its first command: count the phase from there
             act_params.append(Parameter("phase_from_first_command", value=True))

@@ -48,6 +48,9 @@ class TemporalEnsembler:
     def weights(self, step: int) -> tuple[list[int], np.ndarray]:
         """The active chunks' query steps at ``step`` (oldest first) and their normalised weights."""
         self._drop_expired(step)
+        return self._weights(step)
+
+    def _weights(self, step: int) -> tuple[list[int], np.ndarray]:
         active = [(i, s) for i, (s, _) in enumerate(self._chunks) if 0 <= step - s < self.chunk_length]
         if not active:
             return [], np.zeros(0)
@@ -58,7 +61,23 @@ class TemporalEnsembler:
 
     def value(self, step: int) -> tuple[np.ndarray, ...] | None:
         """The blended prediction for ``step`` (one array per chunk kind), or None if no chunk covers it."""
-        steps, w = self.weights(step)
+        self._drop_expired(step)
+        return self._blend(step)
+
+    def forecast_max(self, step: int, horizon: int, kind: int) -> np.ndarray | None:
+        """The largest blended value of chunk kind ``kind`` over steps ``step`` … ``step + horizon − 1``,
+        per dimension, from the chunks known now (a look ahead: nothing is dropped); None if no chunk
+        covers ``step``. Steps no chunk reaches yet are left out."""
+        best = None
+        for ahead in range(max(int(horizon), 1)):
+            blended = self._blend(step + ahead)
+            if blended is None:
+                break
+            best = blended[kind] if best is None else np.maximum(best, blended[kind])
+        return best
+
+    def _blend(self, step: int) -> tuple[np.ndarray, ...] | None:
+        steps, w = self._weights(step)
         if not steps:
             return None
         by_step = {s: arrays for s, arrays in self._chunks}

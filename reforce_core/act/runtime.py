@@ -15,6 +15,9 @@ evaluation run at the control rate:
   than the query period, is a missed deadline (counted).
 - The phase clock: tau = min((now − start) / nominal_duration, 1), the
   nominal duration defaulting to the checkpoint's mean demonstration length.
+- An optional slow approach (``ApproachLimitConfig``, off by default): where the
+  F* forecast of the known chunks expects contact, q*'s flexion joints close no
+  faster than a set rate (``reforce_core.act.approach``).
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from reforce_core.act.approach import ApproachLimitConfig, ApproachLimiter
 from reforce_core.act.checkpoint import load_act_checkpoint, policy_from_payload
 from reforce_core.act.dataset import phase_features
 from reforce_core.act.ensembling import DEFAULT_RECENCY, TemporalEnsembler
@@ -99,12 +103,15 @@ class ACTTick:
 
 
 class ACTRuntime:
-    """The periodic query loop with temporal ensembling and the phase clock (no ROS)."""
+    """The periodic query loop with temporal ensembling and the phase clock (no ROS); ``approach``: the
+    slow approach where contact is expected (None or ``closing_rate_rad`` 0: off)."""
 
     def __init__(self, policy: ACTReferencePolicy, control_rate_hz: float | None = None,
                  query_rate_hz: float = DEFAULT_QUERY_RATE_HZ, recency: float = DEFAULT_RECENCY,
-                 nominal_duration_s: float | None = None):
+                 nominal_duration_s: float | None = None, approach: ApproachLimitConfig | None = None):
         self.policy = policy
+        self.approach = approach or ApproachLimitConfig()
+        self.approach_limiter = ApproachLimiter(self.approach, policy.spec)
         self.control_rate_hz = float(control_rate_hz or policy.control_rate_hz)
         if not self.control_rate_hz > 0 or not query_rate_hz > 0:
             raise ValueError("control_rate_hz and query_rate_hz must be positive")
@@ -136,6 +143,7 @@ class ACTRuntime:
         self._history.clear()
         self._history.extend([q.copy()] * self._history.maxlen)
         self.ensembler.reset()
+        self.approach_limiter.reset()
         self._start_s = start_s
         self._next_query_step = 0
         self._last = None
@@ -194,6 +202,9 @@ class ACTRuntime:
             return self._hold("no active chunk covers this step")
         q_ref = self.policy.spec.clip(blended[0])
         force_ref = np.maximum(blended[1], 0.0)
+        if self.approach.enabled:
+            forecast = self.ensembler.forecast_max(step, self.approach.preview_steps, kind=1)
+            q_ref = self.approach_limiter.apply(q_ref, np.maximum(forecast, 0.0))
         self._last = (q_ref, force_ref)
         return ACTTick(q_ref.copy(), force_ref.copy(), queried, False)
 
@@ -206,5 +217,6 @@ class ACTRuntime:
         durations = np.asarray(self.query_durations_s) * 1e3
         return {"queries": self.queries, "missed_deadlines": self.missed_deadlines,
                 "refused_inputs": self.refused_inputs,
+                "approach_limited_steps": self.approach_limiter.limited_steps,
                 "query_ms_p50": float(np.percentile(durations, 50)) if durations.size else float("nan"),
                 "query_ms_p99": float(np.percentile(durations, 99)) if durations.size else float("nan")}

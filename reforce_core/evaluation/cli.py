@@ -307,7 +307,9 @@ def learned_config_from_args(args):
                              cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
                              cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
                              history_source=args.history_source, query_rate_hz=args.query_rate,
-                             recency=args.recency, act_checkpoint=args.act_checkpoint,
+                             recency=args.recency, approach_rate_rad=args.approach_rate,
+                             approach_force_n=args.approach_force, approach_preview_steps=args.approach_preview,
+                             act_checkpoint=args.act_checkpoint,
                              reforce_checkpoint=args.checkpoint, workers=args.workers,
                              backend=args.backend, ray_address=args.ray_address)
 
@@ -397,6 +399,13 @@ def register_learned(sub) -> None:
     p.add_argument("--recency", type=float, default=DEFAULT_RECENCY,
                    help=f"temporal-ensembling recency m: weight exp(-m * age) (default {DEFAULT_RECENCY:g}; "
                         "negative weighs the oldest most, like LeRobot)")
+    p.add_argument("--approach-rate", type=float, default=0.0,
+                   help="slow approach: the fastest q*'s flexion joints of a finger that expects contact may close "
+                        "(rad per control step, default 0 = off); it shapes the reference of every composition")
+    p.add_argument("--approach-force", type=float, default=0.05,
+                   help="with --approach-rate: the F* forecast at which a finger expects contact (N, default 0.05)")
+    p.add_argument("--approach-preview", type=int, default=20,
+                   help="with --approach-rate: control steps the F* forecast looks ahead (default 20)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--json", default=None, help="write the results here")

@@ -43,6 +43,7 @@ import numpy as np
 import torch
 
 from reforce_core.act.ensembling import DEFAULT_RECENCY
+from reforce_core.act.approach import ApproachLimitConfig
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
 from reforce_core.controllers.registry import make_controller
 from reforce_core.data.generator import episode_plan
@@ -86,6 +87,9 @@ class LearnedEvalConfig:
     or None), cap_lead_hold_s (s) and
     cap_lead_whole_hand: the cap's settings, as
     ``LiveLoopConfig`` documents them;
+    approach_rate_rad (rad per control step, 0 = off), approach_force_n (N), approach_preview_steps
+    (control steps): the reference server's slow approach where contact is expected
+    (``reforce_core.act.approach``; it shapes the reference every composition gets);
     act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
     task: str
@@ -109,6 +113,9 @@ class LearnedEvalConfig:
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ
     recency: float = DEFAULT_RECENCY
+    approach_rate_rad: float = ApproachLimitConfig.closing_rate_rad
+    approach_force_n: float = ApproachLimitConfig.expect_force_n
+    approach_preview_steps: int = ApproachLimitConfig.preview_steps
     act_checkpoint: str | None = None
     reforce_checkpoint: str | None = None
     workers: int = 1
@@ -131,12 +138,19 @@ class LearnedEvalConfig:
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
         self.live_loop_config   # validates the cap's settings
+        self.approach_config    # validates the slow approach
         self.parallel   # validates workers, backend and ray_address
 
     @property
     def live_loop_config(self) -> LiveLoopConfig:
         """The nodes' loop every composition runs behind: step bound and this evaluation's force cap."""
         return LiveLoopConfig(**{name: getattr(self, name) for name in CAP_FIELDS})
+
+    @property
+    def approach_config(self) -> ApproachLimitConfig:
+        """The reference server's slow approach (off when approach_rate_rad is 0)."""
+        return ApproachLimitConfig(closing_rate_rad=self.approach_rate_rad, expect_force_n=self.approach_force_n,
+                                   preview_steps=self.approach_preview_steps)
 
     @property
     def parallel(self) -> ParallelConfig:
@@ -245,7 +259,8 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
     sim.reset(world.q_initial)
     parts = TaskParts(sim)
     runtime = ACTRuntime(policy, control_rate_hz=world.sim_config.control_rate_hz,
-                         query_rate_hz=config.query_rate_hz, recency=config.recency)
+                         query_rate_hz=config.query_rate_hz, recency=config.recency,
+                         approach=config.approach_config)
     loop = LiveLoop(controller, spec, config.live_loop_config)
     n, dt = world.n_steps, world.sim_config.control_dt_s
     rows = trial_rows(n, spec)

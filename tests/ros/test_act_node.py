@@ -25,6 +25,7 @@ TINY = ACTConfig(history_frames=9, chunk_length=32, context_widths=(16,), model_
 SCENE_BAG = "cylinder_offset"   # any shipped bag's scene.json: the world the driver simulates
 DOMAIN_ACT = 151
 DOMAIN_ACT_BAD = 152
+DOMAIN_ACT_BAD_APPROACH = 153
 
 
 @pytest.fixture(scope="module")
@@ -86,3 +87,14 @@ def test_act_node_refuses_a_checkpoint_for_another_task(act_checkpoint, tmp_path
         act.kill()
     assert code != 0
     assert "for task 'paper_cup', not for task 'tongs'" in act.output()
+
+
+def test_act_node_refuses_a_negative_approach_rate(act_checkpoint, tmp_path):
+    act = NodeProcess("act_node", DOMAIN_ACT_BAD_APPROACH, tmp_path,
+                      {"checkpoint": str(act_checkpoint), "approach_rate_rad": -0.02})
+    try:
+        code = act.proc.wait(timeout=60)
+    finally:
+        act.kill()
+    assert code != 0
+    assert "approach limit closing_rate_rad must be a finite number >= 0" in act.output()
