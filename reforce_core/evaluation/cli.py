@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 from reforce_core.parallel import add_parallel_arguments
 from reforce_core.tracker.cli import add_recipe_arguments
+from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
 
 
 def _eval(args) -> int:
@@ -197,9 +199,8 @@ def register(sub) -> None:
                    help="ReForce's reference envelope (how fast its command may leave q*; tracker/reference_envelope"
                         ".py): 'checkpoint' (default: the checkpoint's runtime setting, as tracker_node runs it), "
                         "'off', or KEY=VALUE[,...] to try one; the keys are ReferenceEnvelopeConfig's fields ("
-                        "lead_rate_rad, lag_rate_rad, excess_margin_n, deficit_margin_n, free_space_n, "
-                        "free_space_leak, grip_margin, closing_gain_rad_per_n) and the ones not given keep the "
-                        "dataclass defaults, not the checkpoint's")
+                        f"{', '.join(f.name for f in fields(ReferenceEnvelopeConfig))}) and the ones not given keep "
+                        "the dataclass defaults, not the checkpoint's")
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")
