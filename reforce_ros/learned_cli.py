@@ -13,7 +13,8 @@ def _eval_learned_ros(args) -> int:
 
     config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
                                seed=args.seed, suite=args.suite, history_source=args.history_source,
-                               act_checkpoint=args.act_checkpoint, reforce_checkpoint=args.checkpoint)
+                               approach_rate_rad=args.approach_rate, act_checkpoint=args.act_checkpoint,
+                               reforce_checkpoint=args.checkpoint)
     print(f"task {config.task}, {config.trials} trial(s) per composition, suite {config.suite}, seed {config.seed}: "
           f"ROS graph on domain {args.domain_id} at {args.real_time_factor:g}x real time "
           f"({'timer-driven driver' if args.no_lockstep else 'lockstep'}), then in process")
@@ -49,6 +50,8 @@ def register(sub) -> None:
                    help="perturbation suite without joint offsets (act_node adds none; default nominal)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded")
+    p.add_argument("--approach-rate", type=float, default=0.0,
+                   help="act_node's slow approach where contact is expected (rad per control step, default 0 = off)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),

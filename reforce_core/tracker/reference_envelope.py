@@ -17,8 +17,7 @@ policy's update and before the joint limits, per control step:
    force is above its reference by more than ``excess_margin_n`` (then the policy backs off as
    fast as it wants). The command cannot fall far behind a moving q* and rush to catch up.
 3. force direction: a finger more than ``deficit_margin_n`` under its reference may not open further
-   from q* (its residual may not fall; with ``deficit_fraction`` > 0 the margin is the smaller of
-   ``deficit_margin_n`` and that fraction of F*, so a light grip of 0.1 N is not left 50 % short), and one more than ``excess_margin_n`` over it may not close
+   from q* (its residual may not fall), and one more than ``excess_margin_n`` over it may not close
    further (its residual may not rise): the envelope never lets the command move against the force
    error.
 4. free-space leak: while a finger's reference and measured force are both under ``free_space_n``
@@ -55,8 +54,7 @@ from reforce_core.hand.spec import HandSpec
 class ReferenceEnvelopeConfig:
     """lead_rate_rad, lag_rate_rad (rad per control step): how fast a flexion command may move ahead
     of / behind q*; excess_margin_n (N): above F* + this margin a finger may open freely and may not
-    close; deficit_margin_n (N): below F* - this margin a finger may not open; deficit_fraction (of F*,
-    0 = off): the deficit margin is at most this fraction of F*; free_space_n (N): below
+    close; deficit_margin_n (N): below F* - this margin a finger may not open; free_space_n (N): below
     it (reference and measurement) a finger is in free space; free_space_leak (fraction per step,
     0-1): how fast a free finger's residual returns to q*; grip_margin (fraction): F* above
     free_space_n is tracked as F* (1 + grip_margin); closing_gain_rad_per_n (rad per N per control
@@ -66,7 +64,6 @@ class ReferenceEnvelopeConfig:
     lag_rate_rad: float = 0.004
     excess_margin_n: float = 0.3
     deficit_margin_n: float = 0.05
-    deficit_fraction: float = 0.0
     free_space_n: float = 0.1
     free_space_leak: float = 0.1
     grip_margin: float = 0.0
@@ -151,9 +148,7 @@ class ReferenceEnvelope:
         ceiling = np.maximum(previous, 0.0) + c.lead_rate_rad
         floor = np.minimum(previous, 0.0) - c.lag_rate_rad
         excess = (force > force_ref + c.excess_margin_n) @ self._flexion_of          # [B', J]
-        deficit_margin = (np.minimum(c.deficit_margin_n, c.deficit_fraction * force_ref) if c.deficit_fraction
-                          else c.deficit_margin_n)
-        deficit = (force < force_ref - deficit_margin) @ self._flexion_of
+        deficit = (force < force_ref - c.deficit_margin_n) @ self._flexion_of
         limited = np.minimum(residual, ceiling)
         limited = np.where(excess, limited, np.maximum(limited, floor))
         limited = np.where(deficit, np.maximum(limited, previous), limited)         # no opening in a deficit

@@ -63,3 +63,19 @@ def test_a_joint_offset_suite_is_refused_before_any_graph_runs(tmp_path):
     with pytest.raises(ValueError, match="trial 0 of suite 'joint_offset' has a joint_offset perturbation"):
         evaluate_learned_via_ros(config, domain_id=DOMAIN, work_dir=tmp_path, echo=lambda *_: None)
     assert not list(tmp_path.iterdir())
+
+
+def test_the_slow_approach_runs_in_act_node_as_in_process(tmp_path, tracker_checkpoint):
+    """act_node's slow approach (approach_rate_rad) shapes the reference in the graph as ACTRuntime does
+    in process: on one tongs trial it holds fingers back on some steps in both runs, and the counts agree."""
+    out = tmp_path / "approach_ros.json"
+    assert main(["eval-learned-ros", "--task", "tongs", "--trials", "1", "--seed", str(SEED), "--compositions",
+                 "reforce", "--approach-rate", "0.02", "--checkpoint", str(tracker_checkpoint), "--domain-id",
+                 str(DOMAIN + 1), "--work-dir", str(tmp_path / "work"), "--json", str(out)]) == 0
+    results = json.loads(out.read_text())
+    assert results["config"]["approach_rate_rad"] == 0.02
+    (outcome,) = results["ros_trials"]
+    assert not outcome["failed"] and outcome["act"]["approach_limited_steps"] > 0
+    row = results["compositions"]["reforce"]
+    for key in EXACT:
+        assert row["ros"][key] == row["in_process"][key], (key, row)

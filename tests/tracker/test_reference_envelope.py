@@ -178,24 +178,3 @@ def test_the_closing_gain_cap_closes_in_proportion_to_the_deficit_and_not_past_t
     free.reset(1)
     out = free.apply(q_ref[:1] + 0.05, q_ref[:1], force[1:2], force_ref[1:2])
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], ReferenceEnvelopeConfig().lead_rate_rad)
-
-
-def test_the_deficit_fraction_keeps_a_light_grip_from_opening(hand_spec):
-    """F* = 0.15 N and F = 0.12 N (0.03 N short): inside the absolute 0.05 N deficit margin the policy
-    may open (by the lag rate, 0.004 rad); with deficit_fraction 0.1 the margin is 0.015 N, the finger
-    counts as short and may not open. At F* = 1 N the fraction (0.1 N) is above 0.05 N: no change."""
-    base = dict(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3, deficit_margin_n=0.05,
-                free_space_n=0.1, free_space_leak=0.1)
-    q_ref = hand_spec.clip(np.full((2, hand_spec.n_joints), 0.5))
-    force_ref = np.array([[0.15] * hand_spec.n_fingers, [1.0] * hand_spec.n_fingers])
-    force = force_ref - np.array([[0.03], [0.03]])
-    flex = hand_spec.flexion_mask.astype(bool)
-    absolute = ReferenceEnvelope(ReferenceEnvelopeConfig(**base), hand_spec)
-    absolute.reset(2)
-    out = absolute.apply(q_ref - 0.05, q_ref, force, force_ref)
-    np.testing.assert_allclose(out[:, flex] - q_ref[:, flex], -0.004)
-    relative = ReferenceEnvelope(ReferenceEnvelopeConfig(**base, deficit_fraction=0.1), hand_spec)
-    relative.reset(2)
-    out = relative.apply(q_ref - 0.05, q_ref, force, force_ref)
-    np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.0)       # light grip: may not open
-    np.testing.assert_allclose(out[1, flex] - q_ref[1, flex], -0.004)    # firm grip: as before
