@@ -79,22 +79,16 @@ def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint,
     assert '"queries"' in log and "missed_deadlines" in log
 
 
-def test_act_node_refuses_a_checkpoint_for_another_task(act_checkpoint, tmp_path):
-    act = NodeProcess("act_node", DOMAIN_ACT_BAD, tmp_path, {"checkpoint": str(act_checkpoint), "task": "tongs"})
+@pytest.mark.parametrize("overrides, domain, message", [
+    ({"task": "tongs"}, DOMAIN_ACT_BAD, "for task 'paper_cup', not for task 'tongs'"),
+    ({"approach_rate_rad": -0.02}, DOMAIN_ACT_BAD_APPROACH,
+     "approach limit closing_rate_rad must be a finite number >= 0"),
+], ids=["checkpoint_for_another_task", "negative_approach_rate"])
+def test_act_node_refuses_bad_settings_naming_them(act_checkpoint, tmp_path, overrides, domain, message):
+    act = NodeProcess("act_node", domain, tmp_path, {"checkpoint": str(act_checkpoint), **overrides})
     try:
         code = act.proc.wait(timeout=60)
     finally:
         act.kill()
     assert code != 0
-    assert "for task 'paper_cup', not for task 'tongs'" in act.output()
-
-
-def test_act_node_refuses_a_negative_approach_rate(act_checkpoint, tmp_path):
-    act = NodeProcess("act_node", DOMAIN_ACT_BAD_APPROACH, tmp_path,
-                      {"checkpoint": str(act_checkpoint), "approach_rate_rad": -0.02})
-    try:
-        code = act.proc.wait(timeout=60)
-    finally:
-        act.kill()
-    assert code != 0
-    assert "approach limit closing_rate_rad must be a finite number >= 0" in act.output()
+    assert message in act.output()
