@@ -87,7 +87,7 @@ def test_runtime_holds_back_only_closing_flexion_joints_of_the_shipped_tongs_pol
 
     policy = ACTReferencePolicy.from_checkpoint(models_dir() / task_spec("tongs").checkpoint_file, task="tongs",
                                                 spec=spec)
-    rate = 0.02
+    rate = 0.002   # slower than the policy closes onto the tongs, so the limit must act
     shaped = ACTRuntime(policy, approach=ApproachLimitConfig(closing_rate_rad=rate, expect_force_n=0.05))
     q0 = spec.clip(np.asarray(spec.lower) + 0.05)
     shaped.reset(q0, start_s=0.0)
