@@ -42,8 +42,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.approach import ApproachLimitConfig
+from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
 from reforce_core.controllers.registry import make_controller
 from reforce_core.data.generator import episode_plan
