@@ -86,13 +86,15 @@ class ACTNode(Node):
             "/xhand/joint_command instead of keeping it from the first joint state: a lockstep sim_driver_node "
             "holds the scene until its first command, so the phase then counts from the hand's first step",
             read_only=True))
+        defaults = ApproachLimitConfig()
         approach = ApproachLimitConfig(
-            closing_rate_rad=float(declare(self, "approach_rate_rad", 0.0, "slow approach: the fastest q*'s "
+            closing_rate_rad=float(declare(self, "approach_rate_rad", defaults.closing_rate_rad, "slow approach: "
+                                           "the fastest q*'s "
                                            "flexion joints of a finger that expects contact may close (rad per "
                                            "control step; 0 = off)", read_only=True)),
-            expect_force_n=float(declare(self, "approach_force_n", 0.05, "slow approach: the F* forecast at which "
+            expect_force_n=float(declare(self, "approach_force_n", defaults.expect_force_n, "slow approach: the F* forecast at which "
                                          "a finger expects contact (N)", read_only=True)),
-            preview_steps=int(declare(self, "approach_preview_steps", 20, "slow approach: control steps the F* "
+            preview_steps=int(declare(self, "approach_preview_steps", defaults.preview_steps, "slow approach: control steps the F* "
                                       "forecast looks ahead", read_only=True)))
         path = checkpoint or str(models_dir() / task_spec(str(task)).checkpoint_file)
         self.policy = ACTReferencePolicy.from_checkpoint(path, task=str(task), spec=self.spec)

@@ -32,6 +32,7 @@ def _eval_learned_ros(args) -> int:
 def register(sub) -> None:
     import os
 
+    from reforce_core.act.approach import ApproachLimitConfig
     from reforce_core.act.runtime import HISTORY_SOURCES
     from reforce_core.evaluation.learned import COMPOSITIONS
     from reforce_core.evaluation.scenarios import SUITES
@@ -50,7 +51,7 @@ def register(sub) -> None:
                    help="perturbation suite without joint offsets (act_node adds none; default nominal)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded")
-    p.add_argument("--approach-rate", type=float, default=0.0,
+    p.add_argument("--approach-rate", type=float, default=ApproachLimitConfig.closing_rate_rad,
                    help="act_node's slow approach where contact is expected (rad per control step, default 0 = off)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")

@@ -22,7 +22,7 @@ Units: rad, rad per control step, N, control steps. ``closing_rate_rad = 0`` swi
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -54,9 +54,6 @@ class ApproachLimitConfig:
     @property
     def enabled(self) -> bool:
         return self.closing_rate_rad > 0
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class ApproachLimiter:

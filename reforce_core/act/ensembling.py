@@ -70,19 +70,21 @@ class TemporalEnsembler:
         covers ``step``. Steps no chunk reaches yet are left out."""
         best = None
         for ahead in range(max(int(horizon), 1)):
-            blended = self._blend(step + ahead)
+            blended = self._blend(step + ahead, kinds=(kind,))
             if blended is None:
                 break
-            best = blended[kind] if best is None else np.maximum(best, blended[kind])
+            best = blended[0] if best is None else np.maximum(best, blended[0])
         return best
 
-    def _blend(self, step: int) -> tuple[np.ndarray, ...] | None:
+    def _blend(self, step: int, kinds: tuple[int, ...] | None = None) -> tuple[np.ndarray, ...] | None:
+        """The blended prediction for ``step`` of the chunk kinds ``kinds`` (all when None), nothing dropped."""
         steps, w = self._weights(step)
         if not steps:
             return None
-        by_step = {s: arrays for s, arrays in self._chunks}
-        kinds = len(by_step[steps[0]])
-        return tuple(sum(wi * by_step[s][k][step - s] for s, wi in zip(steps, w)) for k in range(kinds))
+        by_step = dict(self._chunks)
+        if kinds is None:
+            kinds = tuple(range(len(by_step[steps[0]])))
+        return tuple(sum(wi * by_step[s][k][step - s] for s, wi in zip(steps, w)) for k in kinds)
 
     def _drop_expired(self, step: int) -> None:
         while self._chunks and step - self._chunks[0][0] >= self.chunk_length and len(self._chunks) > 1:

@@ -10,7 +10,6 @@ from pathlib import Path
 
 from reforce_core.parallel import add_parallel_arguments
 from reforce_core.tracker.cli import add_recipe_arguments
-from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
 
 
 def _eval(args) -> int:
@@ -149,6 +148,8 @@ def _shift_suite(args) -> int:
 
 
 def register(sub) -> None:
+    from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
+
     c = sub.add_parser("closed-loop-samples", help="DAgger: roll a tracker out on training episodes and label "
                                                    "its states with the demonstrator",
                        description="Roll the checkpoint out in closed loop on training-split episodes under a "
@@ -348,6 +349,7 @@ def register_learned(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_make_task_demos)
 
+    from reforce_core.act.approach import ApproachLimitConfig
     from reforce_core.act.ensembling import DEFAULT_RECENCY
     from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES
     from reforce_core.evaluation.learned import COMPOSITIONS
@@ -400,13 +402,16 @@ def register_learned(sub) -> None:
     p.add_argument("--recency", type=float, default=DEFAULT_RECENCY,
                    help=f"temporal-ensembling recency m: weight exp(-m * age) (default {DEFAULT_RECENCY:g}; "
                         "negative weighs the oldest most, like LeRobot)")
-    p.add_argument("--approach-rate", type=float, default=0.0,
+    approach = ApproachLimitConfig()
+    p.add_argument("--approach-rate", type=float, default=approach.closing_rate_rad,
                    help="slow approach: the fastest q*'s flexion joints of a finger that expects contact may close "
                         "(rad per control step, default 0 = off); it shapes the reference of every composition")
-    p.add_argument("--approach-force", type=float, default=0.05,
-                   help="with --approach-rate: the F* forecast at which a finger expects contact (N, default 0.05)")
-    p.add_argument("--approach-preview", type=int, default=20,
-                   help="with --approach-rate: control steps the F* forecast looks ahead (default 20)")
+    p.add_argument("--approach-force", type=float, default=approach.expect_force_n,
+                   help="with --approach-rate: the F* forecast at which a finger expects contact "
+                        f"(N, default {approach.expect_force_n:g})")
+    p.add_argument("--approach-preview", type=int, default=approach.preview_steps,
+                   help="with --approach-rate: control steps the F* forecast looks ahead "
+                        f"(default {approach.preview_steps})")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--json", default=None, help="write the results here")
