@@ -67,13 +67,18 @@ def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint,
         for p in processes:
             p.kill()
         probe.close()
-    ref_t, q_ref = recorder.arrays("reference")
+    _, q_ref = recorder.arrays("reference")
     _, f_ref = recorder.arrays("reference_force")
     assert np.all(q_ref >= spec.lower - 1e-6) and np.all(q_ref <= spec.upper + 1e-6)
     assert np.all(f_ref >= 0.0) and f_ref.shape[1] == spec.n_fingers
-    # About 100 references per simulated second (the probe may lose a few under load).
-    span = ref_t[-1] - ref_t[0]
-    assert len(ref_t) > 0.5 * 100 * span, (len(ref_t), span)
+    # One reference per control period of simulated time, judged on the references' own stamps (the
+    # probe's clock may still read 0 when the first ones arrive, under load): consecutive stamps one
+    # period apart, except where the best-effort probe lost a few.
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in recorder.raw["reference"]])
+    spacing = np.round(np.diff(stamps), 6)
+    assert np.all(spacing > 0), "reference stamps go backwards or repeat"
+    assert np.median(spacing) == pytest.approx(0.01), np.unique(spacing, return_counts=True)
+    assert len(stamps) > 0.5 * 100 * (stamps[-1] - stamps[0]), (len(stamps), stamps[0], stamps[-1])
     _, q_cmd = recorder.arrays("command")
     assert np.all(q_cmd >= spec.lower - 1e-6) and np.all(q_cmd <= spec.upper + 1e-6)
     assert '"queries"' in log and "missed_deadlines" in log
