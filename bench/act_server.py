@@ -11,7 +11,9 @@ baseline measured in the same run:
 - act_node's publish jitter at 100 Hz: it runs as its own process, fed joint states by a probe in
   this process, for ``--seconds``; the intervals between its q* messages as received here, against
   a bare rclpy node publishing a JointState on a 100 Hz timer, measured the same way in the same
-  run (``jitter_p99_ratio_to_bare_timer``);
+  run (``jitter_p99_ratio_to_bare_timer``); once with each query on act_node's worker thread (its
+  default, ``act_node``) and once with the query in the timer callback (``background_query:=false``,
+  ``act_node_timer_callback``), so the figures show what the worker thread buys;
 - missed query deadlines at 10 Hz: act_node's own count (its shutdown report), per query.
 
 Usage: ``.venv/bin/python bench/act_server.py [--checkpoint models/act_paper_cup.pt] [--seconds 10]``
@@ -167,26 +169,34 @@ def main() -> int:
           f"p50 {figures['forward_ms']['p50']:.2f} ms, p99 {figures['forward_ms']['p99']:.2f} ms; "
           f"p99 ratio {figures['query_p99_ratio_to_forward']:.2f} (CPU time "
           f"{figures['query_p99_ratio_to_forward_cpu_time']:.2f}); {figures['parameters']} parameters")
+    modes = {"act_node": "true", "act_node_timer_callback": "false"}   # figures key -> background_query
+    logs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        act_cmd = [sys.executable, "-m", "reforce_ros.act_node", "--ros-args", "-p", f"checkpoint:={args.checkpoint}",
-                   "-p", f"task:={task}", "-p", "history_source:=observed"]
-        act_intervals, act_log = record_intervals(act_cmd, args.seconds, True, Path(tmp) / "act.log")
+        for key, background in modes.items():
+            act_cmd = [sys.executable, "-m", "reforce_ros.act_node", "--ros-args", "-p",
+                       f"checkpoint:={args.checkpoint}", "-p", f"task:={task}", "-p", "history_source:=observed",
+                       "-p", f"background_query:={background}"]
+            intervals, logs[key] = record_intervals(act_cmd, args.seconds, True, Path(tmp) / f"{key}.log")
+            figures[key] = jitter_figures(intervals)
         bare_intervals, _ = record_intervals([sys.executable, "-c", BARE_TIMER_NODE], args.seconds, False,
                                              Path(tmp) / "bare.log")
-    figures["act_node"] = jitter_figures(act_intervals)
-    figures["bare_timer"] = jitter_figures(bare_intervals)
-    figures["jitter_p99_ratio_to_bare_timer"] = (figures["act_node"]["jitter_ms"]["p99"]
-                                                 / max(figures["bare_timer"]["jitter_ms"]["p99"], 1e-6))
-    match = re.search(r"act stats: (\{.*\})", act_log)
-    stats = json.loads(match.group(1)) if match else {}
-    figures["query_deadlines"] = {"queries": stats.get("queries"), "missed": stats.get("missed_deadlines"),
-                                  "node_query_ms_p50": stats.get("query_ms_p50"),
-                                  "node_query_ms_p99": stats.get("query_ms_p99")}
-    a, b = figures["act_node"], figures["bare_timer"]
-    print(f"act_node at 100 Hz: {a['messages']} messages, interval p50 {a['interval_ms']['p50']:.2f} ms, jitter p99 "
-          f"{a['jitter_ms']['p99']:.2f} ms; bare 100 Hz timer: jitter p99 {b['jitter_ms']['p99']:.2f} ms; ratio "
-          f"{figures['jitter_p99_ratio_to_bare_timer']:.2f}")
-    print(f"missed query deadlines at 10 Hz: {stats.get('missed_deadlines')} of {stats.get('queries')} queries")
+    figures["bare_timer"] = bare = jitter_figures(bare_intervals)
+    for key in modes:
+        suffix = "" if key == "act_node" else "_timer_callback"
+        figures[f"jitter_p99_ratio_to_bare_timer{suffix}"] = (figures[key]["jitter_ms"]["p99"]
+                                                              / max(bare["jitter_ms"]["p99"], 1e-6))
+        match = re.search(r"act stats: (\{.*\})", logs[key])
+        stats = json.loads(match.group(1)) if match else {}
+        figures[f"query_deadlines{suffix}"] = {"queries": stats.get("queries"), "missed": stats.get("missed_deadlines"),
+                                               "node_query_ms_p50": stats.get("query_ms_p50"),
+                                               "node_query_ms_p99": stats.get("query_ms_p99")}
+        a = figures[key]
+        where = "worker thread" if key == "act_node" else "timer callback"
+        print(f"act_node at 100 Hz, queries on the {where}: {a['messages']} messages, interval p50 "
+              f"{a['interval_ms']['p50']:.2f} ms, jitter p99 {a['jitter_ms']['p99']:.2f} ms, ratio to the bare timer "
+              f"{figures[f'jitter_p99_ratio_to_bare_timer{suffix}']:.2f}; missed query deadlines at 10 Hz: "
+              f"{stats.get('missed_deadlines')} of {stats.get('queries')} queries")
+    print(f"bare 100 Hz timer: jitter p99 {bare['jitter_ms']['p99']:.2f} ms")
     print(json.dumps(figures))
     return 0
 

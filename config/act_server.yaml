@@ -7,6 +7,7 @@ act_server:
     checkpoint: ""                    # ACT checkpoint (.pt); "" = models/act_<task>.pt
     rate_hz: 100.0                    # Hz: q* and F* published once per period (the control rate)
     query_rate_hz: 10.0               # Hz: policy queries (chunks of 32 control steps)
+    background_query: true            # each query on a worker thread: the 100 Hz publish never waits for the network
     history_source: commanded         # commanded (/xhand/joint_command) or observed (/xhand/joint_states)
     recency: 0.1                      # temporal ensembling: weight exp(-recency * queries since); < 0 = oldest first
     nominal_duration_s: 0.0           # s over which the phase goes 0 -> 1; 0 = the checkpoint's mean demo length

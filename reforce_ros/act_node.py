@@ -15,7 +15,9 @@ exp(−recency · age): the newest query weighs most for recency > 0), the phase
 ``approach_rate_rad`` > 0, q*'s flexion joints of a finger whose F* forecast expects contact close no
 faster than that rate (``reforce_core.act.approach``; off by default). Until a
 command arrives the commanded history holds the first observed joints. A skipped query slot or a
-query that took longer than its period is a missed deadline: counted, warned about (throttled),
+query still running when the next one comes due (``background_query``, the default: each query
+runs on a worker thread, so the publish timer never waits for the network) or, in the timer's thread,
+one that took longer than its period, is a missed deadline: counted, warned about (throttled),
 reported at shutdown. Invalid messages are dropped and counted (``InputGate``). Service ``~/restart``
 (std_srvs/Trigger) starts a new episode at the next joint state (history and phase clock reset).
 With ``phase_from_first_command`` the phase clock restarts at the first /xhand/joint_command (a lockstep
@@ -96,10 +98,15 @@ class ACTNode(Node):
                                          "a finger expects contact (N)", read_only=True)),
             preview_steps=int(declare(self, "approach_preview_steps", defaults.preview_steps, "slow approach: control steps the F* "
                                       "forecast looks ahead", read_only=True)))
+        background = bool(declare(self, "background_query", True, "run each policy query on a worker thread, "
+                                  "so the control-rate publish never waits for the network (its chunk joins the "
+                                  "ensemble at the first tick after it finished); false: in the timer callback",
+                                  read_only=True))
         path = checkpoint or str(models_dir() / task_spec(str(task)).checkpoint_file)
         self.policy = ACTReferencePolicy.from_checkpoint(path, task=str(task), spec=self.spec)
         self.runtime = ACTRuntime(self.policy, control_rate_hz=rate_hz, query_rate_hz=query_rate, recency=recency,
-                                  nominal_duration_s=duration if duration > 0 else None, approach=approach)
+                                  nominal_duration_s=duration if duration > 0 else None, approach=approach,
+                                  background_query=background)
         topics = DEFAULT_TOPICS
         self.gates = {"observed": InputGate(self, resolved(self, topics.xhand_joint_states), joint_state_to_array,
                                             self.spec)}
@@ -124,6 +131,7 @@ class ACTNode(Node):
         self.get_logger().info(
             f"ACT reference server for task {task} ({path}) at {rate_hz:g} Hz, queries at {query_rate:g} Hz, "
             f"history {self.history_source}, recency {recency:g}, "
+            f"queries {'on a worker thread' if background else 'in the timer callback'}, "
             f"slow approach {approach.closing_rate_rad:g} rad/step (0 = off), nominal duration "
             f"{self.runtime.nominal_duration_s:.2f} s; waiting for joint states")
 
@@ -185,6 +193,7 @@ class ACTNode(Node):
                   **self.runtime.stats(), "publish": self.stats.summary()}
         log.info(f"inputs: {drop_summary(self.gates.values())}")
         log.info(f"act stats: {json.dumps(report)}")
+        self.runtime.close()
 
 
 @main_guard

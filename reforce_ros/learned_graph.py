@@ -176,6 +176,9 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
                       Parameter("history_source", value=config.history_source), *sim_time]
         if lockstep:   # the driver holds the scene until its first command: count the phase from there
             act_params.append(Parameter("phase_from_first_command", value=True))
+        # In lockstep each chunk is in at the step it was asked for, as in the in-process evaluation; in real
+        # time the query runs on act_node's worker thread (its default) and joins a tick or two later.
+        act_params.append(Parameter("background_query", value=not lockstep))
         nodes["act"] = ACTNode(parameter_overrides=act_params)
         controller_params = list(sim_time)
         if lockstep:

@@ -18,11 +18,19 @@ evaluation run at the control rate:
 - An optional slow approach (``ApproachLimitConfig``, off by default): where the
   F* forecast of the known chunks expects contact, q*'s flexion joints close no
   faster than a set rate (``reforce_core.act.approach``).
+- ``background_query``: a due query runs on a worker thread instead of inside
+  ``tick``, which returns at once with the chunks it already has; the new chunk
+  joins the ensemble (anchored at the step it was asked for) on the first tick
+  after it finished. A control loop then never waits for the network (act_node
+  publishes at 100 Hz while a query takes tens of ms). A slot that comes due
+  while the previous query still runs is skipped and counted as a missed
+  deadline. Off (the evaluation's deterministic timing) by default.
 """
 from __future__ import annotations
 
 import time
 from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,7 +101,8 @@ class ACTReferencePolicy:
 @dataclass(frozen=True)
 class ACTTick:
     """One control step's reference: q_ref [J] rad, force_ref [F] N (None before the first query);
-    queried: a query ran on this tick; holding: the reference is held (why in ``reason``)."""
+    queried: a query's chunk joined the ensemble on this tick (in the foreground: the query ran in it);
+    holding: the reference is held (why in ``reason``)."""
 
     q_ref: np.ndarray | None
     force_ref: np.ndarray | None
@@ -104,12 +113,18 @@ class ACTTick:
 
 class ACTRuntime:
     """The periodic query loop with temporal ensembling and the phase clock (no ROS); ``approach``: the
-    slow approach where contact is expected (None or ``closing_rate_rad`` 0: off)."""
+    slow approach where contact is expected (None or ``closing_rate_rad`` 0: off); ``background_query``:
+    queries run on a worker thread (``close()`` stops it)."""
 
     def __init__(self, policy: ACTReferencePolicy, control_rate_hz: float | None = None,
                  query_rate_hz: float = DEFAULT_QUERY_RATE_HZ, recency: float = DEFAULT_RECENCY,
-                 nominal_duration_s: float | None = None, approach: ApproachLimitConfig | None = None):
+                 nominal_duration_s: float | None = None, approach: ApproachLimitConfig | None = None,
+                 background_query: bool = False):
         self.policy = policy
+        self.background_query = bool(background_query)
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="act-query") \
+            if self.background_query else None
+        self._in_flight: tuple[int, Future] | None = None   # (anchor step, the running query)
         self.approach = approach or ApproachLimitConfig()
         self.approach_limiter = ApproachLimiter(self.approach, policy.spec)
         self.control_rate_hz = float(control_rate_hz or policy.control_rate_hz)
@@ -144,6 +159,7 @@ class ACTRuntime:
         self._history.extend([q.copy()] * self._history.maxlen)
         self.ensembler.reset()
         self.approach_limiter.reset()
+        self._in_flight = None      # a query still running for the last episode: its chunk is dropped
         self._start_s = start_s
         self._next_query_step = 0
         self._last = None
@@ -183,19 +199,18 @@ class ACTRuntime:
         if self._bad_input:
             return self._hold("the history source gave non-finite joints")
         step = int(round((now_s - self._start_s) * self.control_rate_hz))
-        queried = False
+        queried = self._collect_finished_query()
         if step >= self._next_query_step:
             late_slots = (step - self._next_query_step) // self.query_period_steps
             self.missed_deadlines += late_slots
-            started = time.perf_counter()
-            q_chunk, f_chunk = self.policy.query(self.history_frames(), self.phase(now_s))
-            duration = time.perf_counter() - started
-            self.query_durations_s.append(duration)
-            if duration > self.query_period_steps / self.control_rate_hz:
-                self.missed_deadlines += 1
-            self.ensembler.add(step, q_chunk, f_chunk)
-            self.queries += 1
-            queried = True
+            history, tau = self.history_frames(), self.phase(now_s)
+            if self._worker is None:
+                self._add_chunk(step, *self._timed_query(history, tau))
+                queried = True
+            elif self._in_flight is None:
+                self._in_flight = (step, self._worker.submit(self._timed_query, history, tau))
+            else:
+                self.missed_deadlines += 1     # the previous query still runs: this slot is skipped
             self._next_query_step += self.query_period_steps * (late_slots + 1)
         blended = self.ensembler.value(step)
         if blended is None:
@@ -208,6 +223,52 @@ class ACTRuntime:
         self._last = (q_ref, force_ref)
         return ACTTick(q_ref.copy(), force_ref.copy(), queried, False)
 
+    def _timed_query(self, history: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """(q* chunk, F* chunk, the query's duration in s)."""
+        started = time.perf_counter()
+        q_chunk, f_chunk = self.policy.query(history, tau)
+        return q_chunk, f_chunk, time.perf_counter() - started
+
+    def _add_chunk(self, step: int, q_chunk: np.ndarray, f_chunk: np.ndarray, duration_s: float) -> None:
+        """A finished query's chunk joins the ensemble at its anchor ``step``. In the foreground a query
+        longer than the query period is a missed deadline; in the background the slot it overran is."""
+        self.query_durations_s.append(duration_s)
+        if self._worker is None and duration_s > self.query_period_steps / self.control_rate_hz:
+            self.missed_deadlines += 1
+        self.ensembler.add(step, q_chunk, f_chunk)
+        self.queries += 1
+
+    def _collect_finished_query(self) -> bool:
+        """Add the background query's chunk if it has finished (its error, if it raised, is raised
+        here); True when one was added."""
+        if self._in_flight is None or not self._in_flight[1].done():
+            return False
+        step, future = self._in_flight
+        self._in_flight = None
+        self._add_chunk(step, *future.result())
+        return True
+
+    @property
+    def query_running(self) -> bool:
+        """A background query was asked for and its chunk has not joined the ensemble yet."""
+        return self._in_flight is not None
+
+    def wait_for_query(self, timeout_s: float | None = None) -> bool:
+        """Block until the running background query has finished (its chunk joins at the next tick);
+        False when it has not within ``timeout_s``. For shutdown, tests and benchmarks."""
+        if self._in_flight is None:
+            return True
+        try:
+            self._in_flight[1].exception(timeout=timeout_s)
+        except TimeoutError:
+            return False
+        return True
+
+    def close(self) -> None:
+        """Stop the background worker (waits for a running query); a no-op in the foreground."""
+        if self._worker is not None:
+            self._worker.shutdown(wait=True, cancel_futures=True)
+
     def _hold(self, reason: str) -> ACTTick:
         if self._last is None:
             return ACTTick(None, None, False, True, reason)
@@ -216,6 +277,7 @@ class ACTRuntime:
     def stats(self) -> dict:
         durations = np.asarray(self.query_durations_s) * 1e3
         return {"queries": self.queries, "missed_deadlines": self.missed_deadlines,
+                "background_query": self.background_query,
                 "refused_inputs": self.refused_inputs,
                 "approach_limited_steps": self.approach_limiter.limited_steps,
                 "query_ms_p50": float(np.percentile(durations, 50)) if durations.size else float("nan"),

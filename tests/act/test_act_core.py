@@ -1,5 +1,6 @@
 """ACT reference policy: loss, ensembling, branches, training, checkpoints, runtime."""
 import math
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -203,3 +204,69 @@ def test_a_history_with_nan_holds_the_last_reference(overfit_run, hand_spec):
         policy.query(np.full((TINY.history_frames, hand_spec.n_joints), math.nan), 0.5)
     assert runtime.observe(demos[0].q_ref[30]) is True
     assert not runtime.tick(0.30).holding
+
+
+class GatedPolicy(ACTReferencePolicy):
+    """The trained policy whose query waits until the test opens its gate: a query as slow as the test wants."""
+
+    def __init__(self, payload, spec):
+        super().__init__(payload, spec=spec)
+        self.gate = threading.Event()
+
+    def query(self, history, tau):
+        assert self.gate.wait(timeout=30), "the test never opened the gate"
+        return super().query(history, tau)
+
+
+def test_background_query_never_blocks_the_tick_and_lands_its_chunk_at_its_anchor(overfit_run, hand_spec):
+    demos, result = overfit_run
+    payload = load_act_checkpoint(result.checkpoint, spec=hand_spec)
+    gated = GatedPolicy(payload, hand_spec)
+    background = ACTRuntime(gated, control_rate_hz=100.0, query_rate_hz=10.0, background_query=True)
+    foreground = ACTRuntime(ACTReferencePolicy(payload, spec=hand_spec), control_rate_hz=100.0, query_rate_hz=10.0)
+    q = demos[0].q_ref
+    try:
+        for runtime in (background, foreground):
+            runtime.reset(q[0], start_s=0.0)
+        # Step 0: the query is asked for and still runs; no chunk yet, so no reference (and the tick returned).
+        background.observe(q[0])
+        first = background.tick(0.0)
+        assert first.q_ref is None and first.holding and background.query_running
+        foreground.observe(q[0])
+        foreground.tick(0.0)
+        for t in (1, 2):                      # ticks go on while the network is busy
+            background.observe(q[t])
+            assert background.tick(t / 100.0).q_ref is None
+            foreground.observe(q[t])
+            foreground.tick(t / 100.0)
+        gated.gate.set()
+        assert background.wait_for_query(timeout_s=30)
+        background.observe(q[3])
+        landed = background.tick(0.03)        # the chunk asked for at step 0 joins, anchored at step 0
+        foreground.observe(q[3])
+        expected = foreground.tick(0.03)
+        assert landed.queried and not landed.holding and background.queries == 1
+        np.testing.assert_allclose(landed.q_ref, expected.q_ref, atol=1e-6)
+        np.testing.assert_allclose(landed.force_ref, expected.force_ref, atol=1e-6)
+        # A slot that comes due while the previous query still runs is skipped, counted, and the
+        # reference goes on from the chunks already in.
+        gated.gate.clear()
+        for t in range(4, 10):
+            background.observe(q[t])
+            background.tick(t / 100.0)
+        background.observe(q[10])
+        asked = background.tick(0.10)          # the step-10 query starts and blocks
+        assert background.query_running and asked.q_ref is not None
+        before = background.missed_deadlines
+        for t in range(11, 21):
+            background.observe(q[t])
+            tick = background.tick(t / 100.0)
+            assert tick.q_ref is not None and np.all(np.isfinite(tick.q_ref))
+        assert background.missed_deadlines == before + 1     # the slot at step 20 was skipped
+        assert background.queries == 1
+        gated.gate.set()
+    finally:
+        gated.gate.set()
+        background.close()
+    stats = background.stats()
+    assert stats["background_query"] is True and stats["missed_deadlines"] == 1

@@ -82,6 +82,7 @@ def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint,
     _, q_cmd = recorder.arrays("command")
     assert np.all(q_cmd >= spec.lower - 1e-6) and np.all(q_cmd <= spec.upper + 1e-6)
     assert '"queries"' in log and "missed_deadlines" in log
+    assert '"background_query": true' in log     # the default: the publish timer never waits for a query
 
 
 @pytest.mark.parametrize("overrides, domain, message", [
