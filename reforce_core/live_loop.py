@@ -77,11 +77,6 @@ class LiveLoopConfig:
       flexion command of a finger under the lead gate (every finger without cap_lead_above_n). A
       servo's push on a contact changes with its command at once, so a finger released by the cap
       that re-closes by a large step presses its force back over the cap in one tick.
-    * cap_free_lead_rad (rad, > 0, or None: no limit; needs cap_lead_above_n): the lead limit of the
-      flexion commands of the fingers *outside* the lead gate, the free ones. A position servo closes
-      a free finger at a speed that grows with its command's lead, and the finger's first sample in
-      contact reads a force that grows with that speed (an impact no reading of the force can warn
-      of); this bounds it until the finger touches, when the gate's own limits take over.
     * cap_lead_hold_s (s, >= 0): a finger stays lead-limited this long after its force (or force
       reference) was last above cap_lead_above_n: a contact that breaks for a moment (a lift, a slip)
       is not re-made at full speed.
@@ -100,7 +95,6 @@ class LiveLoopConfig:
     cap_max_lead_rad: float | None = None
     cap_lead_above_n: float | None = None
     cap_contact_step_rad: float | None = None
-    cap_free_lead_rad: float | None = None
     cap_lead_hold_s: float = 0.0
     cap_lead_whole_hand: bool = False
     revisable: bool = False
@@ -120,10 +114,6 @@ class LiveLoopConfig:
                         optional=True)
         _require_number("cap_contact_step_rad", self.cap_contact_step_rad, "positive (rad per tick) or None",
                         positive=True, optional=True)
-        _require_number("cap_free_lead_rad", self.cap_free_lead_rad, "positive (rad) or None for no limit",
-                        positive=True, optional=True)
-        if self.cap_free_lead_rad is not None and self.cap_lead_above_n is None:
-            raise ValueError("cap_free_lead_rad limits the fingers outside the lead gate: it needs cap_lead_above_n")
         _require_number("cap_lead_hold_s", self.cap_lead_hold_s, "non-negative seconds")
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
@@ -142,8 +132,6 @@ class LiveLoopConfig:
             parts.append(f"lead limit {self.cap_max_lead_rad:g} rad")
         if self.cap_contact_step_rad is not None:
             parts.append(f"contact step {self.cap_contact_step_rad:g} rad")
-        if self.cap_free_lead_rad is not None:
-            parts.append(f"free-finger lead limit {self.cap_free_lead_rad:g} rad")
         if self.cap_lead_above_n is not None:
             parts.append(f"for fingers above {self.cap_lead_above_n:g} N (held {self.cap_lead_hold_s:g} s"
                          + (", whole hand)" if self.cap_lead_whole_hand else ")"))
@@ -282,7 +270,7 @@ class LiveLoop:
     def _lead_limited(self, now_s: float, force: np.ndarray, force_ref: np.ndarray) -> np.ndarray:
         """[F] bool: the fingers whose flexion commands the lead limit bounds this tick (all without a gate)."""
         config = self.config
-        if config.cap_max_lead_rad is None and config.cap_contact_step_rad is None and config.cap_free_lead_rad is None:
+        if config.cap_max_lead_rad is None and config.cap_contact_step_rad is None:
             return np.zeros(self.spec.n_fingers, dtype=bool)
         if config.cap_lead_above_n is None:
             return np.ones(self.spec.n_fingers, dtype=bool)
@@ -297,7 +285,7 @@ class LiveLoop:
                    predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
         of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
-        those ``lead_limited``, the free-finger lead limit for the others."""
+        those ``lead_limited``."""
         flex, finger_of, config = self._flexion, self._joint_finger, self.config
         backing = flex & over[finger_of]
         if backing.any():
@@ -312,9 +300,6 @@ class LiveLoop:
                 q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
             if config.cap_contact_step_rad is not None:
                 q_cmd[limited] = np.minimum(q_cmd[limited], self._last_cmd[limited] + config.cap_contact_step_rad)
-        if config.cap_free_lead_rad is not None:
-            free = flex & ~lead_limited[finger_of]
-            q_cmd[free] = np.minimum(q_cmd[free], q_obs[free] + config.cap_free_lead_rad)
         return q_cmd
 
     @property

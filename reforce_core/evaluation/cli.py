@@ -307,7 +307,6 @@ def learned_config_from_args(args):
                              cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
                              cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
                              cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
-                             cap_free_lead_rad=args.cap_free_lead,
                              cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
                              history_source=args.history_source, query_rate_hz=args.query_rate,
                              recency=args.recency, approach_rate_rad=args.approach_rate,
@@ -392,10 +391,6 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-lead-hold", type=float, default=0.0,
                    help="with --cap-lead-above: a finger stays gated this long after its force last exceeded it "
                         "(s, default 0)")
-    p.add_argument("--cap-free-lead", type=float, default=None,
-                   help="with --cap-lead-above: no flexion command of a finger outside the lead gate (a free "
-                        "finger) may lead its observed joint by more than this (rad, default no limit); bounds "
-                        "its closing speed and so its impact when it first touches")
     p.add_argument("--cap-lead-whole-hand", action="store_true",
                    help="with --cap-lead-above: one finger in contact gates every finger")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")

@@ -84,7 +84,7 @@ class LearnedEvalConfig:
     composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
     cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks),
     cap_max_lead_rad (rad or None), cap_lead_above_n (N or None), cap_contact_step_rad (rad per tick
-    or None), cap_free_lead_rad (rad or None), cap_lead_hold_s (s) and
+    or None), cap_lead_hold_s (s) and
     cap_lead_whole_hand: the cap's settings, as
     ``LiveLoopConfig`` documents them;
     approach_rate_rad (rad per control step, 0 = off), approach_force_n (N), approach_preview_steps
@@ -107,7 +107,6 @@ class LearnedEvalConfig:
     cap_max_lead_rad: float | None = LiveLoopConfig.cap_max_lead_rad
     cap_lead_above_n: float | None = LiveLoopConfig.cap_lead_above_n
     cap_contact_step_rad: float | None = LiveLoopConfig.cap_contact_step_rad
-    cap_free_lead_rad: float | None = LiveLoopConfig.cap_free_lead_rad
     cap_lead_hold_s: float = LiveLoopConfig.cap_lead_hold_s
     cap_lead_whole_hand: bool = LiveLoopConfig.cap_lead_whole_hand
     history_source: str = "commanded"
