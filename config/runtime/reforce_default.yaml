@@ -1,14 +1,19 @@
 # Runtime safety layers of the shipped tracker (models/reforce_default.pt carries them as its
 # runtime_settings; tracker_node and `reforce eval` run them from the checkpoint).
-# Chosen on validation only: data/sim_v3's validation split (648 episodes) and the rates on the
-# validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md, "Hold-phase study".
+# Chosen on validation only: data/sim_v3's validation split (648 episodes), then the rates (session 9)
+# and the hold rules (session 11: opening-gain cap, non-flexion leak, no grip margin) on the
+# validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md,
+# "Hold-phase study" and "Chatter in the hold".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
   lead_rate_rad: 0.005         # rad per control step the flexion command may move ahead of q*
   lag_rate_rad: 0.005          # ... and behind it
-  excess_margin_n: 0.3         # above F* + 0.3 N: may open freely, may not close
+  excess_margin_n: 0.3         # above F* + 0.3 N: may open freely (until holding), may not close
   deficit_margin_n: 0.05       # below F* - 0.05 N: may not open
   free_space_n: 0.1            # reference and measurement under 0.1 N: free space
   free_space_leak: 0.1         # a free finger's residual shrinks by 10 % per step
-  grip_margin: 0.05            # F* above free space is tracked 5 % higher (a grasp's margin against slip)
+  grip_margin: 0.0             # F* tracked as it is (session 9-10: 5 % higher; the hold rules below hold more)
+  opening_gain_rad_per_n: 0.002  # a holding finger opens at most 0.002 rad per N of excess per step
+  opening_cap_after_steps: 30  # ... holding: 30 consecutive control steps (0.3 s) in contact
+  non_flexion_leak: 1.0        # thumb swing and index spread stay on q* (the demonstrator never moves them)

@@ -105,17 +105,17 @@ class ReForceController(Controller):
             return self.tracker.q_cmd
         return q_cmd
 
-    def get_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """(accumulated command [J] rad, the envelope's residual [1, J] rad or None): what a step changes
-        (the force guard keeps no state). Copies."""
-        return self.tracker.q_cmd, None if self._envelope is None else self._envelope.get_residual()
+    def get_state(self) -> tuple[np.ndarray | None, dict | None]:
+        """(accumulated command [J] rad, the envelope's state (``ReferenceEnvelope.get_state``) or None):
+        what a step changes (the force guard keeps no state). Copies."""
+        return self.tracker.q_cmd, None if self._envelope is None else self._envelope.get_state()
 
-    def set_state(self, state: tuple[np.ndarray | None, np.ndarray | None]) -> None:
-        command, residual = state
+    def set_state(self, state: tuple[np.ndarray | None, dict | None]) -> None:
+        command, envelope_state = state
         if command is not None:
             self.tracker.set_command(command)
-        if self._envelope is not None and residual is not None:
-            self._envelope.set_residual(residual)
+        if self._envelope is not None and envelope_state is not None:
+            self._envelope.set_state(envelope_state)
 
     def reset_batch(self, q_initial: np.ndarray) -> None:
         q_initial = np.asarray(q_initial, dtype=float)

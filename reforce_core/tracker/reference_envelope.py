@@ -8,7 +8,8 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step:
+policy's update and before the joint limits, per control step (rules 1-6), and on the other joints'
+residual (rule 7):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
    reference (to find a contact q* does not reach) stays possible, but slowly, like admittance's
@@ -29,6 +30,21 @@ policy's update and before the joint limits, per control step:
    answers a force error with about twice the demonstrator's gain (``reforce tracker-gain``), which
    on stiff objects and delayed or noisy sensors overshoots F* during the hold; opening is not
    capped (backing off is the safe direction).
+6. opening-gain cap (``opening_gain_rad_per_n``, 0 = off): a finger that has been in contact (measured
+   force above ``free_space_n``) for ``opening_cap_after_steps`` consecutive steps is *holding*
+   for the rest of the episode; while it touches, its flexion residual may fall by at most that gain
+   times its force excess max(F - F*, 0) per step (not at all without an excess), whatever rule 2
+   would allow. On a stiff contact (1-2 N per 0.01 rad) the policy's answer to an excess during the
+   hold overshoots: the finger leaves the object, the deficit closes it again, and that chatter lets
+   the object slip out (docs/lab_notes.md, "Chatter in the hold"). Opening in proportion to the
+   excess is an integral force controller's answer; the contact onset (not yet holding), free
+   fingers and fingers in a deficit are not affected.
+7. non-flexion leak (``non_flexion_leak``, a fraction per step, 0-1): the joints that do not flex a
+   finger (the thumb's swing in front of the palm, the index finger's spread) return to q* by this
+   fraction of the policy's offset per step; 1 pins them to q*. The demonstrator regulates force
+   with the flexion joints only, so these joints have no force to track, and the policy's small
+   updates on them otherwise add up: 0.02-0.03 rad of thumb swing and index spread over a grasp,
+   which moves the contacts and drops paper cups.
 
 A grip margin (``grip_margin``, a fraction) raises the force reference the policy tracks, where it is
 above ``free_space_n``, to F* (1 + grip_margin): the usual safety factor of a grasp against slip (a
@@ -58,7 +74,11 @@ class ReferenceEnvelopeConfig:
     it (reference and measurement) a finger is in free space; free_space_leak (fraction per step,
     0-1): how fast a free finger's residual returns to q*; grip_margin (fraction): F* above
     free_space_n is tracked as F* (1 + grip_margin); closing_gain_rad_per_n (rad per N per control
-    step, 0 = no cap): the largest rise of a flexion residual per newton of force deficit."""
+    step, 0 = no cap): the largest rise of a flexion residual per newton of force deficit;
+    opening_gain_rad_per_n (rad per N per control step, 0 = no cap): for a holding finger in contact, the
+    largest fall of a flexion residual per newton of force excess; opening_cap_after_steps (control
+    steps): consecutive steps in contact (above free_space_n) after which a finger is holding; non_flexion_leak (fraction per step, 0-1): how
+    fast the non-flexion joints return to q* (1: pinned)."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -68,12 +88,17 @@ class ReferenceEnvelopeConfig:
     free_space_leak: float = 0.1
     grip_margin: float = 0.0
     closing_gain_rad_per_n: float = 0.0
+    opening_gain_rad_per_n: float = 0.0
+    opening_cap_after_steps: float = 0.0
+    non_flexion_leak: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
             value = getattr(self, f.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"reference envelope {f.name} must be a finite number >= 0, got {value!r}")
+        if self.non_flexion_leak > 1:
+            raise ValueError(f"reference envelope non_flexion_leak must be in [0, 1], got {self.non_flexion_leak}")
         if self.free_space_leak > 1:
             raise ValueError(f"reference envelope free_space_leak must be in [0, 1], got {self.free_space_leak}")
 
@@ -118,14 +143,23 @@ class ReferenceEnvelope:
     def reset(self, batch: int) -> None:
         """Start ``batch`` episodes with a zero residual (the command starts on the reference)."""
         self._residual = np.zeros((int(batch), self.spec.n_joints))
+        self._contact_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps in contact
+        self._holding = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: held long enough
 
-    def get_residual(self) -> np.ndarray | None:
-        """The previous residual per row [B, J] (rad), a copy (None before ``reset``)."""
-        return None if self._residual is None else self._residual.copy()
+    def get_state(self) -> dict | None:
+        """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
+        per row [B, J] (rad), each finger's consecutive steps in contact [B, F] and whether the opening-gain
+        cap holds it [B, F]."""
+        if self._residual is None:
+            return None
+        return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
+                "holding": self._holding.copy()}
 
-    def set_residual(self, residual: np.ndarray) -> None:
-        """Restore a residual from ``get_residual`` (the live loop's revise redoes a step from it)."""
-        self._residual = np.array(residual, dtype=np.float64)
+    def set_state(self, state: dict) -> None:
+        """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
+        self._residual = np.array(state["residual"], dtype=np.float64)
+        self._contact_steps = np.array(state["contact_steps"], dtype=np.float64)
+        self._holding = np.array(state["holding"], dtype=bool)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None) -> np.ndarray:
@@ -156,9 +190,24 @@ class ReferenceEnvelope:
         if c.closing_gain_rad_per_n:                                                 # closing-gain cap
             deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
             limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
+        if c.opening_gain_rad_per_n:                                                 # opening-gain cap
+            touching = force > c.free_space_n                                        # [B', F]
+            steps = self._contact_steps if rows is None else self._contact_steps[rows]
+            steps = np.where(touching, steps + 1, 0)
+            holding = (self._holding if rows is None else self._holding[rows]) | (steps >= c.opening_cap_after_steps)
+            if rows is None:
+                self._contact_steps, self._holding = steps, holding
+            else:
+                self._contact_steps[rows], self._holding[rows] = steps, holding
+            capped = touching & holding
+            excess_n = (np.maximum(force - force_ref, 0.0) * capped) @ self._flexion_of_float
+            in_contact = capped @ self._flexion_of
+            opening_floor = previous - c.opening_gain_rad_per_n * excess_n
+            limited = np.where(in_contact, np.maximum(limited, opening_floor), limited)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
-        out = self.spec.clip(np.where(flexion, q_ref + limited, q_cmd))
+        other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints
+        out = self.spec.clip(np.where(flexion, q_ref + limited, other))
         if rows is None:
             self._residual = out - q_ref
         else:

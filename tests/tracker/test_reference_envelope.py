@@ -178,3 +178,61 @@ def test_the_closing_gain_cap_closes_in_proportion_to_the_deficit_and_not_past_t
     free.reset(1)
     out = free.apply(q_ref[:1] + 0.05, q_ref[:1], force[1:2], force_ref[1:2])
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], ReferenceEnvelopeConfig().lead_rate_rad)
+
+
+def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(hand_spec):
+    capped = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     opening_gain_rad_per_n=0.01, opening_cap_after_steps=2)
+    envelope = ReferenceEnvelope(capped, hand_spec)
+    envelope.reset(4)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((4, hand_spec.n_joints), 0.5))
+    force_ref = np.full((4, hand_spec.n_fingers), 1.0)
+    force = force_ref.copy()
+    force[0] += 2.0     # episode 0: 2 N over -> may open 0.01 * 2 = 0.02 rad per step once held
+    force[1] += 0.5     # episode 1: 0.5 N over -> 0.005 rad
+    force[2] = 0.0      # episode 2: no contact (F* 1 N: a deficit, which may not open anyway)
+    force[3] += 0.2     # episode 3: 0.2 N over, inside the excess margin: rule 2's 0.004 rad, then 0.002
+    # Step 1: one step in contact, not yet held (2 steps needed): rule 2 alone. Episodes 0 and 1 are in
+    # excess (back off freely, the whole 0.1 rad), episode 3 inside the margin (the lag rate).
+    out = envelope.apply(q_ref - 0.1, q_ref, force, force_ref)
+    residual = out[:, flex] - q_ref[:, flex]
+    np.testing.assert_allclose(residual[0], -0.1)
+    np.testing.assert_allclose(residual[1], -0.1)
+    np.testing.assert_allclose(residual[2], 0.0)
+    np.testing.assert_allclose(residual[3], -0.004)
+    # Step 2: held now; the policy backs off another 0.1 rad: each finger in contact opens in proportion
+    # to its excess.
+    out = envelope.apply(out - 0.1, q_ref, force, force_ref)
+    residual = out[:, flex] - q_ref[:, flex]
+    np.testing.assert_allclose(residual[0], -0.12)
+    np.testing.assert_allclose(residual[1], -0.105)
+    np.testing.assert_allclose(residual[2], 0.0)
+    np.testing.assert_allclose(residual[3], -0.006)
+    # The hold is latched: a finger that lost contact for a step is capped again as soon as it touches.
+    touch = force.copy()
+    touch[0] = 0.0
+    envelope.apply(out, q_ref, touch, force_ref)
+    again = envelope.apply(out - 0.1, q_ref, force, force_ref)
+    np.testing.assert_allclose(again[0, flex] - q_ref[0, flex], -0.14)
+    # Off (the default, 0): the 2 N excess lets the policy back off the whole 0.1 rad at once.
+    free = ReferenceEnvelope(ReferenceEnvelopeConfig(), hand_spec)
+    free.reset(1)
+    out = free.apply(q_ref[:1] - 0.1, q_ref[:1], force[:1], force_ref[:1])
+    np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], -0.1)
+
+
+def test_non_flexion_joints_follow_the_reference_with_the_leak(hand_spec):
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = ((hand_spec.lower + hand_spec.upper) / 2)[None]     # mid-range: no joint limit in the way
+    force = np.full((1, hand_spec.n_fingers), 1.0)
+    wanted = q_ref + 0.02          # the policy moves every joint 0.02 rad off q*
+    for leak, kept in ((0.0, 0.02), (0.25, 0.015), (1.0, 0.0)):
+        envelope = ReferenceEnvelope(ReferenceEnvelopeConfig(lead_rate_rad=0.05, non_flexion_leak=leak), hand_spec)
+        envelope.reset(1)
+        out = envelope.apply(wanted, q_ref, force, force)
+        np.testing.assert_allclose(out[0, ~flex] - q_ref[0, ~flex], kept)    # thumb and index bend
+        np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.02)      # flexion: rules 1-5 only
+    with pytest.raises(ValueError, match="non_flexion_leak"):
+        ReferenceEnvelopeConfig(non_flexion_leak=1.5)
