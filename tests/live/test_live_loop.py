@@ -166,9 +166,11 @@ def test_revise_redoes_the_last_step_as_if_the_newer_reference_had_come_first(ha
     trajectory) that stepping with that reference in the first place gives."""
     rng = np.random.default_rng(3)
     mid = 0.5 * (hand_spec.lower + hand_spec.upper)
-    steps = [(mid + 0.1 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers),
+    # Forces above the envelope's free space on every step, and more steps than the shipped envelope's
+    # 30 in contact before a finger is holding: the revision must restore that count too.
+    steps = [(mid + 0.1 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0.2, 1, hand_spec.n_fingers),
               mid + 0.2 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers))
-             for _ in range(12)]
+             for _ in range(45)]
     late = [(mid + 0.2 * rng.standard_normal(hand_spec.n_joints), rng.uniform(0, 1, hand_spec.n_fingers))
             for _ in steps]
     config = LiveLoopConfig(max_step_rad=0.05, force_cap_n=0.8, revisable=True, cap_lookahead_steps=2.0,
