@@ -16,4 +16,5 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   grip_margin: 0.0             # F* tracked as it is (session 9-10: 5 % higher; the hold rules below hold more)
   opening_gain_rad_per_n: 0.002  # a holding finger opens at most 0.002 rad per N of excess per step
   opening_cap_after_steps: 30  # ... holding: 30 consecutive control steps (0.3 s) in contact
+  opening_cap_above_n: 0.25    # ... and only where F* is above 0.25 N (a firm grip: not the ACT cup's light one)
   non_flexion_leak: 1.0        # thumb swing and index spread stay on q* (the demonstrator never moves them)

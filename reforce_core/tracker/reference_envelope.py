@@ -32,13 +32,16 @@ residual (rule 7):
    capped (backing off is the safe direction).
 6. opening-gain cap (``opening_gain_rad_per_n``, 0 = off): a finger that has been in contact (measured
    force above ``free_space_n``) for ``opening_cap_after_steps`` consecutive steps is *holding*
-   for the rest of the episode; while it touches, its flexion residual may fall by at most that gain
+   for the rest of the episode; while it touches and its reference is a firm grip (F* above
+   ``opening_cap_above_n``), its flexion residual may fall by at most that gain
    times its force excess max(F - F*, 0) per step (not at all without an excess), whatever rule 2
    would allow. On a stiff contact (1-2 N per 0.01 rad) the policy's answer to an excess during the
    hold overshoots: the finger leaves the object, the deficit closes it again, and that chatter lets
    the object slip out (docs/lab_notes.md, "Chatter in the hold"). Opening in proportion to the
-   excess is an integral force controller's answer; the contact onset (not yet holding), free
-   fingers and fingers in a deficit are not affected.
+   excess is an integral force controller's answer; the contact onset (not yet holding), light
+   grips, free fingers and fingers in a deficit are not affected. (Light grips are left out because
+   the ACT policy's paper-cup reference drops F* under a finger that keeps its pose, and the
+   tracker must then open to follow it: capped there, its E_F on that task rose by a quarter.)
 7. non-flexion leak (``non_flexion_leak``, a fraction per step, 0-1): the joints that do not flex a
    finger (the thumb's swing in front of the palm, the index finger's spread) return to q* by this
    fraction of the policy's offset per step; 1 pins them to q*. The demonstrator regulates force
@@ -77,7 +80,8 @@ class ReferenceEnvelopeConfig:
     step, 0 = no cap): the largest rise of a flexion residual per newton of force deficit;
     opening_gain_rad_per_n (rad per N per control step, 0 = no cap): for a holding finger in contact, the
     largest fall of a flexion residual per newton of force excess; opening_cap_after_steps (control
-    steps): consecutive steps in contact (above free_space_n) after which a finger is holding; non_flexion_leak (fraction per step, 0-1): how
+    steps): consecutive steps in contact (above free_space_n) after which a finger is holding;
+    opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction per step, 0-1): how
     fast the non-flexion joints return to q* (1: pinned)."""
 
     lead_rate_rad: float = 0.004
@@ -90,6 +94,7 @@ class ReferenceEnvelopeConfig:
     closing_gain_rad_per_n: float = 0.0
     opening_gain_rad_per_n: float = 0.0
     opening_cap_after_steps: float = 0.0
+    opening_cap_above_n: float = 0.0
     non_flexion_leak: float = 0.0
 
     def __post_init__(self):
@@ -199,7 +204,7 @@ class ReferenceEnvelope:
                 self._contact_steps, self._holding = steps, holding
             else:
                 self._contact_steps[rows], self._holding[rows] = steps, holding
-            capped = touching & holding
+            capped = touching & holding & (force_ref > c.opening_cap_above_n)         # a firm grip to hold
             excess_n = (np.maximum(force - force_ref, 0.0) * capped) @ self._flexion_of_float
             in_contact = capped @ self._flexion_of
             opening_floor = previous - c.opening_gain_rad_per_n * excess_n

@@ -216,6 +216,12 @@ def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(ha
     envelope.apply(out, q_ref, touch, force_ref)
     again = envelope.apply(out - 0.1, q_ref, force, force_ref)
     np.testing.assert_allclose(again[0, flex] - q_ref[0, flex], -0.14)
+    # A light grip (F* under opening_cap_above_n) is not capped: the same held finger backs off freely.
+    light = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**capped.to_dict(), "opening_cap_above_n": 1.5}), hand_spec)
+    light.reset(1)
+    for k in range(3):   # held after 2 steps, but F* 1 N < 1.5 N: 0.1 rad more each step, uncapped
+        light_out = light.apply(q_ref[:1] - 0.1 * (k + 1), q_ref[:1], force[:1], force_ref[:1])
+    np.testing.assert_allclose(light_out[0, flex] - q_ref[0, flex], -0.3)
     # Off (the default, 0): the 2 N excess lets the policy back off the whole 0.1 rad at once.
     free = ReferenceEnvelope(ReferenceEnvelopeConfig(), hand_spec)
     free.reset(1)
