@@ -39,9 +39,9 @@ residual (rule 7):
    hold overshoots: the finger leaves the object, the deficit closes it again, and that chatter lets
    the object slip out (docs/lab_notes.md, "Chatter in the hold"). Opening in proportion to the
    excess is an integral force controller's answer; the contact onset (not yet holding), light
-   grips, free fingers and fingers in a deficit are not affected. (Light grips are left out because
-   the ACT policy's paper-cup reference drops F* under a finger that keeps its pose, and the
-   tracker must then open to follow it: capped there, its E_F on that task rose by a quarter.)
+   grips, free fingers and fingers in a deficit are not affected. (Light grips are left out: with
+   the ACT policy's paper-cup reference, capping them raised ReForce's E_F from 0.067 to 0.082 N on
+   the tuning seed, and gated at 0.25 N the cap leaves that task as it was.)
 7. non-flexion leak (``non_flexion_leak``, a fraction per step, 0-1): the joints that do not flex a
    finger (the thumb's swing in front of the palm, the index finger's spread) return to q* by this
    fraction of the policy's offset per step; 1 pins them to q*. The demonstrator regulates force
