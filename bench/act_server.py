@@ -169,10 +169,12 @@ def main() -> int:
           f"p50 {figures['forward_ms']['p50']:.2f} ms, p99 {figures['forward_ms']['p99']:.2f} ms; "
           f"p99 ratio {figures['query_p99_ratio_to_forward']:.2f} (CPU time "
           f"{figures['query_p99_ratio_to_forward_cpu_time']:.2f}); {figures['parameters']} parameters")
-    modes = {"act_node": "true", "act_node_timer_callback": "false"}   # figures key -> background_query
+    # (figures key, act_node's background_query, suffix of the mode's ratio and deadline keys, in words)
+    modes = (("act_node", "true", "", "worker thread"),
+             ("act_node_timer_callback", "false", "_timer_callback", "timer callback"))
     logs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for key, background in modes.items():
+        for key, background, _, _ in modes:
             act_cmd = [sys.executable, "-m", "reforce_ros.act_node", "--ros-args", "-p",
                        f"checkpoint:={args.checkpoint}", "-p", f"task:={task}", "-p", "history_source:=observed",
                        "-p", f"background_query:={background}"]
@@ -181,8 +183,7 @@ def main() -> int:
         bare_intervals, _ = record_intervals([sys.executable, "-c", BARE_TIMER_NODE], args.seconds, False,
                                              Path(tmp) / "bare.log")
     figures["bare_timer"] = bare = jitter_figures(bare_intervals)
-    for key in modes:
-        suffix = "" if key == "act_node" else "_timer_callback"
+    for key, _, suffix, where in modes:
         figures[f"jitter_p99_ratio_to_bare_timer{suffix}"] = (figures[key]["jitter_ms"]["p99"]
                                                               / max(bare["jitter_ms"]["p99"], 1e-6))
         match = re.search(r"act stats: (\{.*\})", logs[key])
@@ -191,7 +192,6 @@ def main() -> int:
                                                "node_query_ms_p50": stats.get("query_ms_p50"),
                                                "node_query_ms_p99": stats.get("query_ms_p99")}
         a = figures[key]
-        where = "worker thread" if key == "act_node" else "timer callback"
         print(f"act_node at 100 Hz, queries on the {where}: {a['messages']} messages, interval p50 "
               f"{a['interval_ms']['p50']:.2f} ms, jitter p99 {a['jitter_ms']['p99']:.2f} ms, ratio to the bare timer "
               f"{figures[f'jitter_p99_ratio_to_bare_timer{suffix}']:.2f}; missed query deadlines at 10 Hz: "

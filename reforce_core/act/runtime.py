@@ -203,14 +203,14 @@ class ACTRuntime:
         if step >= self._next_query_step:
             late_slots = (step - self._next_query_step) // self.query_period_steps
             self.missed_deadlines += late_slots
-            history, tau = self.history_frames(), self.phase(now_s)
-            if self._worker is None:
-                self._add_chunk(step, *self._timed_query(history, tau))
+            if self._in_flight is not None:
+                self.missed_deadlines += 1     # the previous background query still runs: this slot is skipped
+            elif self._worker is None:
+                self._add_chunk(step, *self._timed_query(self.history_frames(), self.phase(now_s)))
                 queried = True
-            elif self._in_flight is None:
-                self._in_flight = (step, self._worker.submit(self._timed_query, history, tau))
             else:
-                self.missed_deadlines += 1     # the previous query still runs: this slot is skipped
+                self._in_flight = (step, self._worker.submit(self._timed_query, self.history_frames(),
+                                                             self.phase(now_s)))
             self._next_query_step += self.query_period_steps * (late_slots + 1)
         blended = self.ensembler.value(step)
         if blended is None:

@@ -81,8 +81,8 @@ class ReferenceEnvelopeConfig:
     opening_gain_rad_per_n (rad per N per control step, 0 = no cap): for a holding finger in contact, the
     largest fall of a flexion residual per newton of force excess; opening_cap_after_steps (control
     steps): consecutive steps in contact (above free_space_n) after which a finger is holding;
-    opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction per step, 0-1): how
-    fast the non-flexion joints return to q* (1: pinned)."""
+    opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction
+    per step, 0-1): how fast the non-flexion joints return to q* (1: pinned)."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -171,7 +171,8 @@ class ReferenceEnvelope:
         """The enveloped command [B', J] (rad, within the joint limits) for the policy's command ``q_cmd``
         [B', J], the reference q* [B', J] (rad), forces [B', F] (N, NaN = no reading) and F* [B', F] (N, the
         one the policy tracked: after ``grip_reference``);
-        ``rows``: which of the ``reset`` rows these are (all when None). Updates those rows' residual."""
+        ``rows``: which of the ``reset`` rows these are (all when None). Updates those rows' state
+        (``get_state``)."""
         if self._residual is None:
             raise RuntimeError("call reset(batch) before apply()")
         c = self.config

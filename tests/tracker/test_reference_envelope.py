@@ -180,6 +180,12 @@ def test_the_closing_gain_cap_closes_in_proportion_to_the_deficit_and_not_past_t
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], ReferenceEnvelopeConfig().lead_rate_rad)
 
 
+def _assert_flexion_residuals(out, q_ref, flex, expected):
+    """Each row's flexion residual out - q* (rad) equals its expected value."""
+    for row, value in enumerate(expected):
+        np.testing.assert_allclose(out[row, flex] - q_ref[row, flex], value)
+
+
 def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(hand_spec):
     capped = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
                                      deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
@@ -197,19 +203,11 @@ def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(ha
     # Step 1: one step in contact, not yet held (2 steps needed): rule 2 alone. Episodes 0 and 1 are in
     # excess (back off freely, the whole 0.1 rad), episode 3 inside the margin (the lag rate).
     out = envelope.apply(q_ref - 0.1, q_ref, force, force_ref)
-    residual = out[:, flex] - q_ref[:, flex]
-    np.testing.assert_allclose(residual[0], -0.1)
-    np.testing.assert_allclose(residual[1], -0.1)
-    np.testing.assert_allclose(residual[2], 0.0)
-    np.testing.assert_allclose(residual[3], -0.004)
+    _assert_flexion_residuals(out, q_ref, flex, [-0.1, -0.1, 0.0, -0.004])
     # Step 2: held now; the policy backs off another 0.1 rad: each finger in contact opens in proportion
     # to its excess.
     out = envelope.apply(out - 0.1, q_ref, force, force_ref)
-    residual = out[:, flex] - q_ref[:, flex]
-    np.testing.assert_allclose(residual[0], -0.12)
-    np.testing.assert_allclose(residual[1], -0.105)
-    np.testing.assert_allclose(residual[2], 0.0)
-    np.testing.assert_allclose(residual[3], -0.006)
+    _assert_flexion_residuals(out, q_ref, flex, [-0.12, -0.105, 0.0, -0.006])
     # The hold is latched: a finger that lost contact for a step is capped again as soon as it touches.
     touch = force.copy()
     touch[0] = 0.0
