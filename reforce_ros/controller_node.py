@@ -25,7 +25,10 @@ the timer then only steps when no step came for 1.5 periods (node clock), so the
 runs when the driver goes quiet. ``revise_on_reference:=true``: a new reference (q* and F*) that
 arrives after this period's step redoes that step from the controller state before it
 (``LiveLoop.revise``) and publishes the revised command, same stamp: still one controller step per
-period, and the command the driver applies next carries the newest reference.
+period, and the command the driver applies next carries the newest reference. A step that held for want
+of the reference (the first period: the player's first reference comes after the driver's sample of the
+same instant) is taken when that reference arrives, answering the same sample, so the graph starts on
+the reference's first tick as the offline rollout does, not one period later.
 """
 from __future__ import annotations
 
@@ -140,6 +143,7 @@ class ControllerNode(Node):
         self._new_since_step: set[str] = set()   # inputs that arrived since the last step or revision
         self._joint_stamp = None                 # header stamp of the newest joint states
         self._command_stamp = None               # stamp of the last command (a revision keeps it)
+        self._held_sample_stamp = None           # stamp of a driver sample whose step held (inputs missing)
         self.revisions = 0
         self.unanswered_samples = 0              # tick_on_force: driver samples superseded before a step
         self._sample_pending = False
@@ -185,6 +189,9 @@ class ControllerNode(Node):
         self._new_since_step.add(which)
         if self.tick_on_force and self.DRIVER_SAMPLE <= self._new_since_step:
             self._step(self._joint_stamp)
+        elif (self.revise_on_reference and self.REFERENCE <= self._new_since_step
+              and self._held_sample_stamp is not None and self._held_sample_stamp == self._joint_stamp):
+            self._step(self._joint_stamp)   # the sample's step held for want of this reference: take it now
         elif self.revise_on_reference and self.REFERENCE <= self._new_since_step and self._command_stamp is not None:
             self._new_since_step -= self.REFERENCE
             self._revise()
@@ -241,6 +248,8 @@ class ControllerNode(Node):
                 self.get_logger().warning(f"force cap: backing off {', '.join(result.capped)}")
             else:
                 self.get_logger().info("force cap: every finger below its cap")
+        held = result is None or result.holding
+        self._held_sample_stamp = sample_stamp if sample_stamp is not None and held else None
         q_cmd = self.loop.last_command if result is None else result.q_cmd
         if q_cmd is None:
             return

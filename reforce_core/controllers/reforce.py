@@ -86,7 +86,7 @@ class ReForceController(Controller):
             self._envelope.reset(1)
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
-        previous = None if self._guard is None else self.tracker.q_cmd   # the guard backs off from it
+        previous = self.tracker.q_cmd   # the guard backs off from it; the envelope's step bound starts there
         force_ref = reference.force if self._envelope is None else self._envelope.grip_reference(reference.force)
         q_cmd = self.tracker.step(observation.q, observation.force, reference.q, force_ref)
         if self._guard is None and self._envelope is None:
@@ -99,7 +99,8 @@ class ReForceController(Controller):
             changed = self._guard.apply(changed[None], previous[None], force[None], force_ref[None])[0][0]
         if self._envelope is not None:
             changed = self._envelope.apply(changed[None], np.asarray(reference.q, dtype=float)[None], force[None],
-                                           force_ref[None])[0]
+                                           force_ref[None], previous_command=previous[None],
+                                           max_step_rad=self.tracker.max_joint_update_rad)[0]
         if not np.array_equal(changed, q_cmd):
             self.tracker.set_command(changed)
             return self.tracker.q_cmd
@@ -143,7 +144,9 @@ class ReForceController(Controller):
                 stepped = self.spec.clip(self._guard.apply(stepped, self._batch_cmd[rows], force,
                                                            force_ref[rows])[0])
             if self._envelope is not None:
-                stepped = self._envelope.apply(stepped, q_ref[rows], force, force_ref[rows], rows)
+                stepped = self._envelope.apply(stepped, q_ref[rows], force, force_ref[rows], rows,
+                                               previous_command=self._batch_cmd[rows],
+                                               max_step_rad=self.tracker.max_joint_update_rad)
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
         return out

@@ -49,6 +49,14 @@ residual (rule 7):
    updates on them otherwise add up: 0.02-0.03 rad of thumb swing and index spread over a grasp,
    which moves the contacts and drops paper cups.
 
+Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
+the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
+above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
+moves up to 0.47 rad in one 10 ms step on the shipped human bag) would otherwise make the command jump
+too; the live loop's command-step guard (``max_step_rad``, the same 0.088 rad) would then cut it on the
+robot while an offline rollout applied it, and the graph and the offline translation would run
+different commands. ``ReForceController`` passes the previous command and the bound.
+
 A grip margin (``grip_margin``, a fraction) raises the force reference the policy tracks, where it is
 above ``free_space_n``, to F* (1 + grip_margin): the usual safety factor of a grasp against slip (a
 tracker that follows a marginal demonstration's force exactly drops what the demonstration only
@@ -167,12 +175,14 @@ class ReferenceEnvelope:
         self._holding = np.array(state["holding"], dtype=bool)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
-              rows: np.ndarray | None = None) -> np.ndarray:
+              rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
+              max_step_rad: float | None = None) -> np.ndarray:
         """The enveloped command [B', J] (rad, within the joint limits) for the policy's command ``q_cmd``
         [B', J], the reference q* [B', J] (rad), forces [B', F] (N, NaN = no reading) and F* [B', F] (N, the
         one the policy tracked: after ``grip_reference``);
-        ``rows``: which of the ``reset`` rows these are (all when None). Updates those rows' state
-        (``get_state``)."""
+        ``rows``: which of the ``reset`` rows these are (all when None); ``previous_command`` [B', J] (rad)
+        and ``max_step_rad`` (rad): the step bound (the last rule), off when either is None. Updates those
+        rows' state (``get_state``)."""
         if self._residual is None:
             raise RuntimeError("call reset(batch) before apply()")
         c = self.config
@@ -213,7 +223,11 @@ class ReferenceEnvelope:
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints
-        out = self.spec.clip(np.where(flexion, q_ref + limited, other))
+        out = np.where(flexion, q_ref + limited, other)
+        if previous_command is not None and max_step_rad is not None:                  # step bound
+            previous_command = np.asarray(previous_command, dtype=np.float64)
+            out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)
+        out = self.spec.clip(out)
         if rows is None:
             self._residual = out - q_ref
         else:

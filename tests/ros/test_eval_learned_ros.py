@@ -20,16 +20,18 @@ DOMAIN = 216
 SEED = 3
 # DDS timing, with the driver in lockstep and act_node's phase clock restarted at the first command: the
 # policy's commanded history is the newest command on the wire at its query, so q* (and where the fingers
-# close) can move by a step. The closed-loop compositions absorb that (paper-width policy, seed 3, trial 0:
-# admittance 0.048 N graph against 0.046 N in process, ReForce 0.037 against 0.039 N). The policy replayed
-# alone, open loop, crushes this cup and amplifies it: three runs gave 0.119, 0.126 and 0.188 N in the graph
-# against 0.095 N in process (with the session-9 policy 0.53-0.54 against 0.56 N), and 2.36 against 1.74
-# time-averaged active fingers in the last. Its counts agree exactly; its continuous figures are compared
-# only for the closed-loop compositions.
+# close) can move by a step. The closed-loop compositions absorb that (three graph runs, session 12:
+# admittance 0.0456-0.0461 N against 0.0463 N in process, ReForce 0.0497-0.0501 against 0.0513 N). The policy
+# replayed alone, open loop, crushes this cup only just: in process its peak is over the cup's 1.0 N
+# threshold, and in the graph a period's difference in when act_node's phase restarts decides it (three runs:
+# 0.092 N E_F with a 1.08 N peak, over-force as in process; twice 0.066 N with a 0.67 N peak, no over-force).
+# So its completion and severe missing contact are compared exactly, its over-force and success are not, and
+# its continuous figures are compared only for the closed-loop compositions.
 E_F_RELATIVE_TOLERANCE = 0.2
 CLOSED_LOOP = ("admittance", "reforce")
 TIME_AVG_FINGERS_TOLERANCE = 0.3
 EXACT = ("force_safe_success", "over_force", "severe_missing_contact", "completed")
+EXACT_OPEN_LOOP = ("severe_missing_contact", "completed")
 
 
 def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_checkpoint, capsys):
@@ -44,7 +46,7 @@ def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_che
     for name, row in results["compositions"].items():
         ros, local = row["ros"], row["in_process"]
         assert set(ros) == set(COMPARED)
-        for key in EXACT:
+        for key in EXACT if name in CLOSED_LOOP else EXACT_OPEN_LOOP:
             assert ros[key] == local[key], (name, key, ros, local)
         assert abs(ros["mean_active_fingers"] - local["mean_active_fingers"]) <= 1, (name, ros, local)
         if name in CLOSED_LOOP:

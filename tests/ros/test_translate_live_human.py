@@ -3,10 +3,10 @@ retargeted, then executed closed loop in MuJoCo) against the same reference play
 (reference_player_node -> controller node -> sim_driver_node over Fast DDS, on simulation time) and recorded by
 recorder_node.
 
-In lockstep (the default) the graph's timing is the offline run's own and repeats run to run (measured: ReForce
-0.3099 / 0.3100 N live, 0.2979 N offline; replay 0.4325 / 0.4198; admittance 0.3737 / 0.3592). Without
-lockstep the driver steps on its timer and a command lands zero, one or two periods late with DDS timing: the
-live figure then lies among the offline ones for those latencies.
+In lockstep (the default) the graph's timing is the offline run's own and repeats run to run (measured, live /
+offline: ReForce 0.303505 / 0.303505 N, admittance 0.359213 / 0.359214, the difference being the Float32 force
+messages; replay 0.4241 / 0.4198). Without lockstep the driver steps on its timer and a command lands zero, one or
+two periods late with DDS timing: the live figure then lies among the offline ones for those latencies.
 """
 from __future__ import annotations
 
@@ -21,15 +21,17 @@ from reforce_ros.cli import main
 from reforce_ros.demo import default_human_bag
 from reforce_ros.translate_live import LIVE_FILE, LIVE_TOPICS, translate_live
 
-DOMAINS = {"replay": 214, "reforce": 215, "timer": 214}
+DOMAINS = {"replay": 214, "reforce": 215, "admittance": 217, "timer": 214}
 SLOW_GRAPH = 0.5         # half real time: a loaded 2-core machine keeps its 100 Hz periods
-LOCKSTEP_TOLERANCE_N = 0.03
-# ReForce's live lockstep run differs from the offline one by a fixed amount that depends on the tracker's
-# envelope (the same to 15 digits run to run: 0.022 N with session 10's, 0.039 N with session 11's, which
-# keeps the thumb swing and index spread on q* and so on the reference's timing; 0.003 N without that pin).
-# The graph and the offline loop still differ by a period in when a revised reference lands; until that is
-# found, the bound says how close they are, not that they are the same.
-REFORCE_LOCKSTEP_TOLERANCE_N = 0.05
+# The closed-loop controllers run the offline rollout's commands in the graph: the live and offline E_F differ
+# only by the rounding of forces to Float32 on the wire (1e-7 N). Until session 12 they differed by 0.02-0.04 N:
+# the graph started one period late (a step held for want of the player's first reference, then answered every
+# sample with the next period's reference) and ReForce's envelope let its command follow a jumping q* further
+# than the live loop's 0.088 rad step guard allowed.
+LOCKSTEP_TOLERANCE_N = 1e-4
+# Replay plays the retargeted q* as it is offline, while the live loop's command-step guard (0.088 rad per
+# period) cuts its jumps (up to 0.47 rad per step on this bag): 0.004 N.
+REPLAY_LOCKSTEP_TOLERANCE_N = 0.01
 BAND_MARGIN_N = 0.03     # around the offline figures for command latencies of 0-2 periods
 
 
@@ -40,7 +42,7 @@ def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
                  str(DOMAINS["replay"]), "--real-time-factor", str(SLOW_GRAPH)]) == 0
     assert "E_F live" in capsys.readouterr().out
     result = json.loads((out / LIVE_FILE).read_text())
-    assert result["lockstep"] and abs(result["difference_n"]) < LOCKSTEP_TOLERANCE_N, result
+    assert result["lockstep"] and abs(result["difference_n"]) < REPLAY_LOCKSTEP_TOLERANCE_N, result
     # The live bag is a recorder_node bag of the graph: every topic, the whole reference, real commands.
     assert set(bag_topics(out / "live")) == set(LIVE_TOPICS)
     assert result["live_messages"]["reference"] == result["steps"]
@@ -60,10 +62,12 @@ def test_replay_live_matches_the_offline_translation(tmp_path, capsys):
         translate_live(bag, foreign, "replay", domain_id=DOMAINS["replay"])
 
 
-def test_reforce_live_in_lockstep_matches_the_offline_translation(tmp_path, tracker_checkpoint):
-    result = translate_live(default_human_bag(), tmp_path / "reforce", "reforce", domain_id=DOMAINS["reforce"],
-                            checkpoint=str(tracker_checkpoint), real_time_factor=SLOW_GRAPH)
-    assert abs(result["difference_n"]) < REFORCE_LOCKSTEP_TOLERANCE_N, result
+@pytest.mark.parametrize("controller", ["reforce", "admittance"])
+def test_closed_loop_live_in_lockstep_matches_the_offline_translation(tmp_path, tracker_checkpoint, controller):
+    checkpoint = {"checkpoint": str(tracker_checkpoint)} if controller == "reforce" else {}
+    result = translate_live(default_human_bag(), tmp_path / controller, controller, domain_id=DOMAINS[controller],
+                            real_time_factor=SLOW_GRAPH, **checkpoint)
+    assert result["lockstep"] and abs(result["difference_n"]) < LOCKSTEP_TOLERANCE_N, result
 
 
 def test_reforce_live_on_the_timer_lies_within_the_offline_figures_for_dds_latencies(tmp_path, tracker_checkpoint):

@@ -95,8 +95,8 @@ def test_the_checkpoints_runtime_setting_turns_the_envelope_on_in_both_paths(tin
     rng = np.random.default_rng(0)
     q0 = hand_spec.clip(np.zeros(hand_spec.n_joints))
     steps = [(hand_spec.clip(q0 + rng.uniform(0, 0.4, hand_spec.n_joints)), rng.uniform(0, 1, hand_spec.n_fingers),
-              hand_spec.clip(q0 + rng.uniform(0, 0.6, hand_spec.n_joints)), rng.uniform(0, 1, hand_spec.n_fingers))
-             for _ in range(20)]
+              hand_spec.clip(q0 + rng.uniform(0.3, 0.35, hand_spec.n_joints)), rng.uniform(0, 1, hand_spec.n_fingers))
+             for _ in range(20)]   # q* moves under the step bound between steps (that bound has its own test)
     controller.reset(q0)
     single = [controller.step(Observation(q, f, 0.0), Reference(qr, fr)) for q, f, qr, fr in steps]
     controller.reset_batch(q0[None].repeat(2, 0))
@@ -240,3 +240,59 @@ def test_non_flexion_joints_follow_the_reference_with_the_leak(hand_spec):
         np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.02)      # flexion: rules 1-5 only
     with pytest.raises(ValueError, match="non_flexion_leak"):
         ReferenceEnvelopeConfig(non_flexion_leak=1.5)
+
+
+def test_the_step_bound_follows_a_jumping_reference_at_the_trackers_rate(hand_spec):
+    """A reference that jumps 0.4 rad in one step (a jittery retargeted human q*) is followed at most
+    max_step_rad per step, flexion joints and pinned non-flexion joints alike; the state continues from the
+    bounded command."""
+    config = ReferenceEnvelopeConfig(lead_rate_rad=0.005, lag_rate_rad=0.005, non_flexion_leak=1.0)
+    envelope = ReferenceEnvelope(config, hand_spec)
+    envelope.reset(1)
+    mid = ((hand_spec.lower + hand_spec.upper) / 2)[None]
+    force = np.full((1, hand_spec.n_fingers), 1.0)
+    jumped = hand_spec.clip(mid + 0.4)                            # every joint up to 0.4 rad toward its upper limit
+    assert np.all(jumped - mid > 0.088)
+    out = envelope.apply(mid, jumped, force, force, previous_command=mid, max_step_rad=0.088)
+    np.testing.assert_allclose(out - mid, 0.088)
+    # Without the bound the same step lands on q* (lag rule and pin): the bound is what held it back.
+    free = ReferenceEnvelope(config, hand_spec)
+    free.reset(1)
+    np.testing.assert_allclose(free.apply(mid, jumped, force, force)[0, ~hand_spec.flexion_mask.astype(bool)],
+                               jumped[0, ~hand_spec.flexion_mask.astype(bool)])
+    # The residual kept is that of the bounded command, so the next step goes on from there: the pinned
+    # joints go on toward q* at the bound, and the flexion joints, whose policy now holds still, stay
+    # (their residual is the one reached, and rule 2 only bounds how fast it may fall).
+    state = envelope.get_state()
+    np.testing.assert_allclose(state["residual"], out - jumped)
+    flex = hand_spec.flexion_mask.astype(bool)
+    again = envelope.apply(out, jumped, force, force, previous_command=out, max_step_rad=0.088)
+    np.testing.assert_allclose((again - out)[0, ~flex], np.minimum(0.088, jumped - out)[0, ~flex])
+    np.testing.assert_allclose(again[0, flex], out[0, flex])
+
+
+def test_reforce_commands_move_at_most_the_trackers_bound_per_step_inside_the_envelope(tiny_run, hand_spec, tmp_path):
+    torch.set_num_threads(1)
+    payload = load_checkpoint(tiny_run.final_checkpoint)
+    payload["runtime_settings"] = {"reference_envelope": {**CONFIG.to_dict(), "non_flexion_leak": 1.0}}
+    controller = ReForceController.from_checkpoint(save_checkpoint(tmp_path / "pinned.pt", payload), hand_spec)
+    bound = controller.tracker.max_joint_update_rad
+    rng = np.random.default_rng(1)
+    q0 = hand_spec.clip(np.zeros(hand_spec.n_joints))
+    # A reference that jumps across the joint range every step, as a jittery retargeting would.
+    references = [hand_spec.lower + rng.uniform(0, 1, hand_spec.n_joints) * (hand_spec.upper - hand_spec.lower)
+                  for _ in range(15)]
+    force = np.full(hand_spec.n_fingers, 0.5)
+    controller.reset(q0)
+    previous = q0
+    for q_ref in references:
+        command = controller.step(Observation(previous, force, 0.0), Reference(q_ref, force))
+        assert np.abs(command - previous).max() <= bound + 1e-9
+        previous = command
+    controller.reset_batch(q0[None].repeat(2, 0))
+    previous = q0[None].repeat(2, 0)
+    for q_ref in references:
+        command = controller.step_batch(ObservationBatch(previous, force[None].repeat(2, 0), np.zeros(2)),
+                                        ReferenceBatch(q_ref[None].repeat(2, 0), force[None].repeat(2, 0)))
+        assert np.abs(command - previous).max() <= bound + 1e-9
+        previous = command
