@@ -36,6 +36,7 @@ import json
 import sys
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
@@ -64,6 +65,12 @@ from reforce_ros.common import (
 
 NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
 """Default node name per controller (the key of its section in a parameter YAML)."""
+
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time as ns."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class ControllerNode(Node):
@@ -112,6 +119,13 @@ class ControllerNode(Node):
                                                 "and F*) arrives after this period's step, redo that step with it "
                                                 "from the state before it and publish the revised command",
                                                 read_only=True))
+        self.reference_wait_s = float(declare(self, "reference_wait_s", 0.0, "with tick_on_force: a driver sample "
+                                              "waits up to this long (wall clock, s) for a reference stamped at or "
+                                              "after it (the reference of its own instant, from a player on the "
+                                              "driver's clock) before it is stepped with the newest one; 0: no wait",
+                                              read_only=True))
+        if not (self.reference_wait_s >= 0 and self.reference_wait_s < float("inf")):
+            raise ValueError(f"reference_wait_s must be a finite number of seconds >= 0, got {self.reference_wait_s}")
         options = self._controller_options(controller, float(rate_hz), float(max_step))
         self.controller = make_controller(controller, self.spec, **options)
         self.loop = LiveLoop(self.controller, self.spec, LiveLoopConfig(
@@ -144,11 +158,21 @@ class ControllerNode(Node):
         self._joint_stamp = None                 # header stamp of the newest joint states
         self._command_stamp = None               # stamp of the last command (a revision keeps it)
         self._held_sample_stamp = None           # stamp of a driver sample whose step held (inputs missing)
+        self._reference_stamp_ns = None          # header stamp of the newest complete reference (q* and F*), ns
+        self._reference_parts: set[str] = set()  # parts of the next reference that have arrived
+        self._reference_joints_stamp_ns = None   # header stamp of the newest reference joints, ns
+        self._awaiting_sample = None             # (stamp, steady s) of a sample waiting for its instant's reference
         self.revisions = 0
         self.unanswered_samples = 0              # tick_on_force: driver samples superseded before a step
         self._sample_pending = False
         self.stats = TickStats(1.0 / float(rate_hz))
         self.timer = self.create_timer(1.0 / float(rate_hz), self._tick)
+        self.reference_waits = 0                 # samples that waited for their reference; timeouts among them
+        self.reference_wait_timeouts = 0
+        if self.reference_wait_s > 0:
+            # A wall-clock timer: in lockstep the simulation clock stands still while the sample waits.
+            self.wait_timer = self.create_timer(min(0.01, self.reference_wait_s), self._check_reference_wait,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"{controller} controller at {rate_hz:g} Hz ({self._describe(options)}; "
                                f"max step {float(max_step):g} rad, staleness {float(staleness):g} s, "
                                f"force cap {self.loop.config.describe_cap()}); "
@@ -187,18 +211,61 @@ class ControllerNode(Node):
             self.unanswered_samples += int(self.tick_on_force and self._sample_pending)
             self._sample_pending = True
         self._new_since_step.add(which)
+        if which in self.REFERENCE:
+            if which == "reference_joints":
+                self._reference_joints_stamp_ns = stamp_ns(msg.header.stamp)
+            self._reference_parts.add(which)
+            if self.REFERENCE <= self._reference_parts:       # q* and F* of one reference, in either order
+                self._reference_parts.clear()
+                self._reference_stamp_ns = self._reference_joints_stamp_ns
         if self.tick_on_force and self.DRIVER_SAMPLE <= self._new_since_step:
-            self._step(self._joint_stamp)
+            if self._reference_is_behind(self._joint_stamp):
+                self._awaiting_sample = (self._joint_stamp, time.monotonic())
+                self.reference_waits += 1
+                self._new_since_step -= self.DRIVER_SAMPLE
+            else:
+                self._step(self._joint_stamp)
+        elif self._awaiting_sample is not None and which in self.REFERENCE \
+                and not self._reference_is_behind(self._awaiting_sample[0]):
+            self._step_awaiting()   # the awaited sample's own reference came
         elif (self.revise_on_reference and self.REFERENCE <= self._new_since_step
               and self._held_sample_stamp is not None and self._held_sample_stamp == self._joint_stamp):
             self._step(self._joint_stamp)   # the sample's step held for want of this reference: take it now
-        elif self.revise_on_reference and self.REFERENCE <= self._new_since_step and self._command_stamp is not None:
+        elif (self.revise_on_reference and self.REFERENCE <= self._new_since_step and self._command_stamp is not None
+              and not self._reference_of_a_later_sample()):
             self._new_since_step -= self.REFERENCE
             self._revise()
+
+    def _reference_is_behind(self, sample_stamp) -> bool:
+        """With ``reference_wait_s``: the newest complete reference is stamped before the sample (its own
+        instant's reference is still to come)."""
+        if self.reference_wait_s <= 0 or sample_stamp is None:
+            return False
+        return self._reference_stamp_ns is None or self._reference_stamp_ns < stamp_ns(sample_stamp)
+
+    def _reference_of_a_later_sample(self) -> bool:
+        """With ``reference_wait_s``: the newest reference belongs to an instant after the last command's
+        sample, so it is the next sample's, not a late one for this step (no revision)."""
+        return (self.reference_wait_s > 0 and self._reference_stamp_ns is not None
+                and self._reference_stamp_ns > stamp_ns(self._command_stamp))
+
+    def _step_awaiting(self) -> None:
+        sample_stamp, _ = self._awaiting_sample
+        self._awaiting_sample = None
+        self._step(sample_stamp)
+
+    def _check_reference_wait(self) -> None:
+        """Steady timer: a sample that waited ``reference_wait_s`` for its reference is stepped with the newest
+        (the reference stream ended or lags; the loop's staleness rules still apply)."""
+        if self._awaiting_sample is not None and time.monotonic() - self._awaiting_sample[1] >= self.reference_wait_s:
+            self.reference_wait_timeouts += 1
+            self._step_awaiting()
 
     def _tick(self) -> None:
         if self.tick_on_force and now_s(self) - self._last_step_node_s < 1.5 * self.stats.period_s:
             return
+        if self._awaiting_sample is not None:
+            return   # the wait timer steps it
         self._step(None, timer_due_in_s(self.timer))
 
     def _revise(self) -> None:
@@ -262,6 +329,8 @@ class ControllerNode(Node):
         report = {"node": self.get_name(), "controller": self.controller_name, "commands": self.published,
                   "counted_from": "control start",
                   "revisions": self.revisions,
+                  **({"reference_waits": self.reference_waits, "reference_wait_timeouts": self.reference_wait_timeouts}
+                     if self.reference_wait_s > 0 else {}),
                   **({"unanswered_driver_samples": self.unanswered_samples} if self.tick_on_force else {}),
                   **self.stats.summary(), "drops": {g.topic: g.drops.counts for g in self.gates.values()}}
         log.info(f"inputs: {drop_summary(self.gates.values())}")

@@ -44,6 +44,7 @@ from reforce_core.evaluation.force_tracking import (
 from reforce_core.hand.spec import HandSpec, load_hand_spec
 from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
+from reforce_ros.lockstep import LOCKSTEP_PARAMETERS, PLAYER_LOCKSTEP_PARAMETERS
 
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift
 DEFAULT_EPISODE_SEED = 0
@@ -125,12 +126,6 @@ def default_human_bag() -> Path:
     return bags_dir() / DEFAULT_HUMAN_BAG_NAME
 
 
-LOCKSTEP_PARAMETERS = ("lockstep:=true", "tick_on_force:=true", "revise_on_reference:=true")
-"""What makes a demo run reproducible and equal to offline ``reforce translate``: the driver in lockstep (the
-scene held until the first command, then each step waits for the command answering the last measurement),
-the controller event-driven (one step per driver sample) taking a reference that arrives after its step
-into that step. Each node of the graph's process reads the ones it declares."""
-
 
 def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, duration_s: float,
               checkpoint: str | None = None, log_path: Path | None = None, timeout_s: float = 120.0,
@@ -147,7 +142,9 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
     if checkpoint:
         cmd += ["--checkpoint", str(checkpoint)]
     if lockstep:
-        cmd += ["--ros-args", *(arg for parameter in LOCKSTEP_PARAMETERS for arg in ("-p", parameter))]
+        # A reference bag's player runs on the driver's clock: each sample waits for its own instant's reference.
+        parameters = LOCKSTEP_PARAMETERS if human else PLAYER_LOCKSTEP_PARAMETERS
+        cmd += ["--ros-args", *(arg for parameter in parameters for arg in ("-p", parameter))]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"), PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)

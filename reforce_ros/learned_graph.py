@@ -62,6 +62,7 @@ from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.act_node import ACTNode
 from reforce_ros.common import main_guard, run_nodes
 from reforce_ros.controller_node import ControllerNode
+from reforce_ros.lockstep import LOCKSTEP_REFERENCE_WAIT_S
 from reforce_ros.sim_driver_node import SimDriverNode
 from reforce_ros.translate_live import ros_child_env
 
@@ -182,7 +183,8 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
         nodes["act"] = ACTNode(parameter_overrides=act_params)
         controller_params = list(sim_time)
         if lockstep:
-            controller_params += [Parameter("tick_on_force", value=True), Parameter("revise_on_reference", value=True)]
+            controller_params += [Parameter("tick_on_force", value=True), Parameter("revise_on_reference", value=True),
+                                  Parameter("reference_wait_s", value=LOCKSTEP_REFERENCE_WAIT_S)]
         if COMPOSITIONS[composition] == "reforce" and config.reforce_checkpoint:
             controller_params.append(Parameter("checkpoint", value=str(config.reforce_checkpoint)))
         nodes["controller"] = ControllerNode(COMPOSITIONS[composition], parameter_overrides=controller_params)

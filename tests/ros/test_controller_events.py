@@ -2,12 +2,15 @@
 controller (q_cmd = q*, so each command says which reference it used):
 
 - one step per complete driver sample (joint states AND forces), stamped with its joint-state stamp;
-- a reference that arrives after that step redoes it: a second command with the same stamp and the new q*.
+- a reference that arrives after that step redoes it: a second command with the same stamp and the new q*;
+- with ``reference_wait_s``, a sample waits for the reference stamped at its own instant.
 
 ``rate_hz`` is 1 Hz, so the timer (which steps only when no driver sample came for 1.5 periods) does
 not step between the probe's messages.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -21,6 +24,7 @@ from reforce_msgs_py.qos import recording_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 
 DOMAIN = 221   # Fast DDS refuses domain ids above 232
+WAIT_DOMAIN = 222
 
 
 def test_event_driven_controller_steps_per_driver_sample_and_revises_on_a_late_reference(log_dir):
@@ -94,3 +98,75 @@ def test_event_driven_controller_steps_per_driver_sample_and_revises_on_a_late_r
         probe.close()
     assert code == 0, node.output()[-3000:]
     assert '"revisions": ' in node.output() and '"revisions": 0' not in node.output()
+
+
+def test_a_sample_waits_for_the_reference_of_its_own_instant(log_dir):
+    """``reference_wait_s``: a driver sample is stepped only with a reference stamped at or after it (one command,
+    no revision); a reference of a later instant does not revise the last step; with none coming the sample is
+    stepped with the newest reference once the wait (wall clock) is over."""
+    spec = load_hand_spec()
+    probe = Probe(WAIT_DOMAIN)
+    commands: list[JointState] = []
+    probe.node.create_subscription(JointState, DEFAULT_TOPICS.xhand_joint_command,
+                                   lambda m: commands.append(m), recording_qos())
+    pubs = {topic: probe.node.create_publisher(msg_type, topic, sensor_qos()) for topic, msg_type in (
+        (DEFAULT_TOPICS.xhand_joint_states, JointState), (DEFAULT_TOPICS.xhand_fingertip_force, Float32MultiArray),
+        (DEFAULT_TOPICS.reference_joint_states, JointState),
+        (DEFAULT_TOPICS.reference_fingertip_force, Float32MultiArray))}
+    node = NodeProcess("graph_runner", WAIT_DOMAIN, log_dir, {"tick_on_force": True, "revise_on_reference": True,
+                                                              "reference_wait_s": 2.0, "rate_hz": 1.0,
+                                                              "staleness_timeout_s": 60.0},
+                       args=["--controller", "replay", "--no-driver", "--no-player"])
+    mid = 0.5 * (spec.lower + spec.upper)
+    q_of = {k: spec.clip(mid + 0.01 * k) for k in range(200)}    # the reference of instant k says which it is
+    force = np.full(spec.n_fingers, 0.2)
+
+    def send_reference(k: int) -> None:
+        pubs[DEFAULT_TOPICS.reference_joint_states].publish(array_to_joint_state(q_of[k], spec, stamp=Time(sec=1000 + k)))
+        pubs[DEFAULT_TOPICS.reference_fingertip_force].publish(force_array_to_msg(force, spec))
+
+    def send_sample(k: int) -> None:
+        pubs[DEFAULT_TOPICS.xhand_joint_states].publish(array_to_joint_state(mid, spec, stamp=Time(sec=1000 + k)))
+        pubs[DEFAULT_TOPICS.xhand_fingertip_force].publish(force_array_to_msg(force, spec))
+
+    def stamped(k: int) -> list[np.ndarray]:
+        with probe.lock:
+            return [joint_state_to_array(m, spec) for m in list(commands) if m.header.stamp.sec == 1000 + k]
+
+    try:
+        node.wait_for_log("replay controller at")
+        wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 60, "the controller's inputs")
+        wait_until(lambda: probe.node.count_publishers(DEFAULT_TOPICS.xhand_joint_command) > 0, 60, "its commands")
+        k = 0
+        while not stamped(k):    # the sample first, then its own reference (the first rounds may race discovery)
+            k += 1
+            send_sample(k)
+            time.sleep(0.2)
+            assert not stamped(k), "the sample was stepped before its reference came"
+            send_reference(k)
+            try:
+                wait_until(lambda: stamped(k), 1.0, "a command for the sample")
+            except AssertionError:
+                assert k < 60, node.output()[-3000:]
+        np.testing.assert_allclose(stamped(k)[-1], q_of[k], atol=1e-6)
+        # The next instant's reference comes before its sample: it does not revise sample k; the sample then
+        # finds its reference waiting and is stepped at once with it.
+        send_reference(k + 1)
+        time.sleep(0.5)
+        assert len(stamped(k)) == 1, "a later instant's reference revised the last step"
+        send_sample(k + 1)
+        wait_until(lambda: stamped(k + 1), 30, "the command for sample k + 1")
+        np.testing.assert_allclose(stamped(k + 1)[0], q_of[k + 1], atol=1e-6)
+        # No reference for sample k + 2: after the wait it is stepped with the newest one (k + 1's).
+        started = time.monotonic()
+        send_sample(k + 2)
+        wait_until(lambda: stamped(k + 2), 30, "the command for sample k + 2 after the wait")
+        assert time.monotonic() - started >= 1.5
+        np.testing.assert_allclose(stamped(k + 2)[0], q_of[k + 1], atol=1e-6)
+        assert len(stamped(k + 1)) == 1 and len(stamped(k + 2)) == 1
+        code = node.interrupt()
+    finally:
+        node.kill()
+        probe.close()
+    assert code == 0, node.output()[-3000:]
+    assert '"reference_wait_timeouts": 1' in node.output(), node.output()[-2000:]
