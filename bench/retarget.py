@@ -124,7 +124,7 @@ def main(argv=None) -> dict:
     # dex-retargeting: the same vectors, in base_link (its optimiser's frame), its own scaling.
     dex_vectors = ((keypoints[:, tips] - keypoints[:, [WRIST]]) @ palm_rotation.T).astype(np.float32)
 
-    ours = RetargetConfig(finger_scaling=(args.scale,) * spec.n_fingers).build(spec)
+    ours = RetargetConfig(objective="vector", finger_scaling=(args.scale,) * spec.n_fingers).build(spec)
     robot = RobotWrapper(str(spec.urdf_path))
     optimizer = VectorOptimizer(robot, list(spec.joint_names), [spec.palm_frame] * spec.n_fingers,
                                 list(spec.tip_frames), np.array([[WRIST] * spec.n_fingers, tips]),

@@ -31,7 +31,7 @@ from reforce_core.data.storage import write_dataset
 from reforce_core.evaluation.tasks import TASK_NAMES, generate_task_demos, task_spec
 from reforce_core.hand import load_hand_spec
 from reforce_ros.bag_pipeline import reference_of_human_bag
-from reforce_ros.human_bag_cli import make_human_bag
+from reforce_ros.human_bag_cli import DEFAULT_RETARGET_CONFIG, make_human_bag
 
 
 def human_demo_record(robot_demo: EpisodeRecord, q_ref: np.ndarray, force_ref: np.ndarray, bag: Path) -> EpisodeRecord:
@@ -47,7 +47,10 @@ def human_demo_record(robot_demo: EpisodeRecord, q_ref: np.ndarray, force_ref: n
 
 
 def make_act_demos(task_name: str, count: int, bags_out: Path, out: Path, seed: int = 0,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, retarget_config: str = DEFAULT_RETARGET_CONFIG) -> dict:
+    """The task's demonstrations through the human path (module docstring); ``retarget_config``: the
+    retargeting config each operator is calibrated from (the shipped ACT policies were trained with
+    ``config/retarget/xhand_right_vector.yaml``). Returns a JSON-ready report."""
     spec = load_hand_spec()
     task = task_spec(task_name)
     robot_demos, summary = generate_task_demos(task, count, spec, base_seed=seed, progress=progress)
@@ -59,7 +62,8 @@ def make_act_demos(task_name: str, count: int, bags_out: Path, out: Path, seed: 
                       generator_config=task.generator_config().to_dict(), check_splits=False)
         for demo in tqdm(robot_demos, desc=f"human bags {task.name}", unit="demo", disable=not progress):
             bag = bags_out / f"{task.name}_{demo.episode_index:03d}"
-            make_human_bag(bag, data=str(robot_dir), episode_index=demo.episode_index, spec=spec)
+            make_human_bag(bag, data=str(robot_dir), episode_index=demo.episode_index, spec=spec,
+                           retarget_config=retarget_config)
             reference = reference_of_human_bag(bag, spec, demo.control_rate_hz)
             records.append(human_demo_record(demo, reference.q_ref, reference.force_ref, bag))
             steps = min(reference.q_ref.shape[0], demo.n_steps)
@@ -70,12 +74,13 @@ def make_act_demos(task_name: str, count: int, bags_out: Path, out: Path, seed: 
                   hand_spec=spec, base_seed=seed, generator_config=task.generator_config().to_dict(),
                   check_splits=False)
     return {"task": task.name, "demos": len(records), "attempts": summary["attempts"],
+            "retarget_config": str(retarget_config),
             "mean_retargeting_gap_rad": float(np.mean(gaps)), "bags": str(bags_out), "out": str(out)}
 
 
 def _make_act_demos(args) -> int:
     report = make_act_demos(args.task, args.demos, Path(args.bags_out), Path(args.out), args.seed,
-                            progress=not args.quiet)
+                            progress=not args.quiet, retarget_config=args.retarget_config)
     print(json.dumps(report))
     return 0
 
@@ -90,5 +95,8 @@ def register(sub) -> None:
     p.add_argument("--bags-out", required=True, help="folder for the human bags (one per demonstration)")
     p.add_argument("--out", required=True, help="dataset folder to write")
     p.add_argument("--seed", type=int, default=0, help="base seed of the demonstrator's attempts (default 0)")
+    p.add_argument("--retarget-config", default=DEFAULT_RETARGET_CONFIG,
+                   help=f"retargeting config to calibrate each operator from (default {DEFAULT_RETARGET_CONFIG}; "
+                        "the shipped ACT policies were trained with config/retarget/xhand_right_vector.yaml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_make_act_demos)

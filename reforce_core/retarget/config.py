@@ -14,7 +14,7 @@ from reforce_core.paths import ShippedFileNotFound, shipped_dir
 from reforce_core.retarget.keypoints import FINGER_ORDER
 from reforce_core.retarget.retargeter import Retargeter
 
-OBJECTIVES = ("vector", "dexpilot")
+OBJECTIVES = ("vector", "finger", "dexpilot")
 SHIPPED_CONFIG_FOLDER = "retarget"
 """Folder of the shipped per-hand configs inside config/ (``config/retarget/<hand>.yaml``)."""
 
@@ -38,7 +38,8 @@ class RetargetConfig:
     hand: str = "xhand_right"
     """HandSpec name (models/<hand>.hand.json); ``build`` refuses a spec of another hand."""
     objective: str = "vector"
-    """"vector" (wrist-to-fingertip vectors) or "dexpilot" (plus fingertip-to-fingertip pinch vectors)."""
+    """"vector" (wrist-to-fingertip vectors), "finger" (each finger's base-to-middle and base-to-tip vectors;
+    the shipped config's) or "dexpilot" (wrist-to-fingertip plus fingertip-to-fingertip pinch vectors)."""
     finger_scaling: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
     """Robot/human length ratio per finger: the human vector is multiplied by it. A flat-hand
     calibration (``Retargeter.calibrate_hand_scale``) replaces it per operator."""

@@ -6,6 +6,12 @@ weights; the solver then minimises ``sum_k w_k |v_k(q) - t_k|^2`` over the robot
 
 * ``vector``: the wrist-to-fingertip vector of each finger, the human vector times that finger's
   scale (the "vector retargeting" of dex-retargeting, with per-finger scaling).
+* ``finger``: per finger, the vectors from its base keypoint (thumb CMC, other MCPs) to its middle
+  keypoint (thumb MCP, other PIPs) and to its tip, the human vectors times that finger's scale
+  (robot / human base-to-tip length). The finger's curl alone sets them, not where its base sits
+  on the palm, so an operator whose palm and fingers are in other proportions than the robot's
+  (every person) is retargeted without a joint error; the two vectors fix how the curl splits
+  between the finger's joints, which one wrist-to-tip vector leaves to noise near the extended pose.
 * ``dexpilot``: DexPilot (Handa et al. 2020) as dex-retargeting adapts it to five fingers: the
   fingertip-to-fingertip vectors of every finger pair plus the wrist-to-fingertip vectors. When a
   human thumb-finger distance drops below ``pinch_distance_m`` the pair counts as pinching (until
@@ -20,11 +26,15 @@ from itertools import combinations
 
 import numpy as np
 
-from reforce_core.retarget.keypoints import FINGERTIPS, WRIST
+from reforce_core.retarget.keypoints import FINGER_BASES, FINGER_KEYPOINTS, FINGER_ORDER, FINGERTIPS, WRIST
 
 
 class VectorObjective:
     """Wrist-to-fingertip vectors, scaled per finger."""
+
+    scale_origins = np.full(len(FINGERTIPS), WRIST)
+    """The keypoints whose flat-hand distances to ``scale_tasks`` calibrate the finger scaling."""
+    scale_tasks = np.array(FINGERTIPS)
 
     def __init__(self, finger_scaling: np.ndarray, finger_weights: np.ndarray):
         self.origins = np.full(len(FINGERTIPS), WRIST)
@@ -49,8 +59,41 @@ class VectorObjective:
         return human * self.vector_scaling[:, None], self.base_weights
 
 
+class FingerVectorObjective:
+    """Base-to-middle and base-to-tip vectors of each finger, scaled per finger (see the module)."""
+
+    scale_origins = np.array(FINGER_BASES)
+    scale_tasks = np.array(FINGERTIPS)
+
+    def __init__(self, finger_scaling: np.ndarray, finger_weights: np.ndarray):
+        middles = [FINGER_KEYPOINTS[f][1] for f in FINGER_ORDER]
+        self.origins = np.repeat(np.array(FINGER_BASES), 2)                          # [10]: finger-major
+        self.tasks = np.array([k for middle, tip in zip(middles, FINGERTIPS) for k in (middle, tip)])
+        self.base_weights = np.repeat(np.asarray(finger_weights, dtype=float), 2)
+        self._all_vectors = np.ones(len(self.tasks), dtype=bool)
+        self.set_finger_scaling(finger_scaling)
+
+    def restart_vectors(self) -> np.ndarray:
+        """Mask of the vectors a restart is judged on (all of them)."""
+        return self._all_vectors
+
+    def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
+        self.vector_scaling = np.repeat(np.asarray(finger_scaling, dtype=float), 2)
+
+    def reset(self) -> None:
+        """Forget per-frame state (none here)."""
+
+    def targets(self, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Target vectors ``[10, 3]`` (m) and weights ``[10]`` for human ``keypoints`` ``[21, 3]``."""
+        human = keypoints[self.tasks] - keypoints[self.origins]
+        return human * self.vector_scaling[:, None], self.base_weights
+
+
 class DexPilotObjective:
     """Finger-pair and wrist vectors with DexPilot's distance-dependent pinch weights."""
+
+    scale_origins = np.full(len(FINGERTIPS), WRIST)
+    scale_tasks = np.array(FINGERTIPS)
 
     def __init__(self, finger_scaling: np.ndarray, finger_weights: np.ndarray, *, pinch_distance_m: float,
                  release_distance_m: float, pinch_target_m: float, finger_pair_target_m: float,

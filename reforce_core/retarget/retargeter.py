@@ -22,8 +22,8 @@ import numpy as np
 
 from reforce_core.hand import HandSpec
 from reforce_core.retarget.filter import LowPassFilter
-from reforce_core.retarget.keypoints import FINGERTIPS, WRIST, check_keypoints
-from reforce_core.retarget.objectives import DexPilotObjective, VectorObjective
+from reforce_core.retarget.keypoints import check_keypoints
+from reforce_core.retarget.objectives import DexPilotObjective, FingerVectorObjective, VectorObjective
 from reforce_core.retarget.robot_keypoints import RobotKeypointModel
 from reforce_core.retarget.solver import BoxLevenbergMarquardt
 
@@ -45,6 +45,8 @@ class Retargeter:
         weights = np.array(config.finger_weights)
         if config.objective == "vector":
             self.objective = VectorObjective(self._finger_scaling, weights)
+        elif config.objective == "finger":
+            self.objective = FingerVectorObjective(self._finger_scaling, weights)
         else:
             self.objective = DexPilotObjective(
                 self._finger_scaling, weights, pinch_distance_m=config.pinch_distance_m,
@@ -96,12 +98,13 @@ class Retargeter:
 
     def calibrate_hand_scale(self, flat_hand_keypoints: np.ndarray) -> np.ndarray:
         """Set (and return) the per-finger scale that maps this operator's flat hand onto the robot's
-        flat hand: robot wrist-to-tip length / human wrist-to-tip length, per finger."""
+        flat hand, per finger: robot length / human length, of the wrist-to-tip vector (objectives
+        vector, dexpilot) or the base-to-tip vector (finger), as the objective scales its vectors."""
         human = self._to_hand_frame(check_keypoints(flat_hand_keypoints))
         robot = self.model.keypoints(self.flat_q)
-        tips = list(FINGERTIPS)
-        human_length = np.linalg.norm(human[tips] - human[WRIST], axis=1)
-        robot_length = np.linalg.norm(robot[tips] - robot[WRIST], axis=1)
+        origins, tasks = self.objective.scale_origins, self.objective.scale_tasks
+        human_length = np.linalg.norm(human[tasks] - human[origins], axis=1)
+        robot_length = np.linalg.norm(robot[tasks] - robot[origins], axis=1)
         if np.any(human_length < 1e-3):
             short = [self.spec.finger_names[i] for i in np.flatnonzero(human_length < 1e-3)]
             raise ValueError(f"flat-hand keypoints put the {', '.join(short)} tip on the wrist; cannot calibrate")

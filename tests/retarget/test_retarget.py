@@ -52,7 +52,7 @@ def test_round_trip_along_a_smooth_trajectory_warm_started(hand_spec):
     assert errors.mean() < 0.5e-3 and errors[10:].max() < 2e-3
 
 
-@pytest.mark.parametrize("objective", ["vector", "dexpilot"])
+@pytest.mark.parametrize("objective", ["vector", "finger", "dexpilot"])
 def test_joint_limits_hold_for_random_and_huge_keypoints(hand_spec, objective):
     retargeter = RetargetConfig(objective=objective).build(hand_spec)
     rng = np.random.default_rng(5)
@@ -161,7 +161,7 @@ def test_flat_hand_calibration_recovers_a_known_per_finger_scale(hand_spec):
 def test_batched_call_equals_sequential_single_calls(hand_spec):
     keypoints = robot_keypoints(hand_spec, _smooth_trajectory(hand_spec, frames=30, seed=4))
     keypoints[:, 1:] += np.random.default_rng(4).normal(0, 1e-3, keypoints[:, 1:].shape)
-    for objective in ("vector", "dexpilot"):
+    for objective in ("vector", "finger", "dexpilot"):
         config = RetargetConfig(objective=objective, filter_cutoff_hz=10.0)
         batch = config.build(hand_spec).retarget_batch(keypoints)
         single = config.build(hand_spec)
@@ -264,3 +264,42 @@ def test_futile_restarts_are_not_repeated_on_unreachable_poses_but_a_jump_still_
     far = robot_keypoints(hand_spec, hand_spec.lower + 0.1 * (hand_spec.upper - hand_spec.lower))
     retargeter.retarget(wrist[0] + 1.3 * (far - far[[WRIST]]))
     assert solves[-1] > 1
+
+
+def test_finger_objective_recovers_the_joints_of_a_hand_in_other_proportions(hand_spec):
+    """An operator whose palm is scaled otherwise than its fingers (the synthetic operator's adult hand:
+    every person's proportions differ from the robot's): the finger objective's base-relative vectors give
+    back the robot's joints, the wrist-to-tip vectors cannot (one scale per finger cannot undo two)."""
+    from reforce_core.human.synthetic_operator import HumanHandModel
+
+    operator = HumanHandModel()
+    robot_flat = robot_keypoints(hand_spec, np.zeros(hand_spec.n_joints))
+    palm_scale, finger_scale = operator.scales(robot_flat)
+    assert np.abs(palm_scale - finger_scale).max() > 0.15      # the proportions do differ (pinky: 0.88 vs 0.69)
+    q_true = _smooth_trajectory(hand_spec, frames=80, seed=7)
+    human = operator.human_keypoints(robot_keypoints(hand_spec, q_true), robot_flat)
+    errors = {}
+    for objective in ("vector", "finger"):
+        retargeter = RetargetConfig(objective=objective).build(hand_spec)
+        retargeter.calibrate_hand_scale(operator.human_keypoints(robot_flat, robot_flat))
+        errors[objective] = np.abs(retargeter.retarget_batch(human) - q_true)[10:].mean(axis=0)   # [J] rad
+    thumb = list(hand_spec.finger_joint_indices[0])
+    fingers = [j for j in range(hand_spec.n_joints) if j not in thumb]
+    assert errors["finger"][fingers].max() < 0.005, errors["finger"]
+    assert errors["finger"][thumb].max() < 0.05, errors["finger"]
+    assert errors["vector"].mean() > 5 * errors["finger"].mean(), errors
+
+
+def test_finger_objective_calibrates_on_base_to_tip_lengths(hand_spec):
+    retargeter = RetargetConfig(objective="finger").build(hand_spec)
+    scale = np.array([1.15, 1.3, 1.25, 1.2, 1.4])
+    robot_flat = robot_keypoints(hand_spec, retargeter.flat_q)
+    human_flat = robot_flat.copy()
+    for finger, name in enumerate(FINGER_ORDER):
+        chain = list(FINGER_KEYPOINTS[name])
+        # The palm twice as large, the finger shorter by the scale: only the finger's own length counts.
+        base = 2.0 * robot_flat[chain[0]]
+        human_flat[chain] = base + (robot_flat[chain] - robot_flat[chain[0]]) / scale[finger]
+    assert np.allclose(retargeter.calibrate_hand_scale(human_flat), scale, rtol=1e-9)
+    assert len(retargeter.vector_error(retargeter.flat_q, human_flat)) == 2 * len(FINGER_ORDER)
+    assert retargeter.vector_error(retargeter.flat_q, human_flat).max() < 1e-9
