@@ -28,7 +28,10 @@ arrives after this period's step redoes that step from the controller state befo
 period, and the command the driver applies next carries the newest reference. A step that held for want
 of the reference (the first period: the player's first reference comes after the driver's sample of the
 same instant) is taken when that reference arrives, answering the same sample, so the graph starts on
-the reference's first tick as the offline rollout does, not one period later.
+the reference's first tick as the offline rollout does, not one period later. ``reference_wait_s`` > 0
+(wall clock, for a reference player on the driver's clock): a complete driver sample waits for a
+reference stamped at or after it before it is stepped (a steady-clock timer ends the wait and steps with
+the newest), and a reference of a later instant than the last command's sample revises nothing.
 """
 from __future__ import annotations
 
