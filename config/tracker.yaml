@@ -26,3 +26,5 @@ tracker:
     tick_on_force: false              # true: event-driven, one step per driver sample (joint states + forces),
                                       #   command stamped with the sample's stamp (teleoperation: see docs/teleoperation.md)
     revise_on_reference: false        # true: a reference arriving after this period's step redoes that step with it
+    reference_wait_s: 0.0             # s (wall clock), with tick_on_force: a sample waits this long for the reference
+                                      #   stamped at its own instant (a player on the driver's clock; lockstep: 0.1); 0: no wait
