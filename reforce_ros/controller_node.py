@@ -46,7 +46,7 @@ from std_msgs.msg import Float32MultiArray
 
 from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, make_controller
 from reforce_core.live_loop import DEFAULT_MAX_STEP_RAD, LiveLoop, LiveLoopConfig
-from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array, joint_state_to_array
+from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array, joint_state_to_array, stamp_to_ns
 from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.common import (
@@ -68,12 +68,6 @@ from reforce_ros.common import (
 
 NODE_NAMES = {"reforce": "tracker", "admittance": "admittance", "replay": "replay_controller"}
 """Default node name per controller (the key of its section in a parameter YAML)."""
-
-
-
-def stamp_ns(stamp) -> int:
-    """A builtin_interfaces/Time as ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class ControllerNode(Node):
@@ -216,7 +210,7 @@ class ControllerNode(Node):
         self._new_since_step.add(which)
         if which in self.REFERENCE:
             if which == "reference_joints":
-                self._reference_joints_stamp_ns = stamp_ns(msg.header.stamp)
+                self._reference_joints_stamp_ns = stamp_to_ns(msg.header.stamp)
             self._reference_parts.add(which)
             if self.REFERENCE <= self._reference_parts:       # q* and F* of one reference, in either order
                 self._reference_parts.clear()
@@ -244,13 +238,13 @@ class ControllerNode(Node):
         instant's reference is still to come)."""
         if self.reference_wait_s <= 0 or sample_stamp is None:
             return False
-        return self._reference_stamp_ns is None or self._reference_stamp_ns < stamp_ns(sample_stamp)
+        return self._reference_stamp_ns is None or self._reference_stamp_ns < stamp_to_ns(sample_stamp)
 
     def _reference_of_a_later_sample(self) -> bool:
         """With ``reference_wait_s``: the newest reference belongs to an instant after the last command's
         sample, so it is the next sample's, not a late one for this step (no revision)."""
         return (self.reference_wait_s > 0 and self._reference_stamp_ns is not None
-                and self._reference_stamp_ns > stamp_ns(self._command_stamp))
+                and self._reference_stamp_ns > stamp_to_ns(self._command_stamp))
 
     def _step_awaiting(self) -> None:
         sample_stamp, _ = self._awaiting_sample

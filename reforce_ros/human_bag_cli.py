@@ -70,6 +70,18 @@ def load_episode(data: str | None, split: str | None, episode_index: int, episod
     return record, config, source
 
 
+def operator_retarget_config(retarget_config: str, hand, spec):
+    """The retargeting config at ``retarget_config`` calibrated for an operator's hand (a ``HumanHandModel``):
+    their flat hand (every joint at 0) sets the retargeter's per-finger scale."""
+    from reforce_core.retarget.config import RetargetConfig
+    from reforce_core.retarget.robot_keypoints import robot_keypoints
+
+    retargeting = RetargetConfig.from_yaml(retarget_config)
+    flat_robot = robot_keypoints(spec, spec.clip(np.zeros(spec.n_joints)))
+    scale = retargeting.build(spec).calibrate_hand_scale(hand.human_keypoints(flat_robot, flat_robot))
+    return replace(retargeting, finger_scaling=tuple(float(s) for s in scale))
+
+
 def make_human_bag(out, *, data: str | None = None, split: str | None = None,
                    episode_index: int = DEFAULT_EPISODE_INDEX, episode_seed: int = DEFAULT_EPISODE_SEED,
                    operator_seed: int | None = None, retarget_config: str = DEFAULT_RETARGET_CONFIG,
@@ -79,7 +91,6 @@ def make_human_bag(out, *, data: str | None = None, split: str | None = None,
     from reforce_core.human.fsr_sensor_model import calibration_pairs
     from reforce_core.human.glove_skeleton import GloveSkeletonConfig, keypoints_to_skeleton
     from reforce_core.human.synthetic_operator import SyntheticOperatorConfig, operator_sensor, synthesise_operator
-    from reforce_core.retarget.config import RetargetConfig
     from reforce_core.retarget.robot_keypoints import robot_keypoints
     from reforce_msgs_py.human_bags import write_human_bag
 
@@ -105,12 +116,8 @@ def make_human_bag(out, *, data: str | None = None, split: str | None = None,
     calibration, fits = fit_pairs(pairs, spec.finger_names)
     calibration.to_yaml(out / CALIBRATION_FILE)
 
-    # The operator's flat hand (every joint at 0) calibrates the retargeter's per-finger scale.
-    retargeting = RetargetConfig.from_yaml(retarget_config)
-    flat_robot = robot_keypoints(spec, spec.clip(np.zeros(spec.n_joints)))
-    flat_human = config.hand.human_keypoints(flat_robot, flat_robot)
-    scale = retargeting.build(spec).calibrate_hand_scale(flat_human)
-    replace(retargeting, finger_scaling=tuple(float(s) for s in scale)).to_yaml(out / RETARGET_FILE)
+    retargeting = operator_retarget_config(retarget_config, config.hand, spec)
+    retargeting.to_yaml(out / RETARGET_FILE)
 
     source = {**source, "human_bag": "reforce_core.human.synthetic_operator", "operator": config.to_dict(),
               "demonstration_joints": "q_cmd", "demonstration_force": "force (measured)",
@@ -120,7 +127,7 @@ def make_human_bag(out, *, data: str | None = None, split: str | None = None,
     scene.write(out / SCENE_FILE)
     return {"out": str(out), "episode_index": int(record.episode_index), "split": record.split,
             "skeletons": int(streams.skeleton_t_s.size), "fsr_samples": int(streams.fsr_t_s.size),
-            "duration_s": float(streams.skeleton_t_s[-1]), "finger_scaling": [float(s) for s in scale],
+            "duration_s": float(streams.skeleton_t_s[-1]), "finger_scaling": list(retargeting.finger_scaling),
             "fsr_fit_rms_n": [round(fit.rms_residual_n, 4) for fit in fits],
             "size_kb": sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1024}
 

@@ -19,7 +19,6 @@ Choose on a validation split; a held-out split only reports. Writes ``OUT/study.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -31,20 +30,10 @@ from reforce_core.data.storage import DatasetReader
 from reforce_core.hand import load_hand_spec
 from reforce_core.human.synthetic_operator import SyntheticOperatorConfig
 from reforce_core.parallel import ParallelConfig
-from reforce_core.retarget.config import RetargetConfig
-from reforce_core.retarget.robot_keypoints import robot_keypoints
 from reforce_ros.bag_pipeline import reference_of_human_bag, translate_bags
-from reforce_ros.human_bag_cli import RETARGET_FILE, make_human_bag
+from reforce_ros.human_bag_cli import RETARGET_FILE, make_human_bag, operator_retarget_config
 
 GLOVE_LATENCY_S = SyntheticOperatorConfig().glove.latency_s
-
-
-def calibrated(config_path: str, spec) -> RetargetConfig:
-    """The config calibrated for the synthetic operator's hand (as ``make-human-bag`` does it)."""
-    config = RetargetConfig.from_yaml(config_path)
-    flat = robot_keypoints(spec, spec.clip(np.zeros(spec.n_joints)))
-    scale = config.build(spec).calibrate_hand_scale(SyntheticOperatorConfig().hand.human_keypoints(flat, flat))
-    return dataclasses.replace(config, finger_scaling=tuple(float(s) for s in scale))
 
 
 def joint_error(q_ref: np.ndarray, q_operator: np.ndarray, rate_hz: float) -> tuple[np.ndarray, float]:
@@ -88,7 +77,7 @@ def main() -> int:
         for name, path in zip(names[1:], configs[1:]):   # the same recording, another config beside it
             bag = out / name / "bags" / f"ep{episode}"
             shutil.copytree(first, bag)
-            calibrated(path, spec).to_yaml(bag / RETARGET_FILE)
+            operator_retarget_config(path, SyntheticOperatorConfig().hand, spec).to_yaml(bag / RETARGET_FILE)
     for name in names:
         errors, jitters = [], []
         for episode in episodes:

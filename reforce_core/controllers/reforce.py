@@ -86,11 +86,11 @@ class ReForceController(Controller):
             self._envelope.reset(1)
 
     def step(self, observation: Observation, reference: Reference) -> np.ndarray:
-        previous = self.tracker.q_cmd   # the guard backs off from it; the envelope's step bound starts there
         force_ref = reference.force if self._envelope is None else self._envelope.grip_reference(reference.force)
-        q_cmd = self.tracker.step(observation.q, observation.force, reference.q, force_ref)
         if self._guard is None and self._envelope is None:
-            return q_cmd
+            return self.tracker.step(observation.q, observation.force, reference.q, force_ref)
+        previous = self.tracker.q_cmd   # the guard backs off from it; the envelope's step bound starts there
+        q_cmd = self.tracker.step(observation.q, observation.force, reference.q, force_ref)
         n_fingers = self.spec.n_fingers
         force = np.full(n_fingers, np.nan) if observation.force is None else np.asarray(observation.force, float)
         force_ref = np.asarray(force_ref, dtype=float)

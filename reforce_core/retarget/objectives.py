@@ -30,25 +30,29 @@ from reforce_core.retarget.keypoints import FINGER_BASES, FINGER_KEYPOINTS, FING
 
 
 class VectorObjective:
-    """Wrist-to-fingertip vectors, scaled per finger."""
+    """Wrist-to-fingertip vectors, scaled per finger.
 
+    Subclasses change which vectors (``origins`` -> ``tasks``, keypoint indices, and ``finger_of_vector``,
+    the finger whose scale and weight each takes) and which flat-hand lengths calibrate the scale."""
+
+    origins = np.full(len(FINGERTIPS), WRIST)
+    tasks = np.array(FINGERTIPS)
+    finger_of_vector = np.arange(len(FINGERTIPS))
     scale_origins = np.full(len(FINGERTIPS), WRIST)
     """The keypoints whose flat-hand distances to ``scale_tasks`` calibrate the finger scaling."""
     scale_tasks = np.array(FINGERTIPS)
 
     def __init__(self, finger_scaling: np.ndarray, finger_weights: np.ndarray):
-        self.origins = np.full(len(FINGERTIPS), WRIST)
-        self.tasks = np.array(FINGERTIPS)
-        self.vector_scaling = np.asarray(finger_scaling, dtype=float)
-        self.base_weights = np.asarray(finger_weights, dtype=float)
-        self._all_vectors = np.ones(len(FINGERTIPS), dtype=bool)
+        self.base_weights = np.asarray(finger_weights, dtype=float)[self.finger_of_vector]
+        self._all_vectors = np.ones(len(self.tasks), dtype=bool)
+        self.set_finger_scaling(finger_scaling)
 
     def restart_vectors(self) -> np.ndarray:
         """Mask of the vectors a restart is judged on (all of them)."""
         return self._all_vectors
 
     def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
-        self.vector_scaling = np.asarray(finger_scaling, dtype=float)
+        self.vector_scaling = np.asarray(finger_scaling, dtype=float)[self.finger_of_vector]
 
     def reset(self) -> None:
         """Forget per-frame state (none here)."""
@@ -59,34 +63,14 @@ class VectorObjective:
         return human * self.vector_scaling[:, None], self.base_weights
 
 
-class FingerVectorObjective:
+class FingerVectorObjective(VectorObjective):
     """Base-to-middle and base-to-tip vectors of each finger, scaled per finger (see the module)."""
 
+    origins = np.repeat(np.array(FINGER_BASES), 2)                                    # [10]: finger-major
+    tasks = np.array([k for f in FINGER_ORDER for k in (FINGER_KEYPOINTS[f][1], FINGER_KEYPOINTS[f][-1])])
+    finger_of_vector = np.repeat(np.arange(len(FINGER_ORDER)), 2)
     scale_origins = np.array(FINGER_BASES)
     scale_tasks = np.array(FINGERTIPS)
-
-    def __init__(self, finger_scaling: np.ndarray, finger_weights: np.ndarray):
-        middles = [FINGER_KEYPOINTS[f][1] for f in FINGER_ORDER]
-        self.origins = np.repeat(np.array(FINGER_BASES), 2)                          # [10]: finger-major
-        self.tasks = np.array([k for middle, tip in zip(middles, FINGERTIPS) for k in (middle, tip)])
-        self.base_weights = np.repeat(np.asarray(finger_weights, dtype=float), 2)
-        self._all_vectors = np.ones(len(self.tasks), dtype=bool)
-        self.set_finger_scaling(finger_scaling)
-
-    def restart_vectors(self) -> np.ndarray:
-        """Mask of the vectors a restart is judged on (all of them)."""
-        return self._all_vectors
-
-    def set_finger_scaling(self, finger_scaling: np.ndarray) -> None:
-        self.vector_scaling = np.repeat(np.asarray(finger_scaling, dtype=float), 2)
-
-    def reset(self) -> None:
-        """Forget per-frame state (none here)."""
-
-    def targets(self, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Target vectors ``[10, 3]`` (m) and weights ``[10]`` for human ``keypoints`` ``[21, 3]``."""
-        human = keypoints[self.tasks] - keypoints[self.origins]
-        return human * self.vector_scaling[:, None], self.base_weights
 
 
 class DexPilotObjective:
