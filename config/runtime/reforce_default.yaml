@@ -3,7 +3,8 @@
 # Chosen on validation only: data/sim_v3's validation split (648 episodes), then the rates (session 9)
 # and the hold rules (session 11: opening-gain cap, non-flexion leak, no grip margin) on the
 # validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md,
-# "Hold-phase study" and "Chatter in the hold".
+# "Hold-phase study" and "Chatter in the hold"; the force ceiling (session 13) on val_v3_3000 and the
+# tuning shift suite data/shift_val (seed 3), "A force ceiling".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -18,3 +19,5 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   opening_cap_after_steps: 30  # ... holding: 30 consecutive control steps (0.3 s) in contact
   opening_cap_above_n: 0.25    # ... and only where F* is above 0.25 N (a firm grip: not the ACT cup's light one)
   non_flexion_leak: 1.0        # thumb swing and index spread stay on q* (the demonstrator never moves them)
+  force_ceiling_n: 2.5         # a fingertip above 2.5 N may not close (the sim's rigid objects: 3 N threshold;
+  ceiling_backoff_rad: 0.01    # ... and backs off at least 0.01 rad per step; set it from your task's safe force)

@@ -8,8 +8,8 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step (rules 1-6), and on the other joints'
-residual (rule 7):
+policy's update and before the joint limits, per control step (rules 1-6 and 8), and on the other
+joints' residual (rule 7):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
    reference (to find a contact q* does not reach) stays possible, but slowly, like admittance's
@@ -48,6 +48,17 @@ residual (rule 7):
    with the flexion joints only, so these joints have no force to track, and the policy's small
    updates on them otherwise add up: 0.02-0.03 rad of thumb swing and index spread over a grasp,
    which moves the contacts and drops paper cups.
+
+8. force ceiling (``force_ceiling_n``, 0 = off): a finger whose measured force is above that level may
+   not close, and its flexion residual falls by at least ``ceiling_backoff_rad`` per step, whatever
+   rules 1-7 would allow (the opening-gain cap and the no-opening-in-a-deficit rule included), until
+   its force is under the ceiling again. It is the hand's fingertip force limit, not a property of the
+   reference: tracking a demonstration's F* exactly leaves a finger little room below the object's
+   threshold, and in the hold the object's own motion (the support's release, the lift, another
+   finger's contact) then adds 0.5-1 N to a finger that the opening-gain cap lets open only slowly
+   (docs/lab_notes.md, "A force ceiling"). The demonstrator has the same reflex (at 0.8 x its
+   object's threshold, which the tracker cannot know); the shipped 2.5 N sits under the rigid objects'
+   3 N threshold, so set it from the task's safe force when the objects differ.
 
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
@@ -90,7 +101,9 @@ class ReferenceEnvelopeConfig:
     largest fall of a flexion residual per newton of force excess; opening_cap_after_steps (control
     steps): consecutive steps in contact (above free_space_n) after which a finger is holding;
     opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction
-    per step, 0-1): how fast the non-flexion joints return to q* (1: pinned)."""
+    per step, 0-1): how fast the non-flexion joints return to q* (1: pinned); force_ceiling_n (N, 0 = off):
+    above this measured force a finger may not close and backs off by at least ceiling_backoff_rad (rad per
+    control step)."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -104,6 +117,8 @@ class ReferenceEnvelopeConfig:
     opening_cap_after_steps: float = 0.0
     opening_cap_above_n: float = 0.0
     non_flexion_leak: float = 0.0
+    force_ceiling_n: float = 0.0
+    ceiling_backoff_rad: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -220,6 +235,9 @@ class ReferenceEnvelope:
             in_contact = capped @ self._flexion_of
             opening_floor = previous - c.opening_gain_rad_per_n * excess_n
             limited = np.where(in_contact, np.maximum(limited, opening_floor), limited)
+        if c.force_ceiling_n:                                                        # force ceiling
+            above = (force > c.force_ceiling_n) @ self._flexion_of
+            limited = np.where(above, np.minimum(limited, previous - c.ceiling_backoff_rad), limited)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints

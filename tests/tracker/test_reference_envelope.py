@@ -227,6 +227,35 @@ def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(ha
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], -0.1)
 
 
+def test_the_force_ceiling_backs_a_finger_off_above_it_whatever_the_other_rules_allow(hand_spec):
+    ceiling = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                      deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                      opening_gain_rad_per_n=0.001, opening_cap_after_steps=2,
+                                      force_ceiling_n=2.5, ceiling_backoff_rad=0.01)
+    envelope = ReferenceEnvelope(ceiling, hand_spec)
+    envelope.reset(4)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((4, hand_spec.n_joints), 0.5))
+    force = np.array([2.7, 2.7, 2.4, 3.5])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    force_ref = np.array([2.6, 3.0, 2.6, 1.0])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    # Row 0: over the ceiling, inside the excess margin (rule 2 would let it close at the lead rate).
+    # Row 1: over the ceiling but under F* (rule 3 would forbid opening). Row 2: under the ceiling,
+    # a deficit: the lead rate. Row 3: far over; the policy opens 0.1 rad, which the ceiling allows.
+    wanted = q_ref + np.array([0.05, 0.05, 0.05, -0.1])[:, None]
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    _assert_flexion_residuals(out, q_ref, flex, [-0.01, -0.01, 0.004, -0.1])
+    # Step 2: rows 0 and 1 back off another 0.01 rad; row 2 leads on; row 3 is held now, and the
+    # opening-gain cap (0.001 rad per N of its 2.5 N excess) would allow 0.0025 rad: the ceiling's 0.01.
+    wanted = out + np.array([0.05, 0.05, 0.05, -0.1])[:, None]
+    out = envelope.apply(wanted, q_ref, force, force_ref)
+    _assert_flexion_residuals(out, q_ref, flex, [-0.02, -0.02, 0.008, -0.11])
+    # Off (the default, 0): row 0 closes at the lead rate.
+    off = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**ceiling.to_dict(), "force_ceiling_n": 0.0}), hand_spec)
+    off.reset(1)
+    out = off.apply(q_ref[:1] + 0.05, q_ref[:1], force[:1], force_ref[:1])
+    np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.004)
+
+
 def test_non_flexion_joints_follow_the_reference_with_the_leak(hand_spec):
     flex = hand_spec.flexion_mask.astype(bool)
     q_ref = ((hand_spec.lower + hand_spec.upper) / 2)[None]     # mid-range: no joint limit in the way
