@@ -44,7 +44,7 @@ from reforce_core.evaluation.force_tracking import (
 from reforce_core.hand.spec import HandSpec, load_hand_spec
 from reforce_core.paths import DEFAULT_BAG_NAME, default_bag
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription, load_scene
-from reforce_ros.lockstep import LOCKSTEP_PARAMETERS, PLAYER_LOCKSTEP_PARAMETERS
+from reforce_ros.lockstep import LOCKSTEP_PARAMETERS, PLAYER_LOCKSTEP_PARAMETERS, parameter_args
 
 DEFAULT_EPISODE_INDEX = 45     # a test-split cylinder: all five fingers in contact, held through the lift
 DEFAULT_EPISODE_SEED = 0
@@ -143,8 +143,7 @@ def run_graph(bag: Path, controller: str, record_path: Path, domain_id: int, dur
         cmd += ["--checkpoint", str(checkpoint)]
     if lockstep:
         # A reference bag's player runs on the driver's clock: each sample waits for its own instant's reference.
-        parameters = LOCKSTEP_PARAMETERS if human else PLAYER_LOCKSTEP_PARAMETERS
-        cmd += ["--ros-args", *(arg for parameter in parameters for arg in ("-p", parameter))]
+        cmd += ["--ros-args", *parameter_args(LOCKSTEP_PARAMETERS if human else PLAYER_LOCKSTEP_PARAMETERS)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"), PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)

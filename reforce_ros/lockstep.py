@@ -18,3 +18,8 @@ player, short enough that the samples after the reference's end cost little."""
 
 PLAYER_LOCKSTEP_PARAMETERS = LOCKSTEP_PARAMETERS + (f"reference_wait_s:={LOCKSTEP_REFERENCE_WAIT_S}",)
 """LOCKSTEP_PARAMETERS for a graph whose reference comes from a player on the driver's clock."""
+
+
+def parameter_args(parameters: tuple[str, ...]) -> tuple[str, ...]:
+    """``name:=value`` parameters as the ``-p name:=value ...`` arguments after ``--ros-args``."""
+    return tuple(arg for parameter in parameters for arg in ("-p", parameter))

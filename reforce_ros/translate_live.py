@@ -46,13 +46,13 @@ from reforce_msgs_py.bags import read_robot_streams
 from reforce_msgs_py.errors import BagError
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_ros.bag_pipeline import TRANSLATION_FILE, translate_bag
-from reforce_ros.lockstep import PLAYER_LOCKSTEP_PARAMETERS
+from reforce_ros.lockstep import PLAYER_LOCKSTEP_PARAMETERS, parameter_args
 
 LIVE_FILE = "translate_live.json"
 START_DELAY_S = 1.5        # simulated s between the first /clock and the reference's start: DDS discovery
 TAIL_S = 0.3               # simulated s the graph runs on after the reference's last message
 RECORDER_READY = "recording"   # recorder_node's log line once its subscriptions exist
-LOCKSTEP_ROS_ARGS = tuple(arg for parameter in PLAYER_LOCKSTEP_PARAMETERS for arg in ("-p", parameter))
+LOCKSTEP_ROS_ARGS = parameter_args(PLAYER_LOCKSTEP_PARAMETERS)
 """Parameters every node of the graph gets in lockstep (the driver and the controller declare them)."""
 LIVE_TOPICS = (DEFAULT_TOPICS.xhand_joint_states, DEFAULT_TOPICS.xhand_fingertip_force,
                DEFAULT_TOPICS.xhand_joint_command, DEFAULT_TOPICS.reference_joint_states,
