@@ -8,7 +8,7 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step (rules 1-6 and 8), and on the other
+policy's update and before the joint limits, per control step (rules 1-6, 8 and 9), and on the other
 joints' residual (rule 7):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
@@ -60,6 +60,17 @@ joints' residual (rule 7):
    object's threshold, which the tracker cannot know); the shipped 2.5 N sits under the rigid objects'
    3 N threshold, so set it from the task's safe force when the objects differ.
 
+9. regrip (``regrip_rate_rad``, 0 = off): a finger that has touched (measured force above ``free_space_n``)
+   for ``regrip_after_steps`` consecutive steps has gripped; when such a finger loses its contact (its
+   force falls under ``free_space_n``, or under ``regrip_below_fraction`` of F*) while its reference still
+   asks for force (F* above ``free_space_n``), its flexion residual rises toward 0 by ``regrip_rate_rad`` per
+   step, never past q*. The tracker tracks the fingertip force, and in a grasp that the demonstration held
+   partly with its phalanges it sits 0.01-0.03 rad open of q* at the tip's F*; when the object moves (the
+   support's release, the lift) those contacts go, the tip loses its contact too, and the policy, with
+   nothing measured, closes only slowly, so the object slides out. Closing back to the demonstration's pose,
+   where replay and admittance hold it, catches many of those slips (docs/lab_notes.md, "Regrip"). The
+   contact onset (not yet gripped) and free fingers are not affected.
+
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
 above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
@@ -103,7 +114,10 @@ class ReferenceEnvelopeConfig:
     opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction
     per step, 0-1): how fast the non-flexion joints return to q* (1: pinned); force_ceiling_n (N, 0 = off):
     above this measured force a finger may not close and backs off by at least ceiling_backoff_rad (rad per
-    control step)."""
+    control step); regrip_rate_rad (rad per control step, 0 = off): how fast a gripped finger that lost its
+    contact while F* asks for force closes back toward q*; regrip_after_steps (control steps): consecutive
+    steps in contact after which a finger has gripped; regrip_below_fraction (0-1): a gripped finger under this
+    fraction of its F* has lost its contact too (0: only under free_space_n)."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -119,6 +133,9 @@ class ReferenceEnvelopeConfig:
     non_flexion_leak: float = 0.0
     force_ceiling_n: float = 0.0
     ceiling_backoff_rad: float = 0.0
+    regrip_rate_rad: float = 0.0
+    regrip_after_steps: float = 0.0
+    regrip_below_fraction: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -127,6 +144,8 @@ class ReferenceEnvelopeConfig:
                 raise ValueError(f"reference envelope {f.name} must be a finite number >= 0, got {value!r}")
         if self.non_flexion_leak > 1:
             raise ValueError(f"reference envelope non_flexion_leak must be in [0, 1], got {self.non_flexion_leak}")
+        if self.regrip_below_fraction > 1:
+            raise ValueError(f"reference envelope regrip_below_fraction must be in [0, 1], got {self.regrip_below_fraction}")
         if self.free_space_leak > 1:
             raise ValueError(f"reference envelope free_space_leak must be in [0, 1], got {self.free_space_leak}")
 
@@ -173,21 +192,23 @@ class ReferenceEnvelope:
         self._residual = np.zeros((int(batch), self.spec.n_joints))
         self._contact_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps in contact
         self._holding = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: held long enough
+        self._gripped = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: touched long enough to regrip
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
-        per row [B, J] (rad), each finger's consecutive steps in contact [B, F] and whether the opening-gain
-        cap holds it [B, F]."""
+        per row [B, J] (rad), each finger's consecutive steps in contact [B, F], whether the opening-gain
+        cap holds it [B, F] and whether it has gripped (rule 9) [B, F]."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
-                "holding": self._holding.copy()}
+                "holding": self._holding.copy(), "gripped": self._gripped.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
         self._residual = np.array(state["residual"], dtype=np.float64)
         self._contact_steps = np.array(state["contact_steps"], dtype=np.float64)
         self._holding = np.array(state["holding"], dtype=bool)
+        self._gripped = np.array(state["gripped"], dtype=bool)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -221,15 +242,16 @@ class ReferenceEnvelope:
         if c.closing_gain_rad_per_n:                                                 # closing-gain cap
             deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
             limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
+        touching = force > c.free_space_n                                            # [B', F]
+        steps = self._contact_steps if rows is None else self._contact_steps[rows]
+        steps = np.where(touching, steps + 1, 0)
+        holding = (self._holding if rows is None else self._holding[rows]) | (steps >= c.opening_cap_after_steps)
+        gripped = (self._gripped if rows is None else self._gripped[rows]) | (steps >= max(c.regrip_after_steps, 1))
+        if rows is None:
+            self._contact_steps, self._holding, self._gripped = steps, holding, gripped
+        else:
+            self._contact_steps[rows], self._holding[rows], self._gripped[rows] = steps, holding, gripped
         if c.opening_gain_rad_per_n:                                                 # opening-gain cap
-            touching = force > c.free_space_n                                        # [B', F]
-            steps = self._contact_steps if rows is None else self._contact_steps[rows]
-            steps = np.where(touching, steps + 1, 0)
-            holding = (self._holding if rows is None else self._holding[rows]) | (steps >= c.opening_cap_after_steps)
-            if rows is None:
-                self._contact_steps, self._holding = steps, holding
-            else:
-                self._contact_steps[rows], self._holding[rows] = steps, holding
             capped = touching & holding & (force_ref > c.opening_cap_above_n)         # a firm grip to hold
             excess_n = (np.maximum(force - force_ref, 0.0) * capped) @ self._flexion_of_float
             in_contact = capped @ self._flexion_of
@@ -238,6 +260,11 @@ class ReferenceEnvelope:
         if c.force_ceiling_n:                                                        # force ceiling
             above = (force > c.force_ceiling_n) @ self._flexion_of
             limited = np.where(above, np.minimum(limited, previous - c.ceiling_backoff_rad), limited)
+        if c.regrip_rate_rad:                                                        # regrip a lost contact
+            gone = ~touching | (force < c.regrip_below_fraction * force_ref)
+            lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of
+            toward = np.minimum(np.maximum(limited, previous + c.regrip_rate_rad), np.maximum(limited, 0.0))
+            limited = np.where(lost, toward, limited)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints

@@ -256,6 +256,47 @@ def test_the_force_ceiling_backs_a_finger_off_above_it_whatever_the_other_rules_
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.004)
 
 
+def test_a_finger_that_loses_a_held_contact_closes_back_to_q_star_at_the_regrip_rate(hand_spec):
+    regrip = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.05, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     regrip_rate_rad=0.01, regrip_after_steps=2)
+    envelope = ReferenceEnvelope(regrip, hand_spec)
+    envelope.reset(4)
+    without = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**regrip.to_dict(), "regrip_rate_rad": 0.0}), hand_spec)
+    without.reset(4)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((4, hand_spec.n_joints), 0.5))
+    wanted = q_ref + np.array([-0.03, -0.03, -0.03, 0.02])[:, None]   # the policy keeps these residuals
+    # Row 0: in contact for 2 steps (gripped), then its force is gone while F* still asks for 1 N.
+    # Row 1: in contact for 1 step only (never gripped). Row 2: gripped, then F* goes to free space
+    # too (the free-space rule, not the regrip). Row 3: gripped, ahead of q*: nothing to regrip.
+    touch_steps = np.array([2, 1, 2, 2])
+    force_ref_late = np.array([1.0, 1.0, 0.05, 1.0])
+    expected_row0 = [-0.03, -0.03, -0.02, -0.01, 0.0, 0.0]
+    for step, row0 in enumerate(expected_row0):
+        touching = step < touch_steps
+        force = np.where(touching, 1.0, 0.0)[:, None].repeat(hand_spec.n_fingers, axis=1)
+        force_ref = np.where(touching, 1.0, force_ref_late)[:, None].repeat(hand_spec.n_fingers, axis=1)
+        out = envelope.apply(wanted, q_ref, force, force_ref)
+        reference = without.apply(wanted, q_ref, force, force_ref)
+        np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], row0, atol=1e-12)
+        np.testing.assert_allclose(out[1:], reference[1:])                 # the other rows: as with it off
+    np.testing.assert_allclose(reference[0, flex] - q_ref[0, flex], -0.03)  # off: the lost finger stays open
+    # With regrip_below_fraction 0.5 a gripped finger that still touches at 0.4 N of its 1 N has lost
+    # its contact too; at 0.6 N it has not.
+    partial = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**regrip.to_dict(), "regrip_below_fraction": 0.5}), hand_spec)
+    partial.reset(2)
+    force_ref = np.ones((2, hand_spec.n_fingers))
+    for force_now, expected in ((np.array([1.0, 1.0]), [-0.03, -0.03]), (np.array([1.0, 1.0]), [-0.03, -0.03]),
+                                (np.array([0.4, 0.6]), [-0.02, -0.03])):
+        force = force_now[:, None].repeat(hand_spec.n_fingers, axis=1)
+        out = partial.apply(wanted[:2], q_ref[:2], force, force_ref)
+        for row, value in enumerate(expected):
+            np.testing.assert_allclose(out[row, flex] - q_ref[row, flex], value, atol=1e-12)
+    with pytest.raises(ValueError, match="regrip_below_fraction"):
+        ReferenceEnvelopeConfig(regrip_below_fraction=1.5)
+
+
 def test_non_flexion_joints_follow_the_reference_with_the_leak(hand_spec):
     flex = hand_spec.flexion_mask.astype(bool)
     q_ref = ((hand_spec.lower + hand_spec.upper) / 2)[None]     # mid-range: no joint limit in the way
