@@ -142,12 +142,9 @@ class ReferenceEnvelopeConfig:
             value = getattr(self, f.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"reference envelope {f.name} must be a finite number >= 0, got {value!r}")
-        if self.non_flexion_leak > 1:
-            raise ValueError(f"reference envelope non_flexion_leak must be in [0, 1], got {self.non_flexion_leak}")
-        if self.regrip_below_fraction > 1:
-            raise ValueError(f"reference envelope regrip_below_fraction must be in [0, 1], got {self.regrip_below_fraction}")
-        if self.free_space_leak > 1:
-            raise ValueError(f"reference envelope free_space_leak must be in [0, 1], got {self.free_space_leak}")
+        for name in ("non_flexion_leak", "free_space_leak", "regrip_below_fraction"):   # fractions
+            if getattr(self, name) > 1:
+                raise ValueError(f"reference envelope {name} must be in [0, 1], got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -291,8 +291,7 @@ def test_a_finger_that_loses_a_held_contact_closes_back_to_q_star_at_the_regrip_
                                 (np.array([0.4, 0.6]), [-0.02, -0.03])):
         force = force_now[:, None].repeat(hand_spec.n_fingers, axis=1)
         out = partial.apply(wanted[:2], q_ref[:2], force, force_ref)
-        for row, value in enumerate(expected):
-            np.testing.assert_allclose(out[row, flex] - q_ref[row, flex], value, atol=1e-12)
+        _assert_flexion_residuals(out, q_ref[:2], flex, expected)
     with pytest.raises(ValueError, match="regrip_below_fraction"):
         ReferenceEnvelopeConfig(regrip_below_fraction=1.5)
 
