@@ -100,7 +100,8 @@ class ReForceController(Controller):
         if self._envelope is not None:
             changed = self._envelope.apply(changed[None], np.asarray(reference.q, dtype=float)[None], force[None],
                                            force_ref[None], previous_command=previous[None],
-                                           max_step_rad=self.tracker.max_joint_update_rad)[0]
+                                           max_step_rad=self.tracker.max_joint_update_rad,
+                                           q_observed=np.asarray(observation.q, dtype=float)[None])[0]
         if not np.array_equal(changed, q_cmd):
             self.tracker.set_command(changed)
             return self.tracker.q_cmd
@@ -146,7 +147,8 @@ class ReForceController(Controller):
             if self._envelope is not None:
                 stepped = self._envelope.apply(stepped, q_ref[rows], force, force_ref[rows], rows,
                                                previous_command=self._batch_cmd[rows],
-                                               max_step_rad=self.tracker.max_joint_update_rad)
+                                               max_step_rad=self.tracker.max_joint_update_rad,
+                                               q_observed=np.asarray(observations.q, dtype=float)[rows])
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
         return out

@@ -8,8 +8,8 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step (rules 1-6, 8 and 9), and on the other
-joints' residual (rule 7):
+policy's update and before the joint limits, per control step (rules 1-6, 8 and 9), on the other
+joints' residual (rule 7), and on the flexion command against the observed joints (rule 10):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
    reference (to find a contact q* does not reach) stays possible, but slowly, like admittance's
@@ -71,6 +71,16 @@ joints' residual (rule 7):
    where replay and admittance hold it, catches many of those slips (docs/lab_notes.md, "Regrip"). The
    contact onset (not yet gripped) and free fingers are not affected.
 
+10. yield (``yield_reference_below_n``, 0 = off): a finger whose reference wants no force (F* under that level)
+   but which presses on something (its force above F* + ``excess_margin_n`` and above ``yield_above_n``) commands
+   its flexion joints at most ``yield_lead_rad`` past their *observed* angles; with ``yield_before_grip`` only
+   until it has gripped (rule 9's latch). The position servo lags the command by 0.05-0.2 rad while q* sweeps a
+   finger closed, so a finger that meets an object the demonstration's did not (a kinematic offset, a moved
+   object) keeps being driven by that lag after the touch, and the policy, which opens about 0.015 rad per
+   step, takes several steps to take it back (docs/lab_notes.md, "Yield"). Bringing the command back to the
+   joints removes the servo's push at once. It needs the observed joints (``q_observed``); without them
+   it does nothing.
+
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
 above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
@@ -117,7 +127,10 @@ class ReferenceEnvelopeConfig:
     control step); regrip_rate_rad (rad per control step, 0 = off): how fast a gripped finger that lost its
     contact while F* asks for force closes back toward q*; regrip_after_steps (control steps): consecutive
     steps in contact after which a finger has gripped; regrip_below_fraction (0-1): a gripped finger under this
-    fraction of its F* has lost its contact too (0: only under free_space_n)."""
+    fraction of its F* has lost its contact too (0: only under free_space_n); yield_reference_below_n (N, 0 = off):
+    a finger whose F* is under this and whose force is above F* + excess_margin_n and above yield_above_n (N)
+    commands its flexion joints at most yield_lead_rad (rad) past their observed angles; yield_before_grip
+    (0 or 1): only until it has gripped (regrip_after_steps in contact)."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -136,13 +149,17 @@ class ReferenceEnvelopeConfig:
     regrip_rate_rad: float = 0.0
     regrip_after_steps: float = 0.0
     regrip_below_fraction: float = 0.0
+    yield_reference_below_n: float = 0.0
+    yield_lead_rad: float = 0.0
+    yield_before_grip: float = 0.0
+    yield_above_n: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
             value = getattr(self, f.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"reference envelope {f.name} must be a finite number >= 0, got {value!r}")
-        for name in ("non_flexion_leak", "free_space_leak", "regrip_below_fraction"):   # fractions
+        for name in ("non_flexion_leak", "free_space_leak", "regrip_below_fraction", "yield_before_grip"):  # fractions
             if getattr(self, name) > 1:
                 raise ValueError(f"reference envelope {name} must be in [0, 1], got {getattr(self, name)}")
 
@@ -209,13 +226,14 @@ class ReferenceEnvelope:
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
-              max_step_rad: float | None = None) -> np.ndarray:
+              max_step_rad: float | None = None, q_observed: np.ndarray | None = None) -> np.ndarray:
         """The enveloped command [B', J] (rad, within the joint limits) for the policy's command ``q_cmd``
         [B', J], the reference q* [B', J] (rad), forces [B', F] (N, NaN = no reading) and F* [B', F] (N, the
         one the policy tracked: after ``grip_reference``);
         ``rows``: which of the ``reset`` rows these are (all when None); ``previous_command`` [B', J] (rad)
-        and ``max_step_rad`` (rad): the step bound (the last rule), off when either is None. Updates those
-        rows' state (``get_state``)."""
+        and ``max_step_rad`` (rad): the step bound (the last rule), off when either is None; ``q_observed``
+        [B', J] (rad): the measured joints, for rule 10 (off when None). Updates those rows' state
+        (``get_state``)."""
         if self._residual is None:
             raise RuntimeError("call reset(batch) before apply()")
         c = self.config
@@ -266,6 +284,14 @@ class ReferenceEnvelope:
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints
         out = np.where(flexion, q_ref + limited, other)
+        if c.yield_reference_below_n and q_observed is not None:                     # yield an unwanted contact
+            unwanted = (force_ref < c.yield_reference_below_n) & (force > force_ref + c.excess_margin_n) \
+                & (force > c.yield_above_n)
+            if c.yield_before_grip:
+                unwanted &= ~gripped
+            unwanted = unwanted @ self._flexion_of
+            yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
+            out = np.where(unwanted & flexion, np.minimum(out, yielded), out)
         if previous_command is not None and max_step_rad is not None:                  # step bound
             previous_command = np.asarray(previous_command, dtype=np.float64)
             out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)

@@ -365,3 +365,44 @@ def test_reforce_commands_move_at_most_the_trackers_bound_per_step_inside_the_en
                                         ReferenceBatch(q_ref[None].repeat(2, 0), force[None].repeat(2, 0)))
         assert np.abs(command - previous).max() <= bound + 1e-9
         previous = command
+
+
+def test_a_finger_that_touches_where_no_force_is_wanted_yields_to_its_observed_joints(hand_spec):
+    yielding = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                       deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                       regrip_after_steps=2, yield_reference_below_n=0.1, yield_lead_rad=0.01,
+                                       yield_before_grip=1.0)
+    envelope = ReferenceEnvelope(yielding, hand_spec)
+    envelope.reset(4)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((4, hand_spec.n_joints), 0.5))
+    q_observed = q_ref - 0.05                     # the servo lags the command by 0.05 rad
+    force_ref = np.array([0.0, 0.5, 0.0, 0.0])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    force = np.array([1.0, 1.0, 0.2, 1.0])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    # Row 0: 1 N where none is wanted: the command goes back to 0.01 rad past the observed joints.
+    # Row 1: the same force where 0.5 N is wanted: an excess, which may open but is not forced to.
+    # Row 2: 0.2 N where none is wanted, inside the excess margin: not a contact to yield.
+    # Row 3: as row 0, but without the observed joints (no yield possible): as with the rule off.
+    out = envelope.apply(q_ref[:3], q_ref[:3], force[:3], force_ref[:3], rows=np.arange(3), q_observed=q_observed[:3])
+    _assert_flexion_residuals(out, q_ref[:3], flex, [-0.04, 0.0, 0.0])
+    np.testing.assert_allclose(out[0, ~flex], q_ref[0, ~flex])          # only the flexion joints yield
+    alone = envelope.apply(q_ref[3:], q_ref[3:], force[3:], force_ref[3:], rows=np.array([3]))
+    _assert_flexion_residuals(alone, q_ref[3:], flex, [0.0])
+    # Step 2: row 0 has touched for 2 steps, it has gripped, and yield_before_grip leaves it alone now:
+    # the servo lags by 0.1 rad, which would yield to -0.09; the excess rule keeps it where it was.
+    out = envelope.apply(q_ref[:1], q_ref[:1], force[:1], force_ref[:1], rows=np.array([0]),
+                         q_observed=q_ref[:1] - 0.1)
+    _assert_flexion_residuals(out, q_ref[:1], flex, [-0.04])
+    # Without the grip gate it goes on yielding.
+    always = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**yielding.to_dict(), "yield_before_grip": 0.0}), hand_spec)
+    always.reset(1)
+    for lag in (0.05, 0.1):
+        out = always.apply(q_ref[:1], q_ref[:1], force[:1], force_ref[:1], q_observed=q_ref[:1] - lag)
+    _assert_flexion_residuals(out, q_ref[:1], flex, [-0.09])
+    # With yield_above_n 1.5 N the same 1 N contact is not one to yield: as with the rule off.
+    light = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**yielding.to_dict(), "yield_above_n": 1.5}), hand_spec)
+    light.reset(1)
+    out = light.apply(q_ref[:1], q_ref[:1], force[:1], force_ref[:1], q_observed=q_observed[:1])
+    _assert_flexion_residuals(out, q_ref[:1], flex, [0.0])
+    with pytest.raises(ValueError, match="yield_before_grip"):
+        ReferenceEnvelopeConfig(yield_before_grip=2.0)
