@@ -5,7 +5,7 @@
 # validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md,
 # "Hold-phase study" and "Chatter in the hold"; the force ceiling (session 13) on val_v3_3000 and the
 # tuning shift suite data/shift_val (seed 3), "A force ceiling"; the regrip (session 14) on the same two,
-# "Regrip".
+# "Regrip"; the yield (session 15) on the same two, "Yield".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -25,3 +25,7 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   regrip_rate_rad: 0.01        # a gripped finger that lost its contact closes back toward q* at 0.01 rad per step
   regrip_after_steps: 5        # ... gripped: 5 consecutive control steps (0.05 s) in contact
   regrip_below_fraction: 0.5   # ... lost: under 0.1 N, or under half its F*, while F* asks for more than 0.1 N
+  yield_reference_below_n: 0.1 # a finger whose F* is under 0.1 N (it wants no force) ...
+  yield_above_n: 2.0           # ... and that presses above 2 N (and above F* + the excess margin) ...
+  yield_lead_rad: 0.0          # ... commands its flexion joints no further than their observed angles
+  yield_before_grip: 1.0       # ... until it has gripped (regrip_after_steps in contact)
