@@ -111,6 +111,40 @@ def test_the_checkpoints_runtime_setting_turns_the_envelope_on_in_both_paths(tin
     assert np.all(residual <= 0.004 * np.arange(1, 21)[:, None] + 1e-9)
 
 
+def test_the_yield_sees_the_observed_joints_in_both_controller_paths(tiny_run, hand_spec, tmp_path):
+    """ReForceController hands the measured joints to the envelope in step and step_batch alike: a yield
+    that fires on most steps gives the same commands on both paths, each inside its bound."""
+    torch.set_num_threads(1)
+    yielding = ReferenceEnvelopeConfig(**{**CONFIG.to_dict(), "yield_reference_below_n": 2.0, "yield_lead_rad": 0.01})
+    payload = load_checkpoint(tiny_run.final_checkpoint)
+    payload["runtime_settings"] = {"reference_envelope": yielding.to_dict()}
+    controller = ReForceController.from_checkpoint(save_checkpoint(tmp_path / "yielding.pt", payload), hand_spec)
+    rng = np.random.default_rng(1)
+    q0 = hand_spec.clip(np.zeros(hand_spec.n_joints))
+    steps = [(hand_spec.clip(q0 + rng.uniform(0, 0.4, hand_spec.n_joints)), rng.uniform(0.5, 1.5, hand_spec.n_fingers),
+              hand_spec.clip(q0 + rng.uniform(0.3, 0.35, hand_spec.n_joints)), rng.uniform(0, 0.1, hand_spec.n_fingers))
+             for _ in range(20)]   # every finger presses 0.5-1.5 N where under 0.1 N is wanted
+    controller.reset(q0)
+    single = [controller.step(Observation(q, f, 0.0), Reference(qr, fr)) for q, f, qr, fr in steps]
+    controller.reset_batch(q0[None].repeat(2, 0))
+    flex = hand_spec.flexion_mask.astype(bool)
+    for (q, f, qr, fr), expected in zip(steps, single):
+        batch = controller.step_batch(ObservationBatch(q[None].repeat(2, 0), f[None].repeat(2, 0), np.zeros(2)),
+                                      ReferenceBatch(qr[None].repeat(2, 0), fr[None].repeat(2, 0)))
+        np.testing.assert_allclose(batch, expected[None].repeat(2, 0), atol=1e-5)
+        yielded = np.zeros(hand_spec.n_joints, dtype=bool)       # flexion joints of the fingers that press
+        for finger, joints in enumerate(hand_spec.finger_joint_indices):
+            yielded[list(joints)] = f[finger] > fr[finger] + CONFIG.excess_margin_n
+        yielded &= flex
+        assert np.all(expected[yielded] <= np.maximum(q[yielded] + 0.01, hand_spec.lower[yielded]) + 1e-9)
+    # Off, the same steps command past the observed joints + 0.01 somewhere: the yield is what bounded them.
+    payload["runtime_settings"] = {"reference_envelope": CONFIG.to_dict()}
+    plain = ReForceController.from_checkpoint(save_checkpoint(tmp_path / "plain.pt", payload), hand_spec)
+    plain.reset(q0)
+    unbounded = [plain.step(Observation(q, f, 0.0), Reference(qr, fr)) for q, f, qr, fr in steps]
+    assert any(np.any(c[flex] > q[flex] + 0.01 + 1e-6) for c, (q, _, _, _) in zip(unbounded, steps))
+
+
 def test_the_command_never_moves_against_the_force_error(hand_spec):
     envelope = ReferenceEnvelope(CONFIG, hand_spec)
     envelope.reset(2)
