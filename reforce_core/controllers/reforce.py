@@ -138,9 +138,9 @@ class ReForceController(Controller):
         if self._envelope is not None:
             force_ref = self._envelope.grip_reference(force_ref)
         if len(rows):
-            force = np.asarray(observations.force, dtype=float)[rows]
-            stepped = self.tracker.step_batch(np.asarray(observations.q, dtype=float)[rows], force,
-                                              q_ref[rows], force_ref[rows], self._batch_cmd[rows])
+            q_observed, force = (np.asarray(observations.q, dtype=float)[rows],
+                                 np.asarray(observations.force, dtype=float)[rows])
+            stepped = self.tracker.step_batch(q_observed, force, q_ref[rows], force_ref[rows], self._batch_cmd[rows])
             if self._guard is not None:
                 stepped = self.spec.clip(self._guard.apply(stepped, self._batch_cmd[rows], force,
                                                            force_ref[rows])[0])
@@ -148,7 +148,7 @@ class ReForceController(Controller):
                 stepped = self._envelope.apply(stepped, q_ref[rows], force, force_ref[rows], rows,
                                                previous_command=self._batch_cmd[rows],
                                                max_step_rad=self.tracker.max_joint_update_rad,
-                                               q_observed=np.asarray(observations.q, dtype=float)[rows])
+                                               q_observed=q_observed)
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
         return out

@@ -248,7 +248,8 @@ class ReferenceEnvelope:
         flexion = np.broadcast_to(self._flexion, residual.shape)
         ceiling = np.maximum(previous, 0.0) + c.lead_rate_rad
         floor = np.minimum(previous, 0.0) - c.lag_rate_rad
-        excess = (force > force_ref + c.excess_margin_n) @ self._flexion_of          # [B', J]
+        over = force > force_ref + c.excess_margin_n                                 # [B', F]
+        excess = over @ self._flexion_of                                             # [B', J]
         deficit = (force < force_ref - c.deficit_margin_n) @ self._flexion_of
         limited = np.minimum(residual, ceiling)
         limited = np.where(excess, limited, np.maximum(limited, floor))
@@ -285,13 +286,11 @@ class ReferenceEnvelope:
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints
         out = np.where(flexion, q_ref + limited, other)
         if c.yield_reference_below_n and q_observed is not None:                     # yield an unwanted contact
-            unwanted = (force_ref < c.yield_reference_below_n) & (force > force_ref + c.excess_margin_n) \
-                & (force > c.yield_above_n)
+            unwanted = (force_ref < c.yield_reference_below_n) & over & (force > c.yield_above_n)
             if c.yield_before_grip:
                 unwanted &= ~gripped
-            unwanted = unwanted @ self._flexion_of
             yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
-            out = np.where(unwanted & flexion, np.minimum(out, yielded), out)
+            out = np.where(unwanted @ self._flexion_of, np.minimum(out, yielded), out)   # flexion joints only
         if previous_command is not None and max_step_rad is not None:                  # step bound
             previous_command = np.asarray(previous_command, dtype=np.float64)
             out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)

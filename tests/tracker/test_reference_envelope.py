@@ -132,10 +132,8 @@ def test_the_yield_sees_the_observed_joints_in_both_controller_paths(tiny_run, h
         batch = controller.step_batch(ObservationBatch(q[None].repeat(2, 0), f[None].repeat(2, 0), np.zeros(2)),
                                       ReferenceBatch(qr[None].repeat(2, 0), fr[None].repeat(2, 0)))
         np.testing.assert_allclose(batch, expected[None].repeat(2, 0), atol=1e-5)
-        yielded = np.zeros(hand_spec.n_joints, dtype=bool)       # flexion joints of the fingers that press
-        for finger, joints in enumerate(hand_spec.finger_joint_indices):
-            yielded[list(joints)] = f[finger] > fr[finger] + CONFIG.excess_margin_n
-        yielded &= flex
+        pressing = np.flatnonzero(f > fr + CONFIG.excess_margin_n)
+        yielded = [j for finger in pressing for j in _flexion_of(hand_spec, finger)]   # their flexion joints
         assert np.all(expected[yielded] <= np.maximum(q[yielded] + 0.01, hand_spec.lower[yielded]) + 1e-9)
     # Off, the same steps command past the observed joints + 0.01 somewhere: the yield is what bounded them.
     payload["runtime_settings"] = {"reference_envelope": CONFIG.to_dict()}
