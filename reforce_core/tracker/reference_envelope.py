@@ -58,7 +58,15 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    finger's contact) then adds 0.5-1 N to a finger that the opening-gain cap lets open only slowly
    (docs/lab_notes.md, "A force ceiling"). The demonstrator has the same reflex (at 0.8 x its
    object's threshold, which the tracker cannot know); the shipped 2.5 N sits under the rigid objects'
-   3 N threshold, so set it from the task's safe force when the objects differ.
+   3 N threshold, so set it from the task's safe force when the objects differ. With
+   ``ceiling_lookahead_steps`` > 0 it also looks ahead: a finger whose force predicted that many steps on,
+   F + ceiling_lookahead_steps * max(F - F_previous, 0) (F_previous: the last step's reading; no rise on an
+   episode's first step), is above the ceiling may not close and backs off by at least
+   ``ceiling_lookahead_backoff_rad`` per step. A fingertip sensor that reads the force 20-30 ms late (the
+   evaluation's sensor perturbation) lets a finger that the object's motion loads in the hold go over the
+   threshold before its measured force reaches the ceiling; a force rising 0.1-0.3 N a step says where it
+   is going. The gentler back-off keeps the firm grips that a rigid sphere needs (docs/lab_notes.md, "A
+   ceiling that looks ahead").
 
 9. regrip (``regrip_rate_rad``, 0 = off): a finger that has touched (measured force above ``free_space_n``)
    for ``regrip_after_steps`` consecutive steps has gripped; when such a finger loses its contact (its
@@ -124,8 +132,10 @@ class ReferenceEnvelopeConfig:
     opening_cap_above_n (N): the cap applies only where F* is above this; non_flexion_leak (fraction
     per step, 0-1): how fast the non-flexion joints return to q* (1: pinned); force_ceiling_n (N, 0 = off):
     above this measured force a finger may not close and backs off by at least ceiling_backoff_rad (rad per
-    control step); regrip_rate_rad (rad per control step, 0 = off): how fast a gripped finger that lost its
-    contact while F* asks for force closes back toward q*; regrip_after_steps (control steps): consecutive
+    control step); ceiling_lookahead_steps (control steps, 0 = off) and ceiling_lookahead_backoff_rad (rad per
+    control step): a finger whose force extrapolated this many steps along its rise is above the ceiling may
+    not close either, and backs off by at least that; regrip_rate_rad (rad per control step, 0 = off): how
+    fast a gripped finger that lost its contact while F* asks for force closes back toward q*; regrip_after_steps (control steps): consecutive
     steps in contact after which a finger has gripped; regrip_below_fraction (0-1): a gripped finger under this
     fraction of its F* has lost its contact too (0: only under free_space_n); yield_reference_below_n (N, 0 = off):
     a finger whose F* is under this and whose force is above F* + excess_margin_n and above yield_above_n (N)
@@ -153,6 +163,8 @@ class ReferenceEnvelopeConfig:
     yield_lead_rad: float = 0.0
     yield_before_grip: float = 0.0
     yield_above_n: float = 0.0
+    ceiling_lookahead_steps: float = 0.0
+    ceiling_lookahead_backoff_rad: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -207,15 +219,18 @@ class ReferenceEnvelope:
         self._contact_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps in contact
         self._holding = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: held long enough
         self._gripped = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: touched long enough to regrip
+        self._previous_force = np.full((int(batch), self.spec.n_fingers), np.nan)  # N, last step's reading
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
         per row [B, J] (rad), each finger's consecutive steps in contact [B, F], whether the opening-gain
-        cap holds it [B, F] and whether it has gripped (rule 9) [B, F]."""
+        cap holds it [B, F], whether it has gripped (rule 9) [B, F] and its last force reading [B, F] (N, NaN
+        before the first step; rule 8's look-ahead)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
-                "holding": self._holding.copy(), "gripped": self._gripped.copy()}
+                "holding": self._holding.copy(), "gripped": self._gripped.copy(),
+                "previous_force": self._previous_force.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
@@ -223,6 +238,7 @@ class ReferenceEnvelope:
         self._contact_steps = np.array(state["contact_steps"], dtype=np.float64)
         self._holding = np.array(state["holding"], dtype=bool)
         self._gripped = np.array(state["gripped"], dtype=bool)
+        self._previous_force = np.array(state["previous_force"], dtype=np.float64)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -273,9 +289,19 @@ class ReferenceEnvelope:
             in_contact = capped @ self._flexion_of
             opening_floor = previous - c.opening_gain_rad_per_n * excess_n
             limited = np.where(in_contact, np.maximum(limited, opening_floor), limited)
+        last_force = self._previous_force if rows is None else self._previous_force[rows]
+        last_force = np.where(np.isnan(last_force), force, last_force)
+        if rows is None:
+            self._previous_force = force.copy()
+        else:
+            self._previous_force[rows] = force
         if c.force_ceiling_n:                                                        # force ceiling
             above = (force > c.force_ceiling_n) @ self._flexion_of
             limited = np.where(above, np.minimum(limited, previous - c.ceiling_backoff_rad), limited)
+            if c.ceiling_lookahead_steps:                                            # ... and ahead of it
+                predicted = force + c.ceiling_lookahead_steps * np.maximum(force - last_force, 0.0)
+                rising = (predicted > c.force_ceiling_n) @ self._flexion_of
+                limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
         if c.regrip_rate_rad:                                                        # regrip a lost contact
             gone = ~touching | (force < c.regrip_below_fraction * force_ref)
             lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of

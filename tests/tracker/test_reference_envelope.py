@@ -288,6 +288,40 @@ def test_the_force_ceiling_backs_a_finger_off_above_it_whatever_the_other_rules_
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], 0.004)
 
 
+def test_the_ceiling_looks_ahead_on_a_rising_force(hand_spec):
+    """Hand-computed, ceiling 2.5 N (back-off 0.01 rad) looking 3 steps ahead (back-off 0.003 rad): row 0 rises
+    1.6 -> 2.0 N, predicted 2.0 + 3 x 0.4 = 3.2 N, over the ceiling: it backs off 0.003 rad although its
+    measured force is under it and it is in a deficit. Row 1 rises
+    1.6 -> 1.7 N (predicted 2.0 N): the lead rate. Row 2 falls 2.6 -> 2.4 N (no rise, predicted 2.4 N): the
+    lead rate. Row 3 holds 2.6 N: over the ceiling as without the look-ahead. On the first step there is no
+    rise yet, and get_state / set_state carry the last reading, so a redone step sees the same rise."""
+    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     force_ceiling_n=2.5, ceiling_backoff_rad=0.01, ceiling_lookahead_steps=3,
+                                     ceiling_lookahead_backoff_rad=0.003)
+    envelope = ReferenceEnvelope(config, hand_spec)
+    envelope.reset(4)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((4, hand_spec.n_joints), 0.5))
+    force_ref = np.full((4, hand_spec.n_fingers), 3.0)                 # a deficit everywhere: the policy closes
+    before = np.array([1.6, 1.6, 2.6, 2.6])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    now = np.array([2.0, 1.7, 2.4, 2.6])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    out = envelope.apply(q_ref + 0.05, q_ref, before, force_ref)
+    _assert_flexion_residuals(out, q_ref, flex, [0.004, 0.004, -0.01, -0.01])   # no rise on the first step
+    state = envelope.get_state()
+    out = envelope.apply(out + 0.05, q_ref, now, force_ref)
+    _assert_flexion_residuals(out, q_ref, flex, [0.001, 0.008, 0.004, -0.02])
+    envelope.set_state(state)                                                    # the same step again
+    again = envelope.apply(q_ref + np.array([0.004, 0.004, -0.01, -0.01])[:, None] + 0.05, q_ref, now, force_ref)
+    np.testing.assert_allclose(again[:, flex], out[:, flex])
+    without = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**config.to_dict(), "ceiling_lookahead_steps": 0.0}),
+                                hand_spec)
+    without.reset(4)
+    without.apply(q_ref + 0.05, q_ref, before, force_ref)
+    out = without.apply(q_ref + 0.1, q_ref, now, force_ref)
+    _assert_flexion_residuals(out, q_ref, flex, [0.008, 0.008, 0.004, -0.02])
+
+
 def test_a_finger_that_loses_a_held_contact_closes_back_to_q_star_at_the_regrip_rate(hand_spec):
     regrip = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.05, excess_margin_n=0.3,
                                      deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
