@@ -5,7 +5,8 @@
 # validation-only data/val_v3_3000 (3,000 episodes, default suite); docs/lab_notes.md,
 # "Hold-phase study" and "Chatter in the hold"; the force ceiling (session 13) on val_v3_3000 and the
 # tuning shift suite data/shift_val (seed 3), "A force ceiling"; the regrip (session 14) on the same two,
-# "Regrip"; the yield (session 15) on the same two, "Yield".
+# "Regrip"; the yield (session 15) on the same two, "Yield"; the ceiling's look-ahead (session 16) on the same
+# two, "A ceiling that looks ahead".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -22,6 +23,8 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   non_flexion_leak: 1.0        # thumb swing and index spread stay on q* (the demonstrator never moves them)
   force_ceiling_n: 2.5         # a fingertip above 2.5 N may not close (the sim's rigid objects: 3 N threshold;
   ceiling_backoff_rad: 0.01    # ... and backs off at least 0.01 rad per step; set it from your task's safe force)
+  ceiling_lookahead_steps: 3   # ... also where its force, extrapolated 3 steps along its rise, is above 2.5 N:
+  ceiling_lookahead_backoff_rad: 0.004  # ... then it may not close and backs off at least 0.004 rad per step
   regrip_rate_rad: 0.01        # a gripped finger that lost its contact closes back toward q* at 0.01 rad per step
   regrip_after_steps: 5        # ... gripped: 5 consecutive control steps (0.05 s) in contact
   regrip_below_fraction: 0.5   # ... lost: under 0.1 N, or under half its F*, while F* asks for more than 0.1 N
