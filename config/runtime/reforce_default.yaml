@@ -32,3 +32,6 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   yield_above_n: 2.0           # ... and that presses above 2 N (and above F* + the excess margin) ...
   yield_lead_rad: 0.0          # ... commands its flexion joints no further than their observed angles
   yield_before_grip: 1.0       # ... until it has gripped (regrip_after_steps in contact)
+  reach_after_steps: 0         # off: a finger never gripped whose F* asked for force this many steps without a touch
+                               # would close at the lead rate (rule 11; on validation 30 steps gained, not yet
+                               # checked at paper scale: docs/lab_notes.md, "Reaching for a missed contact")

@@ -8,7 +8,7 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step (rules 1-6, 8 and 9), on the other
+policy's update and before the joint limits, per control step (rules 1-6, 8, 9 and 11), on the other
 joints' residual (rule 7), and on the flexion command against the observed joints (rule 10):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
@@ -89,6 +89,15 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    joints removes the servo's push at once. It needs the observed joints (``q_observed``); without them
    it does nothing.
 
+11. reach (``reach_after_steps``, 0 = off): a finger that has not gripped yet (rule 9's latch) and whose F* has
+   asked for force (above ``free_space_n``) for that many consecutive steps without its force reaching
+   ``free_space_n`` closes at the lead rate (its flexion residual rises by ``lead_rate_rad`` per step, as far
+   as rule 1 allows), whatever the policy does. The tracker answers a force deficit with a joint update, but a
+   finger with a light F* (a paper cup's 0.01-0.1 N) that sits a little open of an object it never touched
+   sees almost no deficit and stays there, where admittance integrates the deficit past q* and touches
+   (docs/lab_notes.md, "Reaching for a missed contact"). Waiting keeps it out of the approach, where the
+   future-mean F* rises before the contact.
+
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
 above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
@@ -140,7 +149,9 @@ class ReferenceEnvelopeConfig:
     fraction of its F* has lost its contact too (0: only under free_space_n); yield_reference_below_n (N, 0 = off):
     a finger whose F* is under this and whose force is above F* + excess_margin_n and above yield_above_n (N)
     commands its flexion joints at most yield_lead_rad (rad) past their observed angles; yield_before_grip
-    (0 or 1): only until it has gripped (regrip_after_steps in contact)."""
+    (0 or 1): only until it has gripped (regrip_after_steps in contact); reach_after_steps (control steps,
+    0 = off): a finger not yet gripped whose F* has asked for force that long without a touch closes at the lead
+    rate."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -165,6 +176,7 @@ class ReferenceEnvelopeConfig:
     yield_above_n: float = 0.0
     ceiling_lookahead_steps: float = 0.0
     ceiling_lookahead_backoff_rad: float = 0.0
+    reach_after_steps: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -220,17 +232,19 @@ class ReferenceEnvelope:
         self._holding = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: held long enough
         self._gripped = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: touched long enough to regrip
         self._previous_force = np.full((int(batch), self.spec.n_fingers), np.nan)  # N, last step's reading
+        self._asked_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps F* asked, no touch
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
         per row [B, J] (rad), each finger's consecutive steps in contact [B, F], whether the opening-gain
-        cap holds it [B, F], whether it has gripped (rule 9) [B, F] and its last force reading [B, F] (N, NaN
-        before the first step; rule 8's look-ahead)."""
+        cap holds it [B, F], whether it has gripped (rule 9) [B, F], its last force reading [B, F] (N, NaN
+        before the first step; rule 8's look-ahead) and its consecutive steps asked for force without a touch
+        [B, F] (rule 11)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
                 "holding": self._holding.copy(), "gripped": self._gripped.copy(),
-                "previous_force": self._previous_force.copy()}
+                "previous_force": self._previous_force.copy(), "asked_steps": self._asked_steps.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
@@ -239,6 +253,7 @@ class ReferenceEnvelope:
         self._holding = np.array(state["holding"], dtype=bool)
         self._gripped = np.array(state["gripped"], dtype=bool)
         self._previous_force = np.array(state["previous_force"], dtype=np.float64)
+        self._asked_steps = np.array(state["asked_steps"], dtype=np.float64)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -302,11 +317,20 @@ class ReferenceEnvelope:
                 predicted = force + c.ceiling_lookahead_steps * np.maximum(force - last_force, 0.0)
                 rising = (predicted > c.force_ceiling_n) @ self._flexion_of
                 limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
+        asked_steps = self._asked_steps if rows is None else self._asked_steps[rows]
+        asked_steps = np.where((force_ref > c.free_space_n) & ~touching, asked_steps + 1, 0)
+        if rows is None:
+            self._asked_steps = asked_steps
+        else:
+            self._asked_steps[rows] = asked_steps
         if c.regrip_rate_rad:                                                        # regrip a lost contact
             gone = ~touching | (force < c.regrip_below_fraction * force_ref)
             lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of
             toward = np.minimum(np.maximum(limited, previous + c.regrip_rate_rad), np.maximum(limited, 0.0))
             limited = np.where(lost, toward, limited)
+        if c.reach_after_steps:                                                      # reach for a missed contact
+            reach = (~gripped & (asked_steps >= c.reach_after_steps)) @ self._flexion_of
+            limited = np.where(reach, np.maximum(limited, np.minimum(previous + c.lead_rate_rad, ceiling)), limited)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints

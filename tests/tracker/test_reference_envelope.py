@@ -472,3 +472,30 @@ def test_a_finger_that_touches_where_no_force_is_wanted_yields_to_its_observed_j
     _assert_flexion_residuals(out, q_ref[:1], flex, [0.0])
     with pytest.raises(ValueError, match="yield_before_grip"):
         ReferenceEnvelopeConfig(yield_before_grip=2.0)
+
+
+def test_a_finger_asked_for_force_that_never_touches_reaches_at_the_lead_rate(hand_spec):
+    """Hand-computed, reach after 2 steps, lead rate 0.004: rows 0 and 1 are asked for 0.5 N and read 0 N while the
+    policy holds its command on q*. On the first step both stay on q* (asked 1 step); on the second (asked 2) their
+    residual rises by the lead rate to 0.004. Row 0 goes on: 0.008, 0.012. Row 1 touches (0.3 N) from the third step:
+    its count restarts and it stays at 0.004 (in a deficit it may not open). Row 2 is asked for nothing and never
+    reaches. Off (0), every row stays on q*."""
+    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     regrip_after_steps=5, reach_after_steps=2)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    force_ref = np.array([0.5, 0.5, 0.0])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    untouched = np.zeros((3, hand_spec.n_fingers))
+    touched = untouched.copy()
+    touched[1] = 0.3
+    envelope = ReferenceEnvelope(config, hand_spec)
+    envelope.reset(3)
+    off = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**config.to_dict(), "reach_after_steps": 0.0}), hand_spec)
+    off.reset(3)
+    expected = [[0.0, 0.0, 0.0], [0.004, 0.004, 0.0], [0.008, 0.004, 0.0], [0.012, 0.004, 0.0]]
+    for force, residuals in zip((untouched, untouched, touched, touched), expected):
+        out = envelope.apply(q_ref, q_ref, force, force_ref)
+        _assert_flexion_residuals(out, q_ref, flex, residuals)
+        np.testing.assert_allclose(off.apply(q_ref, q_ref, force, force_ref)[:, flex], q_ref[:, flex])
+    assert envelope.get_state()["asked_steps"][0, 0] == 4 and envelope.get_state()["asked_steps"][1, 0] == 0
