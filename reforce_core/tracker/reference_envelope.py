@@ -144,9 +144,9 @@ class ReferenceEnvelopeConfig:
     control step); ceiling_lookahead_steps (control steps, 0 = off) and ceiling_lookahead_backoff_rad (rad per
     control step): a finger whose force extrapolated this many steps along its rise is above the ceiling may
     not close either, and backs off by at least that; regrip_rate_rad (rad per control step, 0 = off): how
-    fast a gripped finger that lost its contact while F* asks for force closes back toward q*; regrip_after_steps (control steps): consecutive
-    steps in contact after which a finger has gripped; regrip_below_fraction (0-1): a gripped finger under this
-    fraction of its F* has lost its contact too (0: only under free_space_n); yield_reference_below_n (N, 0 = off):
+    fast a gripped finger that lost its contact while F* asks for force closes back toward q*;
+    regrip_after_steps (control steps): consecutive steps in contact after which a finger has gripped;
+    regrip_below_fraction (0-1): a gripped finger under this fraction of its F* has lost its contact too (0: only under free_space_n); yield_reference_below_n (N, 0 = off):
     a finger whose F* is under this and whose force is above F* + excess_margin_n and above yield_above_n (N)
     commands its flexion joints at most yield_lead_rad (rad) past their observed angles; yield_before_grip
     (0 or 1): only until it has gripped (regrip_after_steps in contact); reach_after_steps (control steps,
@@ -272,7 +272,7 @@ class ReferenceEnvelope:
         q_ref = np.asarray(q_ref, dtype=np.float64)
         force = np.nan_to_num(np.asarray(force, dtype=np.float64), nan=0.0)
         force_ref = np.asarray(force_ref, dtype=np.float64)
-        previous = self._residual if rows is None else self._residual[rows]
+        previous = self._rows_of("_residual", rows)
         if previous.shape != q_cmd.shape:
             raise ValueError(f"q_cmd has shape {q_cmd.shape}, the envelope holds {previous.shape}")
         residual = q_cmd - q_ref
@@ -290,26 +290,22 @@ class ReferenceEnvelope:
             deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
             limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
         touching = force > c.free_space_n                                            # [B', F]
-        steps = self._contact_steps if rows is None else self._contact_steps[rows]
+        steps = self._rows_of("_contact_steps", rows)
         steps = np.where(touching, steps + 1, 0)
-        holding = (self._holding if rows is None else self._holding[rows]) | (steps >= c.opening_cap_after_steps)
-        gripped = (self._gripped if rows is None else self._gripped[rows]) | (steps >= max(c.regrip_after_steps, 1))
-        if rows is None:
-            self._contact_steps, self._holding, self._gripped = steps, holding, gripped
-        else:
-            self._contact_steps[rows], self._holding[rows], self._gripped[rows] = steps, holding, gripped
+        holding = self._rows_of("_holding", rows) | (steps >= c.opening_cap_after_steps)
+        gripped = self._rows_of("_gripped", rows) | (steps >= max(c.regrip_after_steps, 1))
+        self._store("_contact_steps", rows, steps)
+        self._store("_holding", rows, holding)
+        self._store("_gripped", rows, gripped)
         if c.opening_gain_rad_per_n:                                                 # opening-gain cap
             capped = touching & holding & (force_ref > c.opening_cap_above_n)         # a firm grip to hold
             excess_n = (np.maximum(force - force_ref, 0.0) * capped) @ self._flexion_of_float
             in_contact = capped @ self._flexion_of
             opening_floor = previous - c.opening_gain_rad_per_n * excess_n
             limited = np.where(in_contact, np.maximum(limited, opening_floor), limited)
-        last_force = self._previous_force if rows is None else self._previous_force[rows]
+        last_force = self._rows_of("_previous_force", rows)
         last_force = np.where(np.isnan(last_force), force, last_force)
-        if rows is None:
-            self._previous_force = force.copy()
-        else:
-            self._previous_force[rows] = force
+        self._store("_previous_force", rows, force)
         if c.force_ceiling_n:                                                        # force ceiling
             above = (force > c.force_ceiling_n) @ self._flexion_of
             limited = np.where(above, np.minimum(limited, previous - c.ceiling_backoff_rad), limited)
@@ -317,12 +313,8 @@ class ReferenceEnvelope:
                 predicted = force + c.ceiling_lookahead_steps * np.maximum(force - last_force, 0.0)
                 rising = (predicted > c.force_ceiling_n) @ self._flexion_of
                 limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
-        asked_steps = self._asked_steps if rows is None else self._asked_steps[rows]
-        asked_steps = np.where((force_ref > c.free_space_n) & ~touching, asked_steps + 1, 0)
-        if rows is None:
-            self._asked_steps = asked_steps
-        else:
-            self._asked_steps[rows] = asked_steps
+        asked_steps = np.where((force_ref > c.free_space_n) & ~touching, self._rows_of("_asked_steps", rows) + 1, 0)
+        self._store("_asked_steps", rows, asked_steps)
         if c.regrip_rate_rad:                                                        # regrip a lost contact
             gone = ~touching | (force < c.regrip_below_fraction * force_ref)
             lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of
@@ -345,8 +337,17 @@ class ReferenceEnvelope:
             previous_command = np.asarray(previous_command, dtype=np.float64)
             out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)
         out = self.spec.clip(out)
-        if rows is None:
-            self._residual = out - q_ref
-        else:
-            self._residual[rows] = out - q_ref
+        self._store("_residual", rows, out - q_ref)
         return out
+
+    def _rows_of(self, name: str, rows: np.ndarray | None) -> np.ndarray:
+        """The per-row state ``name`` for ``rows`` (all when None)."""
+        state = getattr(self, name)
+        return state if rows is None else state[rows]
+
+    def _store(self, name: str, rows: np.ndarray | None, value: np.ndarray) -> None:
+        """Write ``value`` into the per-row state ``name`` for ``rows`` (all when None)."""
+        if rows is None:
+            setattr(self, name, value)
+        else:
+            getattr(self, name)[rows] = value
