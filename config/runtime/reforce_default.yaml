@@ -6,7 +6,7 @@
 # "Hold-phase study" and "Chatter in the hold"; the force ceiling (session 13) on val_v3_3000 and the
 # tuning shift suite data/shift_val (seed 3), "A force ceiling"; the regrip (session 14) on the same two,
 # "Regrip"; the yield (session 15) on the same two, "Yield"; the ceiling's look-ahead (session 16) on the same
-# two, "A ceiling that looks ahead".
+# two, "A ceiling that looks ahead"; the reach (session 17) on the same two, "Reaching for a missed contact".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -32,6 +32,6 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   yield_above_n: 2.0           # ... and that presses above 2 N (and above F* + the excess margin) ...
   yield_lead_rad: 0.0          # ... commands its flexion joints no further than their observed angles
   yield_before_grip: 1.0       # ... until it has gripped (regrip_after_steps in contact)
-  reach_after_steps: 0         # off: a finger never gripped whose F* asked for force this many steps without a touch
-                               # would close at the lead rate (rule 11; on validation 30 steps gained, not yet
-                               # checked at paper scale: docs/lab_notes.md, "Reaching for a missed contact")
+  reach_after_steps: 15        # a finger never gripped whose F* asked for force 15 steps (0.15 s) without a touch
+                               # closes at the lead rate (rule 11; 8/10/15/20/30/60 compared on validation,
+                               # docs/lab_notes.md, "Reaching for a missed contact")
