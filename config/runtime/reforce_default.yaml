@@ -33,5 +33,8 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   yield_lead_rad: 0.0          # ... commands its flexion joints no further than their observed angles
   yield_before_grip: 1.0       # ... until it has gripped (regrip_after_steps in contact)
   reach_after_steps: 15        # a finger never gripped whose F* asked for force 15 steps (0.15 s) without a touch
-                               # closes at the lead rate (rule 11; 8/10/15/20/30/60 compared on validation,
-                               # docs/lab_notes.md, "Reaching for a missed contact")
+                               # closes at the lead rate (rule 11; 8/10/15/20/30/60 compared on validation) ...
+  reach_settled_rad: 0.004     # ... counting only steps where its q* closes by at most 0.004 rad (a reference still
+                               # on its way is not a missed contact: the ACT tongs' slowed approach)
+  reach_max_rad: 0.0           # ... with no limit on how far past q* it goes (docs/lab_notes.md,
+                               # "Reaching for a missed contact")

@@ -96,7 +96,11 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    finger with a light F* (a paper cup's 0.01-0.1 N) that sits a little open of an object it never touched
    sees almost no deficit and stays there, where admittance integrates the deficit past q* and touches
    (docs/lab_notes.md, "Reaching for a missed contact"). Waiting keeps it out of the approach, where the
-   future-mean F* rises before the contact.
+   future-mean F* rises before the contact. With ``reach_settled_rad`` > 0 only the steps where q* has stopped
+   closing count (no flexion joint of the finger closing more than that per step): a reference that is still
+   on its way, such as an ACT reference slowed by act_node's approach limit, is not a missed contact, and
+   reaching past it arrives at the object with the command far ahead of the servo (on the tongs, docs/act.md).
+   With ``reach_max_rad`` > 0 the reach goes at most that far past q*.
 
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
@@ -151,7 +155,9 @@ class ReferenceEnvelopeConfig:
     commands its flexion joints at most yield_lead_rad (rad) past their observed angles; yield_before_grip
     (0 or 1): only until it has gripped (regrip_after_steps in contact); reach_after_steps (control steps,
     0 = off): a finger not yet gripped whose F* has asked for force that long without a touch closes at the lead
-    rate."""
+    rate; reach_settled_rad (rad per control step, 0 = every step counts): only steps where no flexion joint of
+    its q* closes by more than this count; reach_max_rad (rad, 0 = no limit): the reach goes at most this far
+    past q*."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -177,6 +183,8 @@ class ReferenceEnvelopeConfig:
     ceiling_lookahead_steps: float = 0.0
     ceiling_lookahead_backoff_rad: float = 0.0
     reach_after_steps: float = 0.0
+    reach_settled_rad: float = 0.0
+    reach_max_rad: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -233,6 +241,7 @@ class ReferenceEnvelope:
         self._gripped = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: touched long enough to regrip
         self._previous_force = np.full((int(batch), self.spec.n_fingers), np.nan)  # N, last step's reading
         self._asked_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps F* asked, no touch
+        self._previous_reference = np.full((int(batch), self.spec.n_joints), np.nan)  # rad, last step's q*
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
@@ -244,7 +253,8 @@ class ReferenceEnvelope:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
                 "holding": self._holding.copy(), "gripped": self._gripped.copy(),
-                "previous_force": self._previous_force.copy(), "asked_steps": self._asked_steps.copy()}
+                "previous_force": self._previous_force.copy(), "asked_steps": self._asked_steps.copy(),
+                "previous_reference": self._previous_reference.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
@@ -254,6 +264,7 @@ class ReferenceEnvelope:
         self._gripped = np.array(state["gripped"], dtype=bool)
         self._previous_force = np.array(state["previous_force"], dtype=np.float64)
         self._asked_steps = np.array(state["asked_steps"], dtype=np.float64)
+        self._previous_reference = np.array(state["previous_reference"], dtype=np.float64)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -313,7 +324,14 @@ class ReferenceEnvelope:
                 predicted = force + c.ceiling_lookahead_steps * np.maximum(force - last_force, 0.0)
                 rising = (predicted > c.force_ceiling_n) @ self._flexion_of
                 limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
-        asked_steps = np.where((force_ref > c.free_space_n) & ~touching, self._rows_of("_asked_steps", rows) + 1, 0)
+        last_reference = self._rows_of("_previous_reference", rows)
+        last_reference = np.where(np.isnan(last_reference), q_ref, last_reference)
+        self._store("_previous_reference", rows, q_ref)
+        asking = (force_ref > c.free_space_n) & ~touching
+        if c.reach_settled_rad:                                  # only while q* has stopped closing
+            closing = (q_ref - last_reference > c.reach_settled_rad) & self._flexion     # [B', J]
+            asking &= ~(closing @ self._flexion_of.T)
+        asked_steps = np.where(asking, self._rows_of("_asked_steps", rows) + 1, 0)
         self._store("_asked_steps", rows, asked_steps)
         if c.regrip_rate_rad:                                                        # regrip a lost contact
             gone = ~touching | (force < c.regrip_below_fraction * force_ref)
@@ -322,7 +340,10 @@ class ReferenceEnvelope:
             limited = np.where(lost, toward, limited)
         if c.reach_after_steps:                                                      # reach for a missed contact
             reach = (~gripped & (asked_steps >= c.reach_after_steps)) @ self._flexion_of
-            limited = np.where(reach, np.maximum(limited, np.minimum(previous + c.lead_rate_rad, ceiling)), limited)
+            reached = np.minimum(previous + c.lead_rate_rad, ceiling)
+            if c.reach_max_rad:                                  # ... at most this far past q*
+                reached = np.minimum(reached, np.maximum(previous, c.reach_max_rad))
+            limited = np.where(reach, np.maximum(limited, reached), limited)
         free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
         limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
         other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints

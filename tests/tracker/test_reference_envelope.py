@@ -499,3 +499,29 @@ def test_a_finger_asked_for_force_that_never_touches_reaches_at_the_lead_rate(ha
         _assert_flexion_residuals(out, q_ref, flex, residuals)
         np.testing.assert_allclose(off.apply(q_ref, q_ref, force, force_ref)[:, flex], q_ref[:, flex])
     assert envelope.get_state()["asked_steps"][0, 0] == 4 and envelope.get_state()["asked_steps"][1, 0] == 0
+
+
+def test_the_reach_waits_for_q_star_to_stop_closing_and_goes_at_most_its_limit_past_it(hand_spec):
+    """Hand-computed, reach after 2 steps, lead rate 0.004, settled below 0.002 rad per step, at most 0.006 rad past
+    q*; every row is asked for 0.5 N, reads 0 N, and the policy holds its command on q*. Row 0's q* stands still:
+    residual 0, 0.004, then capped at 0.006. Row 1's q* closes 0.003 rad per step on steps 2-3 (a reference still
+    on its way, like a slowed approach): its count restarts on those steps, so it reaches only from step 5, two
+    steps after q* stopped. Row 2's q* opens 0.003 rad per step, which does not stop the count."""
+    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     regrip_after_steps=5, reach_after_steps=2, reach_settled_rad=0.002,
+                                     reach_max_rad=0.006)
+    flex = hand_spec.flexion_mask.astype(bool)
+    start = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    closing_per_step = np.array([[0, 0, 0, 0, 0], [0, 0.003, 0.003, 0, 0], [0, -0.003, -0.003, -0.003, -0.003]])
+    force_ref = np.full((3, hand_spec.n_fingers), 0.5)
+    untouched = np.zeros((3, hand_spec.n_fingers))
+    envelope = ReferenceEnvelope(config, hand_spec)
+    envelope.reset(3)
+    expected = [[0.0, 0.0, 0.0], [0.004, 0.0, 0.004], [0.006, 0.0, 0.006], [0.006, 0.0, 0.006], [0.006, 0.004, 0.006]]
+    q_ref = start.copy()
+    for step, residuals in enumerate(expected):
+        q_ref = q_ref + np.where(flex, closing_per_step[:, step:step + 1], 0.0)
+        assert np.all(hand_spec.clip(q_ref) == q_ref)
+        out = envelope.apply(q_ref, q_ref, untouched, force_ref)
+        _assert_flexion_residuals(out, q_ref, flex, residuals)
