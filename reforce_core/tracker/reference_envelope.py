@@ -247,8 +247,8 @@ class ReferenceEnvelope:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
         per row [B, J] (rad), each finger's consecutive steps in contact [B, F], whether the opening-gain
         cap holds it [B, F], whether it has gripped (rule 9) [B, F], its last force reading [B, F] (N, NaN
-        before the first step; rule 8's look-ahead) and its consecutive steps asked for force without a touch
-        [B, F] (rule 11)."""
+        before the first step; rule 8's look-ahead), its consecutive steps asked for force without a touch
+        [B, F] (rule 11) and the last reference q* [B, J] (rad, NaN before the first step; rule 11's gate)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
@@ -326,11 +326,11 @@ class ReferenceEnvelope:
                 limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
         last_reference = self._rows_of("_previous_reference", rows)
         last_reference = np.where(np.isnan(last_reference), q_ref, last_reference)
-        self._store("_previous_reference", rows, q_ref)
+        self._store("_previous_reference", rows, q_ref.copy())                      # not the caller's buffer
         asking = (force_ref > c.free_space_n) & ~touching
         if c.reach_settled_rad:                                  # only while q* has stopped closing
-            closing = (q_ref - last_reference > c.reach_settled_rad) & self._flexion     # [B', J]
-            asking &= ~(closing @ self._flexion_of.T)
+            closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]
+            asking &= ~(closing @ self._flexion_of.T)                                # any flexion joint of the finger
         asked_steps = np.where(asking, self._rows_of("_asked_steps", rows) + 1, 0)
         self._store("_asked_steps", rows, asked_steps)
         if c.regrip_rate_rad:                                                        # regrip a lost contact
