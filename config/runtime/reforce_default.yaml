@@ -6,7 +6,9 @@
 # "Hold-phase study" and "Chatter in the hold"; the force ceiling (session 13) on val_v3_3000 and the
 # tuning shift suite data/shift_val (seed 3), "A force ceiling"; the regrip (session 14) on the same two,
 # "Regrip"; the yield (session 15) on the same two, "Yield"; the ceiling's look-ahead (session 16) on the same
-# two, "A ceiling that looks ahead"; the reach (session 17) on the same two, "Reaching for a missed contact".
+# two, "A ceiling that looks ahead"; the reach (session 17) on the same two, "Reaching for a missed contact"; the
+# approach (session 18) on val_v3_3000 and three draws of the combined shift set (seeds 3, 6, 7), "An approach that
+# stays on q*".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -38,3 +40,8 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
                                # on its way is not a missed contact: the ACT tongs' slowed approach)
   reach_max_rad: 0.0           # ... with no limit on how far past q* it goes (docs/lab_notes.md,
                                # "Reaching for a missed contact")
+  approach_max_rad: 0.01       # a finger not yet gripped closes at most 0.01 rad per flexion joint past q* (rule 12:
+                               # the future-mean F* asks before the contact, and closing past q* then hits the object) ...
+  approach_for_steps: 20       # ... until F* has asked 20 steps (0.2 s) without a touch (the ACT tongs' q* does not
+                               # reach them; 0.005/0.01/0.02 rad and 10/20/40 steps compared on validation;
+                               # docs/lab_notes.md, "An approach that stays on q*")

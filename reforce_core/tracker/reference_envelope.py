@@ -8,7 +8,7 @@ which gives contact-onset spikes of 3-8 N against references under 1 N (docs/lab
 q*, so fingers that the demonstration barely touched with miss their contact.
 
 The envelope acts on the residual r = q_cmd - q* of each finger's flexion joints (rad), after the
-policy's update and before the joint limits, per control step (rules 1-6, 8, 9 and 11), on the other
+policy's update and before the joint limits, per control step (rules 1-6, 8, 9, 11 and 12), on the other
 joints' residual (rule 7), and on the flexion command against the observed joints (rule 10):
 
 1. lead: r may grow by at most ``lead_rate_rad`` per step above max(r_prev, 0). Going past the
@@ -102,6 +102,16 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    reaching past it arrives at the object with the command far ahead of the servo (on the tongs, docs/act.md).
    With ``reach_max_rad`` > 0 the reach goes at most that far past q*.
 
+12. approach (``approach_max_rad``, 0 = off): a finger that has not gripped yet (rule 9's latch) may not close its
+   flexion joints further than that past q* (a residual already above it may not grow), until its F* has asked for
+   force (above ``free_space_n``) for ``approach_for_steps`` consecutive steps without a touch (0: no limit on the
+   wait). The future-mean F* asks for force some 5-15 steps before the demonstration's contact, and the policy
+   answers that deficit by closing past q* at the lead rate; the finger then meets a stiff object 0.04-0.07 rad
+   (flexion sum) past the pose that made the demonstration's force, with the servo 0.1-0.14 rad behind the command,
+   and the first sample in contact reads 3-5 N (docs/lab_notes.md, "An approach that stays on q*"). The wait lets
+   a finger whose q* does not reach its object go past it, as the ACT tongs' fingers must: the reach (rule 11)
+   and the policy's own lead take over after it. Rules 9 and 11 run after this one.
+
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
 above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
@@ -157,7 +167,9 @@ class ReferenceEnvelopeConfig:
     0 = off): a finger not yet gripped whose F* has asked for force that long without a touch closes at the lead
     rate; reach_settled_rad (rad per control step, 0 = every step counts): only steps where no flexion joint of
     its q* closes by more than this count; reach_max_rad (rad, 0 = no limit): the reach goes at most this far
-    past q*."""
+    past q*; approach_max_rad (rad, 0 = off): before it has gripped, a finger's flexion residual may not rise above
+    this; approach_for_steps (control steps, 0 = no limit): ... until F* has asked for force that long without a
+    touch."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -185,6 +197,8 @@ class ReferenceEnvelopeConfig:
     reach_after_steps: float = 0.0
     reach_settled_rad: float = 0.0
     reach_max_rad: float = 0.0
+    approach_max_rad: float = 0.0
+    approach_for_steps: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -242,19 +256,22 @@ class ReferenceEnvelope:
         self._previous_force = np.full((int(batch), self.spec.n_fingers), np.nan)  # N, last step's reading
         self._asked_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps F* asked, no touch
         self._previous_reference = np.full((int(batch), self.spec.n_joints), np.nan)  # rad, last step's q*
+        self._waiting_steps = np.zeros((int(batch), self.spec.n_fingers))  # consecutive steps F* asked, no touch
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
         per row [B, J] (rad), each finger's consecutive steps in contact [B, F], whether the opening-gain
         cap holds it [B, F], whether it has gripped (rule 9) [B, F], its last force reading [B, F] (N, NaN
         before the first step; rule 8's look-ahead), its consecutive steps asked for force without a touch
-        [B, F] (rule 11) and the last reference q* [B, J] (rad, NaN before the first step; rule 11's gate)."""
+        [B, F] (rule 11, counting only the steps where q* has stopped closing), the last reference q* [B, J]
+        (rad, NaN before the first step; rule 11's gate) and its consecutive steps asked for force without a
+        touch, every step counted [B, F] (rule 12's wait)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
                 "holding": self._holding.copy(), "gripped": self._gripped.copy(),
                 "previous_force": self._previous_force.copy(), "asked_steps": self._asked_steps.copy(),
-                "previous_reference": self._previous_reference.copy()}
+                "previous_reference": self._previous_reference.copy(), "waiting_steps": self._waiting_steps.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
@@ -265,6 +282,7 @@ class ReferenceEnvelope:
         self._previous_force = np.array(state["previous_force"], dtype=np.float64)
         self._asked_steps = np.array(state["asked_steps"], dtype=np.float64)
         self._previous_reference = np.array(state["previous_reference"], dtype=np.float64)
+        self._waiting_steps = np.array(state["waiting_steps"], dtype=np.float64)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -328,11 +346,19 @@ class ReferenceEnvelope:
         last_reference = np.where(np.isnan(last_reference), q_ref, last_reference)
         self._store("_previous_reference", rows, q_ref.copy())                      # not the caller's buffer
         asking = (force_ref > c.free_space_n) & ~touching
+        waiting_steps = np.where(asking, self._rows_of("_waiting_steps", rows) + 1, 0)   # rule 12: q* not gated
+        self._store("_waiting_steps", rows, waiting_steps)
         if c.reach_settled_rad:                                  # only while q* has stopped closing
             closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]
             asking &= ~(closing @ self._flexion_of.T)                                # any flexion joint of the finger
         asked_steps = np.where(asking, self._rows_of("_asked_steps", rows) + 1, 0)
         self._store("_asked_steps", rows, asked_steps)
+        if c.approach_max_rad:                                                       # approach: little past q*
+            approaching = ~gripped
+            if c.approach_for_steps:                             # ... until F* has waited that long for a touch
+                approaching &= waiting_steps < c.approach_for_steps
+            approaching = approaching @ self._flexion_of
+            limited = np.where(approaching, np.minimum(limited, np.maximum(previous, c.approach_max_rad)), limited)
         if c.regrip_rate_rad:                                                        # regrip a lost contact
             gone = ~touching | (force < c.regrip_below_fraction * force_ref)
             lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of

@@ -525,3 +525,40 @@ def test_the_reach_waits_for_q_star_to_stop_closing_and_goes_at_most_its_limit_p
         assert np.all(hand_spec.clip(q_ref) == q_ref)
         out = envelope.apply(q_ref, q_ref, untouched, force_ref)
         _assert_flexion_residuals(out, q_ref, flex, residuals)
+
+
+def test_the_approach_stays_near_q_star_until_the_grip_or_the_wait_is_over(hand_spec):
+    """Hand-computed, lead rate 0.004, at most 0.006 rad past q* before the grip (3 steps in contact) and for at
+    most 3 steps of F* without a touch; every row is asked for 0.5 N, q* stands still and the policy commands
+    0.01 rad past it (row 2: 0.03). Row 0 never touches: 0.004, capped at 0.006, then its wait is over on step 3
+    and it leads to 0.010. Row 1 touches (0.3 N, still a deficit) from step 2 on: its wait restarts, so it stays
+    at 0.006 until it has gripped (step 4), then leads to 0.010. Row 2 starts 0.02 past q*, above the cap: it is
+    not pulled back, it may not grow while it waits (0.02, 0.02), then leads (0.024, 0.028). Off, every row leads
+    at the lead rate from the first step."""
+    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                     regrip_after_steps=3, approach_max_rad=0.006, approach_for_steps=3)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    force_ref = np.full((3, hand_spec.n_fingers), 0.5)
+    envelope = ReferenceEnvelope(config, hand_spec)
+    envelope.reset(3)
+    off = ReferenceEnvelope(ReferenceEnvelopeConfig(**{**config.to_dict(), "approach_max_rad": 0.0}), hand_spec)
+    off.reset(3)
+    start = np.zeros((3, hand_spec.n_joints))
+    start[2] = np.where(flex, 0.02, 0.0)
+    for e in (envelope, off):
+        e.set_state({**e.get_state(), "residual": start})
+    command = q_ref + np.where(flex, 0.01, 0.0)
+    command[2] = q_ref[2] + np.where(flex, 0.03, 0.0)
+    forces = [np.zeros((3, hand_spec.n_fingers)) for _ in range(5)]
+    for step in (1, 2, 3, 4):
+        forces[step][1] = 0.3
+    expected = [[0.004, 0.004, 0.02], [0.006, 0.006, 0.02], [0.010, 0.006, 0.024], [0.010, 0.010, 0.028],
+                [0.010, 0.010, 0.03]]
+    expected_off = [[0.004, 0.004, 0.024], [0.008, 0.008, 0.028], [0.010, 0.010, 0.03], [0.010, 0.010, 0.03],
+                    [0.010, 0.010, 0.03]]
+    for force, residuals, residuals_off in zip(forces, expected, expected_off):
+        _assert_flexion_residuals(envelope.apply(command, q_ref, force, force_ref), q_ref, flex, residuals)
+        _assert_flexion_residuals(off.apply(command, q_ref, force, force_ref), q_ref, flex, residuals_off)
+    assert envelope.get_state()["waiting_steps"][0, 0] == 5 and envelope.get_state()["waiting_steps"][1, 0] == 0
