@@ -44,4 +44,6 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
                                # the future-mean F* asks before the contact, and closing past q* then hits the object) ...
   approach_for_steps: 20       # ... until F* has asked 20 steps (0.2 s) without a touch (the ACT tongs' q* does not
                                # reach them; 0.005/0.01/0.02 rad and 10/20/40 steps compared on validation;
-                               # docs/lab_notes.md, "An approach that stays on q*")
+                               # docs/lab_notes.md, "An approach that stays on q*") ...
+  approach_wait_above_n: 0.1   # ... counting the steps where F* is above 0.1 N (0.02 N is the next session's lead:
+                               # the ACT cup's light F*; lab notes, same section)

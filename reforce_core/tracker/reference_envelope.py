@@ -103,14 +103,15 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    With ``reach_max_rad`` > 0 the reach goes at most that far past q*.
 
 12. approach (``approach_max_rad``, 0 = off): a finger that has not gripped yet (rule 9's latch) may not close its
-   flexion joints further than that past q* (a residual already above it may not grow), until its F* has asked for
-   force (above ``free_space_n``) for ``approach_for_steps`` consecutive steps without a touch (0: no limit on the
+   flexion joints further than that past q* (a residual already above it may not grow), until its F* has been above
+   ``approach_wait_above_n`` for ``approach_for_steps`` consecutive steps without a touch (0: no limit on the
    wait). The future-mean F* asks for force some 5-15 steps before the demonstration's contact, and the policy
    answers that deficit by closing past q* at the lead rate; the finger then meets a stiff object 0.04-0.07 rad
    (flexion sum) past the pose that made the demonstration's force, with the servo 0.1-0.14 rad behind the command,
    and the first sample in contact reads 3-5 N (docs/lab_notes.md, "An approach that stays on q*"). The wait lets
    a finger whose q* does not reach its object go past it, as the ACT tongs' fingers must: the reach (rule 11)
-   and the policy's own lead take over after it. Rules 9 and 11 run after this one.
+   and the policy's own lead take over after it. A light reference (the ACT paper cup's F* is often under 0.1 N)
+   wants a low ``approach_wait_above_n``, or its fingers wait for good. Rules 9 and 11 run after this one.
 
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
@@ -168,8 +169,8 @@ class ReferenceEnvelopeConfig:
     rate; reach_settled_rad (rad per control step, 0 = every step counts): only steps where no flexion joint of
     its q* closes by more than this count; reach_max_rad (rad, 0 = no limit): the reach goes at most this far
     past q*; approach_max_rad (rad, 0 = off): before it has gripped, a finger's flexion residual may not rise above
-    this; approach_for_steps (control steps, 0 = no limit): ... until F* has asked for force that long without a
-    touch."""
+    this; approach_for_steps (control steps, 0 = no limit): ... until F* has been above approach_wait_above_n (N)
+    that long without a touch."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -199,6 +200,7 @@ class ReferenceEnvelopeConfig:
     reach_max_rad: float = 0.0
     approach_max_rad: float = 0.0
     approach_for_steps: float = 0.0
+    approach_wait_above_n: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -265,7 +267,7 @@ class ReferenceEnvelope:
         before the first step; rule 8's look-ahead), its consecutive steps asked for force without a touch
         [B, F] (rule 11, counting only the steps where q* has stopped closing), the last reference q* [B, J]
         (rad, NaN before the first step; rule 11's gate) and its consecutive steps asked for force without a
-        touch, every step counted [B, F] (rule 12's wait)."""
+        touch, every step counted, F* above ``approach_wait_above_n`` [B, F] (rule 12's wait)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
@@ -346,7 +348,8 @@ class ReferenceEnvelope:
         last_reference = np.where(np.isnan(last_reference), q_ref, last_reference)
         self._store("_previous_reference", rows, q_ref.copy())                      # not the caller's buffer
         asking = (force_ref > c.free_space_n) & ~touching
-        waiting_steps = np.where(asking, self._rows_of("_waiting_steps", rows) + 1, 0)   # rule 12: q* not gated
+        waiting = (force_ref > c.approach_wait_above_n) & ~touching                 # rule 12: q* not gated
+        waiting_steps = np.where(waiting, self._rows_of("_waiting_steps", rows) + 1, 0)
         self._store("_waiting_steps", rows, waiting_steps)
         if c.reach_settled_rad:                                  # only while q* has stopped closing
             closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]

@@ -562,3 +562,23 @@ def test_the_approach_stays_near_q_star_until_the_grip_or_the_wait_is_over(hand_
         _assert_flexion_residuals(envelope.apply(command, q_ref, force, force_ref), q_ref, flex, residuals)
         _assert_flexion_residuals(off.apply(command, q_ref, force, force_ref), q_ref, flex, residuals_off)
     assert envelope.get_state()["waiting_steps"][0, 0] == 5 and envelope.get_state()["waiting_steps"][1, 0] == 0
+
+
+def test_the_approach_waits_only_while_f_star_is_above_its_level(hand_spec):
+    """Hand-computed, lead rate 0.004, at most 0.006 rad past q* for 2 steps of waiting; both rows are asked for
+    0.05 N (a light reference, under free space's 0.1 N, so the free-space leak is off here), read 0 N, and the policy
+    commands 0.01 rad past q*. Waiting above 0.1 N, row 0's wait never starts: capped at 0.006 on every step.
+    Waiting above 0.02 N, row 1's wait ends on step 2 and it leads on: 0.004, 0.008, 0.010."""
+    base = dict(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3, deficit_margin_n=0.01,
+                free_space_n=0.1, free_space_leak=0.0, regrip_after_steps=3, approach_max_rad=0.006,
+                approach_for_steps=2)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((1, hand_spec.n_joints), 0.5))
+    command = q_ref + np.where(flex, 0.01, 0.0)
+    force_ref = np.full((1, hand_spec.n_fingers), 0.05)
+    untouched = np.zeros((1, hand_spec.n_fingers))
+    for level, expected in ((0.1, [0.004, 0.006, 0.006]), (0.02, [0.004, 0.008, 0.010])):
+        envelope = ReferenceEnvelope(ReferenceEnvelopeConfig(**base, approach_wait_above_n=level), hand_spec)
+        envelope.reset(1)
+        for residual in expected:
+            _assert_flexion_residuals(envelope.apply(command, q_ref, untouched, force_ref), q_ref, flex, [residual])
