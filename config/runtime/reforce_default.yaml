@@ -45,5 +45,5 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   approach_for_steps: 20       # ... until F* has asked 20 steps (0.2 s) without a touch (the ACT tongs' q* does not
                                # reach them; 0.005/0.01/0.02 rad and 10/20/40 steps compared on validation;
                                # docs/lab_notes.md, "An approach that stays on q*") ...
-  approach_wait_above_n: 0.1   # ... counting the steps where F* is above 0.1 N (0.02 N is the next session's lead:
-                               # the ACT cup's light F*; lab notes, same section)
+  approach_wait_above_n: 0.1   # ... counting the steps where F* is above 0.1 N (0.02 N measured better on the ACT
+                               # cup's light F*, on tuning sets only, not yet report-run; lab notes, same section)

@@ -258,7 +258,7 @@ class ReferenceEnvelope:
         self._previous_force = np.full((int(batch), self.spec.n_fingers), np.nan)  # N, last step's reading
         self._asked_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps F* asked, no touch
         self._previous_reference = np.full((int(batch), self.spec.n_joints), np.nan)  # rad, last step's q*
-        self._waiting_steps = np.zeros((int(batch), self.spec.n_fingers))  # consecutive steps F* asked, no touch
+        self._waiting_steps = np.zeros((int(batch), self.spec.n_fingers))  # the same, every step, F* over rule 12's level
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
@@ -321,11 +321,9 @@ class ReferenceEnvelope:
             deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
             limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
         touching = force > c.free_space_n                                            # [B', F]
-        steps = self._rows_of("_contact_steps", rows)
-        steps = np.where(touching, steps + 1, 0)
+        steps = self._count_steps("_contact_steps", rows, touching)
         holding = self._rows_of("_holding", rows) | (steps >= c.opening_cap_after_steps)
         gripped = self._rows_of("_gripped", rows) | (steps >= max(c.regrip_after_steps, 1))
-        self._store("_contact_steps", rows, steps)
         self._store("_holding", rows, holding)
         self._store("_gripped", rows, gripped)
         if c.opening_gain_rad_per_n:                                                 # opening-gain cap
@@ -349,13 +347,11 @@ class ReferenceEnvelope:
         self._store("_previous_reference", rows, q_ref.copy())                      # not the caller's buffer
         asking = (force_ref > c.free_space_n) & ~touching
         waiting = (force_ref > c.approach_wait_above_n) & ~touching                 # rule 12: q* not gated
-        waiting_steps = np.where(waiting, self._rows_of("_waiting_steps", rows) + 1, 0)
-        self._store("_waiting_steps", rows, waiting_steps)
+        waiting_steps = self._count_steps("_waiting_steps", rows, waiting)
         if c.reach_settled_rad:                                  # only while q* has stopped closing
             closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]
             asking &= ~(closing @ self._flexion_of.T)                                # any flexion joint of the finger
-        asked_steps = np.where(asking, self._rows_of("_asked_steps", rows) + 1, 0)
-        self._store("_asked_steps", rows, asked_steps)
+        asked_steps = self._count_steps("_asked_steps", rows, asking)
         if c.approach_max_rad:                                                       # approach: little past q*
             approaching = ~gripped
             if c.approach_for_steps:                             # ... until F* has waited that long for a touch
@@ -389,6 +385,13 @@ class ReferenceEnvelope:
         out = self.spec.clip(out)
         self._store("_residual", rows, out - q_ref)
         return out
+
+    def _count_steps(self, name: str, rows: np.ndarray | None, condition: np.ndarray) -> np.ndarray:
+        """The per-row counter ``name`` [B', F] advanced one step: +1 where ``condition`` holds, 0 where it does not
+        (consecutive control steps); stored and returned."""
+        steps = np.where(condition, self._rows_of(name, rows) + 1, 0)
+        self._store(name, rows, steps)
+        return steps
 
     def _rows_of(self, name: str, rows: np.ndarray | None) -> np.ndarray:
         """The per-row state ``name`` for ``rows`` (all when None)."""

@@ -565,10 +565,10 @@ def test_the_approach_stays_near_q_star_until_the_grip_or_the_wait_is_over(hand_
 
 
 def test_the_approach_waits_only_while_f_star_is_above_its_level(hand_spec):
-    """Hand-computed, lead rate 0.004, at most 0.006 rad past q* for 2 steps of waiting; both rows are asked for
-    0.05 N (a light reference, under free space's 0.1 N, so the free-space leak is off here), read 0 N, and the policy
-    commands 0.01 rad past q*. Waiting above 0.1 N, row 0's wait never starts: capped at 0.006 on every step.
-    Waiting above 0.02 N, row 1's wait ends on step 2 and it leads on: 0.004, 0.008, 0.010."""
+    """Hand-computed, lead rate 0.004, at most 0.006 rad past q* for 2 steps of waiting; one row, run once per level,
+    is asked for 0.05 N (a light reference, under free space's 0.1 N, so the free-space leak is off here), reads 0 N,
+    and the policy commands 0.01 rad past q*. Waiting above 0.1 N, the wait never starts: capped at 0.006 on every
+    step. Waiting above 0.02 N, the wait ends on step 2 and it leads on: 0.004, 0.008, 0.010."""
     base = dict(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3, deficit_margin_n=0.01,
                 free_space_n=0.1, free_space_leak=0.0, regrip_after_steps=3, approach_max_rad=0.006,
                 approach_for_steps=2)
