@@ -20,6 +20,7 @@ tracker:
     cap_contact_step_rad: 0.0         # rad per tick: largest closing step of a finger under the lead gate (0: none)
     cap_lead_hold_s: 0.0              # s: a finger stays gated this long after its force dropped
     cap_lead_whole_hand: false        # one gated finger gates the whole hand
+    cap_anti_windup: false            # the controller continues from the capped command (the tongs' setting)
     # the paper cup's evaluated setting: force_cap_n 0.8, cap_hold_fraction 0.6, cap_backoff_from_observed true,
     #   cap_lookahead_steps 2.0, cap_backoff_gain_rad_per_n 0.05, cap_max_lead_rad 0.03, cap_lead_above_n 0.05,
     #   cap_contact_step_rad 0.01

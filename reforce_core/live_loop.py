@@ -13,7 +13,8 @@
   command leads its observed joint by more than that (a position servo's push, and the impact of a
   fast-closing finger, grow with that lead) and with ``cap_contact_step_rad`` none closes by more
   than that per tick, for every finger or (``cap_lead_above_n``) those in contact; the force
-  reference is clamped to the cap;
+  reference is clamped to the cap; with ``cap_anti_windup`` the controller continues from the
+  command the loop sent, not from its own;
 * every command is clipped to the joint limits and to ``max_step_rad`` from the
   previous command;
 * ``revise(now)`` (with ``revisable``): step again in place of the last stepping tick, from the
@@ -82,6 +83,10 @@ class LiveLoopConfig:
       is not re-made at full speed.
     * cap_lead_whole_hand: one finger in contact lead-limits every finger (the others are about to
       touch the same object).
+    * cap_anti_windup: when the cap (or the step bound, or the joint limits) changed the controller's
+      command, the controller continues from the command sent (``Controller.continue_from``) instead
+      of from its own: a tracker that accumulates its command otherwise runs on behind the cap, and the
+      finger jumps to that command when the cap lets go (integrator wind-up).
     """
 
     staleness_timeout_s: float = 0.25
@@ -97,6 +102,7 @@ class LiveLoopConfig:
     cap_contact_step_rad: float | None = None
     cap_lead_hold_s: float = 0.0
     cap_lead_whole_hand: bool = False
+    cap_anti_windup: bool = False
     revisable: bool = False
 
     def __post_init__(self):
@@ -135,6 +141,8 @@ class LiveLoopConfig:
         if self.cap_lead_above_n is not None:
             parts.append(f"for fingers above {self.cap_lead_above_n:g} N (held {self.cap_lead_hold_s:g} s"
                          + (", whole hand)" if self.cap_lead_whole_hand else ")"))
+        if self.cap_anti_windup:
+            parts.append("anti-windup")
         return f"{self.force_cap_n} N ({', '.join(parts)})"
 
     def caps(self, n_fingers: int) -> np.ndarray | None:
@@ -257,10 +265,13 @@ class LiveLoop:
         self._previous_force = force.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
+        controller_cmd = q_cmd.copy()
         if self._caps is not None:
             q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
+        if self.config.cap_anti_windup and self._caps is not None and not np.array_equal(q_cmd, controller_cmd):
+            self.controller.continue_from(q_cmd)
         changed = self._holding
         self._holding, self._reason = False, ""
         self._last_cmd = q_cmd

@@ -107,6 +107,8 @@ class ControllerNode(Node):
                             "force or force reference was last above cap_lead_above_n (s)", read_only=True)
         lead_whole_hand = declare(self, "cap_lead_whole_hand", False, "one finger under the lead gate puts every "
                                   "finger under it", read_only=True)
+        anti_windup = declare(self, "cap_anti_windup", False, "with a force cap: the controller continues from the "
+                              "command the cap let through instead of its own (anti-windup)", read_only=True)
         self.tick_on_force = bool(declare(self, "tick_on_force", False, "event-driven: step once per driver sample, "
                                           "as soon as its joint states and fingertip forces have both arrived "
                                           "(command stamped with the sample's stamp); the rate_hz timer then only "
@@ -134,6 +136,7 @@ class ControllerNode(Node):
             cap_lead_above_n=float(lead_above) if float(lead_above) >= 0 else None,
             cap_contact_step_rad=None if float(contact_step) == 0 else float(contact_step),
             cap_lead_hold_s=float(lead_hold), cap_lead_whole_hand=bool(lead_whole_hand),
+            cap_anti_windup=bool(anti_windup),
             revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS

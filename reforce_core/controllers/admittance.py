@@ -65,6 +65,11 @@ class AdmittanceController(Controller):
         return self.step_batch(batch, ReferenceBatch(np.asarray(reference.q, dtype=float)[None, :],
                                                      np.asarray(reference.force, dtype=float)[None, :]))[0]
 
+    def continue_from(self, q_cmd: np.ndarray) -> None:
+        """The step bound's previous command becomes ``q_cmd`` [J] (rad): the next command is at most
+        max_step_rad from what was sent. (The law's offset is bounded by its own max_offset_m.)"""
+        self._previous_cmd = self.spec.clip(np.asarray(q_cmd, dtype=float)[None, :].copy())
+
     def get_state(self) -> dict:
         """The admittance rule's integrator state and the previous command (copies)."""
         rule = self.rule

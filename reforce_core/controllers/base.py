@@ -112,6 +112,11 @@ class Controller(ABC):
         """Restore a state from ``get_state``: the next ``step`` continues from there."""
         raise NotImplementedError(f"the {self.name} controller cannot save and restore its state")
 
+    def continue_from(self, q_cmd: np.ndarray) -> None:
+        """Told the command [J] (rad) actually sent when a limit after ``step`` (``LiveLoop``'s force cap)
+        changed this controller's: a controller that accumulates its own command continues from it
+        (anti-windup). The default does nothing (for a controller whose command does not build on its last)."""
+
     # ----------------------------------------------------------------- batched
     def spawn(self) -> "Controller":
         """An independent copy with the same settings (used by the default ``step_batch``)."""

@@ -107,6 +107,10 @@ class ReForceController(Controller):
             return self.tracker.q_cmd
         return q_cmd
 
+    def continue_from(self, q_cmd: np.ndarray) -> None:
+        """The tracker's accumulated command becomes ``q_cmd`` [J] (rad; clipped to the joint limits)."""
+        self.tracker.set_command(q_cmd)
+
     def get_state(self) -> tuple[np.ndarray | None, dict | None]:
         """(accumulated command [J] rad, the envelope's state (``ReferenceEnvelope.get_state``) or None):
         what a step changes (the force guard keeps no state). Copies."""

@@ -308,6 +308,7 @@ def learned_config_from_args(args):
                              cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
                              cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
                              cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
+                             cap_anti_windup=args.cap_anti_windup,
                              history_source=args.history_source, query_rate_hz=args.query_rate,
                              recency=args.recency, approach_rate_rad=args.approach_rate,
                              approach_force_n=args.approach_force, approach_preview_steps=args.approach_preview,
@@ -393,6 +394,9 @@ def register_learned(sub) -> None:
                         "(s, default 0)")
     p.add_argument("--cap-lead-whole-hand", action="store_true",
                    help="with --cap-lead-above: one finger in contact gates every finger")
+    p.add_argument("--cap-anti-windup", action="store_true",
+                   help="with --force-cap: the controller continues from the command the cap let through, not "
+                        "from its own (a tracker's accumulated command otherwise runs on behind the cap)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

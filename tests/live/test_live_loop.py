@@ -314,3 +314,63 @@ def test_bad_cap_settings_are_refused():
                          (dict(cap_lead_hold_s=-1.0), "cap_lead_hold_s")):
         with pytest.raises(ValueError, match=name):
             LiveLoopConfig(force_cap_n=1.0, **kwargs)
+
+
+class AccumulatingController(Controller):
+    """Closes every joint by 0.02 rad per step from its own last command, like a tracker's accumulated command."""
+
+    name = "accumulating"
+
+    def reset(self, q_initial):
+        self.command = np.asarray(q_initial, dtype=float).copy()
+
+    def step(self, observation, reference):
+        self.command = self.command + 0.02
+        return self.command.copy()
+
+    def continue_from(self, q_cmd):
+        self.command = np.asarray(q_cmd, dtype=float).copy()
+
+
+@pytest.mark.parametrize("anti_windup", [False, True])
+def test_anti_windup_continues_from_the_capped_command_when_the_cap_lets_go(hand_spec, anti_windup):
+    # The index finger is over its 1 N cap for three ticks (back-off 0.01 rad per tick from the last command), then
+    # free. Hand-computed, on the index flexion joints from mid-range (max_step_rad 0.05):
+    #   tick 0 (free): mid + 0.02; ticks 1-3 (over): mid + 0.01, mid, mid - 0.01;
+    #   tick 4 (free): the controller's own command is mid + 0.10 (five steps of 0.02), so without anti-windup
+    #   the step bound lets it jump to mid - 0.01 + 0.05 = mid + 0.04; with it the controller went on from the
+    #   sent mid - 0.01 and asks for mid + 0.01.
+    index = hand_spec.finger_names.index("index")
+    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    controller = AccumulatingController(hand_spec)
+    loop = LiveLoop(controller, hand_spec, LiveLoopConfig(force_cap_n=1.0, cap_backoff_rad=0.01, max_step_rad=0.05,
+                                                          cap_anti_windup=anti_windup))
+    over = np.zeros(hand_spec.n_fingers)
+    over[index] = 2.0
+    sent = []
+    for tick, force in enumerate([None, over, over, over, None]):
+        _feed(loop, hand_spec, 0.01 * tick, q=mid, force=force, ref_q=mid)
+        sent.append(loop.tick(0.01 * tick).q_cmd)
+    for tick, expected in enumerate([0.02, 0.01, 0.0, -0.01]):
+        np.testing.assert_allclose(sent[tick][flex], mid[flex] + expected, atol=1e-12)
+    np.testing.assert_allclose(sent[4][flex], mid[flex] + (0.01 if anti_windup else 0.04), atol=1e-12)
+    other = [j for j in range(hand_spec.n_joints) if hand_spec.joint_finger[j] != index]
+    np.testing.assert_allclose(sent[4][other], np.minimum(mid[other] + 0.10, hand_spec.upper[other]), atol=1e-12)
+    if anti_windup:
+        np.testing.assert_allclose(controller.command, sent[4])
+
+
+def test_anti_windup_sets_the_reforce_trackers_accumulated_command(hand_spec):
+    # The shipped tracker behind a 0.5 N cap with a finger at 2 N: the command it continues from is the one sent.
+    controller = make_controller("reforce", hand_spec)
+    loop = LiveLoop(controller, hand_spec, LiveLoopConfig(force_cap_n=0.5, cap_backoff_rad=0.05,
+                                                          cap_anti_windup=True))
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    force = np.full(hand_spec.n_fingers, 2.0)
+    for tick in range(3):
+        _feed(loop, hand_spec, 0.01 * tick, q=mid, force=force, ref_q=mid, ref_f=np.full(hand_spec.n_fingers, 1.0))
+        sent = loop.tick(0.01 * tick).q_cmd
+        np.testing.assert_allclose(controller.tracker.q_cmd, sent)
+    flex = hand_spec.flexion_mask
+    assert np.all(sent[flex] < mid[flex])      # backed off, and the tracker knows it
