@@ -8,7 +8,7 @@
 # "Regrip"; the yield (session 15) on the same two, "Yield"; the ceiling's look-ahead (session 16) on the same
 # two, "A ceiling that looks ahead"; the reach (session 17) on the same two, "Reaching for a missed contact"; the
 # approach (session 18) on val_v3_3000 and three draws of the combined shift set (seeds 3, 6, 7), "An approach that
-# stays on q*".
+# stays on q*"; its wait level (session 19) on the same sets and the four ACT tuning cells (seed 100).
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -45,5 +45,6 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   approach_for_steps: 20       # ... until F* has asked 20 steps (0.2 s) without a touch (the ACT tongs' q* does not
                                # reach them; 0.005/0.01/0.02 rad and 10/20/40 steps compared on validation;
                                # docs/lab_notes.md, "An approach that stays on q*") ...
-  approach_wait_above_n: 0.1   # ... counting the steps where F* is above 0.1 N (0.02 N measured better on the ACT
-                               # cup's light F*, on tuning sets only, not yet report-run; lab notes, same section)
+  approach_wait_above_n: 0.02  # ... counting the steps where F* is above 0.02 N (session 19; 0.1 N in session 18: the
+                               # ACT cup's light F* then never started the wait; chosen on validation and the four ACT
+                               # tuning cells, lab notes, same section)
