@@ -2,7 +2,7 @@
 
 The test process plays the hand: joint states held at mid-range, no contact force, and a reference
 that asks every joint to close fully. With ``cap_max_lead_rad`` 0.03 (no gate) no flexion command may
-lead the observed joints by more than 0.03 rad, so the commands stop at mid + 0.03 rad.
+lead the observed joints by more than 0.03 rad, so the commands stop at mid + 0.03 rad. ``cap_anti_windup`` reaches the loop too (its description in the log).
 """
 from __future__ import annotations
 
@@ -51,7 +51,8 @@ def test_admittance_node_bounds_the_flexion_lead_it_is_given(log_dir):
         pub_rf.publish(force_array_to_msg(zero, spec))
 
     node = NodeProcess("admittance_node", DOMAIN, log_dir,
-                       {"force_cap_n": 5.0, "cap_max_lead_rad": LEAD_RAD, "cap_lookahead_steps": 2.0})
+                       {"force_cap_n": 5.0, "cap_max_lead_rad": LEAD_RAD, "cap_lookahead_steps": 2.0,
+                        "cap_anti_windup": True})
     try:
         node.wait_for_log("controller at")
         for publisher in (pub_q, pub_f, pub_rq, pub_rf):
@@ -70,5 +71,5 @@ def test_admittance_node_bounds_the_flexion_lead_it_is_given(log_dir):
     np.testing.assert_allclose(q[-1, flex], mid[flex] + LEAD_RAD, atol=1e-9)   # it closed up to the limit
     assert np.all(q <= spec.upper) and np.all(q >= spec.lower)
     log = node.stderr()
-    assert "lead limit 0.03 rad" in log and "look-ahead 2 ticks" in log
+    assert "lead limit 0.03 rad" in log and "look-ahead 2 ticks" in log and "anti-windup" in log
     assert "Traceback" not in log
