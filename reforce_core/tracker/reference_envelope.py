@@ -295,96 +295,151 @@ class ReferenceEnvelope:
         ``rows``: which of the ``reset`` rows these are (all when None); ``previous_command`` [B', J] (rad)
         and ``max_step_rad`` (rad): the step bound (the last rule), off when either is None; ``q_observed``
         [B', J] (rad): the measured joints, for rule 10 (off when None). Updates those rows' state
-        (``get_state``)."""
+        (``get_state``). The rules run in the order below, one method each, on the flexion residual; the
+        order matters where two bind the same joint (a later rule overrides an earlier one)."""
         if self._residual is None:
             raise RuntimeError("call reset(batch) before apply()")
-        c = self.config
         q_cmd = np.asarray(q_cmd, dtype=np.float64)
+        step = self._begin_step(q_cmd, q_ref, force, force_ref, rows)
+        limited = self._rate_and_direction(step, q_cmd - step.q_ref)              # rules 1-3 and 5
+        limited = self._opening_cap(step, limited)                                 # rule 6
+        limited = self._force_ceiling(step, limited)                               # rule 8
+        limited = self._approach(step, limited)                                    # rule 12
+        limited = self._regrip(step, limited)                                      # rule 9
+        limited = self._reach(step, limited)                                       # rule 11
+        limited = self._free_space_leak(step, limited)                             # rule 4
+        other = step.q_ref + (1.0 - self.config.non_flexion_leak) * (q_cmd - step.q_ref)   # rule 7
+        out = np.where(np.broadcast_to(self._flexion, q_cmd.shape), step.q_ref + limited, other)
+        out = self._yield(step, out, q_observed)                                   # rule 10
+        if previous_command is not None and max_step_rad is not None:              # step bound
+            previous_command = np.asarray(previous_command, dtype=np.float64)
+            out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)
+        out = self.spec.clip(out)
+        self._store("_residual", rows, out - step.q_ref)
+        return out
+
+    def _begin_step(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
+                    rows: np.ndarray | None) -> "_Step":
+        """This step's inputs and the per-finger states every rule reads, with the state advanced (counters,
+        latches, the last force and reference)."""
+        c = self.config
         q_ref = np.asarray(q_ref, dtype=np.float64)
         force = np.nan_to_num(np.asarray(force, dtype=np.float64), nan=0.0)
         force_ref = np.asarray(force_ref, dtype=np.float64)
         previous = self._rows_of("_residual", rows)
         if previous.shape != q_cmd.shape:
             raise ValueError(f"q_cmd has shape {q_cmd.shape}, the envelope holds {previous.shape}")
-        residual = q_cmd - q_ref
-        flexion = np.broadcast_to(self._flexion, residual.shape)
-        ceiling = np.maximum(previous, 0.0) + c.lead_rate_rad
-        floor = np.minimum(previous, 0.0) - c.lag_rate_rad
-        over = force > force_ref + c.excess_margin_n                                 # [B', F]
-        excess = over @ self._flexion_of                                             # [B', J]
-        deficit = (force < force_ref - c.deficit_margin_n) @ self._flexion_of
-        limited = np.minimum(residual, ceiling)
-        limited = np.where(excess, limited, np.maximum(limited, floor))
-        limited = np.where(deficit, np.maximum(limited, previous), limited)         # no opening in a deficit
-        limited = np.where(excess, np.minimum(limited, previous), limited)          # no closing in an excess
-        if c.closing_gain_rad_per_n:                                                 # closing-gain cap
-            deficit_n = np.maximum(force_ref - force, 0.0) @ self._flexion_of_float               # [B', J]
-            limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
         touching = force > c.free_space_n                                            # [B', F]
         steps = self._count_steps("_contact_steps", rows, touching)
         holding = self._rows_of("_holding", rows) | (steps >= c.opening_cap_after_steps)
         gripped = self._rows_of("_gripped", rows) | (steps >= max(c.regrip_after_steps, 1))
         self._store("_holding", rows, holding)
         self._store("_gripped", rows, gripped)
-        if c.opening_gain_rad_per_n:                                                 # opening-gain cap
-            capped = touching & holding & (force_ref > c.opening_cap_above_n)         # a firm grip to hold
-            excess_n = (np.maximum(force - force_ref, 0.0) * capped) @ self._flexion_of_float
-            in_contact = capped @ self._flexion_of
-            opening_floor = previous - c.opening_gain_rad_per_n * excess_n
-            limited = np.where(in_contact, np.maximum(limited, opening_floor), limited)
         last_force = self._rows_of("_previous_force", rows)
         last_force = np.where(np.isnan(last_force), force, last_force)
         self._store("_previous_force", rows, force)
-        if c.force_ceiling_n:                                                        # force ceiling
-            above = (force > c.force_ceiling_n) @ self._flexion_of
-            limited = np.where(above, np.minimum(limited, previous - c.ceiling_backoff_rad), limited)
-            if c.ceiling_lookahead_steps:                                            # ... and ahead of it
-                predicted = force + c.ceiling_lookahead_steps * np.maximum(force - last_force, 0.0)
-                rising = (predicted > c.force_ceiling_n) @ self._flexion_of
-                limited = np.where(rising, np.minimum(limited, previous - c.ceiling_lookahead_backoff_rad), limited)
         last_reference = self._rows_of("_previous_reference", rows)
         last_reference = np.where(np.isnan(last_reference), q_ref, last_reference)
         self._store("_previous_reference", rows, q_ref.copy())                      # not the caller's buffer
         asking = (force_ref > c.free_space_n) & ~touching
         waiting = (force_ref > c.approach_wait_above_n) & ~touching                 # rule 12: q* not gated
         waiting_steps = self._count_steps("_waiting_steps", rows, waiting)
-        if c.reach_settled_rad:                                  # only while q* has stopped closing
+        if c.reach_settled_rad:                                  # rule 11 counts only while q* has stopped closing
             closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]
             asking &= ~(closing @ self._flexion_of.T)                                # any flexion joint of the finger
         asked_steps = self._count_steps("_asked_steps", rows, asking)
-        if c.approach_max_rad:                                                       # approach: little past q*
-            approaching = ~gripped
-            if c.approach_for_steps:                             # ... until F* has waited that long for a touch
-                approaching &= waiting_steps < c.approach_for_steps
-            approaching = approaching @ self._flexion_of
-            limited = np.where(approaching, np.minimum(limited, np.maximum(previous, c.approach_max_rad)), limited)
-        if c.regrip_rate_rad:                                                        # regrip a lost contact
-            gone = ~touching | (force < c.regrip_below_fraction * force_ref)
-            lost = (gripped & gone & (force_ref > c.free_space_n)) @ self._flexion_of
-            toward = np.minimum(np.maximum(limited, previous + c.regrip_rate_rad), np.maximum(limited, 0.0))
-            limited = np.where(lost, toward, limited)
-        if c.reach_after_steps:                                                      # reach for a missed contact
-            reach = (~gripped & (asked_steps >= c.reach_after_steps)) @ self._flexion_of
-            reached = np.minimum(previous + c.lead_rate_rad, ceiling)
-            if c.reach_max_rad:                                  # ... at most this far past q*
-                reached = np.minimum(reached, np.maximum(previous, c.reach_max_rad))
-            limited = np.where(reach, np.maximum(limited, reached), limited)
-        free = ((force_ref < c.free_space_n) & (force < c.free_space_n)) @ self._flexion_of
-        limited = np.where(free, (1.0 - c.free_space_leak) * limited, limited)
-        other = q_ref + (1.0 - c.non_flexion_leak) * (q_cmd - q_ref)                 # non-flexion joints
-        out = np.where(flexion, q_ref + limited, other)
-        if c.yield_reference_below_n and q_observed is not None:                     # yield an unwanted contact
-            unwanted = (force_ref < c.yield_reference_below_n) & over & (force > c.yield_above_n)
-            if c.yield_before_grip:
-                unwanted &= ~gripped
-            yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
-            out = np.where(unwanted @ self._flexion_of, np.minimum(out, yielded), out)   # flexion joints only
-        if previous_command is not None and max_step_rad is not None:                  # step bound
-            previous_command = np.asarray(previous_command, dtype=np.float64)
-            out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)
-        out = self.spec.clip(out)
-        self._store("_residual", rows, out - q_ref)
-        return out
+        return _Step(q_ref=q_ref, force=force, force_ref=force_ref, previous=previous,
+                     ceiling=np.maximum(previous, 0.0) + c.lead_rate_rad,
+                     over=force > force_ref + c.excess_margin_n, touching=touching, holding=holding,
+                     gripped=gripped, last_force=last_force, waiting_steps=waiting_steps, asked_steps=asked_steps)
+
+    def _rate_and_direction(self, step: "_Step", residual: np.ndarray) -> np.ndarray:
+        """Rules 1-3 (lead, lag, force direction) and 5 (closing-gain cap) on the flexion residual [B', J] (rad)."""
+        c, previous = self.config, step.previous
+        floor = np.minimum(previous, 0.0) - c.lag_rate_rad
+        excess = step.over @ self._flexion_of                                        # [B', J]
+        deficit = (step.force < step.force_ref - c.deficit_margin_n) @ self._flexion_of
+        limited = np.minimum(residual, step.ceiling)
+        limited = np.where(excess, limited, np.maximum(limited, floor))
+        limited = np.where(deficit, np.maximum(limited, previous), limited)         # no opening in a deficit
+        limited = np.where(excess, np.minimum(limited, previous), limited)          # no closing in an excess
+        if c.closing_gain_rad_per_n:                                                 # closing-gain cap
+            deficit_n = np.maximum(step.force_ref - step.force, 0.0) @ self._flexion_of_float     # [B', J]
+            limited = np.minimum(limited, previous + c.closing_gain_rad_per_n * deficit_n)
+        return limited
+
+    def _opening_cap(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 6: a holding finger on a firm grip opens at most the opening gain times its excess per step."""
+        c = self.config
+        if not c.opening_gain_rad_per_n:
+            return limited
+        capped = step.touching & step.holding & (step.force_ref > c.opening_cap_above_n)   # a firm grip to hold
+        excess_n = (np.maximum(step.force - step.force_ref, 0.0) * capped) @ self._flexion_of_float
+        opening_floor = step.previous - c.opening_gain_rad_per_n * excess_n
+        return np.where(capped @ self._flexion_of, np.maximum(limited, opening_floor), limited)
+
+    def _force_ceiling(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 8: above the ceiling (measured, or predicted along the rise) a finger may not close and backs off."""
+        c = self.config
+        if not c.force_ceiling_n:
+            return limited
+        above = (step.force > c.force_ceiling_n) @ self._flexion_of
+        limited = np.where(above, np.minimum(limited, step.previous - c.ceiling_backoff_rad), limited)
+        if c.ceiling_lookahead_steps:
+            predicted = step.force + c.ceiling_lookahead_steps * np.maximum(step.force - step.last_force, 0.0)
+            rising = (predicted > c.force_ceiling_n) @ self._flexion_of
+            limited = np.where(rising, np.minimum(limited, step.previous - c.ceiling_lookahead_backoff_rad), limited)
+        return limited
+
+    def _approach(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 12: a finger not yet gripped stays within approach_max_rad past q* until its wait is over."""
+        c = self.config
+        if not c.approach_max_rad:
+            return limited
+        approaching = ~step.gripped
+        if c.approach_for_steps:
+            approaching &= step.waiting_steps < c.approach_for_steps
+        return np.where(approaching @ self._flexion_of,
+                        np.minimum(limited, np.maximum(step.previous, c.approach_max_rad)), limited)
+
+    def _regrip(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 9: a gripped finger that lost its contact while F* asks closes back toward q* (never past it)."""
+        c = self.config
+        if not c.regrip_rate_rad:
+            return limited
+        gone = ~step.touching | (step.force < c.regrip_below_fraction * step.force_ref)
+        lost = (step.gripped & gone & (step.force_ref > c.free_space_n)) @ self._flexion_of
+        toward = np.minimum(np.maximum(limited, step.previous + c.regrip_rate_rad), np.maximum(limited, 0.0))
+        return np.where(lost, toward, limited)
+
+    def _reach(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 11: a finger never gripped whose F* asked long enough without a touch closes at the lead rate."""
+        c = self.config
+        if not c.reach_after_steps:
+            return limited
+        reach = (~step.gripped & (step.asked_steps >= c.reach_after_steps)) @ self._flexion_of
+        reached = np.minimum(step.previous + c.lead_rate_rad, step.ceiling)
+        if c.reach_max_rad:
+            reached = np.minimum(reached, np.maximum(step.previous, c.reach_max_rad))
+        return np.where(reach, np.maximum(limited, reached), limited)
+
+    def _free_space_leak(self, step: "_Step", limited: np.ndarray) -> np.ndarray:
+        """Rule 4: with nothing to regulate (F* and force under free_space_n) the residual decays toward q*."""
+        c = self.config
+        free = ((step.force_ref < c.free_space_n) & (step.force < c.free_space_n)) @ self._flexion_of
+        return np.where(free, (1.0 - c.free_space_leak) * limited, limited)
+
+    def _yield(self, step: "_Step", out: np.ndarray, q_observed: np.ndarray | None) -> np.ndarray:
+        """Rule 10: a finger pressing where its F* wants no force commands at most yield_lead_rad past its
+        observed joints (flexion joints only; needs ``q_observed``)."""
+        c = self.config
+        if not c.yield_reference_below_n or q_observed is None:
+            return out
+        unwanted = (step.force_ref < c.yield_reference_below_n) & step.over & (step.force > c.yield_above_n)
+        if c.yield_before_grip:
+            unwanted &= ~step.gripped
+        yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
+        return np.where(unwanted @ self._flexion_of, np.minimum(out, yielded), out)
 
     def _count_steps(self, name: str, rows: np.ndarray | None, condition: np.ndarray) -> np.ndarray:
         """The per-row counter ``name`` [B', F] advanced one step: +1 where ``condition`` holds, 0 where it does not
@@ -404,3 +459,25 @@ class ReferenceEnvelope:
             setattr(self, name, value)
         else:
             getattr(self, name)[rows] = value
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One ``apply`` call's inputs and per-finger states, for the rules (rows of the batch it steps):
+    q_ref [B', J] (rad); force, force_ref [B', F] (N, a missing reading as 0); previous: the last residual
+    [B', J] (rad); ceiling: rule 1's bound on the residual [B', J] (rad); over: force above F* + the excess
+    margin [B', F]; touching, holding, gripped [B', F]; last_force: the last step's reading [B', F] (N; this
+    step's on the first); waiting_steps, asked_steps: rules 12's and 11's counters [B', F] (control steps)."""
+
+    q_ref: np.ndarray
+    force: np.ndarray
+    force_ref: np.ndarray
+    previous: np.ndarray
+    ceiling: np.ndarray
+    over: np.ndarray
+    touching: np.ndarray
+    holding: np.ndarray
+    gripped: np.ndarray
+    last_force: np.ndarray
+    waiting_steps: np.ndarray
+    asked_steps: np.ndarray
