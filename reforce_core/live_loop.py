@@ -83,10 +83,11 @@ class LiveLoopConfig:
       is not re-made at full speed.
     * cap_lead_whole_hand: one finger in contact lead-limits every finger (the others are about to
       touch the same object).
-    * cap_anti_windup: when the cap (or the step bound, or the joint limits) changed the controller's
-      command, the controller continues from the command sent (``Controller.continue_from``) instead
-      of from its own: a tracker that accumulates its command otherwise runs on behind the cap, and the
-      finger jumps to that command when the cap lets go (integrator wind-up).
+    * cap_anti_windup: with a force cap, when the cap (or the step bound, or the joint limits) changed
+      the controller's command, the controller continues from the command sent
+      (``Controller.continue_from``) instead of from its own: a tracker that accumulates its command
+      otherwise runs on behind the cap, and the finger jumps to that command when the cap lets go
+      (integrator wind-up).
     """
 
     staleness_timeout_s: float = 0.25
@@ -265,12 +266,13 @@ class LiveLoop:
         self._previous_force = force.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
-        controller_cmd = q_cmd.copy()
+        anti_windup = self.config.cap_anti_windup and self._caps is not None
+        controller_cmd = q_cmd.copy() if anti_windup else None
         if self._caps is not None:
             q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
-        if self.config.cap_anti_windup and self._caps is not None and not np.array_equal(q_cmd, controller_cmd):
+        if anti_windup and not np.array_equal(q_cmd, controller_cmd):
             self.controller.continue_from(q_cmd)
         changed = self._holding
         self._holding, self._reason = False, ""

@@ -68,7 +68,7 @@ class AdmittanceController(Controller):
     def continue_from(self, q_cmd: np.ndarray) -> None:
         """The step bound's previous command becomes ``q_cmd`` [J] (rad): the next command is at most
         max_step_rad from what was sent. (The law's offset is bounded by its own max_offset_m.)"""
-        self._previous_cmd = self.spec.clip(np.asarray(q_cmd, dtype=float)[None, :].copy())
+        self._previous_cmd = self.spec.clip(np.asarray(q_cmd, dtype=float)[None, :])
 
     def get_state(self) -> dict:
         """The admittance rule's integrator state and the previous command (copies)."""

@@ -2,7 +2,8 @@
 
 The test process plays the hand: joint states held at mid-range, no contact force, and a reference
 that asks every joint to close fully. With ``cap_max_lead_rad`` 0.03 (no gate) no flexion command may
-lead the observed joints by more than 0.03 rad, so the commands stop at mid + 0.03 rad. ``cap_anti_windup`` reaches the loop too (its description in the log).
+lead the observed joints by more than 0.03 rad, so the commands stop at mid + 0.03 rad. ``cap_anti_windup``
+reaches the loop too (its description in the log).
 """
 from __future__ import annotations
 
