@@ -275,7 +275,29 @@ def register(sub) -> None:
     add_parallel_arguments(h)
     h.add_argument("--quiet", action="store_true")
     h.set_defaults(func=_shift_suite)
+
+    g = sub.add_parser("goal-check", help="check issue 17's quality goal, every criterion, on eval / shift-suite JSON",
+                       description="Reads `reforce eval` and `reforce shift-suite` results (.json or .json.gz) and "
+                                   "prints, per set, every criterion of the quality goal (E_F <= 0.80 x admittance "
+                                   "and <= 0.6 x replay; successes and held objects at least admittance's; "
+                                   "over-force and severe missing contact at most admittance's). A criterion whose "
+                                   "baseline was not run is 'not measured' and does not count as met.")
+    g.add_argument("results", nargs="+", help="results files")
+    g.add_argument("--fail-unmet", action="store_true", help="exit with status 1 when any set misses the goal")
+    g.set_defaults(func=_goal_check)
     register_learned(sub)
+
+
+def _goal_check(args) -> int:
+    from reforce_core.evaluation.quality_goal import check_results, format_markdown, load_result, set_meets_goal
+
+    rows = []
+    for path in args.results:
+        name = Path(path).name.removesuffix(".gz").removesuffix(".json")
+        for set_name, checked in check_results(load_result(path)).items():
+            rows.append((name, set_name, checked))
+    print(format_markdown(rows))
+    return 1 if args.fail_unmet and not all(set_meets_goal(checked) for _, _, checked in rows) else 0
 
 
 # ------------------------------------------------- learned-reference tasks (paper Table 2)
