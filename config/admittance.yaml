@@ -19,6 +19,10 @@ admittance:
     cap_lead_hold_s: 0.0              # s: a finger stays gated this long after its force dropped
     cap_lead_whole_hand: false        # one gated finger gates the whole hand
     cap_anti_windup: false            # the controller continues from the capped command (the tongs' setting)
+    cap_stall_lead_rad: 0.0           # rad: largest flexion lead of a stalled finger (still, fingertip and F* low; 0: off)
+    cap_stall_speed_rad: 0.005        # rad per tick: a finger that moved at most this is still
+    cap_stall_below_n: 0.1            # N: ... with its fingertip under this
+    cap_stall_ref_below_n: 0.0        # N: ... and its F* under this (0: any F*)
     # the paper cup's evaluated setting: force_cap_n 0.8, cap_hold_fraction 0.6, cap_backoff_from_observed true,
     #   cap_lookahead_steps 2.0, cap_backoff_gain_rad_per_n 0.05, cap_max_lead_rad 0.03, cap_lead_above_n 0.05,
     #   cap_contact_step_rad 0.01

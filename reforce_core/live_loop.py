@@ -88,6 +88,14 @@ class LiveLoopConfig:
       (``Controller.continue_from``) instead of from its own: a tracker that accumulates its command
       otherwise runs on behind the cap, and the finger jumps to that command when the cap lets go
       (integrator wind-up).
+    * cap_stall_lead_rad (rad, > 0, or None: off): the stall limit. A finger is *stalled* when every one of
+      its flexion joints moved at most cap_stall_speed_rad (rad per tick, >= 0) since the last stepping
+      tick, its fingertip reads under cap_stall_below_n (N, >= 0) and its (clamped) force reference is
+      under cap_stall_ref_below_n (N, > 0, or None: any). Something other than its fingertip pad blocks
+      it (a link pressed on the object), and the lead its position servo builds against that block turns
+      into fingertip force on the first sample when the block slides onto the pad (the tongs: a ring
+      finger's link pressed on one arm with 0.26 rad of lead touched the other arm at 3.7 N). A stalled
+      finger's flexion commands may lead its observed joints by at most this.
     """
 
     staleness_timeout_s: float = 0.25
@@ -104,6 +112,10 @@ class LiveLoopConfig:
     cap_lead_hold_s: float = 0.0
     cap_lead_whole_hand: bool = False
     cap_anti_windup: bool = False
+    cap_stall_lead_rad: float | None = None
+    cap_stall_speed_rad: float = 0.005
+    cap_stall_below_n: float = 0.1
+    cap_stall_ref_below_n: float | None = None
     revisable: bool = False
 
     def __post_init__(self):
@@ -122,6 +134,12 @@ class LiveLoopConfig:
         _require_number("cap_contact_step_rad", self.cap_contact_step_rad, "positive (rad per tick) or None",
                         positive=True, optional=True)
         _require_number("cap_lead_hold_s", self.cap_lead_hold_s, "non-negative seconds")
+        _require_number("cap_stall_lead_rad", self.cap_stall_lead_rad, "positive (rad) or None (off)",
+                        positive=True, optional=True)
+        _require_number("cap_stall_speed_rad", self.cap_stall_speed_rad, "non-negative (rad per tick)")
+        _require_number("cap_stall_below_n", self.cap_stall_below_n, "non-negative Newtons")
+        _require_number("cap_stall_ref_below_n", self.cap_stall_ref_below_n, "positive Newtons or None (any)",
+                        positive=True, optional=True)
         if not 0.0 < self.cap_hold_fraction <= 1.0:
             raise ValueError(f"cap_hold_fraction must be in (0, 1], got {self.cap_hold_fraction}")
         caps = np.atleast_1d(np.asarray(self.force_cap_n if self.force_cap_n is not None else [], dtype=float))
@@ -144,6 +162,10 @@ class LiveLoopConfig:
                          + (", whole hand)" if self.cap_lead_whole_hand else ")"))
         if self.cap_anti_windup:
             parts.append("anti-windup")
+        if self.cap_stall_lead_rad is not None:
+            ref = "" if self.cap_stall_ref_below_n is None else f", F* under {self.cap_stall_ref_below_n:g} N"
+            parts.append(f"stall lead limit {self.cap_stall_lead_rad:g} rad (still within "
+                         f"{self.cap_stall_speed_rad:g} rad per tick, fingertip under {self.cap_stall_below_n:g} N{ref})")
         return f"{self.force_cap_n} N ({', '.join(parts)})"
 
     def caps(self, n_fingers: int) -> np.ndarray | None:
@@ -188,9 +210,11 @@ class LiveLoop:
         self._holding = True
         self._reason = "waiting for inputs"
         self._started = False
-        # (controller state, last command, previous force, last touch times) before the last step
+        # (controller state, last command, previous force, previous observed joints, last touch times) before the
+        # last step
         self._before_step: tuple | None = None
         self._previous_force: np.ndarray | None = None   # measured force (N) of the last stepping tick
+        self._previous_q_obs: np.ndarray | None = None   # observed joints (rad) of the last stepping tick
         self._last_touch_s = np.full(spec.n_fingers, -np.inf)   # when each finger's force last gated its lead (s)
         if config.revisable:
             controller.get_state()   # refuse a controller that cannot restore its state now
@@ -229,10 +253,11 @@ class LiveLoop:
             raise RuntimeError("LiveLoopConfig(revisable=True) is needed for revise()")
         if self._before_step is None or self._holding or self._stale_inputs(now_s):
             return None
-        state, last_cmd, previous_force, last_touch_s = self._before_step
+        state, last_cmd, previous_force, previous_q_obs, last_touch_s = self._before_step
         self.controller.set_state(state)
         self._last_cmd = last_cmd.copy()
         self._previous_force = None if previous_force is None else previous_force.copy()
+        self._previous_q_obs = None if previous_q_obs is None else previous_q_obs.copy()
         self._last_touch_s = last_touch_s.copy()
         return self._step(now_s)
 
@@ -262,14 +287,18 @@ class LiveLoop:
         if self.config.revisable:
             self._before_step = (self.controller.get_state(), self._last_cmd.copy(),
                                  None if self._previous_force is None else self._previous_force.copy(),
+                                 None if self._previous_q_obs is None else self._previous_q_obs.copy(),
                                  self._last_touch_s.copy())
+        stalled = self._stalled(q_obs, force, force_ref)
         self._previous_force = force.copy()
+        self._previous_q_obs = q_obs.copy()
         q_cmd = np.asarray(self.controller.step(Observation(q_obs, force, now_s), Reference(q_ref, force_ref)),
                            dtype=float)
         anti_windup = self.config.cap_anti_windup and self._caps is not None
         controller_cmd = q_cmd.copy() if anti_windup else None
         if self._caps is not None:
-            q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near)
+            q_cmd = self._apply_cap(q_cmd, q_obs, self._lead_limited(now_s, force, force_ref), predicted, over, near,
+                                    stalled)
         step = self.config.max_step_rad
         q_cmd = self.spec.clip(np.clip(q_cmd, self._last_cmd - step, self._last_cmd + step))
         if anti_windup and not np.array_equal(q_cmd, controller_cmd):
@@ -294,11 +323,27 @@ class LiveLoop:
             limited[:] = True
         return limited
 
+    def _stalled(self, q_obs: np.ndarray, force: np.ndarray, force_ref: np.ndarray) -> np.ndarray:
+        """[F] bool: the fingers the stall limit bounds this tick (none without it or on the first tick): every
+        flexion joint moved at most cap_stall_speed_rad since the last stepping tick, the fingertip (N) is under
+        cap_stall_below_n and the clamped force reference (N) under cap_stall_ref_below_n."""
+        config = self.config
+        stalled = np.zeros(self.spec.n_fingers, dtype=bool)
+        if config.cap_stall_lead_rad is None or self._caps is None or self._previous_q_obs is None:
+            return stalled
+        flex = self._flexion
+        moved = np.zeros(self.spec.n_fingers)
+        np.maximum.at(moved, self._joint_finger[flex], np.abs(q_obs - self._previous_q_obs)[flex])
+        stalled = (moved <= config.cap_stall_speed_rad) & (force < config.cap_stall_below_n)
+        if config.cap_stall_ref_below_n is not None:
+            stalled &= force_ref < config.cap_stall_ref_below_n
+        return stalled
+
     def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, lead_limited: np.ndarray,
-                   predicted: np.ndarray, over: np.ndarray, near: np.ndarray) -> np.ndarray:
+                   predicted: np.ndarray, over: np.ndarray, near: np.ndarray, stalled: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
         of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
-        those ``lead_limited``."""
+        those ``lead_limited``, the stall limit for those ``stalled``."""
         flex, finger_of, config = self._flexion, self._joint_finger, self.config
         backing = flex & over[finger_of]
         if backing.any():
@@ -313,6 +358,9 @@ class LiveLoop:
                 q_cmd[limited] = np.minimum(q_cmd[limited], q_obs[limited] + config.cap_max_lead_rad)
             if config.cap_contact_step_rad is not None:
                 q_cmd[limited] = np.minimum(q_cmd[limited], self._last_cmd[limited] + config.cap_contact_step_rad)
+        if stalled.any():
+            blocked = flex & stalled[finger_of]
+            q_cmd[blocked] = np.minimum(q_cmd[blocked], q_obs[blocked] + config.cap_stall_lead_rad)
         return q_cmd
 
     @property

@@ -109,6 +109,15 @@ class ControllerNode(Node):
                                   "finger under it", read_only=True)
         anti_windup = declare(self, "cap_anti_windup", False, "with a force cap: the controller continues from the "
                               "command the cap let through instead of its own (anti-windup)", read_only=True)
+        stall_lead = declare(self, "cap_stall_lead_rad", 0.0, "with a force cap: a stalled finger (flexion joints "
+                             "still, fingertip and force reference low) may lead its observed joints by at most "
+                             "this (rad; 0: off)", read_only=True)
+        stall_speed = declare(self, "cap_stall_speed_rad", 0.005, "with cap_stall_lead_rad: a finger whose flexion "
+                              "joints moved at most this since the last tick is still (rad per tick)", read_only=True)
+        stall_below = declare(self, "cap_stall_below_n", 0.1, "with cap_stall_lead_rad: a stalled finger's "
+                              "fingertip reads under this (N)", read_only=True)
+        stall_ref_below = declare(self, "cap_stall_ref_below_n", 0.0, "with cap_stall_lead_rad: a stalled "
+                                  "finger's force reference is under this (N; 0: any)", read_only=True)
         self.tick_on_force = bool(declare(self, "tick_on_force", False, "event-driven: step once per driver sample, "
                                           "as soon as its joint states and fingertip forces have both arrived "
                                           "(command stamped with the sample's stamp); the rate_hz timer then only "
@@ -137,6 +146,9 @@ class ControllerNode(Node):
             cap_contact_step_rad=None if float(contact_step) == 0 else float(contact_step),
             cap_lead_hold_s=float(lead_hold), cap_lead_whole_hand=bool(lead_whole_hand),
             cap_anti_windup=bool(anti_windup),
+            cap_stall_lead_rad=None if float(stall_lead) == 0 else float(stall_lead),
+            cap_stall_speed_rad=float(stall_speed), cap_stall_below_n=float(stall_below),
+            cap_stall_ref_below_n=None if float(stall_ref_below) == 0 else float(stall_ref_below),
             revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS

@@ -330,7 +330,9 @@ def learned_config_from_args(args):
                              cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
                              cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
                              cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
-                             cap_anti_windup=args.cap_anti_windup,
+                             cap_anti_windup=args.cap_anti_windup, cap_stall_lead_rad=args.cap_stall_lead,
+                             cap_stall_speed_rad=args.cap_stall_speed, cap_stall_below_n=args.cap_stall_below,
+                             cap_stall_ref_below_n=args.cap_stall_ref_below,
                              history_source=args.history_source, query_rate_hz=args.query_rate,
                              recency=args.recency, approach_rate_rad=args.approach_rate,
                              approach_force_n=args.approach_force, approach_preview_steps=args.approach_preview,
@@ -419,6 +421,16 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-anti-windup", action="store_true",
                    help="with --force-cap: the controller continues from the command the cap let through, not "
                         "from its own (a tracker's accumulated command otherwise runs on behind the cap)")
+    p.add_argument("--cap-stall-lead", type=float, default=None,
+                   help="with --force-cap: a stalled finger (flexion joints still, fingertip and F* low: blocked "
+                        "by a link, not the pad) may lead its observed joints by at most this (rad, default off)")
+    p.add_argument("--cap-stall-speed", type=float, default=0.005,
+                   help="with --cap-stall-lead: a finger whose flexion joints moved at most this since the last "
+                        "tick is still (rad per tick, default 0.005)")
+    p.add_argument("--cap-stall-below", type=float, default=0.1,
+                   help="with --cap-stall-lead: ... and whose fingertip reads under this (N, default 0.1)")
+    p.add_argument("--cap-stall-ref-below", type=float, default=None,
+                   help="with --cap-stall-lead: ... and whose F* is under this (N, default any F*)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

@@ -85,7 +85,8 @@ class LearnedEvalConfig:
     cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_lookahead_steps (ticks),
     cap_max_lead_rad (rad or None), cap_lead_above_n (N or None), cap_contact_step_rad (rad per tick
     or None), cap_lead_hold_s (s) and
-    cap_lead_whole_hand, cap_anti_windup: the cap's settings, as
+    cap_lead_whole_hand, cap_anti_windup, cap_stall_lead_rad (rad or None), cap_stall_speed_rad (rad per
+    tick), cap_stall_below_n (N), cap_stall_ref_below_n (N or None): the cap's settings, as
     ``LiveLoopConfig`` documents them;
     approach_rate_rad (rad per control step, 0 = off), approach_force_n (N), approach_preview_steps
     (control steps): the reference server's slow approach where contact is expected
@@ -110,6 +111,10 @@ class LearnedEvalConfig:
     cap_lead_hold_s: float = LiveLoopConfig.cap_lead_hold_s
     cap_lead_whole_hand: bool = LiveLoopConfig.cap_lead_whole_hand
     cap_anti_windup: bool = LiveLoopConfig.cap_anti_windup
+    cap_stall_lead_rad: float | None = LiveLoopConfig.cap_stall_lead_rad
+    cap_stall_speed_rad: float = LiveLoopConfig.cap_stall_speed_rad
+    cap_stall_below_n: float = LiveLoopConfig.cap_stall_below_n
+    cap_stall_ref_below_n: float | None = LiveLoopConfig.cap_stall_ref_below_n
     history_source: str = "commanded"
     command_delay_steps: int = 0     # periods a command lands late: 0 this loop's timing, 1 the ROS graph's
     query_rate_hz: float = DEFAULT_QUERY_RATE_HZ

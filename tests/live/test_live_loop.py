@@ -374,3 +374,65 @@ def test_anti_windup_sets_the_reforce_trackers_accumulated_command(hand_spec):
         np.testing.assert_allclose(controller.tracker.q_cmd, sent)
     flex = hand_spec.flexion_mask
     assert np.all(sent[flex] < mid[flex])      # backed off, and the tracker knows it
+
+
+class LeadingController(Controller):
+    """Commands every joint 0.3 rad past its observed angle: a servo left to wind up against a block."""
+
+    name = "leading"
+
+    def reset(self, q_initial):
+        pass
+
+    def step(self, observation, reference):
+        return observation.q + 0.3
+
+
+def test_stall_limit_bounds_the_lead_of_still_fingers_only(hand_spec):
+    # Cap 2.5 N, stall limit 0.08 rad for fingers still within 0.005 rad per tick, fingertip under 0.1 N and F*
+    # under 0.3 N. Hand-computed on the flexion joints, from mid-range with no step bound in the way:
+    #   tick 0: no previous observation, no finger is stalled: mid + 0.3 everywhere;
+    #   tick 1: nothing moved: every finger is stalled except the thumb (0.2 N at its fingertip) and the
+    #           ring (F* 0.5 N): mid + 0.08 on index, middle and pinky, mid + 0.3 on thumb and ring;
+    #   tick 2: the index moved 0.01 rad (not still): mid + 0.31 there; middle and pinky stay limited.
+    names = hand_spec.finger_names
+    flex = {f: [j for j in hand_spec.finger_joint_indices[names.index(f)] if hand_spec.flexion_mask[j]]
+            for f in names}
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    config = LiveLoopConfig(force_cap_n=2.5, max_step_rad=1.0, cap_stall_lead_rad=0.08, cap_stall_speed_rad=0.005,
+                            cap_stall_below_n=0.1, cap_stall_ref_below_n=0.3)
+    assert "stall lead limit 0.08 rad" in config.describe_cap()
+    loop = LiveLoop(LeadingController(hand_spec), hand_spec, config)
+    force = np.zeros(hand_spec.n_fingers)
+    force[names.index("thumb")] = 0.2
+    force_ref = np.full(hand_spec.n_fingers, 0.05)
+    force_ref[names.index("ring")] = 0.5
+    observed = [mid, mid, mid.copy()]
+    observed[2][flex["index"]] += 0.01
+    sent = []
+    for tick, q in enumerate(observed):
+        _feed(loop, hand_spec, 0.01 * tick, q=q, force=force, ref_q=mid, ref_f=force_ref)
+        sent.append(loop.tick(0.01 * tick).q_cmd)
+    expected = {0: dict.fromkeys(names, 0.3),
+                1: dict(thumb=0.3, index=0.08, middle=0.08, ring=0.3, pinky=0.08),
+                2: dict(thumb=0.3, index=0.31, middle=0.08, ring=0.3, pinky=0.08)}
+    for tick, per_finger in expected.items():
+        for finger, lead in per_finger.items():
+            j = flex[finger]
+            np.testing.assert_allclose(sent[tick][j], np.minimum(mid[j] + lead, hand_spec.upper[j]), atol=1e-12,
+                                       err_msg=f"tick {tick} {finger}")
+    non_flexion = ~hand_spec.flexion_mask
+    np.testing.assert_allclose(sent[1][non_flexion], np.minimum(mid + 0.3, hand_spec.upper)[non_flexion])
+
+
+def test_stall_limit_is_off_without_a_cap_and_refuses_bad_settings(hand_spec):
+    loop = LiveLoop(LeadingController(hand_spec), hand_spec, LiveLoopConfig(max_step_rad=1.0, cap_stall_lead_rad=0.08))
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    for tick in range(2):
+        _feed(loop, hand_spec, 0.01 * tick, q=mid, force=np.zeros(hand_spec.n_fingers), ref_q=mid)
+        sent = loop.tick(0.01 * tick).q_cmd
+    np.testing.assert_allclose(sent, np.minimum(mid + 0.3, hand_spec.upper))
+    with pytest.raises(ValueError, match="cap_stall_lead_rad"):
+        LiveLoopConfig(force_cap_n=2.5, cap_stall_lead_rad=0.0)
+    with pytest.raises(ValueError, match="cap_stall_speed_rad"):
+        LiveLoopConfig(force_cap_n=2.5, cap_stall_lead_rad=0.08, cap_stall_speed_rad=float("nan"))
