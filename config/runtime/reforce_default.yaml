@@ -8,7 +8,8 @@
 # "Regrip"; the yield (session 15) on the same two, "Yield"; the ceiling's look-ahead (session 16) on the same
 # two, "A ceiling that looks ahead"; the reach (session 17) on the same two, "Reaching for a missed contact"; the
 # approach (session 18) on val_v3_3000 and three draws of the combined shift set (seeds 3, 6, 7), "An approach that
-# stays on q*"; its wait level (session 19) on the same sets and the four ACT tuning cells (seed 100).
+# stays on q*"; its wait level (session 19) on the same sets and the four ACT tuning cells (seed 100); the release
+# (session 20) on val_v3_3000 and the tuning shift suite, "Pressing after the release".
 # Write them into a checkpoint:  reforce runtime-settings CHECKPOINT --config config/runtime/reforce_default.yaml
 force_guard: null              # reforce_core/tracker/force_guard.py (off)
 reference_envelope:            # reforce_core/tracker/reference_envelope.py
@@ -48,3 +49,7 @@ reference_envelope:            # reforce_core/tracker/reference_envelope.py
   approach_wait_above_n: 0.02  # ... counting the steps where F* is above 0.02 N (session 19; 0.1 N in session 18: the
                                # ACT cup's light F* then never started the wait; chosen on validation and the four ACT
                                # tuning cells, lab notes, same section)
+  release_after_steps: 10      # a finger whose F* asked for force once, then stayed under 0.1 N for 10 steps (0.1 s),
+                               # and that still touches ... (rule 13, session 20; docs/lab_notes.md, "Pressing after
+                               # the release")
+  release_lead_rad: 0.0        # ... commands its flexion joints no further than their observed angles

@@ -113,6 +113,16 @@ joints' residual (rule 7), and on the flexion command against the observed joint
    and the policy's own lead take over after it. A light reference (the ACT paper cup's F* is often under 0.1 N)
    wants a low ``approach_wait_above_n``, or its fingers wait for good. Rules 9 and 11 run after this one.
 
+13. release (``release_after_steps``, 0 = off): a finger whose F* has asked for force (above ``free_space_n``)
+   at some point, has been under ``free_space_n`` for that many consecutive steps since, and still touches
+   (its force above ``free_space_n``) commands its flexion joints at most ``release_lead_rad`` past their
+   observed angles. When the reference lets go, q* often still sits inside the object (a shifted object, a
+   joint offset), and the tracker backs off only as fast as the lag rate lets it: on the contact-timing shift
+   set ReForce kept 3-6 times admittance's force error over the 0.2 s after F* fell and after it
+   (docs/lab_notes.md, "Pressing after the release"). Bringing the command back to the joints removes the
+   servo's push. A finger whose F* never asked is not affected: in the hold such fingers, touched by a
+   shifted object, help hold it. Like rule 10 it needs ``q_observed``.
+
 Last, the step bound: the enveloped command moves at most the tracker's own update bound (0.088 rad,
 the paper's |Δq| bound) from the previous command per step, as the policy's own command does. The rules
 above pull the command toward q* by whatever q* moved, so a reference that jumps (a retargeted human q*
@@ -170,7 +180,9 @@ class ReferenceEnvelopeConfig:
     its q* closes by more than this count; reach_max_rad (rad, 0 = no limit): the reach goes at most this far
     past q*; approach_max_rad (rad, 0 = off): before it has gripped, a finger's flexion residual may not rise above
     this; approach_for_steps (control steps, 0 = no limit): ... until F* has been above approach_wait_above_n (N)
-    that long without a touch."""
+    that long without a touch; release_after_steps (control steps, 0 = off): a finger whose F* asked for force
+    once and has been under free_space_n that long since, still touching, commands its flexion joints at most
+    release_lead_rad (rad) past their observed angles."""
 
     lead_rate_rad: float = 0.004
     lag_rate_rad: float = 0.004
@@ -201,6 +213,8 @@ class ReferenceEnvelopeConfig:
     approach_max_rad: float = 0.0
     approach_for_steps: float = 0.0
     approach_wait_above_n: float = 0.0
+    release_after_steps: float = 0.0
+    release_lead_rad: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -259,6 +273,8 @@ class ReferenceEnvelope:
         self._asked_steps = np.zeros((int(batch), self.spec.n_fingers))   # consecutive steps F* asked, no touch
         self._previous_reference = np.full((int(batch), self.spec.n_joints), np.nan)  # rad, last step's q*
         self._waiting_steps = np.zeros((int(batch), self.spec.n_fingers))  # the same, every step, F* over rule 12's level
+        self._released_steps = np.zeros((int(batch), self.spec.n_fingers))  # consecutive steps F* under free_space_n
+        self._asked_once = np.zeros((int(batch), self.spec.n_fingers), dtype=bool)  # latched: F* asked for force
 
     def get_state(self) -> dict | None:
         """What ``apply`` carries from step to step, copies (None before ``reset``): the previous residual
@@ -267,13 +283,15 @@ class ReferenceEnvelope:
         before the first step; rule 8's look-ahead), its consecutive steps asked for force without a touch
         [B, F] (rule 11, counting only the steps where q* has stopped closing), the last reference q* [B, J]
         (rad, NaN before the first step; rule 11's gate) and its consecutive steps asked for force without a
-        touch, every step counted, F* above ``approach_wait_above_n`` [B, F] (rule 12's wait)."""
+        touch, every step counted, F* above ``approach_wait_above_n`` [B, F] (rule 12's wait), its consecutive steps
+        with F* under ``free_space_n`` [B, F] and whether its F* ever asked for force [B, F] (rule 13)."""
         if self._residual is None:
             return None
         return {"residual": self._residual.copy(), "contact_steps": self._contact_steps.copy(),
                 "holding": self._holding.copy(), "gripped": self._gripped.copy(),
                 "previous_force": self._previous_force.copy(), "asked_steps": self._asked_steps.copy(),
-                "previous_reference": self._previous_reference.copy(), "waiting_steps": self._waiting_steps.copy()}
+                "previous_reference": self._previous_reference.copy(), "waiting_steps": self._waiting_steps.copy(),
+                "released_steps": self._released_steps.copy(), "asked_once": self._asked_once.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state`` (the live loop's revise redoes a step from it)."""
@@ -285,6 +303,8 @@ class ReferenceEnvelope:
         self._asked_steps = np.array(state["asked_steps"], dtype=np.float64)
         self._previous_reference = np.array(state["previous_reference"], dtype=np.float64)
         self._waiting_steps = np.array(state["waiting_steps"], dtype=np.float64)
+        self._released_steps = np.array(state["released_steps"], dtype=np.float64)
+        self._asked_once = np.array(state["asked_once"], dtype=bool)
 
     def apply(self, q_cmd: np.ndarray, q_ref: np.ndarray, force: np.ndarray, force_ref: np.ndarray,
               rows: np.ndarray | None = None, previous_command: np.ndarray | None = None,
@@ -311,6 +331,7 @@ class ReferenceEnvelope:
         other = step.q_ref + (1.0 - self.config.non_flexion_leak) * (q_cmd - step.q_ref)   # rule 7
         out = np.where(np.broadcast_to(self._flexion, q_cmd.shape), step.q_ref + limited, other)
         out = self._yield(step, out, q_observed)                                   # rule 10
+        out = self._release(step, out, q_observed)                                 # rule 13
         if previous_command is not None and max_step_rad is not None:              # step bound
             previous_command = np.asarray(previous_command, dtype=np.float64)
             out = np.clip(out, previous_command - max_step_rad, previous_command + max_step_rad)
@@ -348,10 +369,14 @@ class ReferenceEnvelope:
             closing = q_ref - last_reference > c.reach_settled_rad                   # [B', J]
             asking &= ~(closing @ self._flexion_of.T)                                # any flexion joint of the finger
         asked_steps = self._count_steps("_asked_steps", rows, asking)
+        released_steps = self._count_steps("_released_steps", rows, force_ref < c.free_space_n)
+        asked_once = self._rows_of("_asked_once", rows) | (force_ref > c.free_space_n)
+        self._store("_asked_once", rows, asked_once)
         return _Step(q_ref=q_ref, force=force, force_ref=force_ref, previous=previous,
                      ceiling=np.maximum(previous, 0.0) + c.lead_rate_rad,
                      over=force > force_ref + c.excess_margin_n, touching=touching, holding=holding,
-                     gripped=gripped, last_force=last_force, waiting_steps=waiting_steps, asked_steps=asked_steps)
+                     gripped=gripped, last_force=last_force, waiting_steps=waiting_steps, asked_steps=asked_steps,
+                     released_steps=released_steps, asked_once=asked_once)
 
     def _rate_and_direction(self, step: "_Step", residual: np.ndarray) -> np.ndarray:
         """Rules 1-3 (lead, lag, force direction) and 5 (closing-gain cap) on the flexion residual [B', J] (rad)."""
@@ -441,6 +466,17 @@ class ReferenceEnvelope:
         yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
         return np.where(unwanted @ self._flexion_of, np.minimum(out, yielded), out)
 
+    def _release(self, step: "_Step", out: np.ndarray, q_observed: np.ndarray | None) -> np.ndarray:
+        """Rule 13: a finger still touching release_after_steps after its F* (which asked once) fell under
+        free_space_n commands at most release_lead_rad past its observed joints (flexion joints; needs
+        ``q_observed``)."""
+        c = self.config
+        if not c.release_after_steps or q_observed is None:
+            return out
+        released = step.asked_once & (step.released_steps >= c.release_after_steps) & step.touching
+        yielded = np.asarray(q_observed, dtype=np.float64) + c.release_lead_rad
+        return np.where(released @ self._flexion_of, np.minimum(out, yielded), out)
+
     def _count_steps(self, name: str, rows: np.ndarray | None, condition: np.ndarray) -> np.ndarray:
         """The per-row counter ``name`` [B', F] advanced one step: +1 where ``condition`` holds, 0 where it does not
         (consecutive control steps); stored and returned."""
@@ -467,7 +503,8 @@ class _Step:
     q_ref [B', J] (rad); force, force_ref [B', F] (N, a missing reading as 0); previous: the last residual
     [B', J] (rad); ceiling: rule 1's bound on the residual [B', J] (rad); over: force above F* + the excess
     margin [B', F]; touching, holding, gripped [B', F]; last_force: the last step's reading [B', F] (N; this
-    step's on the first); waiting_steps, asked_steps: rules 12's and 11's counters [B', F] (control steps)."""
+    step's on the first); waiting_steps, asked_steps: rules 12's and 11's counters [B', F] (control steps);
+    released_steps, asked_once: rule 13's counter [B', F] (control steps) and latch [B', F]."""
 
     q_ref: np.ndarray
     force: np.ndarray
@@ -481,3 +518,5 @@ class _Step:
     last_force: np.ndarray
     waiting_steps: np.ndarray
     asked_steps: np.ndarray
+    released_steps: np.ndarray
+    asked_once: np.ndarray

@@ -582,3 +582,35 @@ def test_the_approach_waits_only_while_f_star_is_above_its_level(hand_spec):
         envelope.reset(1)
         for residual in expected:
             _assert_flexion_residuals(envelope.apply(command, q_ref, untouched, force_ref), q_ref, flex, [residual])
+
+
+def test_a_finger_still_pressing_after_its_reference_let_go_yields_to_its_observed_joints(hand_spec):
+    releasing = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                        deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
+                                        release_after_steps=3, release_lead_rad=0.01)
+    envelope = ReferenceEnvelope(releasing, hand_spec)
+    envelope.reset(3)
+    flex = hand_spec.flexion_mask.astype(bool)
+    q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
+    q_observed = q_ref - 0.05                     # the servo lags the command by 0.05 rad
+    # Row 0: F* asks 0.5 N on the first step, then 0 N; the finger keeps touching at 0.2 N (inside the excess
+    #        margin, so no other rule opens it). Three steps after F* fell it yields: 0.01 rad past its joints,
+    #        a residual of -0.04 rad.
+    # Row 1: the same touch, but F* never asked (a shifted object resting on a finger in the hold): untouched.
+    # Row 2: F* asked and fell, but the finger no longer touches (0.05 N): untouched.
+    asks = np.array([0.5, 0.0, 0.5])
+    force = np.array([0.2, 0.2, 0.05])[:, None].repeat(hand_spec.n_fingers, axis=1)
+    expected_row0 = [0.0, 0.0, 0.0, -0.04]        # steps 1-4: F* under 0.1 N for 0, 1, 2, 3 steps
+    for step, row0 in enumerate(expected_row0):
+        force_ref = (asks if step == 0 else np.zeros(3))[:, None].repeat(hand_spec.n_fingers, axis=1)
+        out = envelope.apply(q_ref, q_ref, force, force_ref, q_observed=q_observed)
+        _assert_flexion_residuals(out, q_ref, flex, [row0, 0.0, 0.0])
+    np.testing.assert_allclose(out[0, ~flex], q_ref[0, ~flex])          # only the flexion joints yield
+    assert envelope.get_state()["asked_once"][:, 0].tolist() == [True, False, True]
+    # Without the observed joints there is nothing to yield to: as with the rule off.
+    blind = ReferenceEnvelope(releasing, hand_spec)
+    blind.reset(1)
+    for step in range(4):
+        force_ref = np.full((1, hand_spec.n_fingers), 0.5 if step == 0 else 0.0)
+        out = blind.apply(q_ref[:1], q_ref[:1], force[:1], force_ref)
+    _assert_flexion_residuals(out, q_ref[:1], flex, [0.0])
