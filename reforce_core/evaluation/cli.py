@@ -142,6 +142,11 @@ def _shift_suite(args) -> int:
                               workers=args.workers, backend=args.backend, ray_address=args.ray_address)
     result = run_shift_suite(config, progress=not args.quiet)
     print(format_shift_table(result))
+    if "reforce" in config.controllers:
+        from reforce_core.evaluation.quality_goal import check_results, format_markdown
+
+        print("\nIssue 17's quality goal on each set (reforce goal-check; replay and admittance are its baselines):")
+        print(format_markdown([("shift", name, checked) for name, checked in check_results(result).items()]))
     if args.json:
         print(f"wrote {write_shift_result(result, args.json)}")
     return 0

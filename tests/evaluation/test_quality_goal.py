@@ -87,3 +87,17 @@ def test_corrupt_and_missing_files_get_clear_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no results file"):
         load_result(tmp_path / "missing.json")
     assert main(["goal-check", str(bad)]) == 2
+
+
+def test_shift_suite_prints_the_goal_check_of_its_sets(tmp_path, capsys):
+    # One tiny shift set (two episodes, a heavier object), admittance and ReForce: the command's output ends with the
+    # goal check of that set, with the replay criterion not measured (replay was not run).
+    shift = tmp_path / "shift_heavy.yaml"
+    shift.write_text("split_fractions: {train: 0.0, val: 0.0, test: 1.0}\nobject_mass_scale: [2.0, 2.0]\n"
+                     "episodes_per_family: 1\nhold_s: [0.2, 0.3]\nclose_s: [0.3, 0.4]\n")
+    assert main(["shift-suite", "--out", str(tmp_path / "sets"), "--configs", str(shift), "--episodes", "2",
+                 "--controllers", "admittance,reforce", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "Issue 17's quality goal on each set" in out
+    assert "| shift | heavy |" in out and "not measured" in out
+    assert "0 of 1 sets meet every criterion." in out
