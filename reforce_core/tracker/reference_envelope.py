@@ -463,8 +463,7 @@ class ReferenceEnvelope:
         unwanted = (step.force_ref < c.yield_reference_below_n) & step.over & (step.force > c.yield_above_n)
         if c.yield_before_grip:
             unwanted &= ~step.gripped
-        yielded = np.asarray(q_observed, dtype=np.float64) + c.yield_lead_rad
-        return np.where(unwanted @ self._flexion_of, np.minimum(out, yielded), out)
+        return self._bound_by_observed(out, unwanted, q_observed, c.yield_lead_rad)
 
     def _release(self, step: "_Step", out: np.ndarray, q_observed: np.ndarray | None) -> np.ndarray:
         """Rule 13: a finger still touching release_after_steps after its F* (which asked once) fell under
@@ -474,8 +473,14 @@ class ReferenceEnvelope:
         if not c.release_after_steps or q_observed is None:
             return out
         released = step.asked_once & (step.released_steps >= c.release_after_steps) & step.touching
-        yielded = np.asarray(q_observed, dtype=np.float64) + c.release_lead_rad
-        return np.where(released @ self._flexion_of, np.minimum(out, yielded), out)
+        return self._bound_by_observed(out, released, q_observed, c.release_lead_rad)
+
+    def _bound_by_observed(self, out: np.ndarray, fingers: np.ndarray, q_observed: np.ndarray,
+                           lead_rad: float) -> np.ndarray:
+        """``out`` [B', J] (rad) with the flexion joints of ``fingers`` [B', F] commanded at most ``lead_rad`` (rad)
+        past ``q_observed`` [B', J] (rad): rules 10 and 13 take the servo's push away this way."""
+        bound = np.asarray(q_observed, dtype=np.float64) + lead_rad
+        return np.where(fingers @ self._flexion_of, np.minimum(out, bound), out)
 
     def _count_steps(self, name: str, rows: np.ndarray | None, condition: np.ndarray) -> np.ndarray:
         """The per-row counter ``name`` [B', F] advanced one step: +1 where ``condition`` holds, 0 where it does not
