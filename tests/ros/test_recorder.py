@@ -3,6 +3,7 @@ the robot's streams with their header stamps, a metadata.yaml of rosbag2 version
 """
 from __future__ import annotations
 
+import re
 import threading
 
 import numpy as np
@@ -61,9 +62,24 @@ def test_recorder_records_a_live_graph_run(log_dir, tmp_path):
 
     messages = list(iter_bag_messages(out))
     counts = {topic: sum(m.topic == topic for m in messages) for topic in RECORD_TOPICS}
-    # Everything the player published, once each, on both reference topics.
-    assert counts[DEFAULT_TOPICS.reference_joint_states] == published_reference
-    assert counts[DEFAULT_TOPICS.reference_fingertip_force] == published_reference
+    # Everything the player published, once each, on both reference topics: recorded, or (the reference
+    # topics are best effort by the contract, and a loaded machine can lose a sample in the middleware)
+    # counted as lost in the recorder's summary. Nothing may go missing silently. The floor only catches a
+    # recorder that loses most of a stream: on CI's 2 loaded cores one run recorded 197 of 227 (13 % lost).
+    with lock:
+        probe_reference = sorted(set(seen[DEFAULT_TOPICS.reference_joint_states]))
+    recorded_reference = {stamp_to_ns(m.msg.header.stamp) for m in messages
+                          if m.topic == DEFAULT_TOPICS.reference_joint_states}
+    missing = [i for i, stamp in enumerate(probe_reference) if stamp not in recorded_reference]
+    for topic in (DEFAULT_TOPICS.reference_joint_states, DEFAULT_TOPICS.reference_fingertip_force):
+        summary = re.search(rf"recorded {re.escape(topic)}: (\d+) messages, (\d+) dropped", err)
+        assert summary, f"no summary line for {topic}:\n{err[-2000:]}"
+        logged, dropped = int(summary.group(1)), int(summary.group(2))
+        assert logged == counts[topic], f"{topic}: the summary says {logged} messages, the bag has {counts[topic]}"
+        assert counts[topic] + dropped == published_reference and counts[topic] >= 0.8 * published_reference, (
+            f"{topic}: {counts[topic]} of {published_reference} published messages recorded and {dropped} counted "
+            f"lost; missing joint states, by index among the probe's {len(probe_reference)}: {missing}; "
+            f"recorder log:\n{err[-2000:]}")
     for topic in (DEFAULT_TOPICS.xhand_joint_states, DEFAULT_TOPICS.xhand_fingertip_force,
                   DEFAULT_TOPICS.xhand_joint_command):
         assert counts[topic] > 100, f"{topic}: {counts[topic]} messages"
