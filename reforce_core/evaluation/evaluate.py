@@ -314,6 +314,46 @@ def paired_ratio_interval(outcomes: list[EpisodeOutcome], numerator: str, denomi
     return [float(low), float(high)]
 
 
+# The count criteria of the quality goal: the summary's key and the EpisodeOutcome field behind it.
+PAIRED_COUNTS = {"force_safe_success": "success", "over_force": "over_force",
+                 "severe_missing_contact": "severe_missing", "held": "held"}
+
+
+def paired_count_difference(outcomes: list[EpisodeOutcome], numerator: str, denominator: str, field: str,
+                            level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict | None:
+    """How many more episodes ``numerator`` than ``denominator`` has with the boolean ``field`` (an EpisodeOutcome
+    field: success, held, ...) over the episodes both completed, and the ``level`` percentile interval of that
+    difference under a paired bootstrap over episodes (seeded): {"difference": int, "ci95": [low, high], "episodes":
+    int}, or None when either controller is missing. A count difference of a few episodes on a 200-episode set is
+    often inside its interval: the interval says whether it is."""
+    by: dict[str, dict[int, bool]] = {numerator: {}, denominator: {}}
+    for o in outcomes:
+        if o.controller in by and not o.failed:
+            by[o.controller][o.episode_index] = bool(getattr(o, field))
+    common = sorted(set(by[numerator]) & set(by[denominator]))
+    if not common:
+        return None
+    d = np.array([int(by[numerator][i]) - int(by[denominator][i]) for i in common])
+    rng = np.random.default_rng(seed)
+    sums = []
+    for start in range(0, resamples, 200):   # in blocks: [200, episodes] indices at a time
+        picks = rng.integers(0, len(d), (min(200, resamples - start), len(d)))
+        sums.append(d[picks].sum(axis=1))
+    tail = 100.0 * (1.0 - level) / 2.0
+    low, high = np.percentile(np.concatenate(sums), [tail, 100.0 - tail])
+    return {"difference": int(d.sum()), "ci95": [float(low), float(high)], "episodes": len(common)}
+
+
+def paired_count_differences(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> dict | None:
+    """``paired_count_difference`` for every count of PAIRED_COUNTS, keyed like the summaries; None when either
+    controller is missing."""
+    names = {o.controller for o in outcomes}
+    if numerator not in names or denominator not in names:
+        return None
+    return {key: paired_count_difference(outcomes, numerator, denominator, field)
+            for key, field in PAIRED_COUNTS.items()}
+
+
 def evaluate(config: EvalConfig, progress: bool = True) -> dict:
     """Run the evaluation; return the results dict (see module docstring)."""
     reader = DatasetReader(config.data)
@@ -368,6 +408,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "reforce_over_admittance": paired_ratio(outcomes, "reforce", "admittance"),
         "reforce_over_replay_ci95": paired_ratio_interval(outcomes, "reforce", "replay"),
         "reforce_over_admittance_ci95": paired_ratio_interval(outcomes, "reforce", "admittance"),
+        "reforce_minus_admittance": paired_count_differences(outcomes, "reforce", "admittance"),
         "controllers": summaries,
         "demonstration": demonstration_summary([row for r in chunk_results for row in r["demonstrations"]]),
         "worker_cpu_s": cpu_s,
@@ -410,7 +451,23 @@ def format_table(results: dict) -> str:
             spread = (f"  (95 % paired bootstrap over episodes: {interval[0]:.3f}–{interval[1]:.3f})"
                       if interval else "")
             lines.append(f"{key} = {results[key]:.3f}{spread}")
+    if results.get("reforce_minus_admittance"):
+        lines.append("reforce - admittance, episodes (95 % paired bootstrap): "
+                     + format_count_differences(results["reforce_minus_admittance"]))
     return "\n".join(lines)
+
+
+def format_count_differences(differences: dict) -> str:
+    """'success +12 [+4, +20], over-F -30 [-41, -19], ...' from ``paired_count_differences``."""
+    labels = {"force_safe_success": "success", "over_force": "over-F", "severe_missing_contact": "sev.miss",
+              "held": "held"}
+    parts = []
+    for key, label in labels.items():
+        row = differences.get(key)
+        if row:
+            low, high = row["ci95"]
+            parts.append(f"{label} {row['difference']:+d} [{low:+.0f}, {high:+.0f}]")
+    return ", ".join(parts)
 
 
 def format_timing(results: dict) -> str:

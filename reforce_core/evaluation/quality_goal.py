@@ -56,21 +56,25 @@ GOAL: tuple[Criterion, ...] = (
 @dataclass(frozen=True)
 class CriterionResult:
     """``reforce`` and ``baseline``: ReForce's figure and the one it is held to (the bound for a ratio); ``met``:
-    None when the result lacks what the criterion needs."""
+    None when the result lacks what the criterion needs; ``interval``: for a count, the 95 % paired-bootstrap
+    interval of ReForce's count minus the baseline's (episodes), when the result has it (``reforce eval`` writes it
+    as ``reforce_minus_admittance``). It does not change ``met``: the goal compares the counts."""
 
     criterion: Criterion
     reforce: float | None
     baseline: float | None
     met: bool | None
+    interval: tuple[float, float] | None = None
 
     def cell(self) -> str:
-        """'0.758 (<= 0.8) yes', '95 / 99 no', or 'not measured'."""
+        """'0.758 yes', '95 / 99 NO [-9, +1]' (with the difference's interval), or 'not measured'."""
         if self.met is None:
             return "not measured"
         verdict = "yes" if self.met else "NO"
         if self.criterion.bound is not None:
             return f"{self.reforce:.3f} {verdict}"
-        return f"{self.reforce:g} / {self.baseline:g} {verdict}"
+        spread = "" if self.interval is None else f" [{self.interval[0]:+.0f}, {self.interval[1]:+.0f}]"
+        return f"{self.reforce:g} / {self.baseline:g} {verdict}{spread}"
 
 
 def check_set(result: dict) -> list[CriterionResult]:
@@ -95,7 +99,9 @@ def check_set(result: dict) -> list[CriterionResult]:
         ours = float(controllers["reforce"][criterion.metric])
         theirs = float(controllers[criterion.baseline][criterion.metric])
         met = ours >= theirs if criterion.higher_is_better else ours <= theirs
-        checked.append(CriterionResult(criterion, ours, theirs, met))
+        difference = (result.get(f"reforce_minus_{criterion.baseline}") or {}).get(criterion.metric)
+        interval = tuple(difference["ci95"]) if difference else None
+        checked.append(CriterionResult(criterion, ours, theirs, met, interval))
     return checked
 
 
@@ -133,6 +139,8 @@ def format_markdown(rows: list[tuple[str, str, list[CriterionResult]]]) -> str:
                      + f" | {'yes' if set_meets_goal(checked) else 'no'} |")
     met = sum(set_meets_goal(checked) for _, _, checked in rows)
     lines.append("")
+    if any(c.interval is not None for _, _, checked in rows for c in checked):
+        lines.append("[low, high]: 95 % paired-bootstrap interval of ReForce's count minus admittance's (episodes).")
     lines.append(f"{met} of {len(rows)} sets meet every criterion.")
     for i, criterion in enumerate(GOAL):
         measured = [checked[i] for _, _, checked in rows if checked[i].met is not None]

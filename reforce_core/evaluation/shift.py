@@ -82,6 +82,7 @@ def summary_row(results: dict) -> dict:
     for key in ("reforce_over_admittance", "reforce_over_replay"):
         row[key] = results.get(key)
         row[f"{key}_ci95"] = results.get(f"{key}_ci95")
+    row["reforce_minus_admittance"] = results.get("reforce_minus_admittance")
     return row
 
 

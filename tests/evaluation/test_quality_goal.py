@@ -101,3 +101,12 @@ def test_shift_suite_prints_the_goal_check_of_its_sets(tmp_path, capsys):
     assert "Issue 17's quality goal on each set" in out
     assert "| shift | heavy |" in out and "not measured" in out
     assert "0 of 1 sets meet every criterion." in out
+
+
+def test_a_count_cell_shows_the_difference_interval_without_changing_the_verdict():
+    result = _set(reforce=(110, 40, 5, 177))
+    result["reforce_minus_admittance"] = {"held": {"difference": -1, "ci95": [-6.0, 4.0], "episodes": 200}}
+    checked = {c.criterion.name: c for c in check_set(result)}
+    assert checked["objects held"].cell() == "177 / 178 NO [-6, +4]"
+    assert checked["objects held"].met is False
+    assert checked["force-safe successes"].cell() == "110 / 100 yes"
