@@ -17,3 +17,5 @@ sim_driver:
     lockstep: false                   # true: hold the scene until the first command, then each step waits for the
                                       #   command answering the last measurement (reproducible runs)
     lockstep_timeout_s: 1.0           # s (wall): longest lockstep wait before stepping anyway, with a warning
+    min_subscribers: 0                # hold the first step (and /clock) until both measurement topics have this
+                                      #   many matched subscriptions (2: a controller and a recorder); 0: start at once

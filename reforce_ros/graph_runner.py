@@ -101,6 +101,13 @@ class GraphRecorder(Node):
         return out
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="graph_runner", description=__doc__.split("\n\n")[0],
                                 epilog="ROS arguments go after --ros-args, as for any node.")
@@ -111,6 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains-file", default="", help="admittance gains JSON")
     p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: until Ctrl-C)")
     p.add_argument("--start-delay", type=float, default=None, help="reference player start delay (s)")
+    p.add_argument("--min-subscribers", type=_positive_int, default=None, metavar="N",
+                   help="the reference player waits for N matched subscriptions per reference topic before "
+                        "playing, and the driver for N per measurement topic before its first step (default: the "
+                        "player 1, the controller; the driver none). 2 when a recorder or a monitor outside this "
+                        "process must see the run from its start")
     p.add_argument("--loop", action="store_true", help="loop the bag")
     p.add_argument("--until-bag-end", type=float, default=None, metavar="TAIL_S",
                    help="stop TAIL_S seconds (node clock) after the bag has been played once")
@@ -143,7 +155,9 @@ def make_graph(opts) -> list[Node]:
         nodes.append(SimDriverNode(parameter_overrides=[Parameter("scene_file", value=scene),
                                                         Parameter("publish_clock", value=bool(opts.sim_time)),
                                                         Parameter("real_time_factor",
-                                                                  value=float(opts.real_time_factor))]))
+                                                                  value=float(opts.real_time_factor)),
+                                                        Parameter("min_subscribers",
+                                                                  value=int(opts.min_subscribers or 0))]))
     controller_params = list(sim_time)
     if opts.controller == "reforce" and opts.checkpoint:
         controller_params.append(Parameter("checkpoint", value=opts.checkpoint))
@@ -155,7 +169,8 @@ def make_graph(opts) -> list[Node]:
         nodes.extend(human_side(human_bag, opts, sim_time))
     elif not opts.no_player:
         # The controller subscribes to both reference topics: the playback waits until it is matched.
-        player_params = [Parameter("bag", value=str(bag)), Parameter("min_subscribers", value=1), *sim_time]
+        player_params = [Parameter("bag", value=str(bag)),
+                         Parameter("min_subscribers", value=int(opts.min_subscribers or 1)), *sim_time]
         if opts.start_delay is not None:
             player_params.append(Parameter("start_delay_s", value=float(opts.start_delay)))
         if opts.loop:

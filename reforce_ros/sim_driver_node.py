@@ -119,6 +119,15 @@ class SimDriverNode(Node):
                                                 "warning", read_only=True))
         if not self.lockstep_timeout_s > 0:
             raise ValueError(f"lockstep_timeout_s must be positive (s), got {self.lockstep_timeout_s}")
+        self.min_subscribers = int(declare(self, "min_subscribers", 0, "hold the first simulation step (and, with "
+                                           "publish_clock, the simulation clock) until /xhand/joint_states and "
+                                           "/xhand/fingertip_force each have this many matched subscriptions, e.g. "
+                                           "2 for a controller and a recorder that must see the run from its start; "
+                                           "0: start at once", read_only=True))
+        if self.min_subscribers < 0:
+            raise ValueError(f"min_subscribers must be >= 0, got {self.min_subscribers}")
+        self._subscribers_matched = self.min_subscribers == 0
+        self._wait_logged = False
 
         scene = load_scene(scene_file) if scene_file else scene_for_family(family, int(scene_seed), self.spec)
         self.hand = ScriptedHandSim(scene, self.spec, control_rate_hz=float(rate_hz),
@@ -195,6 +204,8 @@ class SimDriverNode(Node):
 
     # ------------------------------------------------------------------ tick
     def _tick(self) -> None:
+        if not self._subscribers_matched and not self._wait_for_subscribers():
+            return
         now = time.monotonic()
         self.stats.tick(now, timer_due_in_s(self.timer))
         if self.lockstep and self.hand.script.first_command_s is not None and not self._answered:
@@ -210,6 +221,22 @@ class SimDriverNode(Node):
                     f"{self.lockstep_timeout_s:g} s; stepping with the held command ({self.lockstep_timeouts} "
                     "timeouts so far)")
         self._advance()
+
+    def _wait_for_subscribers(self) -> bool:
+        """True once both measurement topics have ``min_subscribers`` matched subscriptions (then latched); logs
+        the wait once."""
+        counts = [pub.get_subscription_count() for pub in (self.joint_pub, self.force_pub)]
+        if min(counts) >= self.min_subscribers:
+            self._subscribers_matched = True
+            self.get_logger().info(f"{self.min_subscribers} matched subscription(s) per measurement topic: "
+                                   "simulation started")
+            self.stats = TickStats(self.stats.period_s)   # the wait is not a missed deadline
+            return True
+        if not self._wait_logged:
+            self._wait_logged = True
+            self.get_logger().info(f"waiting for {self.min_subscribers} matched subscription(s) on "
+                                   "/xhand/joint_states and /xhand/fingertip_force before the first step")
+        return False
 
     def _advance(self) -> None:
         """One simulation step with the held command; publish what it measured."""

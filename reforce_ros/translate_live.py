@@ -12,7 +12,9 @@ recorder_node, and the two paths' figures side by side.
 2. On its own DDS domain: ``recorder_node`` (simulation time) records the robot and reference topics into
    ``OUT/live``, and ``graph_runner --sim-time`` runs ``sim_driver_node`` (the scene), ``reference_player_node``
    (the reference of ``OUT/offline``) and the controller node (tracker / admittance / replay) until the
-   reference has been played; then the recorder is stopped with SIGINT, which closes the bag. By default the
+   reference has been played; then the recorder is stopped with SIGINT, which closes the bag. The driver holds its
+   first step and the player its playback until the controller and the recorder have both matched their topics
+   (``--min-subscribers 2``), so the bag has the run from its start on a machine where discovery is slow. By default the
    graph runs in lockstep: the driver steps only once the command answering its last measurement arrived
    (``sim_driver_node lockstep:=true``; the controller steps on each driver sample and redoes the step for a
    later reference: ``tick_on_force``, ``revise_on_reference``), so the run does not depend on the machine's
@@ -52,6 +54,7 @@ LIVE_FILE = "translate_live.json"
 START_DELAY_S = 1.5        # simulated s between the first /clock and the reference's start: DDS discovery
 TAIL_S = 0.3               # simulated s the graph runs on after the reference's last message
 RECORDER_READY = "recording"   # recorder_node's log line once its subscriptions exist
+MIN_SUBSCRIBERS = 2        # the controller and the recorder: the simulation and the playback wait for both to match
 LOCKSTEP_ROS_ARGS = parameter_args(PLAYER_LOCKSTEP_PARAMETERS)
 """Parameters every node of the graph gets in lockstep (the driver and the controller declare them)."""
 LIVE_TOPICS = (DEFAULT_TOPICS.xhand_joint_states, DEFAULT_TOPICS.xhand_fingertip_force,
@@ -135,6 +138,7 @@ def run_live(reference_bag: Path, live_bag: Path, controller: str, domain_id: in
         _wait_for_line(recorder_log, RECORDER_READY, recorder, 60.0)
         cmd = [sys.executable, "-m", "reforce_ros.graph_runner", "--bag", str(reference_bag), "--controller", controller,
                "--sim-time", "--until-bag-end", f"{TAIL_S}", "--start-delay", f"{START_DELAY_S}",
+               "--min-subscribers", f"{MIN_SUBSCRIBERS}",
                "--real-time-factor", f"{real_time_factor:g}", "--duration", f"{timeout_s:.0f}"]
         if checkpoint:
             cmd += ["--checkpoint", str(checkpoint)]

@@ -45,6 +45,7 @@ def test_recorder_records_a_live_graph_run(log_dir, tmp_path):
         recorder.wait_for_log("recording")
         graph = NodeProcess("graph_runner", DOMAIN, log_dir, {},
                             args=["--controller", "replay", "--bag", str(bag), "--start-delay", "3.0",
+                                  "--min-subscribers", "2",
                                   "--until-bag-end", "0.5", "--duration", "120"])
         graph.proc.wait(timeout=180)
         assert graph.proc.returncode == 0, graph.output()[-3000:]
