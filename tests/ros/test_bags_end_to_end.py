@@ -28,7 +28,7 @@ def record_session(domain: int, out, log_dir) -> None:
         recorder.wait_for_log("recording")
         graph = NodeProcess("graph_runner", domain, log_dir, {},
                             args=["--controller", "replay", "--bag", str(default_bag()), "--start-delay", "2.0",
-                                  "--until-bag-end", "0.5", "--duration", "120"])
+                                  "--min-subscribers", "2", "--until-bag-end", "0.5", "--duration", "120"])
         assert graph.proc.wait(timeout=180) == 0, graph.output()[-3000:]
         assert recorder.interrupt() == 0
     finally:
