@@ -56,9 +56,10 @@ GOAL: tuple[Criterion, ...] = (
 @dataclass(frozen=True)
 class CriterionResult:
     """``reforce`` and ``baseline``: ReForce's figure and the one it is held to (the bound for a ratio); ``met``:
-    None when the result lacks what the criterion needs; ``interval``: for a count, the 95 % paired-bootstrap
-    interval of ReForce's count minus the baseline's (episodes), when the result has it (``reforce eval`` writes it
-    as ``reforce_minus_admittance``). It does not change ``met``: the goal compares the counts."""
+    None when the result lacks what the criterion needs; ``interval``: the 95 % paired-bootstrap interval, when the
+    result has it, of the E_F ratio (``reforce_over_<baseline>_ci95``) or, for a count, of ReForce's count minus the
+    baseline's (episodes; ``reforce_minus_admittance``). It does not change ``met``: the goal compares the point
+    values."""
 
     criterion: Criterion
     reforce: float | None
@@ -67,12 +68,14 @@ class CriterionResult:
     interval: tuple[float, float] | None = None
 
     def cell(self) -> str:
-        """'0.758 yes', '95 / 99 NO [-9, +1]' (with the difference's interval), or 'not measured'."""
+        """'0.758 yes [0.731, 0.786]', '95 / 99 NO [-9, +1]' (with the interval when there is one), or
+        'not measured'."""
         if self.met is None:
             return "not measured"
         verdict = "yes" if self.met else "NO"
         if self.criterion.bound is not None:
-            return f"{self.reforce:.3f} {verdict}"
+            spread = "" if self.interval is None else f" [{self.interval[0]:.3f}, {self.interval[1]:.3f}]"
+            return f"{self.reforce:.3f} {verdict}{spread}"
         spread = "" if self.interval is None else f" [{self.interval[0]:+.0f}, {self.interval[1]:+.0f}]"
         return f"{self.reforce:g} / {self.baseline:g} {verdict}{spread}"
 
@@ -94,7 +97,9 @@ def check_set(result: dict) -> list[CriterionResult]:
             value = result.get(criterion.metric)
             if value is None:
                 raise ValueError(f"the result has controller '{criterion.baseline}' but no '{criterion.metric}'")
-            checked.append(CriterionResult(criterion, float(value), criterion.bound, float(value) <= criterion.bound))
+            interval = result.get(f"{criterion.metric}_ci95")
+            checked.append(CriterionResult(criterion, float(value), criterion.bound, float(value) <= criterion.bound,
+                                           tuple(interval) if interval else None))
             continue
         ours = float(controllers["reforce"][criterion.metric])
         theirs = float(controllers[criterion.baseline][criterion.metric])
@@ -140,7 +145,8 @@ def format_markdown(rows: list[tuple[str, str, list[CriterionResult]]]) -> str:
     met = sum(set_meets_goal(checked) for _, _, checked in rows)
     lines.append("")
     if any(c.interval is not None for _, _, checked in rows for c in checked):
-        lines.append("[low, high]: 95 % paired-bootstrap interval of ReForce's count minus admittance's (episodes).")
+        lines.append("[low, high]: 95 % paired-bootstrap interval of the E_F ratio, and of ReForce's count minus "
+                     "admittance's (episodes).")
     lines.append(f"{met} of {len(rows)} sets meet every criterion.")
     for i, criterion in enumerate(GOAL):
         measured = [checked[i] for _, _, checked in rows if checked[i].met is not None]

@@ -110,3 +110,11 @@ def test_a_count_cell_shows_the_difference_interval_without_changing_the_verdict
     assert checked["objects held"].cell() == "177 / 178 NO [-6, +4]"
     assert checked["objects held"].met is False
     assert checked["force-safe successes"].cell() == "110 / 100 yes"
+
+
+def test_a_ratio_cell_shows_its_interval():
+    result = _set(ratio_adm=0.82)
+    result["reforce_over_admittance_ci95"] = [0.79, 0.86]
+    checked = {c.criterion.name: c for c in check_set(result)}
+    assert checked["E_F / admittance"].cell() == "0.820 NO [0.790, 0.860]"
+    assert checked["E_F / replay"].cell() == "0.300 yes"
