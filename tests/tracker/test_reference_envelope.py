@@ -212,6 +212,13 @@ def test_the_closing_gain_cap_closes_in_proportion_to_the_deficit_and_not_past_t
     np.testing.assert_allclose(out[0, flex] - q_ref[0, flex], ReferenceEnvelopeConfig().lead_rate_rad)
 
 
+def _rule_config(**rule) -> ReferenceEnvelopeConfig:
+    """The rate-and-direction envelope every single-rule test starts from (no free-space leak), with ``rule``'s
+    fields on top."""
+    return ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
+                                   deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0, **rule)
+
+
 def _assert_flexion_residuals(out, q_ref, flex, expected):
     """Each row's flexion residual out - q* (rad) equals its expected value."""
     for row, value in enumerate(expected):
@@ -219,9 +226,7 @@ def _assert_flexion_residuals(out, q_ref, flex, expected):
 
 
 def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(hand_spec):
-    capped = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                     opening_gain_rad_per_n=0.01, opening_cap_after_steps=2)
+    capped = _rule_config(opening_gain_rad_per_n=0.01, opening_cap_after_steps=2)
     envelope = ReferenceEnvelope(capped, hand_spec)
     envelope.reset(4)
     flex = hand_spec.flexion_mask.astype(bool)
@@ -260,10 +265,8 @@ def test_the_opening_gain_cap_opens_a_held_finger_in_proportion_to_its_excess(ha
 
 
 def test_the_force_ceiling_backs_a_finger_off_above_it_whatever_the_other_rules_allow(hand_spec):
-    ceiling = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                      deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                      opening_gain_rad_per_n=0.001, opening_cap_after_steps=2,
-                                      force_ceiling_n=2.5, ceiling_backoff_rad=0.01)
+    ceiling = _rule_config(opening_gain_rad_per_n=0.001, opening_cap_after_steps=2,
+                           force_ceiling_n=2.5, ceiling_backoff_rad=0.01)
     envelope = ReferenceEnvelope(ceiling, hand_spec)
     envelope.reset(4)
     flex = hand_spec.flexion_mask.astype(bool)
@@ -295,10 +298,8 @@ def test_the_ceiling_looks_ahead_on_a_rising_force(hand_spec):
     1.6 -> 1.7 N (predicted 2.0 N): the lead rate. Row 2 falls 2.6 -> 2.4 N (no rise, predicted 2.4 N): the
     lead rate. Row 3 holds 2.6 N: over the ceiling as without the look-ahead. On the first step there is no
     rise yet, and get_state / set_state carry the last reading, so a redone step sees the same rise."""
-    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                     force_ceiling_n=2.5, ceiling_backoff_rad=0.01, ceiling_lookahead_steps=3,
-                                     ceiling_lookahead_backoff_rad=0.003)
+    config = _rule_config(force_ceiling_n=2.5, ceiling_backoff_rad=0.01, ceiling_lookahead_steps=3,
+                          ceiling_lookahead_backoff_rad=0.003)
     envelope = ReferenceEnvelope(config, hand_spec)
     envelope.reset(4)
     flex = hand_spec.flexion_mask.astype(bool)
@@ -434,10 +435,8 @@ def test_reforce_commands_move_at_most_the_trackers_bound_per_step_inside_the_en
 
 
 def test_a_finger_that_touches_where_no_force_is_wanted_yields_to_its_observed_joints(hand_spec):
-    yielding = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                       deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                       regrip_after_steps=2, yield_reference_below_n=0.1, yield_lead_rad=0.01,
-                                       yield_before_grip=1.0)
+    yielding = _rule_config(regrip_after_steps=2, yield_reference_below_n=0.1, yield_lead_rad=0.01,
+                            yield_before_grip=1.0)
     envelope = ReferenceEnvelope(yielding, hand_spec)
     envelope.reset(4)
     flex = hand_spec.flexion_mask.astype(bool)
@@ -480,9 +479,7 @@ def test_a_finger_asked_for_force_that_never_touches_reaches_at_the_lead_rate(ha
     residual rises by the lead rate to 0.004. Row 0 goes on: 0.008, 0.012. Row 1 touches (0.3 N) from the third step:
     its count restarts and it stays at 0.004 (in a deficit it may not open). Row 2 is asked for nothing and never
     reaches. Off (0), every row stays on q*."""
-    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                     regrip_after_steps=5, reach_after_steps=2)
+    config = _rule_config(regrip_after_steps=5, reach_after_steps=2)
     flex = hand_spec.flexion_mask.astype(bool)
     q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
     force_ref = np.array([0.5, 0.5, 0.0])[:, None].repeat(hand_spec.n_fingers, axis=1)
@@ -507,10 +504,8 @@ def test_the_reach_waits_for_q_star_to_stop_closing_and_goes_at_most_its_limit_p
     residual 0, 0.004, then capped at 0.006. Row 1's q* closes 0.003 rad per step on steps 2-3 (a reference still
     on its way, like a slowed approach): its count restarts on those steps, so it reaches only from step 5, two
     steps after q* stopped. Row 2's q* opens 0.003 rad per step, which does not stop the count."""
-    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                     regrip_after_steps=5, reach_after_steps=2, reach_settled_rad=0.002,
-                                     reach_max_rad=0.006)
+    config = _rule_config(regrip_after_steps=5, reach_after_steps=2, reach_settled_rad=0.002,
+                          reach_max_rad=0.006)
     flex = hand_spec.flexion_mask.astype(bool)
     start = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
     closing_per_step = np.array([[0, 0, 0, 0, 0], [0, 0.003, 0.003, 0, 0], [0, -0.003, -0.003, -0.003, -0.003]])
@@ -535,9 +530,7 @@ def test_the_approach_stays_near_q_star_until_the_grip_or_the_wait_is_over(hand_
     at 0.006 until it has gripped (step 4), then leads to 0.010. Row 2 starts 0.02 past q*, above the cap: it is
     not pulled back, it may not grow while it waits (0.02, 0.02), then leads (0.024, 0.028). Off, every row leads
     at the lead rate from the first step."""
-    config = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                     deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                     regrip_after_steps=3, approach_max_rad=0.006, approach_for_steps=3)
+    config = _rule_config(regrip_after_steps=3, approach_max_rad=0.006, approach_for_steps=3)
     flex = hand_spec.flexion_mask.astype(bool)
     q_ref = hand_spec.clip(np.full((3, hand_spec.n_joints), 0.5))
     force_ref = np.full((3, hand_spec.n_fingers), 0.5)
@@ -585,9 +578,7 @@ def test_the_approach_waits_only_while_f_star_is_above_its_level(hand_spec):
 
 
 def test_a_finger_still_pressing_after_its_reference_let_go_yields_to_its_observed_joints(hand_spec):
-    releasing = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.004, excess_margin_n=0.3,
-                                        deficit_margin_n=0.05, free_space_n=0.1, free_space_leak=0.0,
-                                        release_after_steps=3, release_lead_rad=0.01)
+    releasing = _rule_config(release_after_steps=3, release_lead_rad=0.01)
     envelope = ReferenceEnvelope(releasing, hand_spec)
     envelope.reset(3)
     flex = hand_spec.flexion_mask.astype(bool)
