@@ -265,12 +265,13 @@ def demonstration_summary(rows: list[dict]) -> dict:
                                              if rows else float("nan"))}
 
 
-def _paired_errors(outcomes: list[EpisodeOutcome], numerator: str, denominator: str):
-    """Per-episode E_F (N) of two controllers on the episodes both completed, as two aligned arrays."""
+def _paired_values(outcomes: list[EpisodeOutcome], numerator: str, denominator: str, field: str = "e_f"):
+    """Per-episode ``field`` of two controllers (an EpisodeOutcome field: e_f in N, or a boolean such as held, as
+    0/1) on the episodes both completed, as two aligned float arrays; None when either has none."""
     by = {}
     for o in outcomes:
         if not o.failed:
-            by.setdefault(o.controller, {})[o.episode_index] = o.e_f
+            by.setdefault(o.controller, {})[o.episode_index] = getattr(o, field)
     if numerator not in by or denominator not in by:
         return None
     common = sorted(set(by[numerator]) & set(by[denominator]))
@@ -282,7 +283,7 @@ def _paired_errors(outcomes: list[EpisodeOutcome], numerator: str, denominator: 
 
 def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> float | None:
     """E_F(numerator) / E_F(denominator) over the episodes both completed (equal weights)."""
-    errors = _paired_errors(outcomes, numerator, denominator)
+    errors = _paired_values(outcomes, numerator, denominator)
     if errors is None:
         return None
     num, den = errors
@@ -292,26 +293,36 @@ def paired_ratio(outcomes: list[EpisodeOutcome], numerator: str, denominator: st
 BOOTSTRAP_RESAMPLES = 2000
 
 
+def _bootstrap_picks(n: int, resamples: int, seed: int):
+    """Paired-bootstrap resamples of ``n`` episodes (indices drawn with replacement), seeded, in blocks of
+    [at most 200, n] index arrays so that memory stays small."""
+    rng = np.random.default_rng(seed)
+    for start in range(0, resamples, 200):
+        yield rng.integers(0, n, (min(200, resamples - start), n))
+
+
+def _percentile_interval(samples: np.ndarray, level: float) -> list[float]:
+    """[low, high]: the central ``level`` percentile interval of ``samples`` (NaN ignored)."""
+    tail = 100.0 * (1.0 - level) / 2.0
+    low, high = np.nanpercentile(samples, [tail, 100.0 - tail])
+    return [float(low), float(high)]
+
+
 def paired_ratio_interval(outcomes: list[EpisodeOutcome], numerator: str, denominator: str,
                           level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
                           seed: int = 0) -> list[float] | None:
     """[low, high]: the ``level`` percentile interval of ``paired_ratio`` under a paired bootstrap
     (episodes drawn with replacement, each keeping both controllers' errors), seeded, so that a
     reader sees how far the ratio of a few hundred closed-loop episodes can be trusted."""
-    errors = _paired_errors(outcomes, numerator, denominator)
+    errors = _paired_values(outcomes, numerator, denominator)
     if errors is None or not errors[1].mean() > 0:
         return None
     num, den = errors
-    rng = np.random.default_rng(seed)
     ratios = []
-    for start in range(0, resamples, 200):   # in blocks: [200, episodes] indices at a time
-        picks = rng.integers(0, len(num), (min(200, resamples - start), len(num)))
+    for picks in _bootstrap_picks(len(num), resamples, seed):
         den_means = den[picks].mean(axis=1)
         ratios.append(num[picks].mean(axis=1) / np.where(den_means > 0, den_means, np.nan))
-    ratios = np.concatenate(ratios)
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = np.nanpercentile(ratios, [tail, 100.0 - tail])
-    return [float(low), float(high)]
+    return _percentile_interval(np.concatenate(ratios), level)
 
 
 # The count criteria of the quality goal: the summary's key and the EpisodeOutcome field behind it.
@@ -326,22 +337,13 @@ def paired_count_difference(outcomes: list[EpisodeOutcome], numerator: str, deno
     difference under a paired bootstrap over episodes (seeded): {"difference": int, "ci95": [low, high], "episodes":
     int}, or None when either controller is missing. A count difference of a few episodes on a 200-episode set is
     often inside its interval: the interval says whether it is."""
-    by: dict[str, dict[int, bool]] = {numerator: {}, denominator: {}}
-    for o in outcomes:
-        if o.controller in by and not o.failed:
-            by[o.controller][o.episode_index] = bool(getattr(o, field))
-    common = sorted(set(by[numerator]) & set(by[denominator]))
-    if not common:
+    values = _paired_values(outcomes, numerator, denominator, field)
+    if values is None:
         return None
-    d = np.array([int(by[numerator][i]) - int(by[denominator][i]) for i in common])
-    rng = np.random.default_rng(seed)
-    sums = []
-    for start in range(0, resamples, 200):   # in blocks: [200, episodes] indices at a time
-        picks = rng.integers(0, len(d), (min(200, resamples - start), len(d)))
-        sums.append(d[picks].sum(axis=1))
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = np.percentile(np.concatenate(sums), [tail, 100.0 - tail])
-    return {"difference": int(d.sum()), "ci95": [float(low), float(high)], "episodes": len(common)}
+    d = values[0] - values[1]
+    sums = [d[picks].sum(axis=1) for picks in _bootstrap_picks(len(d), resamples, seed)]
+    return {"difference": int(d.sum()), "ci95": _percentile_interval(np.concatenate(sums), level),
+            "episodes": len(d)}
 
 
 def paired_count_differences(outcomes: list[EpisodeOutcome], numerator: str, denominator: str) -> dict | None:
