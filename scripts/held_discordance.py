@@ -30,16 +30,16 @@ def main(argv: list[str]) -> int:
     result = load_result(args.results)
     if "outcomes" not in result:
         parser.error(f"{args.results} has no per-episode outcomes (write it with reforce eval --json)")
-    demonstration_held = None
-    if args.data:
-        reader = DatasetReader(args.data)
-        episodes = sorted({int(o["episode_index"]) for o in result["outcomes"]})
-        demonstration_held = {i: bool((reader.read_episode(i).params.get("hold_result") or {}).get("held", False))
-                              for i in tqdm(episodes, desc="demonstrations", unit="episode")}
     try:
-        split = held_split(result["outcomes"], args.first, args.second, demonstration_held)
+        split = held_split(result["outcomes"], args.first, args.second)
     except ValueError as err:
         parser.error(str(err))
+    if args.data:   # the demonstrations of the discordant episodes only: a few hundred of a paper-scale set
+        reader = DatasetReader(args.data)
+        episodes = sorted(e for row in split.values() for e in row.episodes)
+        demonstration_held = {i: bool((reader.read_episode(i).params.get("hold_result") or {}).get("held", False))
+                              for i in tqdm(episodes, desc="demonstrations", unit="episode")}
+        split = held_split(result["outcomes"], args.first, args.second, demonstration_held)
     print(f"episodes one of {args.first} and {args.second} held and the other dropped: "
           f"{sum(s.dropped for s in split.values())}")
     for name, row in split.items():
