@@ -60,6 +60,14 @@ class ReForceController(Controller):
         self.envelope = envelope
         self._envelope = None if envelope is None else ReferenceEnvelope(envelope, self.spec)
         self._batch_cmd: np.ndarray | None = None
+        self.layer_changes: list[np.ndarray] | None = None
+
+    def record_layer_changes(self, on: bool = True) -> None:
+        """From now on (``on``; off: no more), every ``step_batch`` call appends to ``layer_changes`` a [B, J]
+        array (rad): how far the runtime layers (force guard, reference envelope) moved each joint's command
+        from the tracker's own, enveloped minus policy (0 in rows that were not stepped). DAgger uses it to
+        tell the policy's states from the envelope's (``closed_loop.keep``). Each call starts an empty list."""
+        self.layer_changes = [] if on else None
 
     @classmethod
     def from_checkpoint(cls, path: Path | str, spec: HandSpec | None = None,
@@ -145,6 +153,7 @@ class ReForceController(Controller):
             q_observed, force = (np.asarray(observations.q, dtype=float)[rows],
                                  np.asarray(observations.force, dtype=float)[rows])
             stepped = self.tracker.step_batch(q_observed, force, q_ref[rows], force_ref[rows], self._batch_cmd[rows])
+            policy_command = stepped
             if self._guard is not None:
                 stepped = self.spec.clip(self._guard.apply(stepped, self._batch_cmd[rows], force,
                                                            force_ref[rows])[0])
@@ -155,4 +164,9 @@ class ReForceController(Controller):
                                                q_observed=q_observed)
             self._batch_cmd[rows] = stepped
             out[rows] = stepped
+        if self.layer_changes is not None:
+            changed = np.zeros(out.shape)
+            if len(rows):
+                changed[rows] = stepped - policy_command
+            self.layer_changes.append(changed)
         return out

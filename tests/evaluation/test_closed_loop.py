@@ -277,3 +277,101 @@ def test_closed_loop_samples_cli_reads_a_recipe_with_overrides(eval_dataset, tin
     assert main(["closed-loop-samples", "--config", str(recipe), "--set", "closed_loop.workerz=2", "--quiet"]) == 2
     assert "unknown keys workerz" in capsys.readouterr().err
     assert not (tmp_path / "bad.npz").exists()
+
+
+def _enveloped_copy(checkpoint, tmp_path, rate_rad=0.001, free_space_leak=0.5):
+    """The tiny checkpoint with a reference envelope as its runtime setting whose lead and lag grow at
+    ``rate_rad`` per step, pulled back by ``free_space_leak`` in free space (the defaults change most
+    commands)."""
+    from reforce_core.tracker.checkpoint import save_checkpoint
+    from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
+
+    payload = load_checkpoint(checkpoint)
+    payload["runtime_settings"] = {"reference_envelope": ReferenceEnvelopeConfig(
+        lead_rate_rad=rate_rad, lag_rate_rad=rate_rad, excess_margin_n=0.3, free_space_n=0.1,
+        free_space_leak=free_space_leak).to_dict()}
+    return save_checkpoint(tmp_path / f"enveloped_{rate_rad}_{free_space_leak}.pt", payload)
+
+
+def test_the_controller_records_where_its_runtime_layers_changed_the_policys_command(tiny_checkpoint, hand_spec,
+                                                                                      tmp_path):
+    from reforce_core.controllers.base import ObservationBatch, ReferenceBatch
+    from reforce_core.controllers.reforce import ReForceController
+
+    enveloped = ReForceController.from_checkpoint(_enveloped_copy(tiny_checkpoint, tmp_path), hand_spec)
+    bare = ReForceController.from_checkpoint(tiny_checkpoint, hand_spec)
+    rng = np.random.default_rng(4)
+    batch, q0 = 3, np.tile(hand_spec.clip(np.zeros(hand_spec.n_joints)), (3, 1))
+    for controller in (enveloped, bare):
+        controller.reset_batch(q0)
+        controller.record_layer_changes()
+    command = q0.copy()
+    active = np.array([True, False, True])
+    for _ in range(15):
+        observation = ObservationBatch(hand_spec.clip(q0 + rng.uniform(0, 0.3, q0.shape)),
+                                       rng.uniform(0, 1.5, (batch, hand_spec.n_fingers)), np.zeros(batch))
+        reference = ReferenceBatch(hand_spec.clip(q0 + rng.uniform(0.2, 0.4, q0.shape)),
+                                   rng.uniform(0, 1.5, (batch, hand_spec.n_fingers)))
+        # The policy's own command from the same accumulated command, before the envelope.
+        force_ref = enveloped._envelope.grip_reference(reference.force)
+        rows = np.flatnonzero(active)
+        policy = enveloped.tracker.step_batch(observation.q[rows], observation.force[rows], reference.q[rows],
+                                              force_ref[rows], command[rows])
+        out = enveloped.step_batch(observation, reference, active)
+        bare.step_batch(observation, reference, active)
+        expected = np.zeros(q0.shape)
+        expected[rows] = out[rows] - policy
+        np.testing.assert_array_equal(enveloped.layer_changes[-1], expected)
+        command[rows] = out[rows]
+    changes = np.stack(enveloped.layer_changes)
+    assert changes.shape == (15, batch, hand_spec.n_joints)
+    assert changes[:, 0].any() and not changes[:, 1].any()   # changed somewhere; the inactive row never
+    assert not np.stack(bare.layer_changes).any()            # no runtime layers: the policy's command always
+    enveloped.record_layer_changes(False)
+    enveloped.step_batch(observation, reference)
+    assert enveloped.layer_changes is None
+
+
+def test_layer_changed_states_on_hand_made_changes():
+    from reforce_core.evaluation.closed_loop_samples import layer_changed_states
+
+    flexion = np.array([True, True, False])
+    # [T=3, B=2, J=3] rad: enveloped minus policy command.
+    changes = np.array([[[0.0, 0.0, 0.0], [0.002, 0.0, 0.0]],      # step 0: episode 1 pushed closed
+                        [[0.0, -0.002, 0.0], [0.0, 0.0, 0.005]],   # step 1: episode 0 held open, 1 non-flexion
+                        [[-0.0005, 0.0, 0.0], [0.0, 0.0, -0.02]]])  # step 2: under the tolerance; non-flexion
+    np.testing.assert_array_equal(layer_changed_states(changes, "policy_states", 1e-3, flexion),
+                                  [[False, True], [True, True], [False, True]])
+    np.testing.assert_array_equal(layer_changed_states(changes, "not_held_back", 1e-3, flexion),
+                                  [[False, False], [True, False], [False, False]])
+    np.testing.assert_array_equal(layer_changed_states(changes, "policy_states", 1e-4, flexion)[2], [True, True])
+    assert not layer_changed_states(changes, "all", 0.0, flexion).any()
+
+
+def test_keeping_only_policy_states_drops_the_samples_the_envelope_changed(eval_dataset, tiny_checkpoint,
+                                                                            hand_spec, tmp_path):
+    checkpoint = _enveloped_copy(tiny_checkpoint, tmp_path, rate_rad=0.05, free_space_leak=0.0)
+    arrays, summaries = {}, {}
+    for keep in ("all", "policy_states"):
+        summaries[keep] = generate_closed_loop_samples(
+            ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(checkpoint), episodes=3, seed=0, keep=keep,
+                             keep_tolerance_rad=0.0),
+            tmp_path / f"cl_{keep}.npz", progress=False)
+        arrays[keep], _ = load_closed_loop_samples(tmp_path / f"cl_{keep}.npz", hand_spec)
+    everything, policy = summaries["all"], summaries["policy_states"]
+    assert everything["samples_dropped_by_layers"] == 0 and policy["keep"] == "policy_states"
+    assert 0 < policy["samples_dropped_by_layers"] < everything["samples"]
+    assert policy["samples"] + policy["samples_dropped_by_layers"] == everything["samples"]
+    # The rollouts are the same: the kept samples are rows of the full set, in order.
+    rows = {tuple(np.round(r, 6)) for r in np.concatenate([arrays["all"]["q_obs"], arrays["all"]["force"]], axis=1)}
+    kept = np.concatenate([arrays["policy_states"]["q_obs"], arrays["policy_states"]["force"]], axis=1)
+    assert all(tuple(np.round(r, 6)) in rows for r in kept)
+    with pytest.raises(ValueError, match="closed_loop.keep"):
+        ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(checkpoint), keep="unchanged")
+    with pytest.raises(ValueError, match="keep_tolerance_rad"):
+        ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(checkpoint), keep_tolerance_rad=float("nan"))
+    with pytest.raises(ValueError, match="in every one of the"):   # a tight envelope leaves none
+        generate_closed_loop_samples(ClosedLoopConfig(data=str(eval_dataset), checkpoint=str(
+            _enveloped_copy(tiny_checkpoint, tmp_path)), episodes=3, seed=0, keep="policy_states",
+            keep_tolerance_rad=0.0),
+            tmp_path / "none.npz", progress=False)
