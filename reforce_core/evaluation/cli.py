@@ -22,6 +22,7 @@ def _eval(args) -> int:
                         reference_mode=args.reference_mode, metric_force=args.metric_force,
                         ray_address=args.ray_address,
                         onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
+                        error_phases=args.error_phases,
                         reforce_force_guard=_force_guard(args.reforce_force_guard),
                         reforce_envelope=_envelope(args.reforce_envelope))
     results = evaluate(config, progress=not args.quiet)
@@ -37,6 +38,11 @@ def _eval(args) -> int:
     if results.get("onset"):
         peaks = ", ".join(f"{k} {v:.3f}" for k, v in results["onset"]["mean_peak_n"].items())
         print(f"contact onset, mean peak force in the window (N): {peaks}")
+    if results.get("error_phases"):
+        from reforce_core.evaluation.error_phases import format_phase_errors
+
+        print("force error summed by phase of each finger's reference (N x finger-steps):")
+        print(format_phase_errors(results["error_phases"]))
     if args.json:
         print(f"wrote {write_json(results, args.json)}")
     if args.onset_plot:
@@ -210,6 +216,10 @@ def register(sub) -> None:
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")
+    p.add_argument("--error-phases", action="store_true",
+                   help="also sum each controller's force error by phase of each finger's reference (no contact, "
+                        "before, onset, hold, release, after; with excess and deficit) and print it (JSON key "
+                        "'error_phases')")
     p.add_argument("--onset-frames", default=None,
                    help="BEFORE,AFTER control steps of the onset window (default 20,60)")
     p.add_argument("--plots", default=None, help="write figures into this folder")

@@ -38,6 +38,7 @@ from reforce_core.controllers.registry import (
 )
 from reforce_core.data.splits import check_split_name
 from reforce_core.data.storage import DatasetReader, hand_spec_for
+from reforce_core.evaluation.error_phases import PhaseErrorAccumulator, phase_error_sums, reference_phases
 from reforce_core.evaluation.metrics import (
     EpisodeOutcome,
     active_fingers_time_avg,
@@ -86,6 +87,7 @@ class EvalConfig:
     metric_force: str = "true"
     ray_address: str | None = None
     onset_frames: tuple[int, int] | None = None   # (before, after) control steps: onset windows (evaluation.onset)
+    error_phases: bool = False   # sum each controller's force error by phase of the reference (evaluation.error_phases)
     # ReForce's runtime force guard: "checkpoint" (its runtime_settings, as tracker_node), "off", or a dict.
     reforce_force_guard: str | dict = "checkpoint"
     # ReForce's reference envelope (tracker.reference_envelope): "checkpoint", "off", or a dict.
@@ -212,6 +214,7 @@ def run_chunk(task: dict) -> dict:
                                                  *task["onset_frames"])[0])
             onset.add("force_star", onset_windows(scenario.force_ref, scenario.force_metric_ref,
                                                   *task["onset_frames"])[0])
+    phases = PhaseErrorAccumulator() if task.get("error_phases") else None
     for name, options in task["controllers"]:
         # Building the controller (once per worker: torch, the checkpoint) is start-up, not its rollouts.
         controller = _cached(("controller", name, json.dumps(options, sort_keys=True)),
@@ -232,10 +235,18 @@ def run_chunk(task: dict) -> dict:
                 if not trajectory.failed:
                     onset.add(name, onset_windows(trajectory.force_true, scenario.force_metric_ref,
                                                   *task["onset_frames"])[0])
+        if phases is not None:
+            for scenario, trajectory in zip(scenarios, trajectories):
+                if not trajectory.failed:
+                    metric = trajectory.force_true if task["metric_force"] == "true" else trajectory.force
+                    phases.add(name, phase_error_sums(metric, scenario.force_metric_ref,
+                                                      reference_phases(scenario.force_metric_ref,
+                                                                       scenario.control_rate_hz)))
         cpu_s[name] = time.process_time() - started
         physics_s[name] = sum(trajectory.physics_s for trajectory in trajectories)
     return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s,
             "onset": None if onset is None else onset.to_dict(),
+            "error_phases": None if phases is None else phases.to_dict(),
             "physics_s": physics_s}
 
 
@@ -380,7 +391,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
                                      "seed": r.seed} for r in chunk],
                       "horizon_frames": config.horizon_frames, "reference_mode": config.reference_mode,
                       "metric_force": config.metric_force, "keep": sorted(keep),
-                      "onset_frames": list(config.onset_frames) if config.onset_frames else None})
+                      "onset_frames": list(config.onset_frames) if config.onset_frames else None,
+                      "error_phases": config.error_phases})
     chunk_results = map_tasks(run_chunk, tasks, config.parallel, progress=progress, desc="eval", unit="episode",
                               size=lambda task: len(task["scenarios"]))
     outcomes = [EpisodeOutcome.from_dict(o) for name in config.controllers
@@ -418,7 +430,17 @@ def evaluate(config: EvalConfig, progress: bool = True) -> dict:
         "outcomes": [o.to_dict() for o in outcomes],
         "curves": curves,
         "onset": _onset_summary(chunk_results, config, control_rate_hz),
+        "error_phases": _error_phase_sums(chunk_results) if config.error_phases else None,
     }
+
+
+def _error_phase_sums(chunk_results: list[dict]) -> dict:
+    """The chunks' force-error sums by reference phase, per controller (``evaluation.error_phases``)."""
+    total = PhaseErrorAccumulator()
+    for result in chunk_results:
+        if result.get("error_phases"):
+            total.merge(result["error_phases"])
+    return total.to_dict()
 
 
 def _onset_summary(chunk_results: list[dict], config: EvalConfig, control_rate_hz: float) -> dict | None:

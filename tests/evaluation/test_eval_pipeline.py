@@ -99,7 +99,8 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     out = tmp_path / "r.json"
     assert main(["eval", "--data", str(eval_dataset), "--controllers", "replay,admittance", "--episodes", "2",
                  "--suite", "nominal", "--json", str(out), "--plots", str(tmp_path / "plots"),
-                 "--onset-plot", str(tmp_path / "onset.png"), "--onset-frames", "5,20", "--quiet"]) == 0
+                 "--onset-plot", str(tmp_path / "onset.png"), "--onset-frames", "5,20", "--error-phases",
+                 "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "replay" in printed and "admittance" in printed and "E_F (N)" in printed
     # Where the workers' time went, with the physics' share of each controller's.
@@ -122,6 +123,14 @@ def test_cli_lists_valid_names_and_writes_json_and_plots(eval_dataset, tmp_path,
     assert len(onset["time_s"]) == 26 and onset["windows"]["reference"] >= 1
     assert (tmp_path / "onset.png").stat().st_size > 1000
     assert "contact onset, mean peak force" in printed and "act.t-avg" in printed
+    # The force error by phase of the reference adds up to each controller's episodes' whole error.
+    assert "force error summed by phase" in printed
+    for name in ("replay", "admittance"):
+        by_phase = data["error_phases"][name]
+        whole = sum(o["e_f"] * o["n_steps"] * len(o["per_finger_e_f"]) for o in data["outcomes"]
+                    if o["controller"] == name and not o["failed"])
+        assert sum(p["abs_n"] for p in by_phase.values()) == pytest.approx(whole, rel=1e-9)
+        assert sum(p["over_n"] + p["under_n"] for p in by_phase.values()) == pytest.approx(whole, rel=1e-9)
 
 
 def test_tuning_uses_validation_only_and_writes_loadable_gains(eval_dataset, tmp_path):
