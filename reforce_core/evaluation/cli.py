@@ -24,7 +24,7 @@ def _eval(args) -> int:
                         onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
                         error_phases=args.error_phases,
                         reforce_force_guard=_force_guard(args.reforce_force_guard),
-                        reforce_envelope=_envelope(args.reforce_envelope))
+                        reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint))
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
@@ -70,23 +70,37 @@ def _force_guard(text: str) -> str | dict:
     return {"margin_n": values[0], **({"backoff_rad": values[1]} if len(values) == 2 else {})}
 
 
-def _envelope(text: str) -> str | dict:
-    """--reforce-envelope: 'checkpoint', 'off', or KEY=VALUE[,KEY=VALUE...] over ReferenceEnvelopeConfig's
-    fields (the others keep their defaults)."""
+def _envelope(text: str, checkpoint: str | None = None) -> str | dict:
+    """--reforce-envelope: 'checkpoint', 'off', KEY=VALUE[,KEY=VALUE...] over ReferenceEnvelopeConfig's
+    defaults, or 'checkpoint,KEY=VALUE[,...]': the envelope ``checkpoint`` (default: the shipped model)
+    carries, with those fields changed."""
     from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
 
     if text in ("checkpoint", "off"):
         return text
+    usage = ("--reforce-envelope takes 'checkpoint', 'off', KEY=VALUE[,KEY=VALUE...] or "
+             f"checkpoint,KEY=VALUE[,...], got {text!r}")
+    items, base = text.split(","), {}
+    if items[0].strip() == "checkpoint":
+        from reforce_core.controllers.registry import default_checkpoint_path
+        from reforce_core.tracker.checkpoint import load_checkpoint
+
+        path = checkpoint or default_checkpoint_path()
+        base = (load_checkpoint(path).get("runtime_settings") or {}).get("reference_envelope")
+        if base is None:
+            raise ValueError(f"--reforce-envelope {text!r}: the checkpoint {path} carries no reference envelope "
+                             "to change (write one with reforce runtime-settings, or give every field)")
+        items = items[1:]
     values = {}
-    for item in text.split(","):
+    for item in items:
         key, sep, value = item.partition("=")
         try:
             values[key.strip()] = float(value)
         except ValueError:
             sep = ""
         if not sep:
-            raise ValueError(f"--reforce-envelope takes 'checkpoint', 'off' or KEY=VALUE[,KEY=VALUE...], got {text!r}")
-    return ReferenceEnvelopeConfig.from_dict(values).to_dict()
+            raise ValueError(usage)
+    return ReferenceEnvelopeConfig.from_dict({**base, **values}).to_dict()
 
 
 def _onset_frames(text: str | None) -> tuple[int, int]:
@@ -210,9 +224,10 @@ def register(sub) -> None:
     p.add_argument("--reforce-envelope", default="checkpoint",
                    help="ReForce's reference envelope (how fast its command may leave q*; tracker/reference_envelope"
                         ".py): 'checkpoint' (default: the checkpoint's runtime setting, as tracker_node runs it), "
-                        "'off', or KEY=VALUE[,...] to try one; the keys are ReferenceEnvelopeConfig's fields ("
-                        f"{', '.join(f.name for f in fields(ReferenceEnvelopeConfig))}) and the ones not given keep "
-                        "the dataclass defaults, not the checkpoint's")
+                        "'off', KEY=VALUE[,...] to try one (the fields not given keep the dataclass defaults), or "
+                        "checkpoint,KEY=VALUE[,...]: the checkpoint's envelope with those fields changed, e.g. "
+                        "checkpoint,lead_rate_rad=0.007; the keys are ReferenceEnvelopeConfig's fields ("
+                        f"{', '.join(f.name for f in fields(ReferenceEnvelopeConfig))})")
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")

@@ -199,3 +199,25 @@ def test_a_resumed_ablation_skips_finished_cells_and_gives_the_uninterrupted_tab
     on_ray = run_ablation(AblationConfig(out_dir=str(tmp_path / "ray"), backend="ray", workers=1,
                                          **{**tiny, "mixtures": "base", "seeds": "0"}), progress=False)
     assert on_ray["runs"][0]["e_f_n"] == whole["runs"][0]["e_f_n"]
+
+
+def test_the_envelope_flag_changes_fields_of_the_checkpoints_envelope(tiny_checkpoint, tmp_path):
+    from reforce_core.evaluation.cli import _envelope
+    from reforce_core.tracker.checkpoint import load_checkpoint, save_checkpoint
+    from reforce_core.tracker.reference_envelope import ReferenceEnvelopeConfig
+
+    carried = ReferenceEnvelopeConfig(lead_rate_rad=0.005, approach_max_rad=0.01, release_after_steps=10.0)
+    payload = load_checkpoint(tiny_checkpoint)
+    payload["runtime_settings"] = {"reference_envelope": carried.to_dict()}
+    enveloped = save_checkpoint(tmp_path / "enveloped.pt", payload)
+    changed = _envelope("checkpoint,lead_rate_rad=0.007, approach_max_rad=0", str(enveloped))
+    assert changed == {**carried.to_dict(), "lead_rate_rad": 0.007, "approach_max_rad": 0.0}
+    assert changed["release_after_steps"] == 10.0   # a field not named keeps the checkpoint's value
+    assert _envelope("lead_rate_rad=0.007")["release_after_steps"] == 0.0   # without 'checkpoint': the defaults
+    assert _envelope("checkpoint", str(enveloped)) == "checkpoint"
+    with pytest.raises(ValueError, match="unknown reference envelope field"):
+        _envelope("checkpoint,lead_rate=0.007", str(enveloped))
+    with pytest.raises(ValueError, match="carries no reference envelope"):
+        _envelope("checkpoint,lead_rate_rad=0.007", str(tiny_checkpoint))
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        _envelope("checkpoint,lead_rate_rad", str(enveloped))
