@@ -159,7 +159,8 @@ def _shift_suite(args) -> int:
     config = ShiftSuiteConfig(out_dir=args.out, configs=args.configs or (), episodes=args.episodes, seed=args.seed,
                               controllers=args.controllers, checkpoint=args.checkpoint,
                               admittance_gains=args.admittance_gains, suite=args.suite, eval_seed=args.eval_seed,
-                              workers=args.workers, backend=args.backend, ray_address=args.ray_address)
+                              workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                              reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint))
     result = run_shift_suite(config, progress=not args.quiet)
     print(format_shift_table(result))
     if "reforce" in config.controllers:
@@ -301,6 +302,9 @@ def register(sub) -> None:
     h.add_argument("--admittance-gains", default=None, help=f"admittance gains JSON (default {default_gains_path()})")
     h.add_argument("--suite", default="default", help="perturbation suite (default default)")
     h.add_argument("--eval-seed", type=int, default=0)
+    h.add_argument("--reforce-envelope", default="checkpoint",
+                   help="ReForce's reference envelope, as reforce eval's flag: 'checkpoint' (default), 'off', "
+                        "KEY=VALUE[,...] or checkpoint,KEY=VALUE[,...] (the checkpoint's with those fields changed)")
     h.add_argument("--json", default=None, help="write the results here (e.g. docs/results/shift_suite.json)")
     add_parallel_arguments(h)
     h.add_argument("--quiet", action="store_true")

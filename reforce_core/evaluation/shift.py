@@ -43,6 +43,7 @@ class ShiftSuiteConfig:
     workers: int = 1
     backend: str = "process"
     ray_address: str | None = None
+    reforce_envelope: str | dict = "checkpoint"   # as EvalConfig.reforce_envelope
 
     def __post_init__(self):
         if isinstance(self.configs, str):
@@ -100,7 +101,8 @@ def run_shift_suite(config: ShiftSuiteConfig, progress: bool = True) -> dict:
                                       episodes=config.episodes, suite=config.suite, seed=config.eval_seed,
                                       checkpoint=config.checkpoint, admittance_gains=config.admittance_gains,
                                       workers=config.workers, backend=config.backend,
-                                      ray_address=config.ray_address), progress=progress)
+                                      ray_address=config.ray_address, reforce_envelope=config.reforce_envelope),
+                           progress=progress)
         sets[name] = {"config_file": str(path), "data": str(data_dir), **summary_row(results)}
     return {"config": asdict(config), "sets": sets}
 

@@ -1,4 +1,5 @@
 """The shift suite: its configs move settings outside the training ranges; the command generates and evaluates."""
+import dataclasses
 import json
 
 import pytest
@@ -55,5 +56,11 @@ def test_the_suite_generates_each_set_and_evaluates_every_controller(tmp_path):
     # A second run reuses the generated set (nothing generated again) and gives the same figures.
     again = run_shift_suite(config, progress=False)
     assert again["sets"]["heavy"]["controllers"] == row["controllers"]
+    # ReForce (the shipped model) runs with the envelope asked for, and the result says which.
+    runs = {envelope: run_shift_suite(dataclasses.replace(config, controllers=("reforce",), reforce_envelope=envelope),
+                                      progress=False) for envelope in ("checkpoint", "off")}
+    assert runs["off"]["config"]["reforce_envelope"] == "off"
+    assert (runs["off"]["sets"]["heavy"]["controllers"]["reforce"]["e_f_n"]
+            != runs["checkpoint"]["sets"]["heavy"]["controllers"]["reforce"]["e_f_n"])
     with pytest.raises(ValueError, match="episodes"):
         ShiftSuiteConfig(out_dir=str(tmp_path), configs=(str(shift),), episodes=0)
