@@ -215,6 +215,9 @@ def run_chunk(task: dict) -> dict:
             onset.add("force_star", onset_windows(scenario.force_ref, scenario.force_metric_ref,
                                                   *task["onset_frames"])[0])
     phases = PhaseErrorAccumulator() if task.get("error_phases") else None
+    # Each scenario's reference phases [T, F], shared by every controller.
+    reference_phase = ([reference_phases(scenario.force_metric_ref, scenario.control_rate_hz) for scenario in scenarios]
+                       if phases is not None else None)
     for name, options in task["controllers"]:
         # Building the controller (once per worker: torch, the checkpoint) is start-up, not its rollouts.
         controller = _cached(("controller", name, json.dumps(options, sort_keys=True)),
@@ -236,12 +239,10 @@ def run_chunk(task: dict) -> dict:
                     onset.add(name, onset_windows(trajectory.force_true, scenario.force_metric_ref,
                                                   *task["onset_frames"])[0])
         if phases is not None:
-            for scenario, trajectory in zip(scenarios, trajectories):
+            for scenario, trajectory, phase in zip(scenarios, trajectories, reference_phase):
                 if not trajectory.failed:
                     metric = trajectory.force_true if task["metric_force"] == "true" else trajectory.force
-                    phases.add(name, phase_error_sums(metric, scenario.force_metric_ref,
-                                                      reference_phases(scenario.force_metric_ref,
-                                                                       scenario.control_rate_hz)))
+                    phases.add(name, phase_error_sums(metric, scenario.force_metric_ref, phase))
         cpu_s[name] = time.process_time() - started
         physics_s[name] = sum(trajectory.physics_s for trajectory in trajectories)
     return {"outcomes": outcomes, "demonstrations": demonstrations, "curves": curves, "cpu_s": cpu_s,

@@ -46,7 +46,8 @@ def held_split(outcomes: list[dict], first: str, second: str, demonstration_held
         if not by[name]:
             raise ValueError(f"no completed outcomes of {name!r} in the results")
     common = sorted(set(by[first]) & set(by[second]))
-    split = {first: DropSplit(), second: DropSplit()}
+    known = None if demonstration_held is None else 0   # demonstration_dropped counts only when it can be known
+    split = {first: DropSplit(demonstration_dropped=known), second: DropSplit(demonstration_dropped=known)}
     for episode in common:
         a, b = by[first][episode], by[second][episode]
         if bool(a["held"]) == bool(b["held"]):
@@ -58,5 +59,5 @@ def held_split(outcomes: list[dict], first: str, second: str, demonstration_held
         row.near_limit += slip < NEAR_LIMIT_FACTOR * slip_limit_m
         row.clear += slip >= CLEAR_DROP_FACTOR * slip_limit_m
         if demonstration_held is not None:
-            row.demonstration_dropped = (row.demonstration_dropped or 0) + (not demonstration_held[episode])
+            row.demonstration_dropped += not demonstration_held[episode]
     return split

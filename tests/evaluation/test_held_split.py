@@ -23,6 +23,10 @@ def test_drops_split_by_slip_and_demonstration():
     assert split["admittance"].to_dict() == {"dropped": 1, "near_limit": 0, "clear": 0, "demonstration_dropped": 0,
                                              "episodes": [2]}
     assert held_split(outcomes, "admittance", "reforce")["reforce"].demonstration_dropped is None
+    # With the demonstrations known, a controller that dropped nothing has 0 of them, not "unknown".
+    only_reforce_drops = [o for o in outcomes if o["episode_index"] in (0, 1)]
+    assert held_split(only_reforce_drops, "admittance", "reforce",
+                      demonstration_held={0: True, 1: False})["admittance"].demonstration_dropped == 0
 
 
 def test_missing_controller_is_named():
