@@ -8,6 +8,9 @@
   ``force_guard`` and ``envelope`` (each "checkpoint": its runtime setting, the
   default; "off"; or a ``ForceGuardConfig`` / ``ReferenceEnvelopeConfig`` dict).
   The checkpoint's HandSpec must match ``spec``.
+
+Every controller also takes ``reference_delay_steps`` (control steps, default 0): it then acts on the
+reference it was given that many steps before (``controllers.reference_delay``), an evaluation option.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from pathlib import Path
 from reforce_core.controllers.admittance import AdmittanceController
 from reforce_core.controllers.admittance_rule import AdmittanceGains
 from reforce_core.controllers.base import Controller
+from reforce_core.controllers.reference_delay import DelayedReference, check_delay_steps
 from reforce_core.controllers.reforce import FROM_CHECKPOINT, ReForceController
 from reforce_core.controllers.replay import ReplayController
 from reforce_core.hand.spec import HandSpec
@@ -38,6 +42,12 @@ def check_controller_name(name: str) -> str:
 def make_controller(name: str, spec: HandSpec, **kwargs) -> Controller:
     """Build the controller ``name`` for hand ``spec``; unknown names list the valid ones."""
     check_controller_name(name)
+    delay_steps = check_delay_steps(kwargs.pop("reference_delay_steps", 0))
+    controller = _make_undelayed(name, spec, **kwargs)
+    return DelayedReference(controller, delay_steps) if delay_steps else controller
+
+
+def _make_undelayed(name: str, spec: HandSpec, **kwargs) -> Controller:
     if name == "replay":
         if kwargs:
             raise ValueError(f"the replay controller takes no options, got {', '.join(sorted(kwargs))}")

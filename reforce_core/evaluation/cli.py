@@ -24,7 +24,8 @@ def _eval(args) -> int:
                         onset_frames=_onset_frames(args.onset_frames) if args.onset_plot or args.onset_frames else None,
                         error_phases=args.error_phases,
                         reforce_force_guard=_force_guard(args.reforce_force_guard),
-                        reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint))
+                        reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint),
+                        reference_delay_steps=reference_delays(args.reference_delay, args.controllers))
     results = evaluate(config, progress=not args.quiet)
     results["command"] = "reforce " + shlex.join(sys.argv[1:])
     n = len(results["dataset"]["evaluated_episodes"])
@@ -101,6 +102,27 @@ def _envelope(text: str, checkpoint: str | None = None) -> str | dict:
         if not sep:
             raise ValueError(usage)
     return ReferenceEnvelopeConfig.from_dict({**base, **values}).to_dict()
+
+
+def reference_delays(text: str | None, controllers: str | tuple) -> dict[str, int]:
+    """--reference-delay: STEPS (every controller) or NAME=STEPS[,NAME=STEPS...] -> {controller: steps}."""
+    if not text:
+        return {}
+    names = [c.strip() for c in controllers.split(",") if c.strip()] if isinstance(controllers, str) else list(controllers)
+    usage = f"--reference-delay takes STEPS or NAME=STEPS[,NAME=STEPS...] (control steps), got {text!r}"
+    if "=" not in text:
+        try:
+            return {name: int(text) for name in names}
+        except ValueError:
+            raise ValueError(usage) from None
+    delays = {}
+    for item in text.split(","):
+        name, _, steps = item.partition("=")
+        try:
+            delays[name.strip()] = int(steps)
+        except ValueError:
+            raise ValueError(usage) from None
+    return delays
 
 
 def _onset_frames(text: str | None) -> tuple[int, int]:
@@ -232,6 +254,12 @@ def register(sub) -> None:
     p.add_argument("--onset-plot", default=None,
                    help="write the contact-onset figure here (force vs time around each finger's first "
                         "contact in the demonstration, averaged over the episodes; JSON key 'onset')")
+    p.add_argument("--reference-delay", default=None,
+                   help="STEPS or NAME=STEPS[,NAME=STEPS...]: that controller (every one for a bare STEPS) acts on "
+                        "the reference it was given that many control steps before; the metric's reference is not "
+                        "delayed. The default reference (the paper's mean over the next 16 frames) runs about 8 "
+                        "steps ahead of the demonstration's force, so this shows how much each controller's E_F "
+                        "owes to the reference's timing (e.g. admittance=8,reforce=4)")
     p.add_argument("--error-phases", action="store_true",
                    help="also sum each controller's force error by phase of each finger's reference (no contact, "
                         "before, onset, hold, release, after; with excess and deficit) and print it (JSON key "

@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from reforce_core.controllers.admittance import load_default_gains
 from reforce_core.controllers.admittance_rule import AdmittanceGains
+from reforce_core.controllers.reference_delay import check_delay_steps
 from reforce_core.controllers.registry import (
     CONTROLLER_NAMES,
     check_controller_name,
@@ -92,6 +93,9 @@ class EvalConfig:
     reforce_force_guard: str | dict = "checkpoint"
     # ReForce's reference envelope (tracker.reference_envelope): "checkpoint", "off", or a dict.
     reforce_envelope: str | dict = "checkpoint"
+    # Control steps by controller name: that controller acts on the reference of so many steps before
+    # (controllers.reference_delay; the metric's reference is not delayed). Empty: none delayed.
+    reference_delay_steps: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.onset_frames is not None:
@@ -116,6 +120,11 @@ class EvalConfig:
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         ParallelConfig(self.backend, self.workers, self.ray_address)  # validates backend, workers, ray_address
+        self.reference_delay_steps = {str(k): check_delay_steps(v) for k, v in dict(self.reference_delay_steps).items()}
+        stray = [name for name in self.reference_delay_steps if name not in self.controllers]
+        if stray:
+            raise ValueError(f"reference delay for {', '.join(stray)}, which is not evaluated "
+                             f"(controllers: {', '.join(self.controllers)})")
 
     @property
     def parallel(self) -> ParallelConfig:
@@ -156,6 +165,13 @@ def check_checkpoint(path: str | Path, hand_spec) -> dict:
 
 def controller_options(name: str, config: EvalConfig, control_rate_hz: float) -> dict:
     """Keyword arguments of ``make_controller`` for ``name`` (plain types: they travel to workers)."""
+    options = _own_options(name, config, control_rate_hz)
+    if config.reference_delay_steps.get(name):
+        options["reference_delay_steps"] = config.reference_delay_steps[name]
+    return options
+
+
+def _own_options(name: str, config: EvalConfig, control_rate_hz: float) -> dict:
     if name == "admittance":
         if isinstance(config.admittance_gains, dict):
             gains = AdmittanceGains.from_dict(config.admittance_gains)

@@ -221,3 +221,35 @@ def test_the_envelope_flag_changes_fields_of_the_checkpoints_envelope(tiny_check
         _envelope("checkpoint,lead_rate_rad=0.007", str(tiny_checkpoint))
     with pytest.raises(ValueError, match="KEY=VALUE"):
         _envelope("checkpoint,lead_rate_rad", str(enveloped))
+
+
+def test_a_reference_delay_changes_only_the_delayed_controller_and_is_recorded(inline_results, eval_dataset,
+                                                                                 tiny_checkpoint):
+    config = EvalConfig(data=str(eval_dataset), controllers=("replay", "admittance", "reforce"), episodes=3,
+                        suite="default", seed=2, checkpoint=str(tiny_checkpoint), chunk_size=2,
+                        reference_delay_steps={"replay": 8})
+    delayed = evaluate(config, progress=False)
+    assert delayed["config"]["reference_delay_steps"] == {"replay": 8}
+
+    def rows(results, name):
+        return [o for o in results["outcomes"] if o["controller"] == name]
+
+    for name in ("admittance", "reforce"):                 # same reference, same episodes: the same outcomes
+        assert rows(delayed, name) == rows(inline_results, name)
+    assert [o["e_f"] for o in rows(delayed, "replay")] != [o["e_f"] for o in rows(inline_results, "replay")]
+
+
+def test_the_eval_flag_parses_per_controller_and_refuses_what_is_not_evaluated(eval_dataset):
+    from reforce_core.evaluation.cli import reference_delays
+
+    assert reference_delays(None, "replay,admittance") == {}
+    assert reference_delays("8", "replay, admittance") == {"replay": 8, "admittance": 8}
+    assert reference_delays("admittance=8,reforce=4", "admittance,reforce") == {"admittance": 8, "reforce": 4}
+    with pytest.raises(ValueError, match="NAME=STEPS"):
+        reference_delays("admittance=eight", "admittance")
+    with pytest.raises(ValueError, match="NAME=STEPS"):
+        reference_delays("late", "admittance")
+    with pytest.raises(ValueError, match="reforce, which is not evaluated"):
+        EvalConfig(data=str(eval_dataset), controllers=("replay",), reference_delay_steps={"reforce": 4})
+    with pytest.raises(ValueError, match="whole number"):
+        EvalConfig(data=str(eval_dataset), controllers=("replay",), reference_delay_steps={"replay": -2})
