@@ -182,7 +182,8 @@ def _shift_suite(args) -> int:
                               controllers=args.controllers, checkpoint=args.checkpoint,
                               admittance_gains=args.admittance_gains, suite=args.suite, eval_seed=args.eval_seed,
                               workers=args.workers, backend=args.backend, ray_address=args.ray_address,
-                              reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint))
+                              reforce_envelope=_envelope(args.reforce_envelope, args.checkpoint),
+                              reference_delay_steps=reference_delays(args.reference_delay, args.controllers))
     result = run_shift_suite(config, progress=not args.quiet)
     print(format_shift_table(result))
     if "reforce" in config.controllers:
@@ -333,6 +334,9 @@ def register(sub) -> None:
     h.add_argument("--reforce-envelope", default="checkpoint",
                    help="ReForce's reference envelope, as reforce eval's flag: 'checkpoint' (default), 'off', "
                         "KEY=VALUE[,...] or checkpoint,KEY=VALUE[,...] (the checkpoint's with those fields changed)")
+    h.add_argument("--reference-delay", default=None,
+                   help="STEPS or NAME=STEPS[,...]: as reforce eval's flag, that controller acts on the reference of "
+                        "that many control steps before (the metric's reference is not delayed)")
     h.add_argument("--json", default=None, help="write the results here (e.g. docs/results/shift_suite.json)")
     add_parallel_arguments(h)
     h.add_argument("--quiet", action="store_true")

@@ -44,6 +44,7 @@ class ShiftSuiteConfig:
     backend: str = "process"
     ray_address: str | None = None
     reforce_envelope: str | dict = "checkpoint"   # as EvalConfig.reforce_envelope
+    reference_delay_steps: dict = field(default_factory=dict)   # as EvalConfig.reference_delay_steps
 
     def __post_init__(self):
         if isinstance(self.configs, str):
@@ -101,7 +102,8 @@ def run_shift_suite(config: ShiftSuiteConfig, progress: bool = True) -> dict:
                                       episodes=config.episodes, suite=config.suite, seed=config.eval_seed,
                                       checkpoint=config.checkpoint, admittance_gains=config.admittance_gains,
                                       workers=config.workers, backend=config.backend,
-                                      ray_address=config.ray_address, reforce_envelope=config.reforce_envelope),
+                                      ray_address=config.ray_address, reforce_envelope=config.reforce_envelope,
+                                      reference_delay_steps=config.reference_delay_steps),
                            progress=progress)
         sets[name] = {"config_file": str(path), "data": str(data_dir), **summary_row(results)}
     return {"config": asdict(config), "sets": sets}

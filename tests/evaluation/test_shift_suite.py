@@ -62,5 +62,11 @@ def test_the_suite_generates_each_set_and_evaluates_every_controller(tmp_path):
     assert runs["off"]["config"]["reforce_envelope"] == "off"
     assert (runs["off"]["sets"]["heavy"]["controllers"]["reforce"]["e_f_n"]
             != runs["checkpoint"]["sets"]["heavy"]["controllers"]["reforce"]["e_f_n"])
+    # A reference delay reaches the evaluation: the delayed controller's figures change, the other's do not.
+    delayed = run_shift_suite(dataclasses.replace(config, reference_delay_steps={"replay": 8}), progress=False)
+    assert delayed["config"]["reference_delay_steps"] == {"replay": 8}
+    figures = delayed["sets"]["heavy"]["controllers"]
+    assert figures["admittance"] == row["controllers"]["admittance"]
+    assert figures["replay"]["e_f_n"] != row["controllers"]["replay"]["e_f_n"]
     with pytest.raises(ValueError, match="episodes"):
         ShiftSuiteConfig(out_dir=str(tmp_path), configs=(str(shift),), episodes=0)
