@@ -13,3 +13,20 @@ def hand_spec():
     from reforce_core.hand import load_hand_spec
 
     return load_hand_spec()
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """A loader of ``scripts/NAME.py`` as a module (the scripts are not a package): ``load_script("compare_runs")``."""
+    import importlib.util
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "scripts"
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load

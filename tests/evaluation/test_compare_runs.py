@@ -1,20 +1,9 @@
 """scripts/compare_runs.py: one controller of a result against one of another run, paired by episode."""
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from reforce_core.evaluation.evaluate import EvalConfig, evaluate, write_json
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "compare_runs.py"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("compare_runs", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
@@ -29,9 +18,9 @@ def two_runs(eval_dataset, tmp_path_factory):
             write_json(other_seed, folder / "seed3.json"))
 
 
-def test_a_cross_run_pair_gives_what_one_run_would(two_runs, tmp_path, capsys):
+def test_a_cross_run_pair_gives_what_one_run_would(load_script, two_runs, tmp_path, capsys):
     plain, plain_path, delayed_path, _ = two_runs
-    compare = _script()
+    compare = load_script("compare_runs")
     out = tmp_path / "cmp.json"
     assert compare.main([f"{plain_path}:replay", f"{plain_path}:admittance", "--json", str(out)]) == 0
     same_run = json.loads(out.read_text())
@@ -46,9 +35,9 @@ def test_a_cross_run_pair_gives_what_one_run_would(two_runs, tmp_path, capsys):
     assert "E_F ratio first / second" in capsys.readouterr().out
 
 
-def test_runs_of_other_episodes_or_a_missing_controller_are_refused(two_runs, capsys):
+def test_runs_of_other_episodes_or_a_missing_controller_are_refused(load_script, two_runs, capsys):
     _, plain_path, delayed_path, seed3_path = two_runs
-    compare = _script()
+    compare = load_script("compare_runs")
     with pytest.raises(SystemExit):
         compare.main([f"{plain_path}:admittance", f"{seed3_path}:admittance"])
     assert "differ in seed" in capsys.readouterr().err

@@ -1,25 +1,14 @@
 """scripts/reference_lead.py: how far the future-window F* leads the force E_F is measured against."""
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from reforce_core.data.reference import future_mean_reference
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "reference_lead.py"
 
-
-def _script():
-    spec = importlib.util.spec_from_file_location("reference_lead", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_a_ramp_is_best_followed_half_the_window_late():
-    lead = _script()
+def test_a_ramp_is_best_followed_half_the_window_late(load_script):
+    lead = load_script("reference_lead")
     t = np.arange(200, dtype=float)
     force = np.clip((t - 50) / 40.0, 0.0, 1.0)[:, None] * np.array([[1.0, 2.0]])   # a 0.4 s ramp, two fingers
     reference = future_mean_reference(force, 16)
@@ -30,8 +19,8 @@ def test_a_ramp_is_best_followed_half_the_window_late():
     assert np.array_equal(lead.delayed(force, 3)[:4, 0], [force[0, 0]] * 4)
 
 
-def test_the_cli_prints_and_writes_the_curve(eval_dataset, tmp_path, capsys):
-    lead = _script()
+def test_the_cli_prints_and_writes_the_curve(load_script, eval_dataset, tmp_path, capsys):
+    lead = load_script("reference_lead")
     out = tmp_path / "lead.json"
     assert lead.main([str(eval_dataset), "--split", "test", "--max-delay", "10", "--json", str(out)]) == 0
     curve = json.loads(out.read_text())
