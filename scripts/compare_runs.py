@@ -15,8 +15,6 @@ import argparse
 import json
 import sys
 
-import numpy as np
-
 from reforce_core.evaluation.evaluate import (
     format_count_differences,
     paired_count_differences,
@@ -57,11 +55,11 @@ def check_same_episodes(first: dict, second: dict, sources: tuple[str, str]) -> 
                          f"({len(episodes[0])} and {len(episodes[1])})")
 
 
-def summary(outcomes: list[EpisodeOutcome]) -> str:
-    done = [o for o in outcomes if not o.failed]
-    return (f"E_F {np.mean([o.e_f for o in done]):.4f} N, successes {sum(o.success for o in done)}, over-force "
-            f"{sum(o.over_force for o in done)}, severe missing {sum(o.severe_missing for o in done)}, held "
-            f"{sum(o.held for o in done)} of {len(outcomes)} ({len(outcomes) - len(done)} failed)")
+def summary(result: dict, controller: str) -> str:
+    """The controller's figures as ``reforce eval`` summarised them in ``result``."""
+    s = result["controllers"][controller]
+    return (f"E_F {s['e_f_n']:.4f} N, successes {s['force_safe_success']}, over-force {s['over_force']}, severe "
+            f"missing {s['severe_missing_contact']}, held {s['held']} of {s['episodes']} ({s['sim_failed']} failed)")
 
 
 def main(argv: list[str]) -> int:
@@ -81,8 +79,8 @@ def main(argv: list[str]) -> int:
     ratio = paired_ratio(outcomes, "first", "second")
     interval = paired_ratio_interval(outcomes, "first", "second")
     differences = paired_count_differences(outcomes, "first", "second")
-    for label, key in zip(labels, ("first", "second")):
-        print(f"{label}: {summary([o for o in outcomes if o.controller == key])}")
+    for label, result, name in zip(labels, (result_a, result_b), (name_a, name_b)):
+        print(f"{label}: {summary(result, name)}")
     print(f"E_F ratio first / second = {ratio:.3f} (95 % paired bootstrap over episodes: "
           f"{interval[0]:.3f}-{interval[1]:.3f})")
     print("first - second, episodes (95 % paired bootstrap): " + format_count_differences(differences))
