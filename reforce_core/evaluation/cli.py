@@ -36,6 +36,10 @@ def _eval(args) -> int:
                        for name, s in results["controllers"].items() if "over_force_by_phase" in s)
     if phases:
         print(f"over-force episodes by where they first go over (onset/hold/release): {phases}")
+    impacts = ", ".join(f"{name} {s['over_force_at_first_touch']} of {s['over_force']}"
+                        for name, s in results["controllers"].items() if "over_force_at_first_touch" in s)
+    if impacts:
+        print(f"over-force episodes that first went over on a finger's first sample in contact: {impacts}")
     if results.get("onset"):
         peaks = ", ".join(f"{k} {v:.3f}" for k, v in results["onset"]["mean_peak_n"].items())
         print(f"contact onset, mean peak force in the window (N): {peaks}")

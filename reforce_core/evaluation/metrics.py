@@ -117,6 +117,23 @@ def step_phase(step: int, timeline_s: dict, control_rate_hz: float) -> str:
     return "onset" if t < timeline_s["squeeze_end"] else "hold" if t < timeline_s["hold_end"] else "release"
 
 
+def over_force_at_first_touch(force_true: np.ndarray, threshold_n: float) -> bool:
+    """Whether the force first reached the threshold (N) on a finger's first sample in contact: at the first
+    control step where some fingertip's true force [T, F] (N) is at or over it, one of those fingers read at
+    most ``CONTACT_THRESHOLD_N`` a step before (or it is the episode's first step). Such a finger was free one
+    step before and met the object at that force: no feedback on the measured force could have stopped it,
+    only a slower approach. False when the force never reaches the threshold."""
+    force_true = np.asarray(force_true, dtype=float)
+    above = np.flatnonzero(np.max(force_true, axis=1) >= threshold_n)
+    if above.size == 0:
+        return False
+    step = int(above[0])
+    if step == 0:
+        return True
+    crossing = force_true[step] >= threshold_n
+    return bool(np.any(force_true[step - 1][crossing] <= CONTACT_THRESHOLD_N))
+
+
 def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
     """≥ ``min_missing`` fingers never in contact."""
     active = np.asarray(active, dtype=bool)
@@ -149,6 +166,7 @@ class EpisodeOutcome:
     active_fingers: list[bool] = field(default_factory=list)
     active_fingers_time_avg: float | None = None
     over_force_phase: str | None = None
+    over_force_at_first_touch: bool = False   # the first crossing was a finger's first sample in contact
     severe_missing: bool = False
     held: bool = False
     object_slip_m: float | None = None
@@ -179,6 +197,7 @@ def score_episode(controller: str, episode_index: int, object_family: str, pertu
         max_force_n=float(np.max(force_true)), threshold_n=float(threshold_n), over_force=over,
         active_fingers=[bool(a) for a in active], active_fingers_time_avg=active_fingers_time_avg(force_true),
         over_force_phase=over_force_phase(force_true, threshold_n, timeline_s, control_rate_hz) if over else None,
+        over_force_at_first_touch=over_force_at_first_touch(force_true, threshold_n),
         severe_missing=severe, held=held,
         object_slip_m=float(hold["object_slip_m"]), success=held and not over and not severe)
 
@@ -201,6 +220,8 @@ class EpisodeScoreAccumulator:
         self._touched = np.zeros(self.n_fingers, dtype=bool)
         self._contacts = 0              # fingers in contact, summed over steps
         self._first_over: int | None = None
+        self._first_over_at_touch = False
+        self._last_force_true: np.ndarray | None = None   # [F] N, the last step seen
         self._relative: dict[int, np.ndarray] = {}
         self._last_relative: np.ndarray | None = None
 
@@ -223,7 +244,13 @@ class EpisodeScoreAccumulator:
         if self._first_over is None:
             above = np.flatnonzero(np.max(force_true, axis=1) >= self.threshold_n)
             if above.size:
-                self._first_over = self.n_steps + int(above[0])
+                step = int(above[0])
+                self._first_over = self.n_steps + step
+                # As over_force_at_first_touch: the step before the crossing is in this chunk or ended the last.
+                before = force_true[step - 1] if step > 0 else self._last_force_true
+                crossing = force_true[step] >= self.threshold_n
+                self._first_over_at_touch = before is None or bool(np.any(before[crossing] <= CONTACT_THRESHOLD_N))
+        self._last_force_true = force_true[-1].copy()
         relative = np.asarray(object_pose)[:, :3] - np.asarray(palm_pose)[:, :3]
         for step in self.watch_steps:
             if self.n_steps <= step < self.n_steps + k:
@@ -257,6 +284,7 @@ class EpisodeScoreAccumulator:
             threshold_n=self.threshold_n, over_force=over, active_fingers=[bool(a) for a in self._touched],
             active_fingers_time_avg=self._contacts / self.n_steps,
             over_force_phase=step_phase(self._first_over, timeline_s, self.control_rate_hz) if over else None,
+            over_force_at_first_touch=self._first_over_at_touch,
             severe_missing=severe, held=held, object_slip_m=float(hold["object_slip_m"]),
             success=held and not over and not severe)
 
@@ -280,7 +308,9 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
             out[name] = {"episodes": len(members), "e_f_n": episode_mean(o.e_f for o in ok),
                          "success_rate": sum(o.success for o in members) / len(members),
                          "force_safe_success": sum(o.success for o in members),
-                         "over_force": sum(o.over_force for o in ok), "held": sum(o.held for o in ok),
+                         "over_force": sum(o.over_force for o in ok),
+                         "over_force_at_first_touch": sum(o.over_force_at_first_touch for o in ok),
+                         "held": sum(o.held for o in ok),
                          "severe_missing_contact": sum(o.severe_missing for o in ok),
                          "sim_failed": len(members) - len(ok)}
         return out
@@ -306,6 +336,9 @@ def summarize(outcomes: list[EpisodeOutcome], finger_names: tuple[str, ...] | li
         "mean_active_fingers_time_avg": episode_mean(time_avg),
         # Where the over-force episodes first went over: onset (approach to squeeze), hold, release.
         "over_force_by_phase": {phase: sum(o.over_force_phase == phase for o in done) for phase in EPISODE_PHASES},
+        # Over-force episodes whose first crossing was a finger's first sample in contact (an impact that no
+        # feedback on the measured force could have stopped; over_force_at_first_touch).
+        "over_force_at_first_touch": sum(o.over_force_at_first_touch for o in done),
         # 95 % intervals of each figure's mean over episodes (rates: Wilson; means: normal approximation).
         "ci95": {
             "e_f_n": mean_interval(e_f),

@@ -4,12 +4,14 @@ import pytest
 
 from reforce_core.evaluation.metrics import (
     EpisodeOutcome,
+    EpisodeScoreAccumulator,
     active_fingers_time_avg,
     contact_fingers,
     force_tracking_error,
     is_over_force,
     is_severe_missing_contact,
     mean_interval,
+    over_force_at_first_touch,
     over_force_phase,
     per_finger_error,
     rate_interval,
@@ -176,3 +178,40 @@ def test_an_over_force_is_placed_in_the_phase_where_it_first_happens():
     summary = summarize([outcome], FINGERS)
     assert outcome.over_force_phase == "onset"
     assert summary["over_force_by_phase"] == {"onset": 1, "hold": 0, "release": 0}
+
+
+def test_an_over_force_on_a_first_sample_in_contact_is_an_impact():
+    force = np.zeros((8, 5))
+    force[3, 2] = 0.04         # under the 0.05 N contact level: the middle finger is still free at step 3
+    force[4, 2] = 3.5          # ... and reads 3.5 N at step 4: an impact
+    assert over_force_at_first_touch(force, 3.0)
+    force[3, 2] = 1.0          # in contact one step before: a rise feedback could have seen
+    assert not over_force_at_first_touch(force, 3.0)
+    force[4, 4] = 3.1          # another finger crosses on the same step from free space: still an impact
+    assert over_force_at_first_touch(force, 3.0)
+    assert not over_force_at_first_touch(force, 4.0)    # never over this threshold
+    first = np.zeros((3, 5))
+    first[0, 0] = 3.0          # over on the episode's first step
+    assert over_force_at_first_touch(first, 3.0)
+    assert not over_force_at_first_touch(np.zeros((3, 5)), 3.0)
+
+
+@pytest.mark.parametrize("chunk", [1, 2, 4, 8])
+def test_the_impact_flag_is_the_same_scored_whole_or_chunk_by_chunk(chunk):
+    timeline = {"squeeze_end": 0.03, "hold_end": 0.06}
+    pose = np.zeros((8, 7))
+    for before in (0.0, 1.0):          # an impact, then a rise from contact
+        force = np.zeros((8, 5))
+        force[3, 1] = before
+        force[4, 1] = 3.4
+        whole = score_episode("c", 0, "box", "nominal", 0, force, force, force, 3.0,
+                              {"held": True, "object_slip_m": 0.0}, timeline_s=timeline, control_rate_hz=100.0)
+        scorer = EpisodeScoreAccumulator(5, 3.0, 100.0, watch_steps=[3, 6, 7])
+        for start in range(0, 8, chunk):
+            part = slice(start, start + chunk)
+            scorer.update(force[part], force[part], force[part], pose[part], pose[part])
+        chunked = scorer.outcome("c", 0, "box", "nominal", 0, timeline)
+        assert whole.over_force_at_first_touch == chunked.over_force_at_first_touch == (before == 0.0)
+        summary = summarize([whole], FINGERS)
+        assert summary["over_force_at_first_touch"] == int(before == 0.0)
+        assert summary["per_perturbation"]["nominal"]["over_force_at_first_touch"] == int(before == 0.0)
