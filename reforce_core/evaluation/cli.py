@@ -180,9 +180,18 @@ def _ablation(args) -> int:
 
 
 def _shift_suite(args) -> int:
-    from reforce_core.evaluation.shift import ShiftSuiteConfig, format_shift_table, run_shift_suite, write_shift_result
+    from reforce_core.evaluation.shift import (
+        ShiftSuiteConfig,
+        format_shift_table,
+        run_shift_suite,
+        wide_shift_configs,
+        write_shift_result,
+    )
 
-    config = ShiftSuiteConfig(out_dir=args.out, configs=args.configs or (), episodes=args.episodes, seed=args.seed,
+    if args.wide and args.configs:
+        raise SystemExit("reforce shift-suite: give --wide or --configs, not both")
+    configs = wide_shift_configs() if args.wide else (args.configs or ())
+    config = ShiftSuiteConfig(out_dir=args.out, configs=configs, episodes=args.episodes, seed=args.seed,
                               controllers=args.controllers, checkpoint=args.checkpoint,
                               admittance_gains=args.admittance_gains, suite=args.suite, eval_seed=args.eval_seed,
                               workers=args.workers, backend=args.backend, ray_address=args.ray_address,
@@ -328,6 +337,9 @@ def register(sub) -> None:
                                    "of it. Nothing is trained or tuned on these sets.")
     h.add_argument("--out", required=True, help="folder for the generated sets (one sub-folder per config)")
     h.add_argument("--configs", nargs="*", default=None, help="generator configs (default the shipped shift_*.yaml)")
+    h.add_argument("--wide", action="store_true",
+                   help="the wider suite, config/datasets/shift_wide/shift_*.yaml: contact timing and placement further "
+                        "out, and the other side of training on every other axis")
     h.add_argument("--episodes", type=int, default=200, help="episodes per set (default 200)")
     h.add_argument("--seed", type=int, default=SHIFT_SEED, help=f"base seed of the sets (default {SHIFT_SEED})")
     h.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default all)")

@@ -7,6 +7,7 @@ test split. ``run_shift_suite`` generates each set (``data.runner.generate_datas
 set on disk is continued or reused), evaluates the controllers on all of its test episodes, and
 returns one row per set and controller with every metric and its 95 % interval, and ReForce's E_F
 ratio to admittance and replay (paired bootstrap). Nothing is trained or tuned on these sets.
+``wide_shift_configs`` is a second, wider suite (``reforce shift-suite --wide``).
 """
 from __future__ import annotations
 
@@ -27,6 +28,13 @@ SHIFT_SEED = 2   # base seed of every shift set: other object instances than the
 def default_shift_configs() -> list[Path]:
     """The shipped shift configs (config/datasets/shift_*.yaml), sorted by name."""
     return sorted((shipped_dir("config") / "datasets").glob("shift_*.yaml"))
+
+
+def wide_shift_configs() -> list[Path]:
+    """The wider suite (config/datasets/shift_wide/shift_*.yaml), sorted by name: contact timing and placement
+    further out than the shipped suite, and the other side of training on timing, size, mass, friction,
+    stiffness, force levels and the palm gap (docs/RESULTS.md, "A wider shift suite")."""
+    return sorted((shipped_dir("config") / "datasets" / "shift_wide").glob("shift_*.yaml"))
 
 
 @dataclass

@@ -12,6 +12,7 @@ from reforce_core.evaluation.shift import (
     format_shift_table,
     run_shift_suite,
     shift_name,
+    wide_shift_configs,
 )
 
 
@@ -37,6 +38,29 @@ def test_every_shipped_shift_config_is_test_only_and_leaves_the_training_ranges(
         assert moved, f"{path} moves no setting outside the training ranges"
     combined = load_config_file([p for p in configs if shift_name(p) == "combined"][0])
     assert len(combined) - 1 >= 8   # every axis at once
+
+
+def test_every_wide_shift_config_is_test_only_and_moves_every_setting_it_names_outside_training():
+    configs = wide_shift_configs()
+    assert {shift_name(p) for p in configs} == {
+        "contact_timing_far", "contact_timing_slow", "placement_far", "palm_close", "object_size_small", "mass_light",
+        "friction_high", "stiffness_soft", "force_levels_low"}
+    default = GeneratorConfig()
+    shipped = {shift_name(p): load_config_file(p) for p in default_shift_configs()}
+    for path in configs:
+        fields = load_config_file(path)
+        config = GeneratorConfig.from_dict(fields)
+        assert config.split_fractions == {"train": 0.0, "val": 0.0, "test": 1.0}, path
+        for name in fields:
+            if name == "split_fractions":
+                continue
+            assert _outside(getattr(config, name), getattr(default, name)), f"{path}: {name} is inside training"
+    # The two "far" sets go further than the shipped suite's sets on the same axis.
+    far = load_config_file([p for p in configs if shift_name(p) == "contact_timing_far"][0])
+    assert far["close_s"][1] < shipped["contact_timing"]["close_s"][1]
+    assert far["contact_stagger_s"] > shipped["contact_timing"]["contact_stagger_s"]
+    placement = load_config_file([p for p in configs if shift_name(p) == "placement_far"][0])
+    assert placement["object_jitter_m"][1] > shipped["placement"]["object_jitter_m"][1]
 
 
 def test_the_suite_generates_each_set_and_evaluates_every_controller(tmp_path):
