@@ -85,8 +85,8 @@ def shift_name(path: str | Path) -> str:
 
 def summary_row(results: dict) -> dict:
     """The figures of one evaluation that the suite's table reports, per controller."""
-    keys = ("episodes", "completed", "e_f_n", "force_safe_success", "over_force", "severe_missing_contact", "held",
-            "mean_active_fingers", "mean_active_fingers_time_avg", "ci95", "sim_failed")
+    keys = ("episodes", "completed", "e_f_n", "force_safe_success", "over_force", "over_force_at_first_touch",
+            "severe_missing_contact", "held", "mean_active_fingers", "mean_active_fingers_time_avg", "ci95", "sim_failed")
     row = {"controllers": {name: {k: s.get(k) for k in keys} for name, s in results["controllers"].items()},
            "demonstration": results["demonstration"]}
     for key in ("reforce_over_admittance", "reforce_over_replay"):
@@ -118,14 +118,18 @@ def run_shift_suite(config: ShiftSuiteConfig, progress: bool = True) -> dict:
 
 
 def format_shift_table(result: dict) -> str:
-    """Markdown: a row per (set, controller) with E_F, ratios, successes, over-force, severe missing, held."""
-    lines = ["| set | controller | E_F (N) [95 %] | success | over-F | sev.miss | held | act.fing | act.t-avg |",
+    """Markdown: a row per (set, controller) with E_F, ratios, successes, over-force (in brackets: those at a
+    finger's first touch, where results carry it), severe missing, held."""
+    lines = ["| set | controller | E_F (N) [95 %] | success | over-F (at first touch) | sev.miss | held | act.fing | "
+             "act.t-avg |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, row in result["sets"].items():
         for controller, s in row["controllers"].items():
             low, high = s["ci95"]["e_f_n"]
+            impacts = s.get("over_force_at_first_touch")
+            over = f"{s['over_force']}" + ("" if impacts is None else f" ({impacts})")
             lines.append(f"| {name} | {controller} | {s['e_f_n']:.4f} [{low:.4f}, {high:.4f}] | "
-                         f"{s['force_safe_success']}/{s['episodes']} | {s['over_force']} | "
+                         f"{s['force_safe_success']}/{s['episodes']} | {over} | "
                          f"{s['severe_missing_contact']} | {s['held']} | {s['mean_active_fingers']:.2f} | "
                          f"{s['mean_active_fingers_time_avg']:.2f} |")
         d = row["demonstration"]

@@ -77,6 +77,12 @@ def test_the_suite_generates_each_set_and_evaluates_every_controller(tmp_path):
     assert meta["generator_config"]["object_mass_scale"] == [2.0, 2.0]
     table = format_shift_table(result)
     assert "| heavy | replay |" in table and "| heavy | (demo) |" in table
+    replay = row["controllers"]["replay"]
+    assert 0 <= replay["over_force_at_first_touch"] <= replay["over_force"]
+    assert f"| {replay['over_force']} ({replay['over_force_at_first_touch']}) |" in table
+    older = json.loads(json.dumps(result))                   # a result written before the count existed
+    del older["sets"]["heavy"]["controllers"]["replay"]["over_force_at_first_touch"]
+    assert f"/{replay['episodes']} | {replay['over_force']} |" in format_shift_table(older)
     # A second run reuses the generated set (nothing generated again) and gives the same figures.
     again = run_shift_suite(config, progress=False)
     assert again["sets"]["heavy"]["controllers"] == row["controllers"]
