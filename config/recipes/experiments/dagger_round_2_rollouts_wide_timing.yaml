@@ -1,0 +1,7 @@
+# EXPERIMENT (session 24; not shipped): the shipped recipe's stage 4 on the wider-timing training set.
+#   reforce closed-loop-samples --config config/recipes/experiments/dagger_round_2_rollouts_wide_timing.yaml --workers 2
+extends: ../default_model/dagger_round_2_rollouts.yaml
+description: DAgger round 2 rollouts on data/sim_v3_wide_timing (experiment)
+data: data/sim_v3_wide_timing
+checkpoint: runs/dagger_round_1_wide_timing/tracker.pt
+out: data/closed_loop/dagger_round_2_wide_timing.npz
