@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 
 import numpy as np
@@ -61,9 +62,12 @@ def episode_events(config: EvalConfig, controller_name: str, perturbation: str |
 
 
 def summary(rows: list[dict]) -> dict:
-    """Counts and medians over the episodes' first crossings (the finger that went over first)."""
-    firsts = [min(r["events"], key=lambda e: e["crossing_step"]) for r in rows]
-    impacts = [e for r, e in zip(rows, firsts) if r["at_first_touch"]]
+    """Counts and medians over the episodes' first crossings (an impact: the first-touch finger that went over
+    first)."""
+    impacts = []
+    for r in rows:
+        first = min(e["crossing_step"] for e in r["events"])
+        impacts += [e for e in r["events"] if e["crossing_step"] == first and e["first_sample"]][:1]
 
     def median(values):
         return float(np.median(values)) if values else float("nan")
@@ -87,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", default=None, help="write the rows and the summary here")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
+    command = "scripts/first_touch_events.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     config = EvalConfig(data=args.data, split=args.split, episodes=args.episodes, controllers=(args.controller,),
                         suite=args.suite, seed=args.seed)
     rows = episode_events(config, args.controller, args.perturbation, progress=not args.quiet)
@@ -100,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(result, indent=1))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"command": " ".join(sys.argv), "summary": result, "episodes": rows}, f, indent=1)
+            json.dump({"command": command, "summary": result, "episodes": rows}, f, indent=1)
     return 0
 
 

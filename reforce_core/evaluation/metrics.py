@@ -128,10 +128,13 @@ def over_force_at_first_touch(force_true: np.ndarray, threshold_n: float) -> boo
     if above.size == 0:
         return False
     step = int(above[0])
-    if step == 0:
-        return True
-    crossing = force_true[step] >= threshold_n
-    return bool(np.any(force_true[step - 1][crossing] <= CONTACT_THRESHOLD_N))
+    return _crossed_from_free(force_true[step - 1] if step else None, force_true[step], threshold_n)
+
+
+def _crossed_from_free(before: np.ndarray | None, at: np.ndarray, threshold_n: float) -> bool:
+    """Whether a finger at or over the threshold (N) in the row ``at`` [F] read at most ``CONTACT_THRESHOLD_N`` in
+    the row before it (``before`` [F], None on an episode's first step, which counts as free)."""
+    return before is None or bool(np.any(before[at >= threshold_n] <= CONTACT_THRESHOLD_N))
 
 
 def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISSING_FINGERS) -> bool:
@@ -221,7 +224,7 @@ class EpisodeScoreAccumulator:
         self._contacts = 0              # fingers in contact, summed over steps
         self._first_over: int | None = None
         self._first_over_at_touch = False
-        self._last_force_true: np.ndarray | None = None   # [F] N, the last step seen
+        self._last_force_true: np.ndarray | None = None   # [F] N, the last step seen before any crossing
         self._relative: dict[int, np.ndarray] = {}
         self._last_relative: np.ndarray | None = None
 
@@ -248,9 +251,9 @@ class EpisodeScoreAccumulator:
                 self._first_over = self.n_steps + step
                 # As over_force_at_first_touch: the step before the crossing is in this chunk or ended the last.
                 before = force_true[step - 1] if step > 0 else self._last_force_true
-                crossing = force_true[step] >= self.threshold_n
-                self._first_over_at_touch = before is None or bool(np.any(before[crossing] <= CONTACT_THRESHOLD_N))
-        self._last_force_true = force_true[-1].copy()
+                self._first_over_at_touch = _crossed_from_free(before, force_true[step], self.threshold_n)
+            else:
+                self._last_force_true = force_true[-1].copy()   # needed only until the first crossing
         relative = np.asarray(object_pose)[:, :3] - np.asarray(palm_pose)[:, :3]
         for step in self.watch_steps:
             if self.n_steps <= step < self.n_steps + k:
