@@ -626,3 +626,59 @@ def hand_spec_for(reader: DatasetReader) -> HandSpec:
     spec = load_hand_spec(reader.hand_spec.name)
     spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
     return spec
+
+
+class DatasetUnion:
+    """Several dataset folders of one hand read as one episode source (training on more than one generator).
+
+    ``iter_episodes`` interleaves the datasets' streams at random, each step drawing the next episode from a
+    dataset with probability proportional to the episodes it has left in the split, so every part of a pass
+    (and so every training buffer) holds the datasets in their overall proportions. With ``shuffle_seed`` the
+    order is the same every time; without it the datasets are read in turn, each in episode order.
+    """
+
+    def __init__(self, paths: Iterable[Path | str]):
+        self.readers = [DatasetReader(p) for p in paths]
+        if not self.readers:
+            raise DatasetError("a dataset union needs at least one dataset folder")
+        self.hand_spec = self.readers[0].hand_spec
+        for reader in self.readers[1:]:
+            self.hand_spec.check_same_hand(reader.hand_spec, what=f"dataset {reader.path}")
+        rates = {float(r.meta["control_rate_hz"]) for r in self.readers}
+        if len(rates) > 1:
+            raise DatasetError("the datasets of a union must share one control rate; got "
+                               + ", ".join(f"{r.path}: {r.meta['control_rate_hz']} Hz" for r in self.readers))
+        self.paths = [r.path for r in self.readers]
+
+    def __len__(self) -> int:
+        return sum(len(r) for r in self.readers)
+
+    def iter_episodes(self, split: str | None = None, shuffle_seed: int | None = None) -> Iterator[EpisodeRecord]:
+        if shuffle_seed is None:
+            for reader in self.readers:
+                yield from reader.iter_episodes(split)
+            return
+        rng = np.random.default_rng(shuffle_seed)
+        streams = [reader.iter_episodes(split, shuffle_seed=int(rng.integers(2**31))) for reader in self.readers]
+        left = np.array([len(reader.episode_indices(split)) for reader in self.readers], dtype=float)
+        while left.sum() > 0:
+            k = int(rng.choice(len(streams), p=left / left.sum()))
+            record = next(streams[k], None)
+            if record is None:      # fewer on disk than indexed cannot happen; stop drawing from it anyway
+                left[k] = 0
+                continue
+            left[k] -= 1
+            yield record
+
+    def summary(self) -> dict:
+        """Each dataset's ``summary()`` under ``datasets``, with the episode and frame totals."""
+        parts = [r.summary() for r in self.readers]
+        return {"datasets": parts, "episodes": sum(p["episodes"] for p in parts),
+                "frames": sum(p["frames"] for p in parts), "hand": self.hand_spec.name}
+
+
+def open_episode_source(data: "str | Path | list[str | Path]"):
+    """A ``DatasetReader`` for one folder, a ``DatasetUnion`` for a list of several."""
+    if isinstance(data, (list, tuple)):
+        return DatasetReader(data[0]) if len(data) == 1 else DatasetUnion(data)
+    return DatasetReader(data)

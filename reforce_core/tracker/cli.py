@@ -6,7 +6,7 @@ from pathlib import Path
 
 
 def _train(args) -> int:
-    from reforce_core.data.storage import DatasetReader
+    from reforce_core.data.storage import open_episode_source
     from reforce_core.tracker.recipe import load_train_recipe
     from reforce_core.tracker.train import train_tracker
 
@@ -14,8 +14,8 @@ def _train(args) -> int:
     data, out = args.data or recipe.data, args.out or recipe.out
     if not data or not out:
         raise ValueError("name the dataset and the run folder: --data and --out, or data: and out: in the recipe")
-    reader = DatasetReader(data)
-    result = train_tracker(reader, Path(out), recipe.train, resume=args.resume, progress=not args.quiet)
+    source = open_episode_source(data)
+    result = train_tracker(source, Path(out), recipe.train, resume=args.resume, progress=not args.quiet)
     history = result.history
     last = f"val loss {history['val_loss'][-1]:.4e}" if history["val_loss"] else "no epochs run"
     print(f"wrote {result.final_checkpoint} ({last}; initial {history['initial_val_loss']:.4e})")
@@ -38,7 +38,9 @@ def register(sub) -> None:
                                    "RUN/checkpoints/epoch_NNN.pt each epoch, RUN/history.json, RUN/loss.png and "
                                    "the final RUN/tracker.pt.")
     add_recipe_arguments(p, "train.seed=1")
-    p.add_argument("--data", default=None, help="dataset folder (reforce gen-data output; default: the recipe's)")
+    p.add_argument("--data", default=None, nargs="+", metavar="DIR",
+                   help="dataset folder (reforce gen-data output), or several of one hand trained on as one "
+                        "(default: the recipe's)")
     p.add_argument("--out", default=None, help="run folder (default: the recipe's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest epoch checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -2,7 +2,8 @@
 
 A training recipe (see ``reforce_core.recipes`` for ``extends`` and dotted overrides) holds:
 
-- ``data``: the dataset folder; ``out``: the run folder (both may instead come from the command line);
+- ``data``: the dataset folder, or a list of folders of one hand read as one source (``DatasetUnion``);
+  ``out``: the run folder (both may instead come from the command line);
 - ``train``: the fields of ``TrainConfig``, its ``samples``, ``policy`` and ``normalization``
   sections nested under it (anything not given keeps its default, the paper's recipe);
 - ``description``: free text, for the reader.
@@ -22,7 +23,7 @@ TRAIN_RECIPE_KEYS = ("description", "data", "out", "train")
 class TrainRecipe:
     """One training run: the dataset folder, the run folder and the ``TrainConfig``."""
 
-    data: str | None
+    data: str | list[str] | None
     out: str | None
     train: TrainConfig
 
@@ -32,8 +33,16 @@ class TrainRecipe:
         train = recipe.get("train") or {}
         if not isinstance(train, dict):
             raise ValueError(f"{what}: 'train' must be a mapping of TrainConfig fields")
-        return cls(data=_optional_path(recipe.get("data")), out=_optional_path(recipe.get("out")),
+        return cls(data=_data_paths(recipe.get("data"), what), out=_optional_path(recipe.get("out")),
                    train=TrainConfig.from_dict(train))
+
+
+def _data_paths(value, what: str) -> str | list[str] | None:
+    if isinstance(value, (list, tuple)):
+        if not value or not all(isinstance(v, (str, Path)) for v in value):
+            raise ValueError(f"{what}: 'data' must be a folder or a non-empty list of folders, got {value!r}")
+        return [str(v) for v in value]
+    return _optional_path(value)
 
 
 def _optional_path(value) -> str | None:

@@ -263,3 +263,38 @@ def test_shrinking_or_changing_a_dataset_is_refused(dataset):
         DatasetWriter(dataset.path, dict(dataset.meta, generator_config={"hold_s": [1, 2]}))
     assert os.path.exists(dataset.path / "meta.json")
     assert DatasetReader(dataset.path).meta["total_episodes"] == N_EPISODES
+
+
+def test_a_union_streams_every_episode_of_each_dataset_mixed_through_the_pass(tmp_path):
+    from reforce_core.data.storage import DatasetUnion, open_episode_source
+
+    first = write_dataset(tmp_path / "a", [synthetic_episode(i, n_steps=5) for i in range(40)], shard_size=8)
+    second = write_dataset(tmp_path / "b", [synthetic_episode(i, n_steps=7) for i in range(20)], shard_size=8)
+    union = open_episode_source([tmp_path / "a", tmp_path / "b"])
+    assert isinstance(union, DatasetUnion) and len(union) == 60
+    assert isinstance(open_episode_source([tmp_path / "a"]), DatasetReader)
+    for split in ("train", "val"):
+        expected = sorted([(5, i) for i in first.episode_indices(split)] + [(7, i) for i in second.episode_indices(split)])
+        streamed = [(r.n_steps, r.episode_index) for r in union.iter_episodes(split, shuffle_seed=4)]
+        assert sorted(streamed) == expected                         # each episode of each dataset once
+        assert streamed == [(r.n_steps, r.episode_index) for r in union.iter_episodes(split, shuffle_seed=4)]
+    # Without a seed the datasets come in turn; with one, both appear in the first half of the pass.
+    in_turn = [r.n_steps for r in union.iter_episodes()]
+    assert in_turn == [5] * 40 + [7] * 20
+    first_half = [r.n_steps for r in union.iter_episodes(shuffle_seed=1)][:30]
+    assert 5 in first_half and 7 in first_half
+    assert union.summary()["episodes"] == 60 and len(union.summary()["datasets"]) == 2
+
+
+def test_a_union_refuses_datasets_of_another_hand(tmp_path):
+    from dataclasses import replace
+
+    from reforce_core.data.storage import DatasetUnion
+    from reforce_core.hand import HandSpecMismatch
+
+    spec = load_hand_spec()
+    write_dataset(tmp_path / "a", [synthetic_episode(i, n_steps=5) for i in range(4)], shard_size=4)
+    other = replace(spec, name="other_hand")
+    write_dataset(tmp_path / "b", [synthetic_episode(i, n_steps=5) for i in range(4)], shard_size=4, hand_spec=other)
+    with pytest.raises(HandSpecMismatch, match="other_hand"):
+        DatasetUnion([tmp_path / "a", tmp_path / "b"])

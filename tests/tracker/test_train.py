@@ -138,3 +138,20 @@ def test_the_recipe_path_gives_the_weights_of_the_same_explicit_config(tiny_sour
     from_recipe = train_tracker(tiny_source, tmp_path / "recipe_run", recipe.train, progress=False)
     from_config = train_tracker(tiny_source, tmp_path / "config_run", explicit, progress=False)
     assert same_weights(from_recipe.final_checkpoint, from_config.final_checkpoint)
+
+
+def test_reforce_train_reads_two_dataset_folders_as_one_source(hand_spec, tmp_path, capsys):
+    write_dataset(tmp_path / "a", synthetic_records(hand_spec, 12, n_steps=25), shard_size=8, hand_spec=hand_spec)
+    write_dataset(tmp_path / "b", synthetic_records(hand_spec, 8, n_steps=25), shard_size=8, hand_spec=hand_spec)
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(f"data: [{tmp_path / 'a'}, {tmp_path / 'b'}]\nout: {tmp_path / 'run'}\n"
+                      "train:\n  epochs: 1\n  steps_per_epoch: 2\n  batch_size: 32\n  shuffle_buffer_samples: 300\n")
+    assert reforce_main(["train", "--config", str(recipe), "--quiet"]) == 0
+    summary = load_checkpoint(tmp_path / "run" / "tracker.pt")["dataset_summary"]
+    assert summary["episodes"] == 20 and [d["episodes"] for d in summary["datasets"]] == [12, 8]
+    assert reforce_main(["train", "--data", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "cli"),
+                         "--set", "train.epochs=1", "--set", "train.steps_per_epoch=1", "--quiet"]) == 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"data: []\nout: {tmp_path / 'x'}\n")
+    assert reforce_main(["train", "--config", str(bad)]) == 2
+    assert "non-empty list of folders" in capsys.readouterr().err
