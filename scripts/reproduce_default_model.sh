@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Re-create models/reforce_default.pt from nothing: the dataset, behaviour cloning, then two DAgger
-# rounds. Every setting lives in the recipe files of config/recipes/default_model/; this script only
-# runs them in order. About 25 minutes on 2 cores once the dataset exists (gen-data adds about 15).
+# Re-create models/reforce_default.pt from nothing: the two datasets, behaviour cloning, then two DAgger
+# rounds, each rolled out on both datasets. Every setting lives in the recipe files of
+# config/recipes/default_model/; this script only runs them in order. About 30 minutes on 2 cores once the
+# datasets exist (gen-data adds 5-15 minutes each).
 # Each stage is skipped when its output exists (a training run cut off is resumed), so a killed run
 # continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh
@@ -31,11 +32,15 @@ rollouts() {  # rollouts RECIPE: one DAgger round's closed-loop samples
 }
 
 $REFORCE gen-data --episodes 6000 --out data/sim_v3 --workers "$WORKERS" --seed 0   # the dataset (force-safe demonstrations)
+$REFORCE gen-data --episodes 6000 --out data/sim_v3_fast_close --workers "$WORKERS" --seed 0 \
+    --config config/datasets/train_fast_close.yaml                                  # the same, closing in 0.10-1.0 s
 
 train    "$RECIPES/behaviour_cloning.yaml"
 rollouts "$RECIPES/dagger_round_1_rollouts.yaml"
+rollouts "$RECIPES/dagger_round_1_rollouts_fast_close.yaml"
 train    "$RECIPES/dagger_round_1.yaml"
 rollouts "$RECIPES/dagger_round_2_rollouts.yaml"
+rollouts "$RECIPES/dagger_round_2_rollouts_fast_close.yaml"
 train    "$RECIPES/dagger_round_2.yaml"
 final="$(output_of "$RECIPES/dagger_round_2.yaml")/tracker.pt"
 $REFORCE runtime-settings "$final" --config config/runtime/reforce_default.yaml   # the shipped safety layers

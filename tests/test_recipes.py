@@ -9,7 +9,10 @@ from reforce_core.recipes import RecipeError, apply_overrides, load_recipe, merg
 
 RECIPES = Path(__file__).resolve().parents[1] / "config" / "recipes" / "default_model"
 TRAINING_STAGES = ("behaviour_cloning", "dagger_round_1", "dagger_round_2")
-ROLLOUT_STAGES = ("dagger_round_1_rollouts", "dagger_round_2_rollouts")
+# In the order the last stage lists their samples: each round on data/sim_v3, then on data/sim_v3_fast_close.
+ROLLOUT_STAGES = ("dagger_round_1_rollouts", "dagger_round_1_rollouts_fast_close", "dagger_round_2_rollouts",
+                  "dagger_round_2_rollouts_fast_close")
+TRAINING_DATA = ["data/sim_v3", "data/sim_v3_fast_close"]
 
 
 def test_merge_extends_and_overrides(tmp_path):
@@ -52,11 +55,11 @@ def test_every_shipped_recipe_loads_and_validates():
     assert sorted(p.stem for p in RECIPES.glob("*.yaml")) == sorted(TRAINING_STAGES + ROLLOUT_STAGES)
     for stage in TRAINING_STAGES:
         recipe = load_train_recipe(RECIPES / f"{stage}.yaml")
-        assert recipe.data == "data/sim_v3" and recipe.out == f"runs/{stage}"
+        assert recipe.data == TRAINING_DATA and recipe.out == f"runs/{stage}"
     for stage in ROLLOUT_STAGES:
         config, out = load_closed_loop_recipe(RECIPES / f"{stage}.yaml")
-        assert out == Path(f"data/closed_loop/{stage.removesuffix('_rollouts')}.npz")
-        assert config.episodes == 1500 and config.expert.force_target == "reference"
+        assert out == Path(f"data/closed_loop/{stage.replace('_rollouts', '')}.npz")
+        assert config.data in TRAINING_DATA and config.episodes == 1500 and config.expert.force_target == "reference"
 
 
 def test_the_last_stage_is_the_shipped_models_training_configuration():
@@ -70,16 +73,17 @@ def test_the_last_stage_is_the_shipped_models_training_configuration():
     payload = load_checkpoint(default_checkpoint_path())
     shipped = TrainConfig.from_dict(payload["training_config"]).to_dict()
     recipe = load_train_recipe(RECIPES / "dagger_round_2.yaml").train.to_dict()
-    assert len(shipped.pop("closed_loop_samples")) == len(recipe.pop("closed_loop_samples")) == 2
+    assert len(shipped.pop("closed_loop_samples")) == len(recipe.pop("closed_loop_samples")) == len(ROLLOUT_STAGES)
     assert recipe == shipped
     assert payload["input_variant"] == "error_features"
+    assert [d["path"] for d in payload["dataset_summary"]["datasets"]] == TRAINING_DATA
     # And its DAgger rounds were made as the rollout recipes say.
     from reforce_core.evaluation.closed_loop_samples import load_closed_loop_recipe
 
     for made, stage in zip(payload["dataset_summary"]["closed_loop_samples"], ROLLOUT_STAGES):
         config, _ = load_closed_loop_recipe(RECIPES / f"{stage}.yaml")
-        assert (made["seed"], made["episodes_requested"], made["suite"]) == (config.seed, config.episodes,
-                                                                             config.suite)
+        assert (made["seed"], made["episodes_requested"], made["suite"], made["data"]) == (
+            config.seed, config.episodes, config.suite, config.data)
         assert made["expert"] == {"gain_scale": config.expert.gain_scale, "force_target": config.expert.force_target,
                                   "excess_gain_scale": config.expert.excess_gain_scale,
                                   "max_step_rad": config.expert.max_step_rad}

@@ -1,9 +1,12 @@
 # Stage 1 of the shipped model (models/reforce_default.pt): behaviour cloning on the simulated
-# demonstrations. The sample settings here are shared by every training stage of the chain (the
-# DAgger stages extend this file); all were chosen on the validation split.
+# demonstrations: data/sim_v3 and data/sim_v3_fast_close (the same generator and scene plan with the closing
+# time widened to 0.10-1.0 s, config/datasets/train_fast_close.yaml), read as one source, 12,000 episodes;
+# session 25 added the second (docs/lab_notes.md, "Wider timing added to the training set"). The sample
+# settings here are shared by every training stage of the chain (the DAgger stages extend this file); all
+# were chosen on the validation split.
 #   reforce train --config config/recipes/default_model/behaviour_cloning.yaml
-description: behaviour cloning on data/sim_v3 (stage 1 of the shipped model)
-data: data/sim_v3
+description: behaviour cloning on data/sim_v3 + data/sim_v3_fast_close (stage 1 of the shipped model)
+data: [data/sim_v3, data/sim_v3_fast_close]
 out: runs/behaviour_cloning
 train:
   seed: 0
