@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Re-create models/reforce_default.pt from nothing: the two datasets, behaviour cloning, then two DAgger
 # rounds, each rolled out on both datasets. Every setting lives in the recipe files of
-# config/recipes/default_model/; this script only runs them in order. About 30 minutes on 2 cores once the
-# datasets exist (gen-data adds 5-15 minutes each).
+# config/recipes/default_model/; this script only runs them in order. About 16 minutes on 2 cores once the
+# datasets exist (gen-data adds 5-15 minutes each); on 25 Dec it made models/reforce_default.pt bit for bit.
 # Each stage is skipped when its output exists (a training run cut off is resumed), so a killed run
 # continues where it stopped.
 # Usage: scripts/reproduce_default_model.sh
