@@ -648,7 +648,6 @@ class DatasetUnion:
         if len(rates) > 1:
             raise DatasetError("the datasets of a union must share one control rate; got "
                                + ", ".join(f"{r.path}: {r.meta['control_rate_hz']} Hz" for r in self.readers))
-        self.paths = [r.path for r in self.readers]
 
     def __len__(self) -> int:
         return sum(len(r) for r in self.readers)
