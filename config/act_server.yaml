@@ -12,6 +12,6 @@ act_server:
     recency: 0.1                      # temporal ensembling: weight exp(-recency * queries since); < 0 = oldest first
     nominal_duration_s: 0.0           # s over which the phase goes 0 -> 1; 0 = the checkpoint's mean demo length
     approach_rate_rad: 0.0            # rad per control step: slow approach where the F* forecast expects contact (0 = off;
-                                      # tongs: 0.01, chosen on the tuning seed 100, docs/act.md "Slow approach")
+                                      # tongs: 0.01, in config/force_cap/tongs.yaml; docs/act.md "Slow approach")
     approach_force_n: 0.05            # N: the F* forecast at which a finger expects contact
     approach_preview_steps: 20        # control steps the F* forecast looks ahead

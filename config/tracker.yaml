@@ -25,12 +25,8 @@ tracker:
     cap_stall_speed_rad: 0.005        # rad per tick: a finger that moved at most this is still
     cap_stall_below_n: 0.1            # N: ... with its fingertip under this
     cap_stall_ref_below_n: 0.0        # N: ... and its F* under this (0: any F*)
-    # the paper cup's evaluated setting: force_cap_n 0.8, cap_hold_fraction 0.6, cap_backoff_from_observed true,
-    #   cap_lookahead_steps 2.0, cap_backoff_gain_rad_per_n 0.05, cap_max_lead_rad 0.03, cap_lead_above_n 0.05,
-    #   cap_contact_step_rad 0.01
-    # the tongs' evaluated setting (docs/act.md, "Stall limit"): force_cap_n 2.5, cap_hold_fraction 0.6,
-    #   cap_backoff_from_observed true, cap_lookahead_steps 2.0, cap_backoff_gain_rad_per_n 0.05, cap_anti_windup true,
-    #   cap_stall_lead_rad 0.08, cap_stall_ref_below_n 0.5, with act_node's approach_rate_rad 0.01
+    # each learned-reference task's evaluated cap is a preset, config/force_cap/<task>.yaml: load it after this
+    #   file (--params-file config/force_cap/tongs.yaml); reforce eval-learned --cap-preset tongs runs the same
     tick_on_force: false              # true: event-driven, one step per driver sample (joint states + forces),
                                       #   command stamped with the sample's stamp (teleoperation: see docs/teleoperation.md)
     revise_on_reference: false        # true: a reference arriving after this period's step redoes that step with it

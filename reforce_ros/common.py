@@ -47,23 +47,6 @@ def declare_hand(node: Node) -> HandSpec:
     return load_hand_spec(name)
 
 
-def force_caps(value, spec: HandSpec) -> tuple[float, ...] | float | None:
-    """A ``force_cap_n`` parameter value (unset, one number or one per finger, N) for ``LiveLoopConfig``."""
-    if value is None:
-        return None
-    if isinstance(value, (int, float)):
-        return float(value)
-    caps = tuple(float(v) for v in value)
-    if not caps:
-        return None
-    if len(caps) == 1:
-        return caps[0]
-    if len(caps) != spec.n_fingers:
-        raise ValueError(f"force_cap_n needs 1 or {spec.n_fingers} values (fingers {', '.join(spec.finger_names)}), "
-                         f"got {len(caps)}")
-    return caps
-
-
 def report_logger(node: Node):
     """A logger for shutdown reports: not bound to /rosout, whose publisher is gone after Ctrl-C."""
     return rclpy.logging.get_logger(f"reforce_ros.{node.get_name()}")

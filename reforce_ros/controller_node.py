@@ -45,6 +45,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
 from reforce_core.controllers.registry import CONTROLLER_NAMES, check_controller_name, make_controller
+from reforce_core.force_cap_presets import live_loop_cap_settings
 from reforce_core.live_loop import DEFAULT_MAX_STEP_RAD, LiveLoop, LiveLoopConfig
 from reforce_msgs_py.conversions import array_to_joint_state, force_msg_to_array, joint_state_to_array, stamp_to_ns
 from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
@@ -57,7 +58,6 @@ from reforce_ros.common import (
     declare_hand,
     drop_summary,
     executor_choice,
-    force_caps,
     main_guard,
     now_s,
     report_logger,
@@ -136,19 +136,17 @@ class ControllerNode(Node):
             raise ValueError(f"reference_wait_s must be a finite number of seconds >= 0, got {self.reference_wait_s}")
         options = self._controller_options(controller, float(rate_hz), float(max_step))
         self.controller = make_controller(controller, self.spec, **options)
+        cap_parameters = {"force_cap_n": caps, "cap_backoff_rad": backoff, "cap_backoff_gain_rad_per_n": backoff_gain,
+                          "cap_hold_fraction": hold_fraction, "cap_backoff_from_observed": from_observed,
+                          "cap_lookahead_steps": lookahead, "cap_max_lead_rad": max_lead,
+                          "cap_lead_above_n": lead_above, "cap_contact_step_rad": contact_step,
+                          "cap_lead_hold_s": lead_hold, "cap_lead_whole_hand": lead_whole_hand,
+                          "cap_anti_windup": anti_windup, "cap_stall_lead_rad": stall_lead,
+                          "cap_stall_speed_rad": stall_speed, "cap_stall_below_n": stall_below,
+                          "cap_stall_ref_below_n": stall_ref_below}
         self.loop = LiveLoop(self.controller, self.spec, LiveLoopConfig(
             staleness_timeout_s=float(staleness), max_step_rad=float(max_step),
-            force_cap_n=force_caps(caps, self.spec), cap_backoff_rad=float(backoff),
-            cap_backoff_gain_rad_per_n=float(backoff_gain), cap_hold_fraction=float(hold_fraction),
-            cap_backoff_from_observed=bool(from_observed), cap_lookahead_steps=float(lookahead),
-            cap_max_lead_rad=None if float(max_lead) == 0 else float(max_lead),
-            cap_lead_above_n=float(lead_above) if float(lead_above) >= 0 else None,
-            cap_contact_step_rad=None if float(contact_step) == 0 else float(contact_step),
-            cap_lead_hold_s=float(lead_hold), cap_lead_whole_hand=bool(lead_whole_hand),
-            cap_anti_windup=bool(anti_windup),
-            cap_stall_lead_rad=None if float(stall_lead) == 0 else float(stall_lead),
-            cap_stall_speed_rad=float(stall_speed), cap_stall_below_n=float(stall_below),
-            cap_stall_ref_below_n=None if float(stall_ref_below) == 0 else float(stall_ref_below),
+            **live_loop_cap_settings(cap_parameters, self.spec.n_fingers, tuple(self.spec.finger_names)),
             revisable=self.revise_on_reference))
 
         topics = DEFAULT_TOPICS

@@ -8,16 +8,18 @@ def _eval_learned_ros(args) -> int:
     import json
     from pathlib import Path
 
+    from reforce_core.evaluation.cli import learned_cap_settings
     from reforce_core.evaluation.learned import LearnedEvalConfig
     from reforce_ros.learned_graph import evaluate_learned_via_ros, format_comparison
 
     config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
                                seed=args.seed, suite=args.suite, history_source=args.history_source,
-                               approach_rate_rad=args.approach_rate, act_checkpoint=args.act_checkpoint,
+                               **learned_cap_settings(args), act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint)
     print(f"task {config.task}, {config.trials} trial(s) per composition, suite {config.suite}, seed {config.seed}: "
           f"ROS graph on domain {args.domain_id} at {args.real_time_factor:g}x real time "
-          f"({'timer-driven driver' if args.no_lockstep else 'lockstep'}), then in process")
+          f"({'timer-driven driver' if args.no_lockstep else 'lockstep'}), then in process; force cap "
+          f"{config.live_loop_config.describe_cap()}")
     results = evaluate_learned_via_ros(config, domain_id=args.domain_id, real_time_factor=args.real_time_factor,
                                        timeout_s=args.timeout, work_dir=args.work_dir, lockstep=not args.no_lockstep)
     print(format_comparison(results))
@@ -30,9 +32,9 @@ def _eval_learned_ros(args) -> int:
 
 
 def register(sub) -> None:
+    import argparse
     import os
 
-    from reforce_core.act.approach import ApproachLimitConfig
     from reforce_core.act.runtime import HISTORY_SOURCES
     from reforce_core.evaluation.learned import COMPOSITIONS
     from reforce_core.evaluation.scenarios import SUITES
@@ -51,8 +53,12 @@ def register(sub) -> None:
                    help="perturbation suite without joint offsets (act_node adds none; default nominal)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded")
-    p.add_argument("--approach-rate", type=float, default=ApproachLimitConfig.closing_rate_rad,
-                   help="act_node's slow approach where contact is expected (rad per control step, default 0 = off)")
+    p.add_argument("--cap-preset", default=None, metavar="TASK|FILE",
+                   help="the force cap and slow approach chosen for a task (config/force_cap/<TASK>.yaml or a preset "
+                        "file), for the controller node, act_node and the in-process run alike (default none)")
+    p.add_argument("--approach-rate", type=float, default=argparse.SUPPRESS,
+                   help="act_node's slow approach where contact is expected (rad per control step, default 0 = off, "
+                        "or the preset's)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),

@@ -53,6 +53,7 @@ from reforce_core.evaluation.learned import (
     trial_world,
 )
 from reforce_core.evaluation.tasks import TaskParts, task_spec
+from reforce_core.force_cap_presets import node_cap_parameters
 from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.sim.scene_file import SCENE_FILE, SceneDescription
 from reforce_msgs_py.conversions import force_msg_to_array
@@ -143,9 +144,6 @@ def check_graph_trial(world: TrialWorld, config: LearnedEvalConfig) -> None:
     if np.any(world.joint_offset):
         raise ValueError(f"trial {world.trial} of suite {config.suite!r} has a joint_offset perturbation, which "
                          f"act_node cannot add to q*; pick a suite without it (e.g. nominal)")
-    if config.force_cap_n is not None:
-        raise ValueError("the ROS run compares without a force cap (the controller nodes' cap has its own "
-                         "parameters); leave the force cap out")
 
 
 def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, real_time_factor: float = 1.0,
@@ -181,7 +179,9 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
         # time the query runs on act_node's worker thread (its default) and joins a tick or two later.
         act_params.append(Parameter("background_query", value=not lockstep))
         nodes["act"] = ACTNode(parameter_overrides=act_params)
-        controller_params = list(sim_time)
+        # The controller node runs the config's force cap (none without one) from its own parameters.
+        controller_params = list(sim_time) + [Parameter(name, value=value)
+                                              for name, value in node_cap_parameters(config).items()]
         if lockstep:
             controller_params += [Parameter("tick_on_force", value=True), Parameter("revise_on_reference", value=True),
                                   Parameter("reference_wait_s", value=LOCKSTEP_REFERENCE_WAIT_S)]

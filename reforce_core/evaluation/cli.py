@@ -2,6 +2,7 @@
 ``eval-learned``."""
 from __future__ import annotations
 
+import argparse
 import json
 import shlex
 import sys
@@ -400,25 +401,48 @@ def _make_task_demos(args) -> int:
     return 0
 
 
+# eval-learned's cap and approach flags (argparse dests) -> LearnedEvalConfig fields.
+LEARNED_CAP_FLAGS = {
+    "force_cap": "force_cap_n", "cap_hold_fraction": "cap_hold_fraction",
+    "cap_from_observed": "cap_backoff_from_observed", "cap_backoff": "cap_backoff_rad",
+    "cap_backoff_gain": "cap_backoff_gain_rad_per_n", "cap_lookahead": "cap_lookahead_steps",
+    "cap_max_lead": "cap_max_lead_rad", "cap_lead_above": "cap_lead_above_n",
+    "cap_contact_step": "cap_contact_step_rad", "cap_lead_hold": "cap_lead_hold_s",
+    "cap_lead_whole_hand": "cap_lead_whole_hand", "cap_anti_windup": "cap_anti_windup",
+    "cap_stall_lead": "cap_stall_lead_rad", "cap_stall_speed": "cap_stall_speed_rad",
+    "cap_stall_below": "cap_stall_below_n", "cap_stall_ref_below": "cap_stall_ref_below_n",
+    "approach_rate": "approach_rate_rad", "approach_force": "approach_force_n",
+    "approach_preview": "approach_preview_steps",
+}
+
+
+def learned_cap_settings(args) -> dict:
+    """LearnedEvalConfig's force-cap and slow-approach fields from parsed ``eval-learned`` arguments: the
+    ``--cap-preset`` file's settings (none without one), then every cap or approach flag given on the command
+    line over them; a setting neither sets keeps LearnedEvalConfig's default (LiveLoopConfig's)."""
+    from reforce_core.force_cap_presets import load_force_cap_preset
+    from reforce_core.hand import load_hand_spec
+
+    settings: dict = {}
+    if getattr(args, "cap_preset", None):
+        spec = load_hand_spec()
+        preset = load_force_cap_preset(args.cap_preset, spec.n_fingers, tuple(spec.finger_names))
+        settings.update(preset.cap)
+        settings.update(preset.approach)
+    for flag, name in LEARNED_CAP_FLAGS.items():
+        if hasattr(args, flag):
+            settings[name] = getattr(args, flag)
+    return settings
+
+
 def learned_config_from_args(args):
     """The LearnedEvalConfig of parsed ``eval-learned`` arguments (also used by scripts/diagnose_force_cap.py)."""
     from reforce_core.evaluation.learned import LearnedEvalConfig
 
     return LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
-                             seed=args.seed, suite=args.suite, force_cap_n=args.force_cap,
-                             cap_hold_fraction=args.cap_hold_fraction,
-                             cap_backoff_from_observed=args.cap_from_observed,
-                             cap_backoff_rad=args.cap_backoff, cap_backoff_gain_rad_per_n=args.cap_backoff_gain,
-                             cap_lookahead_steps=args.cap_lookahead, cap_max_lead_rad=args.cap_max_lead,
-                             cap_lead_above_n=args.cap_lead_above, cap_contact_step_rad=args.cap_contact_step,
-                             cap_lead_hold_s=args.cap_lead_hold, cap_lead_whole_hand=args.cap_lead_whole_hand,
-                             cap_anti_windup=args.cap_anti_windup, cap_stall_lead_rad=args.cap_stall_lead,
-                             cap_stall_speed_rad=args.cap_stall_speed, cap_stall_below_n=args.cap_stall_below,
-                             cap_stall_ref_below_n=args.cap_stall_ref_below,
+                             seed=args.seed, suite=args.suite, **learned_cap_settings(args),
                              history_source=args.history_source, query_rate_hz=args.query_rate,
-                             recency=args.recency, approach_rate_rad=args.approach_rate,
-                             approach_force_n=args.approach_force, approach_preview_steps=args.approach_preview,
-                             act_checkpoint=args.act_checkpoint,
+                             recency=args.recency, act_checkpoint=args.act_checkpoint,
                              reforce_checkpoint=args.checkpoint, workers=args.workers,
                              backend=args.backend, ray_address=args.ray_address)
 
@@ -470,48 +494,52 @@ def register_learned(sub) -> None:
     p.add_argument("--task", choices=TASK_NAMES, required=True)
     p.add_argument("--trials", type=int, default=20, help="trials per composition (default 20)")
     p.add_argument("--compositions", nargs="+", choices=tuple(COMPOSITIONS), default=list(COMPOSITIONS))
-    p.add_argument("--force-cap", type=float, default=None,
+    p.add_argument("--cap-preset", default=None, metavar="TASK|FILE",
+                   help="the force cap and slow approach chosen for a task, from config/force_cap/<TASK>.yaml or a "
+                        "preset file (reforce_core.force_cap_presets; the same file the controller nodes and act_node "
+                        "load with --params-file); the cap and approach flags below override single settings")
+    p.add_argument("--force-cap", type=float, default=argparse.SUPPRESS,
                    help="per-finger force cap (N) of the live loop for every composition (default none)")
-    p.add_argument("--cap-hold-fraction", type=float, default=1.0,
+    p.add_argument("--cap-hold-fraction", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: above this fraction of the cap a finger may not close further "
                         "(default 1.0: no hold band, the live loop's back-off alone)")
-    p.add_argument("--cap-from-observed", action="store_true",
+    p.add_argument("--cap-from-observed", action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
                    help="with --force-cap: back a capped finger off from its observed joints when they lag the "
                         "command (default: from the last command)")
-    p.add_argument("--cap-backoff", type=float, default=0.01,
+    p.add_argument("--cap-backoff", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: flexion back-off per tick of a finger over its cap (rad, default 0.01)")
-    p.add_argument("--cap-backoff-gain", type=float, default=0.0,
+    p.add_argument("--cap-backoff-gain", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: extra back-off per tick per Newton of predicted force over the cap "
                         "(rad/N, default 0)")
-    p.add_argument("--cap-lookahead", type=float, default=0.0,
+    p.add_argument("--cap-lookahead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: act on the force predicted this many ticks ahead from its rise since "
                         "the last tick (ticks, default 0: the measured force)")
-    p.add_argument("--cap-max-lead", type=float, default=None,
+    p.add_argument("--cap-max-lead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
                         "default no limit); bounds the servo's push and the impact of a fast-closing finger")
-    p.add_argument("--cap-lead-above", type=float, default=None,
+    p.add_argument("--cap-lead-above", type=float, default=argparse.SUPPRESS,
                    help="with --cap-max-lead: limit the lead only of fingers whose measured force or force "
                         "reference is above this (N, default: every finger always)")
-    p.add_argument("--cap-contact-step", type=float, default=None,
+    p.add_argument("--cap-contact-step", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: the largest closing step per tick of a finger under the lead gate (rad, "
                         "default the step bound)")
-    p.add_argument("--cap-lead-hold", type=float, default=0.0,
+    p.add_argument("--cap-lead-hold", type=float, default=argparse.SUPPRESS,
                    help="with --cap-lead-above: a finger stays gated this long after its force last exceeded it "
                         "(s, default 0)")
-    p.add_argument("--cap-lead-whole-hand", action="store_true",
+    p.add_argument("--cap-lead-whole-hand", action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
                    help="with --cap-lead-above: one finger in contact gates every finger")
-    p.add_argument("--cap-anti-windup", action="store_true",
+    p.add_argument("--cap-anti-windup", action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
                    help="with --force-cap: the controller continues from the command the cap let through, not "
                         "from its own (a tracker's accumulated command otherwise runs on behind the cap)")
-    p.add_argument("--cap-stall-lead", type=float, default=None,
+    p.add_argument("--cap-stall-lead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: a stalled finger (flexion joints still, fingertip and F* low: blocked "
                         "by a link, not the pad) may lead its observed joints by at most this (rad, default off)")
-    p.add_argument("--cap-stall-speed", type=float, default=0.005,
+    p.add_argument("--cap-stall-speed", type=float, default=argparse.SUPPRESS,
                    help="with --cap-stall-lead: a finger whose flexion joints moved at most this since the last "
                         "tick is still (rad per tick, default 0.005)")
-    p.add_argument("--cap-stall-below", type=float, default=0.1,
+    p.add_argument("--cap-stall-below", type=float, default=argparse.SUPPRESS,
                    help="with --cap-stall-lead: ... and whose fingertip reads under this (N, default 0.1)")
-    p.add_argument("--cap-stall-ref-below", type=float, default=None,
+    p.add_argument("--cap-stall-ref-below", type=float, default=argparse.SUPPRESS,
                    help="with --cap-stall-lead: ... and whose F* is under this (N, default any F*)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
@@ -523,13 +551,13 @@ def register_learned(sub) -> None:
                    help=f"temporal-ensembling recency m: weight exp(-m * age) (default {DEFAULT_RECENCY:g}; "
                         "negative weighs the oldest most, like LeRobot)")
     approach = ApproachLimitConfig()
-    p.add_argument("--approach-rate", type=float, default=approach.closing_rate_rad,
+    p.add_argument("--approach-rate", type=float, default=argparse.SUPPRESS,
                    help="slow approach: the fastest q*'s flexion joints of a finger that expects contact may close "
                         "(rad per control step, default 0 = off); it shapes the reference of every composition")
-    p.add_argument("--approach-force", type=float, default=approach.expect_force_n,
+    p.add_argument("--approach-force", type=float, default=argparse.SUPPRESS,
                    help="with --approach-rate: the F* forecast at which a finger expects contact "
                         f"(N, default {approach.expect_force_n:g})")
-    p.add_argument("--approach-preview", type=int, default=approach.preview_steps,
+    p.add_argument("--approach-preview", type=int, default=argparse.SUPPRESS,
                    help="with --approach-rate: control steps the F* forecast looks ahead "
                         f"(default {approach.preview_steps})")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")

@@ -86,3 +86,23 @@ def test_the_slow_approach_runs_in_act_node_as_in_process(tmp_path, tracker_chec
     row = results["compositions"]["reforce"]
     for key in EXACT:
         assert row["ros"][key] == row["in_process"][key], (key, row)
+
+
+def test_a_force_cap_preset_runs_in_the_controller_node_as_in_process(tmp_path, tracker_checkpoint, capsys):
+    """``--cap-preset tongs`` gives tracker_node the preset's cap parameters and act_node its slow approach: the
+    graph's trial agrees with the in-process one, which runs the same LiveLoopConfig."""
+    out = tmp_path / "preset_ros.json"
+    assert main(["eval-learned-ros", "--task", "tongs", "--trials", "1", "--seed", str(SEED), "--compositions",
+                 "reforce", "--cap-preset", "tongs", "--checkpoint", str(tracker_checkpoint), "--domain-id",
+                 str(DOMAIN + 2), "--work-dir", str(tmp_path / "work"), "--json", str(out)]) == 0
+    assert "stall lead limit 0.08 rad" in capsys.readouterr().out
+    results = json.loads(out.read_text())
+    config = results["config"]
+    assert (config["force_cap_n"], config["cap_anti_windup"], config["cap_stall_lead_rad"],
+            config["approach_rate_rad"]) == (2.5, True, 0.08, 0.01)
+    (outcome,) = results["ros_trials"]
+    assert not outcome["failed"] and outcome["act"]["approach_limited_steps"] > 0
+    row = results["compositions"]["reforce"]
+    for key in EXACT:
+        assert row["ros"][key] == row["in_process"][key], (key, row)
+    assert row["ros"]["e_f_n"] == pytest.approx(row["in_process"]["e_f_n"], rel=E_F_RELATIVE_TOLERANCE)

@@ -1,0 +1,40 @@
+"""A task's force-cap preset loads into the nodes with --params-file, after each node's own file.
+
+tracker_node gets the tongs preset on top of config/tracker.yaml (which has no cap) and its live loop runs the
+preset's cap: the startup log describes the cap ``LiveLoopConfig`` builds from the same file in process, as
+``reforce eval-learned --cap-preset tongs`` does. act_node, started with the same file, runs its slow approach.
+"""
+from __future__ import annotations
+
+from ros_helpers import REPO, NodeProcess
+
+from reforce_core.force_cap_presets import load_force_cap_preset, preset_path
+from reforce_core.hand import load_hand_spec
+from reforce_core.live_loop import LiveLoopConfig
+
+DOMAIN = 163
+
+
+def test_the_tongs_preset_reaches_the_tracker_and_act_node(tracker_checkpoint, tmp_path):
+    spec = load_hand_spec()
+    preset = load_force_cap_preset("tongs", spec.n_fingers)
+    expected_cap = LiveLoopConfig(**preset.cap).describe_cap()
+    preset_file = str(preset_path("tongs"))
+    tracker = NodeProcess("tracker_node", DOMAIN, tmp_path, {"checkpoint": str(tracker_checkpoint)},
+                          ros_args=["--params-file", str(REPO / "config" / "tracker.yaml"),
+                                    "--params-file", preset_file])
+    act = NodeProcess("act_node", DOMAIN, tmp_path, {"task": "tongs"},
+                      ros_args=["--params-file", str(REPO / "config" / "act_server.yaml"),
+                                "--params-file", preset_file])
+    try:
+        tracker.wait_for_log("controller at")
+        act.wait_for_log("ACT reference server")
+        assert tracker.interrupt() == 0 and act.interrupt() == 0
+    finally:
+        tracker.kill()
+        act.kill()
+    assert f"force cap {expected_cap})" in tracker.stderr()
+    assert "stall lead limit 0.08 rad" in expected_cap and "anti-windup" in expected_cap
+    assert f"slow approach {preset.approach['approach_rate_rad']:g} rad/step" in act.stderr()
+    assert preset.approach["approach_rate_rad"] > 0
+    assert "Traceback" not in tracker.stderr() + act.stderr()
