@@ -59,7 +59,7 @@ def main(argv: list[str]) -> int:
                   f"cross {e.crossing_step:3d} {'first sample' if e.first_sample else 'in contact  '} {e.phase:10s} "
                   f"true {e.true_before_n:5.2f} -> {e.true_at_crossing_n:5.2f} N, measured {e.measured_before_n:5.2f} "
                   f"-> {e.measured_at_crossing_n:5.2f} N, speed {e.closing_speed_rad:+.3f} rad/step, "
-                  f"lead {e.lead_rad:+.3f} rad, {e.steps_over} steps over")
+                  f"lead {e.lead_rad:+.3f} rad, {e.steps_over} steps over, {e.cause}")
         force_true = rows["force_true"][:steps]
         for finger in range(spec.n_fingers):
             touching = force_true[:, finger] > CONTACT_THRESHOLD_N

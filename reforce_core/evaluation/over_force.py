@@ -6,6 +6,14 @@ one control step before, so no reading of the force could have warned a controll
 trial phase; the true and measured (sensor) force at and one step before the crossing; the true
 force's rise on that step; the finger's closing speed and its command's lead over the observed
 joints one step before (flexion joints). Forces N, angles rad, speeds rad per control step.
+
+Each event also has a cause, what a force cap on the finger's own command could have done about it:
+
+- ``first_touch``: the first sample in contact (the finger was free a step before): an impact no reading warned of;
+- ``pressing``: in contact, the finger's command led its joints by more than ``PRESSING_MIN_LEAD_RAD``
+  one step before: its own servo pushed it over the threshold;
+- ``not_pressing``: in contact, the command did not lead the joints (it held or opened the finger): the force came
+  from the object moving onto the finger (a shift, a slip, the lift), faster than any back-off acts.
 """
 from __future__ import annotations
 
@@ -15,6 +23,10 @@ import numpy as np
 
 from reforce_core.evaluation.metrics import CONTACT_THRESHOLD_N
 from reforce_core.hand import HandSpec
+
+PRESSING_MIN_LEAD_RAD = 0.005
+"""rad: a finger in contact whose flexion command led its joints by more than this was pressed by its servo."""
+CAUSES = ("first_touch", "pressing", "not_pressing")
 
 
 @dataclass(frozen=True)
@@ -35,8 +47,15 @@ class OverForceEvent:
     lead_rad: float
     steps_over: int
 
+    @property
+    def cause(self) -> str:
+        """``first_touch``, ``pressing`` or ``not_pressing`` (the module docstring)."""
+        if self.first_sample:
+            return "first_touch"
+        return "pressing" if self.lead_rad > PRESSING_MIN_LEAD_RAD else "not_pressing"
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "cause": self.cause}
 
 
 def trial_phase(step: int, dt_s: float, squeeze_end_s: float, hold_end_s: float) -> str:
@@ -77,8 +96,9 @@ def over_force_events(rows: dict, threshold_n: float, spec: HandSpec, dt_s: floa
 
 
 def summarize_events(events_by_trial: dict[int, list[OverForceEvent]], threshold_n: float) -> dict:
-    """Counts over trials: over-force trials, those with a first-sample crossing, events by phase, and how
-    often the sensor read under the threshold when the true force crossed it."""
+    """Counts over trials: over-force trials, those with a first-sample crossing, events by phase and by cause,
+    the over-force trials whose every event is ``not_pressing``, and how often the sensor read under the
+    threshold when the true force crossed it."""
     events = [e for trial in events_by_trial.values() for e in trial]
     over = [t for t, e in events_by_trial.items() if e]
     return {
@@ -87,6 +107,9 @@ def summarize_events(events_by_trial: dict[int, list[OverForceEvent]], threshold
         "events": len(events),
         "first_sample_events": sum(e.first_sample for e in events),
         "events_by_phase": {p: sum(e.phase == p for e in events) for p in ("squeeze", "hold", "after_hold")},
+        "events_by_cause": {c: sum(e.cause == c for e in events) for c in CAUSES},
+        "trials_with_only_not_pressing_events": sum(all(e.cause == "not_pressing" for e in events_by_trial[t])
+                                                    for t in over),
         "sensor_under_threshold_at_crossing": sum(e.measured_at_crossing_n < threshold_n for e in events),
         "median_rise_n": float(np.median([e.rise_n for e in events])) if events else float("nan"),
         "median_lead_rad": float(np.median([e.lead_rad for e in events])) if events else float("nan"),

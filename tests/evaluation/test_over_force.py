@@ -28,8 +28,30 @@ def test_events_say_which_finger_when_and_whether_a_reading_could_have_warned(ha
     assert (squeeze.touch_step, squeeze.crossing_step, squeeze.first_sample, squeeze.phase) == (1, 4, False, "hold")
     np.testing.assert_allclose([squeeze.true_before_n, squeeze.measured_at_crossing_n, squeeze.rise_n],
                                [0.9, 0.9, 0.3])
+    # The index hit on its first sample; the middle squeezed over the threshold with its command not leading.
+    assert (impact.cause, squeeze.cause) == ("first_touch", "not_pressing")
     summary = summarize_events({0: events, 1: []}, 1.0)
     assert summary["over_force_trials"] == 1 and summary["trials_with_a_first_sample_crossing"] == 1
     assert summary["first_sample_events"] == 1 and summary["sensor_under_threshold_at_crossing"] == 2
     assert summary["events_by_phase"] == {"squeeze": 1, "hold": 1, "after_hold": 0}
+    assert summary["events_by_cause"] == {"first_touch": 1, "pressing": 0, "not_pressing": 1}
+    assert summary["trials_with_only_not_pressing_events"] == 0   # trial 0 has an impact too
+    alone = summarize_events({0: [squeeze]}, 1.0)
+    assert alone["trials_with_only_not_pressing_events"] == 1
     assert trial_phase(7, 0.01, 0.035, 0.06) == "after_hold"
+
+
+def test_a_finger_whose_command_leads_its_joints_in_contact_is_pressing(hand_spec):
+    n = 5
+    rows = {"force_true": np.zeros((n, hand_spec.n_fingers)), "force": np.zeros((n, hand_spec.n_fingers)),
+            "q_obs": np.zeros((n, hand_spec.n_joints)), "q_cmd": np.zeros((n, hand_spec.n_joints))}
+    ring = hand_spec.finger_names.index("ring")
+    rows["force_true"][:, ring] = [0.0, 0.3, 0.7, 1.4, 1.0]
+    ring_flex = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]]
+    rows["q_cmd"][:, ring_flex[0]] = 0.02        # 0.02 rad ahead of the joints: the servo presses
+    (event,) = over_force_events(rows, 1.0, hand_spec, dt_s=0.01, squeeze_end_s=1.0, hold_end_s=2.0)
+    assert (event.finger, event.first_sample, event.cause) == ("ring", False, "pressing")
+    assert event.to_dict()["cause"] == "pressing"
+    rows["q_cmd"][:, ring_flex[0]] = 0.004       # within PRESSING_MIN_LEAD_RAD: not pressing
+    (event,) = over_force_events(rows, 1.0, hand_spec, dt_s=0.01, squeeze_end_s=1.0, hold_end_s=2.0)
+    assert event.cause == "not_pressing"
