@@ -1,4 +1,5 @@
-# The paper cup's force cap (task threshold 1.0 N), chosen on the ACT tuning seeds (docs/act.md, "Force cap").
+# The paper cup's force cap (task threshold 1.0 N), chosen on the ACT tuning seeds (docs/act.md, "Force cap"; the
+# whole-hand gate and the 0.02 rad contact step since session 26, "Whole-hand gate").
 # One file for the graph and the evaluation (reforce_core.force_cap_presets); it sets every force-cap and
 # slow-approach parameter, so it means the same after any node file:
 #   tracker_node --ros-args --params-file config/tracker.yaml --params-file config/force_cap/paper_cup.yaml
@@ -15,9 +16,9 @@
     cap_backoff_gain_rad_per_n: 0.05  # ... plus this much per Newton over it
     cap_max_lead_rad: 0.03            # rad: largest lead of a flexion command over its joint, for a finger ...
     cap_lead_above_n: 0.05            # ... whose measured force or F* is above this (N): in contact
-    cap_contact_step_rad: 0.01        # rad per tick: largest closing step of a finger in contact
+    cap_contact_step_rad: 0.02        # rad per tick: largest closing step of a finger under the gate
     cap_lead_hold_s: 0.0              # s: no hold of the contact gate
-    cap_lead_whole_hand: false
+    cap_lead_whole_hand: true         # one finger in contact puts every finger under the gate
     cap_anti_windup: false
     cap_stall_lead_rad: 0.0           # stall limit off
     cap_stall_speed_rad: 0.005

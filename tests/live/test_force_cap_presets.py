@@ -15,10 +15,10 @@ from reforce_core.force_cap_presets import (
 )
 from reforce_core.live_loop import LiveLoopConfig
 
-# The long flags docs/act.md gave for each task's evaluated setting before the presets (the same settings).
+# Each task's evaluated setting as eval-learned flags (docs/act.md: the cup's whole-hand gate since session 26).
 FLAGS = {
     "paper_cup": "--force-cap 0.8 --cap-hold-fraction 0.6 --cap-from-observed --cap-lookahead 2 --cap-backoff-gain 0.05 "
-                 "--cap-max-lead 0.03 --cap-lead-above 0.05 --cap-contact-step 0.01",
+                 "--cap-max-lead 0.03 --cap-lead-above 0.05 --cap-contact-step 0.02 --cap-lead-whole-hand",
     "tongs": "--force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed --cap-lookahead 2 --cap-backoff-gain 0.05 "
              "--approach-rate 0.01 --cap-anti-windup --cap-stall-lead 0.08 --cap-stall-ref-below 0.5",
 }
