@@ -144,6 +144,9 @@ def check_graph_trial(world: TrialWorld, config: LearnedEvalConfig) -> None:
     if np.any(world.joint_offset):
         raise ValueError(f"trial {world.trial} of suite {config.suite!r} has a joint_offset perturbation, which "
                          f"act_node cannot add to q*; pick a suite without it (e.g. nominal)")
+    if config.support_release_steps:
+        raise ValueError("sim_driver_node switches the support off at once; the graph runs support_release_steps 0 "
+                         f"only (got {config.support_release_steps})")
 
 
 def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, real_time_factor: float = 1.0,

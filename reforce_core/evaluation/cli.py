@@ -442,7 +442,8 @@ def learned_config_from_args(args):
     return LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
                              seed=args.seed, suite=args.suite, **learned_cap_settings(args),
                              history_source=args.history_source, query_rate_hz=args.query_rate,
-                             recency=args.recency, act_checkpoint=args.act_checkpoint,
+                             recency=args.recency, support_release_steps=args.support_release_steps,
+                             act_checkpoint=args.act_checkpoint,
                              reforce_checkpoint=args.checkpoint, workers=args.workers,
                              backend=args.backend, ray_address=args.ray_address)
 
@@ -560,6 +561,9 @@ def register_learned(sub) -> None:
     p.add_argument("--approach-preview", type=int, default=argparse.SUPPRESS,
                    help="with --approach-rate: control steps the F* forecast looks ahead "
                         f"(default {approach.preview_steps})")
+    p.add_argument("--support-release-steps", type=int, default=0,
+                   help="soften the task's support (the table's weld) over this many control steps at the hold's "
+                        "start before switching it off (default 0: off at once, as every reported figure)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--json", default=None, help="write the results here")

@@ -72,6 +72,8 @@ from reforce_core.sim.scene import ScenePlacement
 COMPOSITIONS = {"reference": "replay", "admittance": "admittance", "reforce": "reforce"}
 WORLD_SEED_BASE = 1000
 BOOTSTRAP_RESAMPLES = 2000
+SUPPORT_RELEASE_SOFTNESS = 100.0
+"""With support_release_steps: the factor the support welds' time constant grows by before they are switched off."""
 
 
 # LiveLoopConfig's force-cap settings, which LearnedEvalConfig carries under the same names.
@@ -91,6 +93,9 @@ class LearnedEvalConfig:
     approach_rate_rad (rad per control step, 0 = off), approach_force_n (N), approach_preview_steps
     (control steps): the reference server's slow approach where contact is expected
     (``reforce_core.act.approach``; it shapes the reference every composition gets);
+    support_release_steps (control steps, >= 0): at the hold's start the task's support (a stiff weld, the table)
+    softens over this many steps, its time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS times the
+    scene's, and is then switched off; 0 (every reported figure): switched off at once;
     act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
     task: str
@@ -122,6 +127,7 @@ class LearnedEvalConfig:
     approach_rate_rad: float = ApproachLimitConfig.closing_rate_rad
     approach_force_n: float = ApproachLimitConfig.expect_force_n
     approach_preview_steps: int = ApproachLimitConfig.preview_steps
+    support_release_steps: int = 0
     act_checkpoint: str | None = None
     reforce_checkpoint: str | None = None
     workers: int = 1
@@ -139,6 +145,10 @@ class LearnedEvalConfig:
         if self.history_source not in HISTORY_SOURCES:
             raise ValueError(f"history_source must be one of {', '.join(HISTORY_SOURCES)}, "
                              f"got {self.history_source!r}")
+        if isinstance(self.support_release_steps, bool) or int(self.support_release_steps) != \
+                self.support_release_steps or self.support_release_steps < 0:
+            raise ValueError(f"support_release_steps must be a whole number of control steps >= 0, "
+                             f"got {self.support_release_steps!r}")
         if int(self.command_delay_steps) < 0:
             raise ValueError(f"command_delay_steps must be >= 0, got {self.command_delay_steps}")
         if self.force_cap_n is not None and not self.force_cap_n > 0:
@@ -277,6 +287,7 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
     in_flight = deque([world.q_initial.copy()] * config.command_delay_steps)
     failure = None
     steps = n
+    release = SupportRelease(sim, world.timeline_s["squeeze_end"], config.support_release_steps)
     for t in range(n):
         now = t * dt
         sim.read_into(rows["q_obs"][t], rows["force"][t], rows["force_true"][t], rows["palm_pose"][t],
@@ -294,8 +305,7 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
         rows["q_cmd"][t] = q_cmd
         q_prev_cmd = q_cmd
         in_flight.append(q_cmd)
-        if now >= world.timeline_s["squeeze_end"]:
-            sim.set_object_supported(False)
+        release.at(now)
         sim.set_palm_pose(palm_home + np.array([0.0, 0.0, world.lift_m[t]]))
         try:
             sim.step(in_flight.popleft())
@@ -303,6 +313,27 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
             failure, steps = str(err), t + 1
             break
     return rows, steps, failure, runtime.stats()
+
+
+class SupportRelease:
+    """The task's support at the hold's start (``release_s``, s): switched off at once (``steps`` 0), or softened
+    over ``steps`` control steps, its welds' time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS
+    times the scene's, then switched off (and the scene's time constant restored)."""
+
+    def __init__(self, sim: HandSim, release_s: float, steps: int):
+        self.sim, self.release_s, self.steps = sim, release_s, int(steps)
+        self.done = 0   # control steps of the release done
+
+    def at(self, now_s: float) -> None:
+        """Apply the release for the control step starting at ``now_s`` (s)."""
+        if now_s < self.release_s or self.done > self.steps:
+            return
+        if self.done == self.steps:
+            self.sim.set_object_supported(False)
+            self.sim.set_support_softness(1.0)
+        else:
+            self.sim.set_support_softness(SUPPORT_RELEASE_SOFTNESS ** ((self.done + 1) / self.steps))
+        self.done += 1
 
 
 # ------------------------------------------------------------------ workers

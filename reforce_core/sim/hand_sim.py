@@ -111,6 +111,7 @@ class HandSim:
                              if (self.model.equality(i).name == OBJECT_SUPPORT
                                  or self.model.equality(i).name.startswith(OBJECT_SUPPORT + "_"))]
         self._support_id = self.model.equality(OBJECT_SUPPORT).id
+        self._support_time_constant_s = self.model.eq_solref[self._support_ids, 0].copy()
         self.sensor = ForceSensor(config.sensor, spec.n_fingers, np.random.default_rng(sensor_seed))
         self.physics_steps = 0
         self.physics_s = 0.0       # CPU seconds spent inside mj_step (what evaluation benchmarks compare to)
@@ -141,6 +142,7 @@ class HandSim:
         if self.arm is not None:
             self.arm.go_home(self.data)
         self.set_object_supported(True)
+        self.set_support_softness(1.0)
         mujoco.mj_forward(self.model, self.data)
         self.sensor.reset()
         self._last_reading = self.sensor.measure(self.force_true())
@@ -181,6 +183,14 @@ class HandSim:
     def set_object_supported(self, supported: bool) -> None:
         """Hold the object (and its parts) on its support (a soft weld, like a table) or release it."""
         self.data.eq_active[self._support_ids] = 1 if supported else 0
+
+    def set_support_softness(self, scale: float) -> None:
+        """Soften the support's welds: their time constant (s) becomes ``scale`` (>= 1) times the scene's, so the
+        load they carry passes to the hand over a few steps instead of at once when they are switched off
+        (``reforce_core.evaluation.learned``'s support release); 1 restores the scene's."""
+        if not (np.isfinite(scale) and scale >= 1.0):
+            raise ValueError(f"support softness scale must be a finite number >= 1, got {scale}")
+        self.model.eq_solref[self._support_ids, 0] = self._support_time_constant_s * scale
 
     @property
     def object_supported(self) -> bool:

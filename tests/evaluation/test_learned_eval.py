@@ -38,6 +38,9 @@ def test_config_is_validated():
         LearnedEvalConfig(task="tongs", force_cap_n=1.0, cap_max_lead_rad=0.0)
     with pytest.raises(ValueError, match="cap_lookahead_steps"):
         LearnedEvalConfig(task="tongs", force_cap_n=1.0, cap_lookahead_steps=-2.0)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="support_release_steps"):
+            LearnedEvalConfig(task="tongs", support_release_steps=bad)
 
 
 def test_the_rate_interval_brackets_the_rate():

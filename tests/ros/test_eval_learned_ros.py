@@ -72,6 +72,17 @@ def test_a_joint_offset_suite_is_refused_before_any_graph_runs(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+def test_a_softened_support_release_is_refused_before_any_graph_runs(tmp_path):
+    from reforce_core.evaluation.learned import LearnedEvalConfig
+    from reforce_ros.learned_graph import evaluate_learned_via_ros
+
+    config = LearnedEvalConfig(task="tongs", trials=1, suite="nominal", compositions=("reforce",),
+                               support_release_steps=10)
+    with pytest.raises(ValueError, match="support_release_steps 0 only"):
+        evaluate_learned_via_ros(config, domain_id=DOMAIN, work_dir=tmp_path, echo=lambda *_: None)
+    assert not list(tmp_path.iterdir())
+
+
 def test_the_slow_approach_runs_in_act_node_as_in_process(tmp_path, tracker_checkpoint):
     """act_node's slow approach (approach_rate_rad) shapes the reference in the graph as ACTRuntime does
     in process: on one tongs trial it holds fingers back on some steps in both runs, and the counts agree."""
