@@ -26,6 +26,8 @@ from typing import Any, Mapping
 
 import yaml
 
+from reforce_core.act.approach import ApproachLimitConfig
+from reforce_core.live_loop import LiveLoopConfig
 from reforce_core.paths import shipped_dir
 
 PRESET_FOLDER = "force_cap"
@@ -170,9 +172,6 @@ def load_force_cap_preset(name_or_path: str | Path, n_fingers: int,
     ForceCapPresetError names the file and what is wrong with it: not YAML, no ``/**: ros__parameters``
     section, a parameter that is neither a force-cap nor a slow-approach one, one of them missing (a preset
     sets them all), no cap, or a value that is not valid (checked by building the configs)."""
-    from reforce_core.act.approach import ApproachLimitConfig
-    from reforce_core.live_loop import LiveLoopConfig
-
     path = preset_path(name_or_path)
     try:
         document = yaml.safe_load(path.read_text())

@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("reforce_core.sim",),
     ("reforce_core.data",),
     ("reforce_core.tracker", "reforce_core.retarget", "reforce_core.human", "reforce_core.act"),
-    ("reforce_core.controllers", "reforce_core.live_loop", "reforce_core.bags"),
+    ("reforce_core.controllers", "reforce_core.live_loop", "reforce_core.bags", "reforce_core.force_cap_presets"),
     ("reforce_core.evaluation",),
 )
 CLI_LAYER = len(LAYERS)          # every ``cli`` module, and reforce_core.cli, above everything
