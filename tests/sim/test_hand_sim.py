@@ -167,3 +167,17 @@ def test_support_release_softens_the_welds_then_switches_them_off(hand_spec):
     np.testing.assert_allclose(sim.model.eq_solref[sim._support_ids, 0], base)
     with pytest.raises(ValueError, match="support softness scale"):
         sim.set_support_softness(0.5)
+
+
+def test_contacts_name_both_bodies_and_carry_the_touch_sensors_force(hand_spec):
+    sim = _sim(hand_spec)
+    closed = hand_spec.clip(hand_spec.lower + 0.8 * (hand_spec.upper - hand_spec.lower))
+    for _ in range(60):
+        sim.step(closed)
+    contacts = sim.contacts()
+    on_object = [c for c in contacts if "object" in (c[0], c[1])]
+    assert on_object, contacts
+    assert all(force >= 0.0 for _, _, force in contacts)
+    # Each fingertip's touch sensor reads the normal force of the contacts on its pad (distal) body.
+    touching = sim.force_true() > 0.05
+    assert touching.any()

@@ -1,0 +1,89 @@
+"""Which bodies press a finger around its over-force crossing in one eval-learned trial.
+
+Runs one trial of eval-learned's worlds (its arguments, the cap flags or --cap-preset included) in this process and
+prints, for the control steps around the first step where FINGER's true force reaches the task threshold: true and
+measured force, F*, and every contact of a body of that finger with its other body and normal force (N). It tells an
+object pressing on the pad from a finger touching another finger, or a link other than the pad. E.g.
+    PYTHONPATH=. .venv/bin/python scripts/trace_finger_contacts.py --trial 10 --finger index -- \\
+        --task paper_cup --seed 400 --compositions reforce --cap-preset paper_cup
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+import torch
+
+from reforce_core.act.runtime import ACTReferencePolicy
+from reforce_core.controllers.registry import make_controller
+from reforce_core.evaluation import learned
+from reforce_core.evaluation.cli import learned_config_from_args, register_learned
+from reforce_core.evaluation.tasks import task_spec
+from reforce_core.hand import load_hand_spec
+from reforce_core.sim.hand_sim import HandSim
+
+
+class TracingHandSim(HandSim):
+    """HandSim that keeps, after each control step, the contacts of bodies whose name holds ``finger_key``."""
+
+    finger_key = ""
+    trace: list = []
+
+    def step_clipped(self, q_cmd):
+        super().step_clipped(q_cmd)
+        TracingHandSim.trace.append([c for c in self.contacts() if self.finger_key in c[0] or self.finger_key in c[1]])
+
+    def reset(self, q_initial=None):
+        super().reset(q_initial)
+        TracingHandSim.trace = []
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="trace_finger_contacts", description=__doc__.splitlines()[0])
+    parser.add_argument("--trial", type=int, required=True, help="trial index of the eval-learned run")
+    parser.add_argument("--finger", required=True, help="finger name (thumb, index, middle, ring, pinky)")
+    parser.add_argument("--before", type=int, default=5, help="control steps shown before the crossing (default 5)")
+    parser.add_argument("--after", type=int, default=3, help="control steps shown after it (default 3)")
+    parser.add_argument("eval_learned", nargs=argparse.REMAINDER, help="-- then eval-learned's arguments")
+    args = parser.parse_args(argv)
+    sub = argparse.ArgumentParser(prog="eval-learned")
+    register_learned(sub.add_subparsers(dest="command"))
+    rest = args.eval_learned[1:] if args.eval_learned[:1] == ["--"] else args.eval_learned
+    config = learned_config_from_args(sub.parse_args(["eval-learned", *rest]))
+    if len(config.compositions) != 1:
+        parser.error("give one composition (--compositions reforce)")
+    spec = load_hand_spec()
+    if args.finger not in spec.finger_names:
+        parser.error(f"unknown finger {args.finger!r}; the hand's: {', '.join(spec.finger_names)}")
+    torch.set_num_threads(1)
+    task = task_spec(config.task)
+    policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task=task.name, spec=spec)
+    kwargs = {"checkpoint": config.reforce_checkpoint} if config.reforce_checkpoint else {}
+    controller = make_controller(learned.COMPOSITIONS[config.compositions[0]], spec, **kwargs)
+    world = learned.trial_world(task, policy, args.trial, config.seed, config.suite, spec)
+    TracingHandSim.finger_key = f"_{args.finger}_"
+    learned.HandSim = TracingHandSim     # simulate_trial builds its HandSim from this module's name
+    try:
+        rows, steps, _, _ = learned.simulate_trial(world, controller, policy, spec, config)
+    finally:
+        learned.HandSim = HandSim
+    finger = spec.finger_names.index(args.finger)
+    force_true = rows["force_true"][:steps, finger]
+    print(f"{task.name} seed {config.seed} trial {args.trial} ({world.perturbation.family}), {args.finger}, "
+          f"threshold {task.force_threshold_n:g} N, force cap {config.live_loop_config.describe_cap()}")
+    over = np.flatnonzero(force_true >= task.force_threshold_n)
+    if not over.size:
+        print(f"the {args.finger}'s true force stays under the threshold (max {force_true.max():.3f} N)")
+        return 0
+    crossing = int(over[0])
+    for t in range(max(1, crossing - args.before), min(steps, crossing + args.after + 1)):
+        contacts = ", ".join(f"{a}-{b} {f:.3f} N" for a, b, f in TracingHandSim.trace[t - 1]) or "none"
+        mark = " <- crossing" if t == crossing else ""
+        print(f"step {t:3d}: true {force_true[t]:6.3f} N, measured {rows['force'][t, finger]:6.3f} N, "
+              f"F* {rows['force_ref'][t, finger]:.3f} N{mark}; contacts: {contacts}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
