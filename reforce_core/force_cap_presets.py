@@ -35,23 +35,25 @@ PRESET_FOLDER = "force_cap"
 
 ALL_NODES_KEY = "/**"
 
-# Controller-node parameter -> LiveLoopConfig field, with how the node's value maps to the field's.
+# How a controller node's parameter value maps to the LiveLoopConfig field of the same name.
+_FORCE_CAP = "one or per finger"        # force_cap_value
+_BOOLEAN = "true or false"
 _SAME = "same"
 _ZERO_IS_OFF = "zero is off"            # 0 -> None
 _NEGATIVE_IS_ALL = "negative is all"    # < 0 -> None
 CAP_PARAMETERS: dict[str, str] = {
-    "force_cap_n": "force_cap_n",
+    "force_cap_n": _FORCE_CAP,
     "cap_backoff_rad": _SAME,
     "cap_backoff_gain_rad_per_n": _SAME,
     "cap_hold_fraction": _SAME,
-    "cap_backoff_from_observed": _SAME,
+    "cap_backoff_from_observed": _BOOLEAN,
     "cap_lookahead_steps": _SAME,
     "cap_max_lead_rad": _ZERO_IS_OFF,
     "cap_lead_above_n": _NEGATIVE_IS_ALL,
     "cap_contact_step_rad": _ZERO_IS_OFF,
     "cap_lead_hold_s": _SAME,
-    "cap_lead_whole_hand": _SAME,
-    "cap_anti_windup": _SAME,
+    "cap_lead_whole_hand": _BOOLEAN,
+    "cap_anti_windup": _BOOLEAN,
     "cap_stall_lead_rad": _ZERO_IS_OFF,
     "cap_stall_speed_rad": _SAME,
     "cap_stall_below_n": _SAME,
@@ -65,8 +67,6 @@ APPROACH_PARAMETERS: dict[str, str] = {
     "approach_preview_steps": "preview_steps",
 }
 """act_node's slow-approach parameters -> ApproachLimitConfig's fields."""
-
-_BOOLEAN_PARAMETERS = ("cap_backoff_from_observed", "cap_lead_whole_hand", "cap_anti_windup")
 
 
 class ForceCapPresetError(ValueError):
@@ -106,9 +106,9 @@ def live_loop_cap_settings(parameters: Mapping[str, Any], n_fingers: int,
         if name not in CAP_PARAMETERS:
             raise ValueError(f"unknown force-cap parameter {name!r}; known: {', '.join(CAP_PARAMETERS)}")
         rule = CAP_PARAMETERS[name]
-        if name == "force_cap_n":
+        if rule == _FORCE_CAP:
             settings[name] = force_cap_value(value, n_fingers, finger_names)
-        elif name in _BOOLEAN_PARAMETERS:
+        elif rule == _BOOLEAN:
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be true or false, got {value!r}")
             settings[name] = value
@@ -211,10 +211,10 @@ def node_cap_parameters(config) -> dict[str, Any]:
     parameters: dict[str, Any] = {}
     for name, rule in CAP_PARAMETERS.items():
         value = getattr(config, name)
-        if name == "force_cap_n":
+        if rule == _FORCE_CAP:
             if value is not None:
                 parameters[name] = [float(v) for v in value] if isinstance(value, (list, tuple)) else float(value)
-        elif name in _BOOLEAN_PARAMETERS:
+        elif rule == _BOOLEAN:
             parameters[name] = bool(value)
         elif value is None:
             parameters[name] = -1.0 if rule == _NEGATIVE_IS_ALL else 0.0
