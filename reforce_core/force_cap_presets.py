@@ -47,6 +47,7 @@ CAP_PARAMETERS: dict[str, str] = {
     "cap_backoff_gain_rad_per_n": _SAME,
     "cap_hold_fraction": _SAME,
     "cap_backoff_from_observed": _BOOLEAN,
+    "cap_backoff_max_lag_rad": _ZERO_IS_OFF,
     "cap_lookahead_steps": _SAME,
     "cap_max_lead_rad": _ZERO_IS_OFF,
     "cap_lead_above_n": _NEGATIVE_IS_ALL,

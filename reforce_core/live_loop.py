@@ -61,6 +61,12 @@ class LiveLoopConfig:
     * cap_backoff_from_observed: back off from the lower of the last command and the observed joints
       (the position servo's lag behind a fast-closing command otherwise keeps pressing after the cap
       trips).
+    * cap_backoff_max_lag_rad (rad, > 0, or None: no limit): while a finger is over its cap, none of its
+      flexion commands (the controller's or the back-off's) goes more than this below its observed joint:
+      its servo still pulls it open, but no harder than this lag. A finger that does not follow its
+      opening command is held by the object, and pulling it harder only wedges it (the cup, seed 0, trial
+      74: the side of the index's distal link lay on the shifted cup and went from 0.38 to 1.29 N while
+      its command fell 0.16 rad behind its joints; with a 0.03 rad limit it stayed under 0.73 N).
     * cap_hold_fraction (0, 1]: while a finger's predicted force is above this fraction of its cap (and
       not over it), its flexion joints may not close further (1.0: no hold band, the back-off alone).
       Without a band a controller that keeps pushing re-closes a finger as soon as it dips under the
@@ -104,6 +110,7 @@ class LiveLoopConfig:
     cap_backoff_rad: float = 0.01
     cap_hold_fraction: float = 1.0
     cap_backoff_from_observed: bool = False
+    cap_backoff_max_lag_rad: float | None = None
     cap_lookahead_steps: float = 0.0
     cap_backoff_gain_rad_per_n: float = 0.0
     cap_max_lead_rad: float | None = None
@@ -127,6 +134,8 @@ class LiveLoopConfig:
             raise ValueError(f"cap_backoff_rad must be non-negative (rad per tick), got {self.cap_backoff_rad}")
         _require_number("cap_lookahead_steps", self.cap_lookahead_steps, "a non-negative number of ticks")
         _require_number("cap_backoff_gain_rad_per_n", self.cap_backoff_gain_rad_per_n, "non-negative (rad per N)")
+        _require_number("cap_backoff_max_lag_rad", self.cap_backoff_max_lag_rad, "positive (rad) or None for no limit",
+                        positive=True, optional=True)
         _require_number("cap_max_lead_rad", self.cap_max_lead_rad, "positive (rad) or None for no limit",
                         positive=True, optional=True)
         _require_number("cap_lead_above_n", self.cap_lead_above_n, "non-negative Newtons or None (every finger)",
@@ -153,6 +162,8 @@ class LiveLoopConfig:
         parts = [f"hold band from {self.cap_hold_fraction:g} of it", f"look-ahead {self.cap_lookahead_steps:g} ticks",
                  f"back-off {self.cap_backoff_rad:g} rad + {self.cap_backoff_gain_rad_per_n:g} rad/N"
                  + (" from the observed joints" if self.cap_backoff_from_observed else "")]
+        if self.cap_backoff_max_lag_rad is not None:
+            parts.append(f"at most {self.cap_backoff_max_lag_rad:g} rad behind the observed joints")
         if self.cap_max_lead_rad is not None:
             parts.append(f"lead limit {self.cap_max_lead_rad:g} rad")
         if self.cap_contact_step_rad is not None:
@@ -342,14 +353,17 @@ class LiveLoop:
     def _apply_cap(self, q_cmd: np.ndarray, q_obs: np.ndarray, lead_limited: np.ndarray,
                    predicted: np.ndarray, over: np.ndarray, near: np.ndarray, stalled: np.ndarray) -> np.ndarray:
         """The controller's command [J] (rad) with the force cap's limits on the flexion joints: back-off
-        of the fingers ``over``, no closing for those ``near`` the cap, the lead limit and contact step for
-        those ``lead_limited``, the stall limit for those ``stalled``."""
+        of the fingers ``over`` (no deeper than cap_backoff_max_lag_rad behind the observed joints), no closing
+        for those ``near`` the cap, the lead limit and contact step for those ``lead_limited``, the stall limit
+        for those ``stalled``."""
         flex, finger_of, config = self._flexion, self._joint_finger, self.config
         backing = flex & over[finger_of]
         if backing.any():
             start = np.minimum(self._last_cmd, q_obs) if config.cap_backoff_from_observed else self._last_cmd
             backoff = config.cap_backoff_rad + config.cap_backoff_gain_rad_per_n * (predicted - self._caps)[finger_of]
             q_cmd[backing] = np.minimum(q_cmd[backing], (start - backoff)[backing])
+            if config.cap_backoff_max_lag_rad is not None:
+                q_cmd[backing] = np.maximum(q_cmd[backing], (q_obs - config.cap_backoff_max_lag_rad)[backing])
         holding = flex & near[finger_of]
         q_cmd[holding] = np.minimum(q_cmd[holding], self._last_cmd[holding])
         if lead_limited.any():

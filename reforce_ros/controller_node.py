@@ -94,6 +94,8 @@ class ControllerNode(Node):
         from_observed = declare(self, "cap_backoff_from_observed", False, "back a capped finger off from the lower "
                                 "of its last command and its observed joints (false: from the last command)",
                                 read_only=True)
+        max_lag = declare(self, "cap_backoff_max_lag_rad", 0.0, "with a force cap: a finger over its cap has no "
+                          "flexion command more than this below its observed joint (rad; 0: no limit)", read_only=True)
         lookahead = declare(self, "cap_lookahead_steps", 0.0, "the cap acts on the measured force plus this many "
                             "ticks of its rise since the last tick (ticks; 0: the measured force)", read_only=True)
         max_lead = declare(self, "cap_max_lead_rad", 0.0, "with a force cap: no flexion command may exceed its "
@@ -138,6 +140,7 @@ class ControllerNode(Node):
         self.controller = make_controller(controller, self.spec, **options)
         cap_parameters = {"force_cap_n": caps, "cap_backoff_rad": backoff, "cap_backoff_gain_rad_per_n": backoff_gain,
                           "cap_hold_fraction": hold_fraction, "cap_backoff_from_observed": from_observed,
+                          "cap_backoff_max_lag_rad": max_lag,
                           "cap_lookahead_steps": lookahead, "cap_max_lead_rad": max_lead,
                           "cap_lead_above_n": lead_above, "cap_contact_step_rad": contact_step,
                           "cap_lead_hold_s": lead_hold, "cap_lead_whole_hand": lead_whole_hand,

@@ -11,6 +11,7 @@
     force_cap_n: 2.5                  # N, every finger
     cap_hold_fraction: 0.6            # above 0.6 of the cap (predicted) a finger may not close further
     cap_backoff_from_observed: true   # back off from min(last command, observed joints)
+    cap_backoff_max_lag_rad: 0.0      # no limit on how far the back-off goes
     cap_lookahead_steps: 2.0          # ticks: the cap acts on the force plus this many ticks of its rise
     cap_backoff_rad: 0.01             # rad per tick over the cap ...
     cap_backoff_gain_rad_per_n: 0.05  # ... plus this much per Newton over it

@@ -404,7 +404,7 @@ def _make_task_demos(args) -> int:
 # eval-learned's cap and approach flags (argparse dests) -> LearnedEvalConfig fields.
 LEARNED_CAP_FLAGS = {
     "force_cap": "force_cap_n", "cap_hold_fraction": "cap_hold_fraction",
-    "cap_from_observed": "cap_backoff_from_observed", "cap_backoff": "cap_backoff_rad",
+    "cap_from_observed": "cap_backoff_from_observed", "cap_max_lag": "cap_backoff_max_lag_rad", "cap_backoff": "cap_backoff_rad",
     "cap_backoff_gain": "cap_backoff_gain_rad_per_n", "cap_lookahead": "cap_lookahead_steps",
     "cap_max_lead": "cap_max_lead_rad", "cap_lead_above": "cap_lead_above_n",
     "cap_contact_step": "cap_contact_step_rad", "cap_lead_hold": "cap_lead_hold_s",
@@ -507,6 +507,9 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-from-observed", action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
                    help="with --force-cap: back a capped finger off from its observed joints when they lag the "
                         "command (default: from the last command)")
+    p.add_argument("--cap-max-lag", type=float, default=argparse.SUPPRESS,
+                   help="with --force-cap: a finger over its cap has no flexion command more than this below its "
+                        "observed joint (rad, default none: the back-off goes as deep as it runs)")
     p.add_argument("--cap-backoff", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: flexion back-off per tick of a finger over its cap (rad, default 0.01)")
     p.add_argument("--cap-backoff-gain", type=float, default=argparse.SUPPRESS,

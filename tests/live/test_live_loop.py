@@ -160,6 +160,36 @@ def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
     np.testing.assert_allclose(out[True][flex], lagging[flex] - 0.01)
 
 
+def test_backoff_max_lag_keeps_a_held_finger_within_the_lag_of_its_joints(hand_spec):
+    """A finger over its cap whose joints do not follow the back-off (the object holds it): without a limit its
+    command sinks further behind them every tick; with cap_backoff_max_lag_rad it stops that far behind, while
+    the other fingers and a finger the back-off has not reached yet are unchanged."""
+    index = hand_spec.finger_names.index("index")
+    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    other = [j for j in range(hand_spec.n_joints) if j not in flex]
+    force = np.zeros(hand_spec.n_fingers)
+    force[index] = 2.0                                          # over its 1 N cap on every tick
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    commands = {}
+    for max_lag in (None, 0.03):
+        loop = LiveLoop(FollowingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=1.0, cap_backoff_rad=0.01, cap_backoff_gain_rad_per_n=0.0,
+                                       cap_backoff_max_lag_rad=max_lag))
+        _feed(loop, hand_spec, 0.0, q=mid, ref_q=mid)
+        loop.tick(0.0)
+        commands[max_lag] = []
+        for k in range(1, 8):                                   # the joints stay at mid: the finger is held
+            _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=mid)
+            commands[max_lag].append(loop.tick(0.01 * k).q_cmd)
+    free, limited = np.array(commands[None]), np.array(commands[0.03])
+    np.testing.assert_allclose(free[:, flex], mid[flex] - 0.01 * np.arange(1, 8)[:, None])
+    np.testing.assert_allclose(limited[:, flex], np.maximum(mid[flex] - 0.01 * np.arange(1, 8)[:, None],
+                                                            mid[flex] - 0.03))
+    np.testing.assert_allclose(limited[:3], free[:3])             # within the lag the back-off is unchanged
+    np.testing.assert_allclose(limited[:, other], free[:, other])
+    assert "at most 0.03 rad behind" in LiveLoopConfig(force_cap_n=1.0, cap_backoff_max_lag_rad=0.03).describe_cap()
+
+
 @pytest.mark.parametrize("name", ["reforce", "admittance", "replay"])
 def test_revise_redoes_the_last_step_as_if_the_newer_reference_had_come_first(hand_spec, name):
     """A reference that arrives after a step: revise() gives exactly the command (and the later
@@ -308,6 +338,8 @@ def test_bad_cap_settings_are_refused():
                          (dict(cap_backoff_gain_rad_per_n=-0.1), "cap_backoff_gain_rad_per_n"),
                          (dict(cap_backoff_rad=float("nan")), "cap_backoff_rad"),
                          (dict(cap_max_lead_rad=0.0), "cap_max_lead_rad"),
+                         (dict(cap_backoff_max_lag_rad=0.0), "cap_backoff_max_lag_rad"),
+                         (dict(cap_backoff_max_lag_rad=float("inf")), "cap_backoff_max_lag_rad"),
                          (dict(cap_max_lead_rad=float("nan")), "cap_max_lead_rad"),
                          (dict(cap_lead_above_n=-0.1), "cap_lead_above_n"),
                          (dict(cap_contact_step_rad=0.0), "cap_contact_step_rad"),

@@ -38,3 +38,21 @@ def test_the_tongs_preset_reaches_the_tracker_and_act_node(tracker_checkpoint, t
     assert f"slow approach {preset.approach['approach_rate_rad']:g} rad/step" in act.stderr()
     assert preset.approach["approach_rate_rad"] > 0
     assert "Traceback" not in tracker.stderr() + act.stderr()
+
+
+def test_the_cup_preset_reaches_the_admittance_node(tmp_path):
+    """The cup's preset on admittance_node: its whole-hand lead gate and back-off lag limit are in the node's loop."""
+    spec = load_hand_spec()
+    preset = load_force_cap_preset("paper_cup", spec.n_fingers)
+    expected_cap = LiveLoopConfig(**preset.cap).describe_cap()
+    admittance = NodeProcess("admittance_node", DOMAIN, tmp_path, {},
+                             ros_args=["--params-file", str(REPO / "config" / "admittance.yaml"),
+                                       "--params-file", str(preset_path("paper_cup"))])
+    try:
+        admittance.wait_for_log("controller at")
+        assert admittance.interrupt() == 0
+    finally:
+        admittance.kill()
+    assert f"force cap {expected_cap})" in admittance.stderr()
+    assert "at most 0.03 rad behind the observed joints" in expected_cap and "whole hand" in expected_cap
+    assert "Traceback" not in admittance.stderr()
