@@ -2,8 +2,10 @@
 
 Runs one trial of eval-learned's worlds (its arguments, the cap flags or --cap-preset included) in this process and
 prints, for the control steps around the first step where FINGER's true force reaches the task threshold: true and
-measured force, F*, and every contact of a body of that finger with its other body and normal force (N). It tells an
-object pressing on the pad from a finger touching another finger, or a link other than the pad. E.g.
+measured force, F*, and every contact of that finger's links (``HandSim.finger_contacts``) with its other body, normal
+force (N) and, on a link its flexion joints move, where it sits around the link: 0 deg on the pad, +-90 on the sides,
+180 on the back. It tells an object pressing on the pad from one pressing the side or back of the fingertip (which the
+fingertip sensor also reads), a finger touching another finger, or a link other than the pad. E.g.
     PYTHONPATH=. .venv/bin/python scripts/trace_finger_contacts.py --trial 10 --finger index -- \\
         --task paper_cup --seed 400 --compositions reforce --cap-preset paper_cup
 """
@@ -25,18 +27,24 @@ from reforce_core.sim.hand_sim import HandSim
 
 
 class TracingHandSim(HandSim):
-    """HandSim that keeps, after each control step, the contacts of bodies whose name holds ``finger_key``."""
+    """HandSim that keeps, after each control step, the contacts of finger ``finger``'s links."""
 
-    finger_key = ""
+    finger = 0
     trace: list = []
 
     def step_clipped(self, q_cmd):
         super().step_clipped(q_cmd)
-        TracingHandSim.trace.append([c for c in self.contacts() if self.finger_key in c[0] or self.finger_key in c[1]])
+        TracingHandSim.trace.append(self.finger_contacts(TracingHandSim.finger))
 
     def reset(self, q_initial=None):
         super().reset(q_initial)
         TracingHandSim.trace = []
+
+
+def describe(contact) -> str:
+    """One contact in words: its bodies (the hand's common name prefix dropped), force and place around the link."""
+    where = "" if contact.pad_angle_deg is None else f" at {contact.pad_angle_deg:+.0f} deg"
+    return f"{contact.link.removeprefix('right_hand_')}-{contact.other} {contact.force_n:.3f} N{where}"
 
 
 def main(argv: list[str]) -> int:
@@ -62,7 +70,7 @@ def main(argv: list[str]) -> int:
     kwargs = {"checkpoint": config.reforce_checkpoint} if config.reforce_checkpoint else {}
     controller = make_controller(learned.COMPOSITIONS[config.compositions[0]], spec, **kwargs)
     world = learned.trial_world(task, policy, args.trial, config.seed, config.suite, spec)
-    TracingHandSim.finger_key = f"_{args.finger}_"
+    TracingHandSim.finger = spec.finger_names.index(args.finger)
     learned.HandSim = TracingHandSim     # simulate_trial builds its HandSim from this module's name
     try:
         rows, steps, _, _ = learned.simulate_trial(world, controller, policy, spec, config)
@@ -78,7 +86,7 @@ def main(argv: list[str]) -> int:
         return 0
     crossing = int(over[0])
     for t in range(max(1, crossing - args.before), min(steps, crossing + args.after + 1)):
-        contacts = ", ".join(f"{a}-{b} {f:.3f} N" for a, b, f in TracingHandSim.trace[t - 1]) or "none"
+        contacts = ", ".join(describe(c) for c in TracingHandSim.trace[t - 1]) or "none"
         mark = " <- crossing" if t == crossing else ""
         print(f"step {t:3d}: true {force_true[t]:6.3f} N, measured {rows['force'][t, finger]:6.3f} N, "
               f"F* {rows['force_ref'][t, finger]:.3f} N{mark}; contacts: {contacts}")

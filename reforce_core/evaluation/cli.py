@@ -419,19 +419,22 @@ LEARNED_CAP_FLAGS = {
 def learned_cap_settings(args) -> dict:
     """LearnedEvalConfig's force-cap and slow-approach fields from parsed ``eval-learned`` arguments: the
     ``--cap-preset`` file's settings (none without one), then every cap or approach flag given on the command
-    line over them; a setting neither sets keeps LearnedEvalConfig's default (LiveLoopConfig's)."""
-    from reforce_core.force_cap_presets import load_force_cap_preset
+    line over them; a setting neither sets keeps LearnedEvalConfig's default (LiveLoopConfig's). The cap flags
+    follow the controller nodes' conventions (``reforce_core.force_cap_presets``): 0 switches a limit off, a
+    negative ``--cap-lead-above`` gates every finger, so a flag can undo a preset's setting."""
+    from reforce_core.force_cap_presets import CAP_PARAMETERS, live_loop_cap_settings, load_force_cap_preset
     from reforce_core.hand import load_hand_spec
 
+    spec = load_hand_spec()
     settings: dict = {}
     if getattr(args, "cap_preset", None):
-        spec = load_hand_spec()
         preset = load_force_cap_preset(args.cap_preset, spec.n_fingers, tuple(spec.finger_names))
         settings.update(preset.cap)
         settings.update(preset.approach)
-    for flag, name in LEARNED_CAP_FLAGS.items():
-        if hasattr(args, flag):
-            settings[name] = getattr(args, flag)
+    given = {name: getattr(args, flag) for flag, name in LEARNED_CAP_FLAGS.items() if hasattr(args, flag)}
+    cap_flags = {name: value for name, value in given.items() if name in CAP_PARAMETERS}
+    settings.update({name: value for name, value in given.items() if name not in CAP_PARAMETERS})
+    settings.update(live_loop_cap_settings(cap_flags, spec.n_fingers, tuple(spec.finger_names)))
     return settings
 
 
@@ -509,7 +512,7 @@ def register_learned(sub) -> None:
                         "command (default: from the last command)")
     p.add_argument("--cap-max-lag", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: a finger over its cap has no flexion command more than this below its "
-                        "observed joint (rad, default none: the back-off goes as deep as it runs)")
+                        "observed joint (rad; default none, 0: none: the back-off goes as deep as it runs)")
     p.add_argument("--cap-backoff", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: flexion back-off per tick of a finger over its cap (rad, default 0.01)")
     p.add_argument("--cap-backoff-gain", type=float, default=argparse.SUPPRESS,
@@ -520,13 +523,13 @@ def register_learned(sub) -> None:
                         "the last tick (ticks, default 0: the measured force)")
     p.add_argument("--cap-max-lead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
-                        "default no limit); bounds the servo's push and the impact of a fast-closing finger")
+                        "default no limit, 0: none); bounds the servo's push and the impact of a fast-closing finger")
     p.add_argument("--cap-lead-above", type=float, default=argparse.SUPPRESS,
                    help="with --cap-max-lead: limit the lead only of fingers whose measured force or force "
-                        "reference is above this (N, default: every finger always)")
+                        "reference is above this (N; default, or negative: every finger always)")
     p.add_argument("--cap-contact-step", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: the largest closing step per tick of a finger under the lead gate (rad, "
-                        "default the step bound)")
+                        "default, or 0: the step bound)")
     p.add_argument("--cap-lead-hold", type=float, default=argparse.SUPPRESS,
                    help="with --cap-lead-above: a finger stays gated this long after its force last exceeded it "
                         "(s, default 0)")
@@ -537,14 +540,14 @@ def register_learned(sub) -> None:
                         "from its own (a tracker's accumulated command otherwise runs on behind the cap)")
     p.add_argument("--cap-stall-lead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: a stalled finger (flexion joints still, fingertip and F* low: blocked "
-                        "by a link, not the pad) may lead its observed joints by at most this (rad, default off)")
+                        "by a link, not the pad) may lead its observed joints by at most this (rad; default, or 0: off)")
     p.add_argument("--cap-stall-speed", type=float, default=argparse.SUPPRESS,
                    help="with --cap-stall-lead: a finger whose flexion joints moved at most this since the last "
                         "tick is still (rad per tick, default 0.005)")
     p.add_argument("--cap-stall-below", type=float, default=argparse.SUPPRESS,
                    help="with --cap-stall-lead: ... and whose fingertip reads under this (N, default 0.1)")
     p.add_argument("--cap-stall-ref-below", type=float, default=argparse.SUPPRESS,
-                   help="with --cap-stall-lead: ... and whose F* is under this (N, default any F*)")
+                   help="with --cap-stall-lead: ... and whose F* is under this (N; default, or 0: any F*)")
     p.add_argument("--suite", choices=SUITES, default="default", help="perturbation suite (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds and perturbations (default 0)")
     p.add_argument("--history-source", choices=HISTORY_SOURCES, default="commanded",

@@ -19,6 +19,33 @@ from reforce_core.sim.scene import OBJECT_BODY, OBJECT_SUPPORT, ScenePlacement, 
 from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
 
 
+def pad_angle_deg(contact_m: np.ndarray, link_origin_m: np.ndarray, link_direction: np.ndarray,
+                  closing_axis: np.ndarray) -> float:
+    """Where a contact sits around a finger link (deg): 0 on its pad (the side the link moves toward when its
+    flexion joint closes), +-90 on its sides, 180 on its back. Points (m) and directions in one frame:
+    ``link_direction`` from the joint toward the tip, ``closing_axis`` the flexion joint's axis (a positive
+    rotation about it closes the finger)."""
+    along = np.asarray(link_direction, dtype=float) / np.linalg.norm(link_direction)
+    pad = np.cross(np.asarray(closing_axis, dtype=float), along)
+    pad /= np.linalg.norm(pad)
+    side = np.cross(along, pad)
+    offset = np.asarray(contact_m, dtype=float) - np.asarray(link_origin_m, dtype=float)
+    radial = offset - np.dot(offset, along) * along
+    return float(np.degrees(np.arctan2(np.dot(radial, side), np.dot(radial, pad))))
+
+
+@dataclass(frozen=True)
+class FingerContact:
+    """One contact of a finger link (``HandSim.finger_contacts``): the link and the other body's names, the normal
+    force (N), and for a link moved by a flexion joint where the contact sits around it (``pad_angle_deg``: 0 pad,
+    +-90 sides, 180 back; None for another link)."""
+
+    link: str
+    other: str
+    force_n: float
+    pad_angle_deg: float | None
+
+
 class SimulationUnstable(RuntimeError):
     """The physics diverged (non-finite state or bad accelerations)."""
 
@@ -228,6 +255,33 @@ class HandSim:
             mujoco.mj_contactForce(self.model, self.data, i, wrench)
             found.append((self.model.body(self.model.geom_bodyid[contact.geom1]).name,
                           self.model.body(self.model.geom_bodyid[contact.geom2]).name, float(wrench[0])))
+        return found
+
+    def finger_contacts(self, finger: int) -> list[FingerContact]:
+        """The contacts of finger ``finger``'s links (the bodies its joints move) in the current state, for diagnosis
+        (allocates). The fingertip sensor reads every contact on its distal link within the touch site, whatever
+        its ``pad_angle_deg``."""
+        model, data = self.model, self.data
+        links = {}
+        for j in self.spec.finger_joint_indices[finger]:
+            joint = model.joint(self.spec.joint_names[j])
+            links[int(joint.bodyid[0])] = (joint.id, bool(self.spec.flexion_mask[j]))
+        found, wrench = [], np.zeros(6)
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            bodies = (int(model.geom_bodyid[contact.geom1]), int(model.geom_bodyid[contact.geom2]))
+            for body, other in (bodies, bodies[::-1]):
+                if body not in links:
+                    continue
+                mujoco.mj_contactForce(model, data, i, wrench)
+                joint_id, flexion = links[body]
+                angle = None
+                if flexion:
+                    rotation = data.xmat[body].reshape(3, 3)
+                    geom = int(model.body_geomadr[body])
+                    angle = pad_angle_deg(contact.pos, data.xpos[body], data.geom_xpos[geom] - data.xpos[body],
+                                          rotation @ model.jnt_axis[joint_id])
+                found.append(FingerContact(model.body(body).name, model.body(other).name, float(wrench[0]), angle))
         return found
 
     def force_true(self) -> np.ndarray:

@@ -49,6 +49,15 @@ def test_a_flag_beside_the_preset_overrides_that_setting_only():
     assert same == {k: v for k, v in vars(preset).items() if k not in ("force_cap_n", "cap_anti_windup")}
 
 
+def test_a_flag_of_zero_switches_a_presets_limit_off_as_on_the_nodes():
+    preset = learned_config(["--task", "paper_cup", "--cap-preset", "paper_cup"])
+    assert (preset.cap_backoff_max_lag_rad, preset.cap_max_lead_rad, preset.cap_lead_above_n) == (0.03, 0.03, 0.05)
+    undone = learned_config(["--task", "paper_cup", "--cap-preset", "paper_cup", "--cap-max-lag", "0",
+                             "--cap-max-lead", "0", "--cap-lead-above", "-1"])
+    assert (undone.cap_backoff_max_lag_rad, undone.cap_max_lead_rad, undone.cap_lead_above_n) == (None, None, None)
+    assert undone.force_cap_n == preset.force_cap_n
+
+
 def test_without_a_preset_or_flags_there_is_no_cap():
     config = learned_config(["--task", "paper_cup"])
     assert config.force_cap_n is None and config.approach_rate_rad == 0.0

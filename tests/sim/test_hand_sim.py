@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from reforce_core.sim import HandSim, SimConfig
-from reforce_core.sim.hand_sim import SimulationUnstable
+from reforce_core.sim.hand_sim import SimulationUnstable, pad_angle_deg
 from reforce_core.sim.objects import ObjectParams, sample_object
 from reforce_core.sim.scene import ScenePlacement, contact_attributes
 from reforce_core.sim.sensors import ForceSensor, ForceSensorConfig
@@ -181,3 +181,35 @@ def test_contacts_name_both_bodies_and_carry_the_touch_sensors_force(hand_spec):
     # Each fingertip's touch sensor reads the normal force of the contacts on its pad (distal) body.
     touching = sim.force_true() > 0.05
     assert touching.any()
+
+
+def test_pad_angle_is_zero_on_the_side_a_closing_link_moves_toward():
+    # A link along -z closing about +x moves its tip toward +y: +y is its pad, -y its back, +-x its sides.
+    origin, along, axis = np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
+    for contact, angle in (((0.0, 0.008, -0.02), 0.0), ((0.0, -0.008, -0.03), 180.0), ((0.008, 0.0, -0.01), 90.0),
+                           ((-0.008, 0.0, -0.01), -90.0), ((0.004, 0.004, -0.02), 45.0)):
+        assert abs(abs(pad_angle_deg(np.array(contact), origin, along, axis)) - abs(angle)) < 1e-9
+        assert np.sign(pad_angle_deg(np.array(contact), origin, along, axis)) == np.sign(angle)
+    # Reversing the closing axis turns the pad around.
+    assert abs(pad_angle_deg(np.array([0.0, 0.008, -0.02]), origin, along, -axis)) == 180.0
+
+
+def test_finger_contacts_list_a_fingers_links_with_their_place_around_the_link(hand_spec):
+    sim = _sim(hand_spec)
+    closed = hand_spec.clip(hand_spec.lower + 0.8 * (hand_spec.upper - hand_spec.lower))
+    for _ in range(60):
+        sim.step(closed)
+    for finger, name in enumerate(hand_spec.finger_names):
+        contacts = sim.finger_contacts(finger)
+        link_bodies = {sim.model.body(sim.model.joint(hand_spec.joint_names[j]).bodyid[0]).name
+                       for j in hand_spec.finger_joint_indices[finger]}
+        assert contacts and all(c.link in link_bodies and c.force_n >= 0.0 for c in contacts), name
+        tip_link = sim.model.body(sim.model.joint(hand_spec.joint_names[hand_spec.finger_joint_indices[finger][-1]])
+                                  .bodyid[0]).name
+        distal = [c for c in contacts if c.link == tip_link]
+        # Closed on the cup, every finger presses it with its pad, and its sensor reads that contact's force.
+        assert all(c.other == "object" and abs(c.pad_angle_deg) < 30.0 for c in distal), (name, distal)
+        assert sum(c.force_n for c in distal) == pytest.approx(sim.force_true()[finger], rel=1e-6), name
+    # The index's bend link turns about its abduction joint, not a flexion joint: no pad angle.
+    index = hand_spec.finger_names.index("index")
+    assert all(c.pad_angle_deg is None for c in sim.finger_contacts(index) if c.link.endswith("bend_link"))
