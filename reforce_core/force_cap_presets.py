@@ -5,8 +5,9 @@ A preset holds the live loop's force-cap settings (``LiveLoopConfig``) and the r
 parameters file, ``config/force_cap/<task>.yaml``, whose ``/**`` section (every node) holds node parameters:
 
 * the controller nodes' (tracker_node, admittance_node) ``force_cap_n`` and ``cap_*`` parameters, with the nodes'
-  conventions: 0 turns ``cap_max_lead_rad``, ``cap_contact_step_rad``, ``cap_stall_lead_rad`` and
-  ``cap_stall_ref_below_n`` off, a negative ``cap_lead_above_n`` limits every finger always;
+  conventions: 0 turns ``cap_backoff_max_lag_rad``, ``cap_max_lead_rad``, ``cap_contact_step_rad``,
+  ``cap_stall_lead_rad`` and ``cap_stall_ref_below_n`` off, a negative ``cap_lead_above_n`` limits every finger
+  always;
 * act_node's ``approach_rate_rad``, ``approach_force_n`` and ``approach_preview_steps``.
 
 A node takes the parameters it declares and ignores the rest, so one file serves the whole graph::

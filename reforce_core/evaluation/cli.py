@@ -404,7 +404,8 @@ def _make_task_demos(args) -> int:
 # eval-learned's cap and approach flags (argparse dests) -> LearnedEvalConfig fields.
 LEARNED_CAP_FLAGS = {
     "force_cap": "force_cap_n", "cap_hold_fraction": "cap_hold_fraction",
-    "cap_from_observed": "cap_backoff_from_observed", "cap_max_lag": "cap_backoff_max_lag_rad", "cap_backoff": "cap_backoff_rad",
+    "cap_from_observed": "cap_backoff_from_observed", "cap_max_lag": "cap_backoff_max_lag_rad",
+    "cap_backoff": "cap_backoff_rad",
     "cap_backoff_gain": "cap_backoff_gain_rad_per_n", "cap_lookahead": "cap_lookahead_steps",
     "cap_max_lead": "cap_max_lead_rad", "cap_lead_above": "cap_lead_above_n",
     "cap_contact_step": "cap_contact_step_rad", "cap_lead_hold": "cap_lead_hold_s",

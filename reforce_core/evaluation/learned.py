@@ -84,7 +84,8 @@ CAP_FIELDS = tuple(f.name for f in fields(LiveLoopConfig) if f.name == "force_ca
 class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
     composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
-    cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_backoff_max_lag_rad (rad or None), cap_lookahead_steps (ticks),
+    cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_backoff_max_lag_rad (rad or None),
+    cap_lookahead_steps (ticks),
     cap_max_lead_rad (rad or None), cap_lead_above_n (N or None), cap_contact_step_rad (rad per tick
     or None), cap_lead_hold_s (s) and
     cap_lead_whole_hand, cap_anti_windup, cap_stall_lead_rad (rad or None), cap_stall_speed_rad (rad per

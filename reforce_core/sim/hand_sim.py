@@ -247,16 +247,6 @@ class HandSim:
         """Current position set-points (rad)."""
         return self.data.ctrl[self._ctrl_id].copy()
 
-    def contacts(self) -> list[tuple[str, str, float]]:
-        """The contacts of the current state as (body, body, normal force in N), for diagnosis (allocates)."""
-        found, wrench = [], np.zeros(6)
-        for i in range(self.data.ncon):
-            contact = self.data.contact[i]
-            mujoco.mj_contactForce(self.model, self.data, i, wrench)
-            found.append((self.model.body(self.model.geom_bodyid[contact.geom1]).name,
-                          self.model.body(self.model.geom_bodyid[contact.geom2]).name, float(wrench[0])))
-        return found
-
     def finger_contacts(self, finger: int) -> list[FingerContact]:
         """The contacts of finger ``finger``'s links (the bodies its joints move) in the current state, for diagnosis
         (allocates). The fingertip sensor reads every contact on its distal link within the touch site, whatever

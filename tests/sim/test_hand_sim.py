@@ -169,20 +169,6 @@ def test_support_release_softens_the_welds_then_switches_them_off(hand_spec):
         sim.set_support_softness(0.5)
 
 
-def test_contacts_name_both_bodies_and_carry_the_touch_sensors_force(hand_spec):
-    sim = _sim(hand_spec)
-    closed = hand_spec.clip(hand_spec.lower + 0.8 * (hand_spec.upper - hand_spec.lower))
-    for _ in range(60):
-        sim.step(closed)
-    contacts = sim.contacts()
-    on_object = [c for c in contacts if "object" in (c[0], c[1])]
-    assert on_object, contacts
-    assert all(force >= 0.0 for _, _, force in contacts)
-    # Each fingertip's touch sensor reads the normal force of the contacts on its pad (distal) body.
-    touching = sim.force_true() > 0.05
-    assert touching.any()
-
-
 def test_pad_angle_is_zero_on_the_side_a_closing_link_moves_toward():
     # A link along -z closing about +x moves its tip toward +y: +y is its pad, -y its back, +-x its sides.
     origin, along, axis = np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
@@ -199,6 +185,7 @@ def test_finger_contacts_list_a_fingers_links_with_their_place_around_the_link(h
     closed = hand_spec.clip(hand_spec.lower + 0.8 * (hand_spec.upper - hand_spec.lower))
     for _ in range(60):
         sim.step(closed)
+    assert (sim.force_true() > 0.05).any()
     for finger, name in enumerate(hand_spec.finger_names):
         contacts = sim.finger_contacts(finger)
         link_bodies = {sim.model.body(sim.model.joint(hand_spec.joint_names[j]).bodyid[0]).name
