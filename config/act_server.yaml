@@ -15,3 +15,6 @@ act_server:
                                       # tongs: 0.01, in config/force_cap/tongs.yaml; docs/act.md "Slow approach")
     approach_force_n: 0.05            # N: the F* forecast at which a finger expects contact
     approach_preview_steps: 20        # control steps the F* forecast looks ahead
+    approach_contact_closure_rad: [0.0, 0.0, 0.0, 0.0, 0.0]   # rad per finger (thumb, index, middle, ring, pinky):
+                                      # closure (flexion sum) of the latest history joints at which a finger expects
+                                      # contact whatever its forecast; 0 = the forecast alone

@@ -8,7 +8,8 @@ parameters file, ``config/force_cap/<task>.yaml``, whose ``/**`` section (every 
   conventions: 0 turns ``cap_backoff_max_lag_rad``, ``cap_max_lead_rad``, ``cap_contact_step_rad``,
   ``cap_stall_lead_rad`` and ``cap_stall_ref_below_n`` off, a negative ``cap_lead_above_n`` limits every finger
   always;
-* act_node's ``approach_rate_rad``, ``approach_force_n`` and ``approach_preview_steps``.
+* act_node's ``approach_rate_rad``, ``approach_force_n``, ``approach_preview_steps`` and
+  ``approach_contact_closure_rad`` (one value per finger, 0 = off for that finger).
 
 A node takes the parameters it declares and ignores the rest, so one file serves the whole graph::
 
@@ -67,6 +68,7 @@ APPROACH_PARAMETERS: dict[str, str] = {
     "approach_rate_rad": "closing_rate_rad",
     "approach_force_n": "expect_force_n",
     "approach_preview_steps": "preview_steps",
+    "approach_contact_closure_rad": "contact_closure_rad",
 }
 """act_node's slow-approach parameters -> ApproachLimitConfig's fields."""
 
@@ -128,12 +130,20 @@ def live_loop_cap_settings(parameters: Mapping[str, Any], n_fingers: int,
 
 def approach_settings(parameters: Mapping[str, Any]) -> dict[str, Any]:
     """act_node's slow-approach parameter values (any subset of APPROACH_PARAMETERS), checked and typed: floats,
-    an int preview. ``LearnedEvalConfig`` has fields of the same names; ``ApproachLimitConfig`` takes them through
-    APPROACH_PARAMETERS."""
+    an int preview, a tuple of per-finger closures. ``LearnedEvalConfig`` has fields of the same names;
+    ``ApproachLimitConfig`` takes them through APPROACH_PARAMETERS."""
     settings: dict[str, Any] = {}
     for name, value in parameters.items():
         if name not in APPROACH_PARAMETERS:
             raise ValueError(f"unknown slow-approach parameter {name!r}; known: {', '.join(APPROACH_PARAMETERS)}")
+        if name == "approach_contact_closure_rad":
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+                raise ValueError(f"{name} must be a list of closures (rad, one per finger), got {value!r}")
+            values = list(value)
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+                raise ValueError(f"{name} must be finite numbers (rad, one per finger), got {value!r}")
+            settings[name] = tuple(float(v) for v in values)
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{name} must be a finite number, got {value!r}")
         settings[name] = int(value) if name == "approach_preview_steps" else float(value)
@@ -201,6 +211,11 @@ def load_force_cap_preset(name_or_path: str | Path, n_fingers: int,
         approach = approach_settings({k: v for k, v in parameters.items() if k in APPROACH_PARAMETERS})
         LiveLoopConfig(**cap)
         ApproachLimitConfig(**{APPROACH_PARAMETERS[k]: v for k, v in approach.items()})
+        closures = approach["approach_contact_closure_rad"]
+        if len(closures) != n_fingers:
+            names = f" ({', '.join(finger_names)})" if finger_names else ""
+            raise ValueError(f"approach_contact_closure_rad needs {n_fingers} values, one per finger{names}; 0 = "
+                             f"off; got {len(closures)}")
     except ValueError as err:
         raise ForceCapPresetError(f"force-cap preset {path}: {err}") from err
     return ForceCapPreset(path=path, parameters=dict(parameters), cap=cap, approach=approach)

@@ -12,7 +12,8 @@ The runtime is ``reforce_core.act.runtime.ACTRuntime``: a query every ``rate_hz 
 ticks on the history (H frames), temporal ensembling of every active chunk (weights
 exp(−recency · age): the newest query weighs most for recency > 0), the phase clock over
 ``nominal_duration_s`` (0: the checkpoint's mean demonstration length) saturating at 1. With
-``approach_rate_rad`` > 0, q*'s flexion joints of a finger whose F* forecast expects contact close no
+``approach_rate_rad`` > 0, q*'s flexion joints of a finger whose F* forecast expects contact (or whose
+closure in the history's latest joints reaches its ``approach_contact_closure_rad``) close no
 faster than that rate (``reforce_core.act.approach``; off by default). Until a
 command arrives the commanded history holds the first observed joints. A skipped query slot or a
 query still running when the next one comes due (``background_query``, the default: each query
@@ -97,7 +98,12 @@ class ACTNode(Node):
             expect_force_n=float(declare(self, "approach_force_n", defaults.expect_force_n, "slow approach: the F* forecast at which "
                                          "a finger expects contact (N)", read_only=True)),
             preview_steps=int(declare(self, "approach_preview_steps", defaults.preview_steps, "slow approach: control steps the F* "
-                                      "forecast looks ahead", read_only=True)))
+                                      "forecast looks ahead", read_only=True)),
+            contact_closure_rad=tuple(declare(
+                self, "approach_contact_closure_rad", [0.0] * self.spec.n_fingers,
+                "slow approach: per finger (" + ", ".join(self.spec.finger_names) + "), the closure (the sum of "
+                "its flexion joints, rad) in the history source's latest joints at which it expects contact "
+                "whatever its F* forecast; 0: the forecast alone", read_only=True)))
         background = bool(declare(self, "background_query", True, "run each policy query on a worker thread, "
                                   "so the control-rate publish never waits for the network (its chunk joins the "
                                   "ensemble at the first tick after it finished); false: in the timer callback",
@@ -132,7 +138,7 @@ class ACTNode(Node):
             f"ACT reference server for task {task} ({path}) at {rate_hz:g} Hz, queries at {query_rate:g} Hz, "
             f"history {self.history_source}, recency {recency:g}, "
             f"queries {'on a worker thread' if background else 'in the timer callback'}, "
-            f"slow approach {approach.closing_rate_rad:g} rad/step (0 = off), nominal duration "
+            f"{approach.describe(self.spec.finger_names)}, nominal duration "
             f"{self.runtime.nominal_duration_s:.2f} s; waiting for joint states")
 
     # ------------------------------------------------------------- callbacks

@@ -175,6 +175,9 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
                       Parameter("approach_rate_rad", value=float(config.approach_rate_rad)),
                       Parameter("approach_force_n", value=float(config.approach_force_n)),
                       Parameter("approach_preview_steps", value=int(config.approach_preview_steps)),
+                      Parameter("approach_contact_closure_rad",
+                                value=[float(v) for v in config.approach_contact_closure_rad]
+                                or [0.0] * spec.n_fingers),
                       Parameter("history_source", value=config.history_source), *sim_time]
         if lockstep:   # the driver holds the scene until its first command: count the phase from there
             act_params.append(Parameter("phase_from_first_command", value=True))

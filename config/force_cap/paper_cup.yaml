@@ -28,3 +28,4 @@
     approach_rate_rad: 0.0            # act_node: slow approach off
     approach_force_n: 0.05
     approach_preview_steps: 20
+    approach_contact_closure_rad: [0.0, 0.0, 0.0, 0.0, 0.0]   # no finger expects contact by its configuration

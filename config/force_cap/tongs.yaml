@@ -28,3 +28,4 @@
     approach_rate_rad: 0.01           # act_node: q*'s flexion closes at most this (rad per step) where contact is expected,
     approach_force_n: 0.05            # ... where the F* forecast reaches this (N) ...
     approach_preview_steps: 20        # ... within this many control steps
+    approach_contact_closure_rad: [0.0, 0.0, 0.0, 0.0, 0.0]   # rad per finger: closure at which contact is expected

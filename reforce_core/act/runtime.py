@@ -16,8 +16,9 @@ evaluation run at the control rate:
 - The phase clock: tau = min((now − start) / nominal_duration, 1), the
   nominal duration defaulting to the checkpoint's mean demonstration length.
 - An optional slow approach (``ApproachLimitConfig``, off by default): where the
-  F* forecast of the known chunks expects contact, q*'s flexion joints close no
-  faster than a set rate (``reforce_core.act.approach``).
+  F* forecast of the known chunks expects contact, or where a finger's closure in
+  the history's latest joints reaches a set configuration, q*'s flexion joints
+  close no faster than a set rate (``reforce_core.act.approach``).
 - ``background_query``: a due query runs on a worker thread instead of inside
   ``tick``, which returns at once with the chunks it already has; the new chunk
   joins the ensemble (anchored at the step it was asked for) on the first tick
@@ -219,7 +220,7 @@ class ACTRuntime:
         force_ref = np.maximum(blended[1], 0.0)
         if self.approach.enabled:
             forecast = self.ensembler.forecast_max(step, self.approach.preview_steps, kind=1)
-            q_ref = self.approach_limiter.apply(q_ref, np.maximum(forecast, 0.0))
+            q_ref = self.approach_limiter.apply(q_ref, np.maximum(forecast, 0.0), self._history[-1])
         self._last = (q_ref, force_ref)
         return ACTTick(q_ref.copy(), force_ref.copy(), queried, False)
 

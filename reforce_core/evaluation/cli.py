@@ -413,7 +413,7 @@ LEARNED_CAP_FLAGS = {
     "cap_stall_lead": "cap_stall_lead_rad", "cap_stall_speed": "cap_stall_speed_rad",
     "cap_stall_below": "cap_stall_below_n", "cap_stall_ref_below": "cap_stall_ref_below_n",
     "approach_rate": "approach_rate_rad", "approach_force": "approach_force_n",
-    "approach_preview": "approach_preview_steps",
+    "approach_preview": "approach_preview_steps", "approach_closure": "approach_contact_closure_rad",
 }
 
 
@@ -568,6 +568,10 @@ def register_learned(sub) -> None:
     p.add_argument("--approach-preview", type=int, default=argparse.SUPPRESS,
                    help="with --approach-rate: control steps the F* forecast looks ahead "
                         f"(default {approach.preview_steps})")
+    p.add_argument("--approach-closure", type=float, nargs="+", default=argparse.SUPPRESS, metavar="RAD",
+                   help="with --approach-rate: per finger (the hand's order, thumb first), the closure (sum of its "
+                        "flexion joints, rad, in the commanded joints) at which it expects contact whatever its F* "
+                        "forecast; 0: the forecast alone (default: none)")
     p.add_argument("--support-release-steps", type=int, default=0,
                    help="soften the task's support (the table's weld) over this many control steps at the hold's "
                         "start before switching it off (default 0: off at once, as every reported figure)")

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reforce_core.act.approach import ApproachLimitConfig
+from reforce_core.act.approach import ApproachLimitConfig, ApproachLimiter
 from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
 from reforce_core.controllers.registry import make_controller
@@ -92,8 +92,9 @@ class LearnedEvalConfig:
     tick), cap_stall_below_n (N), cap_stall_ref_below_n (N or None): the cap's settings, as
     ``LiveLoopConfig`` documents them;
     approach_rate_rad (rad per control step, 0 = off), approach_force_n (N), approach_preview_steps
-    (control steps): the reference server's slow approach where contact is expected
-    (``reforce_core.act.approach``; it shapes the reference every composition gets);
+    (control steps), approach_contact_closure_rad (rad per finger, empty or 0: none): the reference server's
+    slow approach where contact is expected (``reforce_core.act.approach``; it shapes the reference every
+    composition gets);
     support_release_steps (control steps, >= 0): at the hold's start the task's support (a stiff weld, the table)
     softens over this many steps, its time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS times the
     scene's, and is then switched off; 0 (every reported figure): switched off at once;
@@ -129,6 +130,7 @@ class LearnedEvalConfig:
     approach_rate_rad: float = ApproachLimitConfig.closing_rate_rad
     approach_force_n: float = ApproachLimitConfig.expect_force_n
     approach_preview_steps: int = ApproachLimitConfig.preview_steps
+    approach_contact_closure_rad: tuple[float, ...] = ApproachLimitConfig.contact_closure_rad
     support_release_steps: int = 0
     act_checkpoint: str | None = None
     reforce_checkpoint: str | None = None
@@ -156,7 +158,8 @@ class LearnedEvalConfig:
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
         self.live_loop_config   # validates the cap's settings
-        self.approach_config    # validates the slow approach
+        object.__setattr__(self, "approach_contact_closure_rad", self.approach_config.contact_closure_rad)
+        ApproachLimiter(self.approach_config, load_hand_spec())   # validates the slow approach for the hand
         self.parallel   # validates workers, backend and ray_address
 
     @property
@@ -168,7 +171,8 @@ class LearnedEvalConfig:
     def approach_config(self) -> ApproachLimitConfig:
         """The reference server's slow approach (off when approach_rate_rad is 0)."""
         return ApproachLimitConfig(closing_rate_rad=self.approach_rate_rad, expect_force_n=self.approach_force_n,
-                                   preview_steps=self.approach_preview_steps)
+                                   preview_steps=self.approach_preview_steps,
+                                   contact_closure_rad=tuple(self.approach_contact_closure_rad))
 
     @property
     def parallel(self) -> ParallelConfig:
@@ -182,6 +186,7 @@ class LearnedEvalConfig:
     def to_dict(self) -> dict:
         data = asdict(self)
         data["compositions"] = list(self.compositions)
+        data["approach_contact_closure_rad"] = list(self.approach_contact_closure_rad)
         data["act_checkpoint"] = str(self.act_checkpoint_path)
         return data
 

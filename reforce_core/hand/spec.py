@@ -98,6 +98,14 @@ class HandSpec:
         """True for joints whose role is flexion (closing a finger increases them)."""
         return np.array([role == "flexion" for role in self.joint_roles])
 
+    def finger_closure(self, q: np.ndarray) -> np.ndarray:
+        """[..., n_fingers] rad: each finger's closure, the sum of its flexion joints' angles in ``q``
+        ([..., n_joints] rad); it grows as the finger closes."""
+        q = np.asarray(q, dtype=np.float64)
+        flexion_of = np.zeros((self.n_joints, self.n_fingers))
+        flexion_of[np.flatnonzero(self.flexion_mask), self.joint_finger[self.flexion_mask]] = 1.0
+        return q @ flexion_of
+
     def joint_index(self, name: str) -> int:
         try:
             return self.joint_names.index(name)

@@ -24,6 +24,17 @@ def test_config_refuses_bad_values():
     with pytest.raises(ValueError, match="preview_steps"):
         ApproachLimitConfig(closing_rate_rad=0.01, preview_steps=0)
     assert not ApproachLimitConfig().enabled
+    with pytest.raises(ValueError, match="contact_closure_rad"):
+        ApproachLimitConfig(closing_rate_rad=0.01, contact_closure_rad=(0.0, 0.0, 0.0, -1.0, 2.0))
+    with pytest.raises(ValueError, match="contact_closure_rad"):
+        ApproachLimitConfig(closing_rate_rad=0.01, contact_closure_rad=(0.0, 0.0, 0.0, float("nan"), 2.0))
+    # every finger at 0 is the same as none given
+    assert ApproachLimitConfig(contact_closure_rad=(0.0,) * 5) == ApproachLimitConfig()
+
+
+def test_a_closure_list_of_the_wrong_length_is_refused_naming_the_fingers(spec):
+    with pytest.raises(ValueError, match="3 values.*one per finger.*" + ", ".join(spec.finger_names)):
+        ApproachLimiter(ApproachLimitConfig(closing_rate_rad=0.01, contact_closure_rad=(1.0, 1.0, 1.0)), spec)
 
 
 def test_off_passes_the_reference_unchanged(spec):
@@ -108,3 +119,42 @@ def test_runtime_holds_back_only_closing_flexion_joints_of_the_shipped_tongs_pol
         shaped.observe(q)
     assert held_back > 0
     assert shaped.stats()["approach_limited_steps"] == held_back
+
+
+def test_a_finger_closed_to_its_contact_closure_expects_contact_without_a_forecast(spec):
+    """Hand-computed: rate 0.02 rad/step; the ring expects contact at a closure (flexion sum) of 1.0 rad, the
+    pinky's 0 leaves it to its forecast. With no F* forecast anywhere, the ring's flexion joints are held to
+    the rate once its latest joints' closure reaches 1.0 rad, and not while it is under it; the pinky, closed
+    as far, is never held."""
+    ring, pinky = spec.finger_names.index("ring"), spec.finger_names.index("pinky")
+    closures = [0.0] * spec.n_fingers
+    closures[ring] = 1.0
+    limiter = ApproachLimiter(ApproachLimitConfig(closing_rate_rad=0.02, contact_closure_rad=tuple(closures)), spec)
+    lo = np.asarray(spec.lower)
+    base = spec.clip(lo + 0.10)
+    no_forecast = np.zeros(spec.n_fingers)
+    ring_flex, pinky_flex = _finger_flexion(spec, ring), _finger_flexion(spec, pinky)
+    open_hand = spec.clip(lo + 0.1)
+    closed = open_hand.copy()
+    closed[ring_flex] = 0.5            # closure 1.0 rad: two flexion joints at 0.5
+    closed[pinky_flex] = 0.5
+    assert spec.finger_closure(closed)[ring] == pytest.approx(1.0)
+    assert spec.finger_closure(open_hand)[ring] < 1.0
+    limiter.apply(base, no_forecast, open_hand)
+    raw = spec.clip(lo + 0.40)
+    out = limiter.apply(raw, no_forecast, open_hand)                          # under the closure: the raw q*
+    np.testing.assert_allclose(out, raw)
+    raw_higher = spec.clip(lo + 0.60)
+    out = limiter.apply(raw_higher, no_forecast, closed)                      # at it: the ring closes at the rate
+    np.testing.assert_allclose(out[ring_flex], raw[ring_flex] + 0.02)
+    np.testing.assert_allclose(out[pinky_flex], raw_higher[pinky_flex])
+    np.testing.assert_array_equal(limiter.expecting(no_forecast, closed),
+                                  np.arange(spec.n_fingers) == ring)
+    np.testing.assert_array_equal(limiter.expecting(no_forecast), np.zeros(spec.n_fingers, bool))
+
+
+def test_describe_names_the_fingers_that_expect_contact_by_their_closure(spec):
+    closures = (0.0, 0.0, 0.0, 2.3, 2.25)
+    text = ApproachLimitConfig(closing_rate_rad=0.01, contact_closure_rad=closures).describe(spec.finger_names)
+    assert text == "slow approach 0.01 rad/step (0 = off), contact expected at closure ring 2.3, pinky 2.25 rad"
+    assert ApproachLimitConfig().describe(spec.finger_names) == "slow approach 0 rad/step (0 = off)"

@@ -87,3 +87,19 @@ def test_spec_hash_detects_another_hand(hand_spec):
 def test_unknown_joint_name_is_named(hand_spec):
     with pytest.raises(KeyError, match="no_such_joint"):
         hand_spec.joint_index("no_such_joint")
+
+
+def test_finger_closure_sums_each_fingers_flexion_joints_only(hand_spec):
+    """Hand-computed on the XHand: the thumb's opposition and the index's abduction are not flexion, so
+    they add nothing; a batch of poses gives one row each."""
+    spec = hand_spec
+    q = np.zeros(spec.n_joints)
+    q[spec.joint_index("right_hand_thumb_bend_joint")] = 0.7          # opposition
+    q[spec.joint_index("right_hand_thumb_rota_joint1")] = 0.2
+    q[spec.joint_index("right_hand_thumb_rota_joint2")] = 0.3
+    q[spec.joint_index("right_hand_index_bend_joint")] = 0.1          # abduction
+    q[spec.joint_index("right_hand_index_joint1")] = 0.4
+    q[spec.joint_index("right_hand_ring_joint2")] = 0.9
+    closure = spec.finger_closure(q)
+    np.testing.assert_allclose(closure, [0.5, 0.4, 0.0, 0.9, 0.0])
+    np.testing.assert_allclose(spec.finger_closure(np.stack([q, 2 * q])), [closure, 2 * closure])

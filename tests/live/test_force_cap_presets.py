@@ -127,3 +127,21 @@ def test_eval_learned_refuses_a_bad_preset_with_a_clear_error(capsys):
 
     assert main(["eval-learned", "--task", "tongs", "--trials", "1", "--cap-preset", "cup", "--quiet"]) != 0
     assert "no force-cap preset named 'cup'" in capsys.readouterr().err
+
+
+def test_the_approach_closures_come_from_the_preset_or_the_flag_and_a_wrong_count_is_refused(tmp_path):
+    preset = learned_config(["--task", "tongs", "--cap-preset", "tongs"])
+    flagged = learned_config(["--task", "tongs", "--cap-preset", "tongs", "--approach-closure", "0", "0", "0", "2.2",
+                              "2.1"])
+    assert flagged.approach_contact_closure_rad == (0.0, 0.0, 0.0, 2.2, 2.1)
+    assert flagged.approach_config.contact_closure_rad == (0.0, 0.0, 0.0, 2.2, 2.1)
+    off = learned_config(["--task", "tongs", "--cap-preset", "tongs", "--approach-closure", "0", "0", "0", "0", "0"])
+    assert off.approach_contact_closure_rad == ()
+    assert preset.approach_rate_rad == flagged.approach_rate_rad == 0.01
+    with pytest.raises(ValueError, match="2 values.*thumb, index, middle, ring, pinky"):
+        learned_config(["--task", "tongs", "--approach-closure", "2.2", "2.1"])
+    with pytest.raises(ForceCapPresetError, match="approach_contact_closure_rad must be a list"):
+        load_force_cap_preset(write_preset(tmp_path, {**shipped_parameters(), "approach_contact_closure_rad": 2.3}), 5)
+    with pytest.raises(ForceCapPresetError, match="needs 5 values, one per finger"):
+        load_force_cap_preset(write_preset(tmp_path, {**shipped_parameters(),
+                                                      "approach_contact_closure_rad": [2.3, 2.3]}), 5)

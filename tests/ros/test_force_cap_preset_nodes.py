@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from ros_helpers import REPO, NodeProcess
 
-from reforce_core.force_cap_presets import load_force_cap_preset, preset_path
+from reforce_core.act.approach import ApproachLimitConfig
+from reforce_core.force_cap_presets import APPROACH_PARAMETERS, load_force_cap_preset, preset_path
 from reforce_core.hand import load_hand_spec
 from reforce_core.live_loop import LiveLoopConfig
 
@@ -35,7 +36,8 @@ def test_the_tongs_preset_reaches_the_tracker_and_act_node(tracker_checkpoint, t
         act.kill()
     assert f"force cap {expected_cap})" in tracker.stderr()
     assert "stall lead limit 0.08 rad" in expected_cap and "anti-windup" in expected_cap
-    assert f"slow approach {preset.approach['approach_rate_rad']:g} rad/step" in act.stderr()
+    approach = ApproachLimitConfig(**{APPROACH_PARAMETERS[k]: v for k, v in preset.approach.items()})
+    assert f"{approach.describe(spec.finger_names)}, nominal duration" in act.stderr()
     assert preset.approach["approach_rate_rad"] > 0
     assert "Traceback" not in tracker.stderr() + act.stderr()
 
