@@ -3,8 +3,11 @@
 Takes eval-learned's arguments (the cap flags included), runs the trials in this process (one worker) and
 prints, per over-force trial and finger, when the true force crossed the task threshold (first sample in
 contact or after), the phase, true vs measured force, the rise on that step, the closing speed and the
-command's lead; then a summary (``reforce_core.evaluation.over_force``) and the first-contact force against
-the finger's closing speed over every contact. Use a tuning seed (not the reported one), e.g.
+command's lead; then a summary (``reforce_core.evaluation.over_force``), the first-contact force against
+the finger's closing speed over every contact, and per finger where its first contacts were: its closure
+(``HandSpec.finger_closure``, the sum of its flexion joints, rad) observed at the touch and commanded one step
+before, as percentiles (what act_node's ``approach_contact_closure_rad`` is chosen from). Use a tuning seed (not
+the reported one), e.g.
     PYTHONPATH=. .venv/bin/python scripts/diagnose_force_cap.py --task tongs --trials 30 --seed 100 \
         --compositions reforce --force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed [--json out.json]
 """
@@ -27,6 +30,7 @@ from reforce_core.evaluation.tasks import task_spec
 from reforce_core.hand import load_hand_spec
 
 SPEED_BINS_RAD = (0.0, 0.005, 0.01, 0.02, 0.04, np.inf)   # closing speed, rad per control step (flexion sum)
+CLOSURE_PERCENTILES = (5, 50, 95)                          # of a finger's closure at its first contacts
 
 
 def main(argv: list[str]) -> int:
@@ -46,6 +50,7 @@ def main(argv: list[str]) -> int:
     print(f"{task.name}, threshold {task.force_threshold_n:g} N, {composition}, seed {config.seed}, "
           f"force cap {config.live_loop_config.describe_cap()}")
     events_by_trial, contacts, outcomes = {}, [], []
+    touch_closures = {name: {"observed": [], "commanded": []} for name in spec.finger_names}   # rad
     for trial in range(config.trials):
         world = trial_world(task, policy, trial, config.seed, config.suite, spec)
         rows, steps, failure, act_stats = simulate_trial(world, controller, policy, spec, config)
@@ -68,6 +73,9 @@ def main(argv: list[str]) -> int:
                 joints = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
                 speed = float(np.sum(rows["q_obs"][t0 - 1, joints] - rows["q_obs"][t0 - 2, joints]))
                 contacts.append((speed, float(force_true[t0, finger])))
+                name = spec.finger_names[finger]
+                touch_closures[name]["observed"].append(float(spec.finger_closure(rows["q_obs"][t0])[finger]))
+                touch_closures[name]["commanded"].append(float(spec.finger_closure(rows["q_cmd"][t0 - 1])[finger]))
     summary = summarize_events(events_by_trial, task.force_threshold_n)
     done = [o for o in outcomes if not o["failed"]]
     summary.update(trials=config.trials, force_safe_success=int(sum(o["success"] for o in outcomes)),
@@ -81,6 +89,11 @@ def main(argv: list[str]) -> int:
                          "first_sample_force_mean_n": float(inside.mean()),
                          "first_sample_force_max_n": float(inside.max())})
     summary["first_contact_force_by_closing_speed"] = bins
+    summary["first_contact_closure_rad"] = {
+        name: {"contacts": len(c["observed"]),
+               **{f"{kind}_p{p}": float(np.percentile(c[kind], p)) for kind in ("observed", "commanded")
+                  for p in CLOSURE_PERCENTILES}} if c["observed"] else {"contacts": 0}
+        for name, c in touch_closures.items()}
     print(json.dumps(summary, indent=1))
     if args.json:
         with open(args.json, "w") as f:

@@ -1,5 +1,5 @@
 # The tongs' force cap (task threshold 3.0 N) and act_node's slow approach, chosen on the ACT tuning seeds
-# (docs/act.md, "Anti-windup", "Stall limit"). One file for the graph and the evaluation
+# (docs/act.md, "Anti-windup", "Stall limit", "Contact expected at a configuration"). One file for the graph and the evaluation
 # (reforce_core.force_cap_presets); it sets every force-cap and slow-approach parameter, so it means the same after
 # any node file:
 #   tracker_node --ros-args --params-file config/tracker.yaml --params-file config/force_cap/tongs.yaml
@@ -28,4 +28,5 @@
     approach_rate_rad: 0.01           # act_node: q*'s flexion closes at most this (rad per step) where contact is expected,
     approach_force_n: 0.05            # ... where the F* forecast reaches this (N) ...
     approach_preview_steps: 20        # ... within this many control steps
-    approach_contact_closure_rad: [0.0, 0.0, 0.0, 0.0, 0.0]   # rad per finger: closure at which contact is expected
+    approach_contact_closure_rad: [0.0, 0.0, 0.0, 2.2, 2.2]   # ... and for the ring and pinky also where their commanded
+                                      # closure (flexion sum, rad) reaches this, whatever the forecast (session 28)

@@ -16,13 +16,14 @@ from reforce_core.force_cap_presets import (
 from reforce_core.live_loop import LiveLoopConfig
 
 # Each task's evaluated setting as eval-learned flags (docs/act.md: the cup's whole-hand gate since session 26, its
-# back-off lag limit since session 27).
+# back-off lag limit since session 27; the tongs' ring and pinky closures since session 28).
 FLAGS = {
     "paper_cup": "--force-cap 0.8 --cap-hold-fraction 0.6 --cap-from-observed --cap-max-lag 0.03 --cap-lookahead 2 "
                  "--cap-backoff-gain 0.05 "
                  "--cap-max-lead 0.03 --cap-lead-above 0.05 --cap-contact-step 0.02 --cap-lead-whole-hand",
     "tongs": "--force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed --cap-lookahead 2 --cap-backoff-gain 0.05 "
-             "--approach-rate 0.01 --cap-anti-windup --cap-stall-lead 0.08 --cap-stall-ref-below 0.5",
+             "--approach-rate 0.01 --cap-anti-windup --cap-stall-lead 0.08 --cap-stall-ref-below 0.5 "
+             "--approach-closure 0 0 0 2.2 2.2",
 }
 
 
