@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -98,13 +99,17 @@ class HandSpec:
         """True for joints whose role is flexion (closing a finger increases them)."""
         return np.array([role == "flexion" for role in self.joint_roles])
 
+    @cached_property
+    def _flexion_of_finger(self) -> np.ndarray:
+        """[n_joints, n_fingers]: 1 where a joint is one of that finger's flexion joints (computed once)."""
+        flexion_of = np.zeros((self.n_joints, self.n_fingers))
+        flexion_of[np.flatnonzero(self.flexion_mask), self.joint_finger[self.flexion_mask]] = 1.0
+        return flexion_of
+
     def finger_closure(self, q: np.ndarray) -> np.ndarray:
         """[..., n_fingers] rad: each finger's closure, the sum of its flexion joints' angles in ``q``
         ([..., n_joints] rad); it grows as the finger closes."""
-        q = np.asarray(q, dtype=np.float64)
-        flexion_of = np.zeros((self.n_joints, self.n_fingers))
-        flexion_of[np.flatnonzero(self.flexion_mask), self.joint_finger[self.flexion_mask]] = 1.0
-        return q @ flexion_of
+        return np.asarray(q, dtype=np.float64) @ self._flexion_of_finger
 
     def joint_index(self, name: str) -> int:
         try:
