@@ -26,6 +26,7 @@ SCENE_BAG = "cylinder_offset"   # any shipped bag's scene.json: the world the dr
 DOMAIN_ACT = 151
 DOMAIN_ACT_BAD = 152
 DOMAIN_ACT_BAD_APPROACH = 153
+DOMAIN_ACT_BAD_CLOSURE = 154
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +90,9 @@ def test_act_node_feeds_the_tracker_over_dds(act_checkpoint, tracker_checkpoint,
     ({"task": "tongs"}, DOMAIN_ACT_BAD, "for task 'paper_cup', not for task 'tongs'"),
     ({"approach_rate_rad": -0.02}, DOMAIN_ACT_BAD_APPROACH,
      "approach limit closing_rate_rad must be a finite number >= 0"),
-], ids=["checkpoint_for_another_task", "negative_approach_rate"])
+    ({"approach_rate_rad": 0.01, "approach_contact_closure_rad": [2.2, 2.2]}, DOMAIN_ACT_BAD_CLOSURE,
+     "contact_closure_rad has 2 values; hand xhand_right needs one per finger (thumb, index, middle, ring, pinky"),
+], ids=["checkpoint_for_another_task", "negative_approach_rate", "closures_not_one_per_finger"])
 def test_act_node_refuses_bad_settings_naming_them(act_checkpoint, tmp_path, overrides, domain, message):
     act = NodeProcess("act_node", domain, tmp_path, {"checkpoint": str(act_checkpoint), **overrides})
     try:
