@@ -97,9 +97,9 @@ class ApproachLimiter:
         if closures and len(closures) != spec.n_fingers:
             raise ValueError(f"approach limit contact_closure_rad has {len(closures)} values; hand {spec.name} "
                              f"needs one per finger ({', '.join(spec.finger_names)}; 0 = off)")
-        # [F] rad: the closure at which a finger expects contact (inf: never by its configuration)
-        self._contact_closure = np.array([v if v > 0 else np.inf for v in closures]) if closures \
-            else np.full(spec.n_fingers, np.inf)
+        # [F] rad: the closure at which a finger expects contact (inf: never by its configuration); None: no
+        # finger has one, and the closure is not computed
+        self._contact_closure = np.array([v if v > 0 else np.inf for v in closures]) if closures else None
 
     def reset(self) -> None:
         self._previous = None
@@ -115,7 +115,7 @@ class ApproachLimiter:
         """[F] bool: the fingers whose F* forecast [F] (N) reaches ``expect_force_n``, or whose closure in
         ``q_latest`` [J] (rad; None: not used) reaches their ``contact_closure_rad``."""
         expecting = np.asarray(force_forecast, dtype=np.float64) >= self.config.expect_force_n
-        if q_latest is not None:
+        if q_latest is not None and self._contact_closure is not None:
             expecting |= self.spec.finger_closure(q_latest) >= self._contact_closure
         return expecting
 

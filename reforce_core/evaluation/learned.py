@@ -158,8 +158,9 @@ class LearnedEvalConfig:
         if self.force_cap_n is not None and not self.force_cap_n > 0:
             raise ValueError(f"force_cap_n must be positive Newtons, got {self.force_cap_n}")
         self.live_loop_config   # validates the cap's settings
-        object.__setattr__(self, "approach_contact_closure_rad", self.approach_config.contact_closure_rad)
-        ApproachLimiter(self.approach_config, load_hand_spec())   # validates the slow approach for the hand
+        approach = self.approach_config
+        object.__setattr__(self, "approach_contact_closure_rad", approach.contact_closure_rad)
+        ApproachLimiter(approach, load_hand_spec())   # validates the slow approach for the hand
         self.parallel   # validates workers, backend and ray_address
 
     @property
