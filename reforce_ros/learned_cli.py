@@ -14,7 +14,8 @@ def _eval_learned_ros(args) -> int:
 
     config = LearnedEvalConfig(task=args.task, trials=args.trials, compositions=tuple(args.compositions),
                                seed=args.seed, suite=args.suite, history_source=args.history_source,
-                               **learned_cap_settings(args), act_checkpoint=args.act_checkpoint,
+                               **learned_cap_settings(args), support_release_steps=args.support_release_steps,
+                               act_checkpoint=args.act_checkpoint,
                                reforce_checkpoint=args.checkpoint)
     print(f"task {config.task}, {config.trials} trial(s) per composition, suite {config.suite}, seed {config.seed}: "
           f"ROS graph on domain {args.domain_id} at {args.real_time_factor:g}x real time "
@@ -36,7 +37,7 @@ def register(sub) -> None:
     import os
 
     from reforce_core.act.runtime import HISTORY_SOURCES
-    from reforce_core.evaluation.learned import COMPOSITIONS
+    from reforce_core.evaluation.learned import COMPOSITIONS, DEFAULT_SUPPORT_RELEASE_STEPS
     from reforce_core.evaluation.scenarios import SUITES
     from reforce_core.evaluation.tasks import TASK_NAMES
 
@@ -59,6 +60,9 @@ def register(sub) -> None:
     p.add_argument("--approach-rate", type=float, default=argparse.SUPPRESS,
                    help="act_node's slow approach where contact is expected (rad per control step, default 0 = off, "
                         "or the preset's)")
+    p.add_argument("--support-release-steps", type=int, default=DEFAULT_SUPPORT_RELEASE_STEPS,
+                   help="control steps the task's support softens over before it goes (written into the trial's "
+                        f"scene file for sim_driver_node; default {DEFAULT_SUPPORT_RELEASE_STEPS}, eval-learned's)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),

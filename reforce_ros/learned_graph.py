@@ -74,14 +74,17 @@ COMPARED = ("force_safe_success", "e_f_n", "over_force", "severe_missing_contact
 """Table 2 figures put side by side, ROS graph against in-process."""
 
 
-def trial_scene(world: TrialWorld, spec: HandSpec, task: str) -> SceneDescription:
+def trial_scene(world: TrialWorld, spec: HandSpec, task: str, support_release_steps: int = 0) -> SceneDescription:
     """The trial's world as the scene file sim_driver_node simulates: object, placement, initial joints, sim
-    config, sensor seed, support release at the hold start and the palm lift (times after the first command)."""
+    config, sensor seed, support release at the hold start (softened over ``support_release_steps`` control
+    periods) and the palm lift (times after the first command)."""
     return SceneDescription(
         hand=spec.name, object=world.obj.to_dict(), palm_position_m=tuple(map(float, world.placement.palm_position_m)),
         object_in_base_m=tuple(map(float, world.placement.object_in_base_m)),
         initial_joint_positions_rad={n: float(q) for n, q in zip(spec.joint_names, world.q_initial)},
-        release_support_after_s=float(world.timeline_s["squeeze_end"]), palm_lift_height_m=float(world.lift_height_m),
+        release_support_after_s=float(world.timeline_s["squeeze_end"]),
+        support_release_s=int(support_release_steps) * world.sim_config.control_dt_s,
+        palm_lift_height_m=float(world.lift_height_m),
         palm_lift_duration_s=LIFT_DURATION_S, sim_config=world.sim_config.to_dict(), sensor_seed=int(world.sensor_seed),
         control_rate_hz=float(world.sim_config.control_rate_hz),
         source={"task": task, "trial": world.trial, "perturbation": world.perturbation.family})
@@ -144,9 +147,6 @@ def check_graph_trial(world: TrialWorld, config: LearnedEvalConfig) -> None:
     if np.any(world.joint_offset):
         raise ValueError(f"trial {world.trial} of suite {config.suite!r} has a joint_offset perturbation, which "
                          f"act_node cannot add to q*; pick a suite without it (e.g. nominal)")
-    if config.support_release_steps:
-        raise ValueError("sim_driver_node switches the support off at once; the graph runs support_release_steps 0 "
-                         f"only (got {config.support_release_steps})")
 
 
 def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, real_time_factor: float = 1.0,
@@ -163,7 +163,7 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
     check_graph_trial(world, config)
     workdir = Path(tempfile.mkdtemp(prefix="reforce_learned_graph_"))
     scene_path = workdir / SCENE_FILE
-    trial_scene(world, spec, task.name).write(scene_path)
+    trial_scene(world, spec, task.name, config.support_release_steps).write(scene_path)
     sim_time = [Parameter("use_sim_time", value=True)]
     nodes: dict = {}
 

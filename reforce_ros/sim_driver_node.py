@@ -30,7 +30,8 @@ The scene comes from ``scene_file`` (the scene.json next to a reference bag, or 
 or else a drawn object of ``object_family``. Before the first command the fingers hold the scene's
 initial joints; afterwards the last valid command is held until a new one arrives. The object's
 support is released ``release_support_after_s`` after the first command (default: the scene
-file's value) and the scene's palm lift starts then (``apply_palm_lift``). The episode script
+file's value), softened over ``support_release_s`` first (default the scene file's, 0 = at once), and
+the scene's palm lift starts then (``apply_palm_lift``). The episode script
 and the stepping are ``reforce_core.sim.episode_script.ScriptedHandSim``; wrist targets are read
 by ``reforce_msgs_py.validation.pose_stamped_to_arrays``.
 """
@@ -94,6 +95,9 @@ class SimDriverNode(Node):
                           "joint_states + fingertip_force message per period", read_only=True)
         release_s = declare(self, "release_support_after_s", -1.0, "s after the first joint command at which "
                             "the object's support is released; negative: the scene file's value (never without one)")
+        support_release_s = float(declare(self, "support_release_s", -1.0, "s the object's support takes to go once "
+                                          "released: its welds soften over this long, then switch off (0: at once); "
+                                          "negative: the scene file's value (0 without one)", read_only=True))
         apply_lift = declare(self, "apply_palm_lift", True, "apply the scene's palm lift (m, from the "
                              "support release) while no wrist target has arrived")
         self.publish_clock = declare(self, "publish_clock", False, "publish /clock with the simulation time and "
@@ -133,7 +137,8 @@ class SimDriverNode(Node):
         self.hand = ScriptedHandSim(scene, self.spec, control_rate_hz=float(rate_hz),
                                     sensor_seed=None if sensor_seed < 0 else int(sensor_seed),
                                     release_support_after_s=release_time_s(scene, float(release_s)),
-                                    apply_palm_lift=bool(apply_lift))
+                                    apply_palm_lift=bool(apply_lift),
+                                    support_release_s=None if support_release_s < 0 else support_release_s)
 
         topics = DEFAULT_TOPICS
         self.command_gate = InputGate(self, resolved(self, topics.xhand_joint_command), joint_state_to_array, self.spec)
@@ -161,7 +166,13 @@ class SimDriverNode(Node):
         self.get_logger().info(
             f"simulating {scene.object['family']} ({scene_file or f'drawn, seed {scene_seed}'}) at "
             f"{rate_hz:g} Hz; support release "
-            f"{'never' if release is None else f'{release:.3f} s after the first command'}")
+            f"{'never' if release is None else f'{release:.3f} s after the first command'}"
+            f"{'' if release is None else self._release_how()}")
+
+    def _release_how(self) -> str:
+        steps = self.hand.release.steps
+        return ", at once" if steps == 0 else \
+            f", softened over {steps} control periods ({steps * self.hand.control_dt_s:.3f} s) first"
 
     # ------------------------------------------------------------- callbacks
     def _on_parameters(self, params):

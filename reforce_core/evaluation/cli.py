@@ -488,7 +488,7 @@ def register_learned(sub) -> None:
     from reforce_core.act.approach import ApproachLimitConfig
     from reforce_core.act.ensembling import DEFAULT_RECENCY
     from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES
-    from reforce_core.evaluation.learned import COMPOSITIONS
+    from reforce_core.evaluation.learned import COMPOSITIONS, DEFAULT_SUPPORT_RELEASE_STEPS
     from reforce_core.evaluation.scenarios import SUITES
 
     p = sub.add_parser("eval-learned", help="Table 2: the ACT reference policy alone, + admittance, + ReForce",
@@ -572,9 +572,10 @@ def register_learned(sub) -> None:
                    help="with --approach-rate: per finger (the hand's order, thumb first), the closure (sum of its "
                         "flexion joints, rad, in the commanded joints) at which it expects contact whatever its F* "
                         "forecast; 0: the forecast alone (default: none)")
-    p.add_argument("--support-release-steps", type=int, default=0,
-                   help="soften the task's support (the table's weld) over this many control steps at the hold's "
-                        "start before switching it off (default 0: off at once, as every reported figure)")
+    p.add_argument("--support-release-steps", type=int, default=DEFAULT_SUPPORT_RELEASE_STEPS,
+                   help="soften the task's support (the weld standing in for the table) over this many control "
+                        f"steps at the hold's start before switching it off (default {DEFAULT_SUPPORT_RELEASE_STEPS}, "
+                        "since session 29; 0: off at once, as every figure before it)")
     p.add_argument("--act-checkpoint", default=None, help="ACT checkpoint (default models/act_<task>.pt)")
     p.add_argument("--checkpoint", default=None, help="ReForce tracker checkpoint (default the shipped one)")
     p.add_argument("--json", default=None, help="write the results here")

@@ -13,7 +13,8 @@ source (the previous command, or the observed joints); ``ACTRuntime.tick``
 perturbation's joint offset is added to q* (a retargeting error); the
 composition's controller behind ``LiveLoop`` (the nodes' loop: step bound,
 optional per-finger force cap) gives q_cmd; the supports are released at the
-hold start and the palm lifts as in the demonstrations.
+hold start, softened over ``support_release_steps`` control steps first, and
+the palm lifts as in the demonstrations.
 
 Worlds: trial i is the task's episode i drawn with base seed
 ``WORLD_SEED_BASE + seed`` (the demonstrations use seed 0, so no world is a
@@ -66,14 +67,15 @@ from reforce_core.hand import HandSpec, load_hand_spec
 from reforce_core.live_loop import LiveLoop, LiveLoopConfig
 from reforce_core.parallel import ParallelConfig, map_tasks
 from reforce_core.paths import models_dir
+from reforce_core.sim.episode_script import SupportRelease
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable
 from reforce_core.sim.scene import ScenePlacement
 
 COMPOSITIONS = {"reference": "replay", "admittance": "admittance", "reforce": "reforce"}
 WORLD_SEED_BASE = 1000
 BOOTSTRAP_RESAMPLES = 2000
-SUPPORT_RELEASE_SOFTNESS = 100.0
-"""With support_release_steps: the factor the support welds' time constant grows by before they are switched off."""
+DEFAULT_SUPPORT_RELEASE_STEPS = 10
+"""Control steps (0.1 s at 100 Hz) the task's support takes to go at the hold's start (``SupportRelease``)."""
 
 
 # LiveLoopConfig's force-cap settings, which LearnedEvalConfig carries under the same names.
@@ -95,9 +97,11 @@ class LearnedEvalConfig:
     (control steps), approach_contact_closure_rad (rad per finger, empty or 0: none): the reference server's
     slow approach where contact is expected (``reforce_core.act.approach``; it shapes the reference every
     composition gets);
-    support_release_steps (control steps, >= 0): at the hold's start the task's support (a stiff weld, the table)
-    softens over this many steps, its time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS times the
-    scene's, and is then switched off; 0 (every reported figure): switched off at once;
+    support_release_steps (control steps, >= 0): at the hold's start the task's support (a stiff weld standing in
+    for the table) softens over this many steps, its time constant growing geometrically to
+    SUPPORT_RELEASE_SOFTNESS times the scene's, and is then switched off (``reforce_core.sim.episode_script.
+    SupportRelease``); default DEFAULT_SUPPORT_RELEASE_STEPS (since session 29); 0: switched off at once, as
+    every figure before session 29;
     act_checkpoint: default models/act_<task>.pt; reforce_checkpoint: default the shipped tracker."""
 
     task: str
@@ -131,7 +135,7 @@ class LearnedEvalConfig:
     approach_force_n: float = ApproachLimitConfig.expect_force_n
     approach_preview_steps: int = ApproachLimitConfig.preview_steps
     approach_contact_closure_rad: tuple[float, ...] = ApproachLimitConfig.contact_closure_rad
-    support_release_steps: int = 0
+    support_release_steps: int = DEFAULT_SUPPORT_RELEASE_STEPS
     act_checkpoint: str | None = None
     reforce_checkpoint: str | None = None
     workers: int = 1
@@ -295,7 +299,7 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
     in_flight = deque([world.q_initial.copy()] * config.command_delay_steps)
     failure = None
     steps = n
-    release = SupportRelease(sim, world.timeline_s["squeeze_end"], config.support_release_steps)
+    release = SupportRelease(sim, config.support_release_steps)
     for t in range(n):
         now = t * dt
         sim.read_into(rows["q_obs"][t], rows["force"][t], rows["force_true"][t], rows["palm_pose"][t],
@@ -313,7 +317,7 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
         rows["q_cmd"][t] = q_cmd
         q_prev_cmd = q_cmd
         in_flight.append(q_cmd)
-        release.at(now)
+        release.step(now >= world.timeline_s["squeeze_end"])
         sim.set_palm_pose(palm_home + np.array([0.0, 0.0, world.lift_m[t]]))
         try:
             sim.step(in_flight.popleft())
@@ -321,27 +325,6 @@ def simulate_trial(world: TrialWorld, controller, policy: ACTReferencePolicy, sp
             failure, steps = str(err), t + 1
             break
     return rows, steps, failure, runtime.stats()
-
-
-class SupportRelease:
-    """The task's support at the hold's start (``release_s``, s): switched off at once (``steps`` 0), or softened
-    over ``steps`` control steps, its welds' time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS
-    times the scene's, then switched off (and the scene's time constant restored)."""
-
-    def __init__(self, sim: HandSim, release_s: float, steps: int):
-        self.sim, self.release_s, self.steps = sim, release_s, int(steps)
-        self.done = 0   # control steps of the release done
-
-    def at(self, now_s: float) -> None:
-        """Apply the release for the control step starting at ``now_s`` (s)."""
-        if now_s < self.release_s or self.done > self.steps:
-            return
-        if self.done == self.steps:
-            self.sim.set_object_supported(False)
-            self.sim.set_support_softness(1.0)
-        else:
-            self.sim.set_support_softness(SUPPORT_RELEASE_SOFTNESS ** ((self.done + 1) / self.steps))
-        self.done += 1
 
 
 # ------------------------------------------------------------------ workers

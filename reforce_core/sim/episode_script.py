@@ -1,14 +1,17 @@
 """The episode script of a simulated scene: support release and palm lift, timed from the first joint command.
 
 ``EpisodeScript`` says, for a simulation time (s), whether the object's support
-goes now and where the palm (hand base) is: the scene's minimum-jerk lift from
-its home position (m), or a wrist target once one arrived. ``ScriptedHandSim``
-steps a ``HandSim`` of a scene under that script, holding the latest joint
-command (rad, clipped to the limits) between commands: what a hand driver runs
-once per control period. No ROS here.
+release is due and where the palm (hand base) is: the scene's minimum-jerk lift
+from its home position (m), or a wrist target once one arrived.
+``SupportRelease`` takes the support away once it is due, at once or softened
+over a few control periods. ``ScriptedHandSim`` steps a ``HandSim`` of a scene
+under that script, holding the latest joint command (rad, clipped to the
+limits) between commands: what a hand driver runs once per control period.
+No ROS here.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +20,9 @@ from reforce_core.hand.spec import HandSpec
 from reforce_core.sim.hand_sim import HandSim, SimulationUnstable
 from reforce_core.sim.scene_file import SceneDescription
 from reforce_core.trajectory import min_jerk
+
+SUPPORT_RELEASE_SOFTNESS = 100.0
+"""A softened support release: the factor the support welds' time constant grows by before they are switched off."""
 
 
 def release_time_s(scene: SceneDescription, override_s: float) -> float | None:
@@ -31,7 +37,8 @@ def release_time_s(scene: SceneDescription, override_s: float) -> float | None:
 class ScriptStep:
     """What the script does before one simulation step.
 
-    ``release_support``: remove the object's support now. ``palm_position_m`` [3] (world, m)
+    ``release_support``: the support release is due and the support is still on (``SupportRelease`` takes it
+    away, at once or over a few steps). ``palm_position_m`` [3] (world, m)
     and ``palm_quat_wxyz`` [4] (unit quaternion, or None to keep the orientation): where the
     palm goes, or None to leave it where it is.
     """
@@ -106,6 +113,57 @@ class EpisodeScript:
         self.wrist_target = None
 
 
+def support_release_steps(duration_s: float, control_dt_s: float) -> int:
+    """Control periods (of ``control_dt_s`` s) a support release of ``duration_s`` s (finite, >= 0) takes."""
+    if not (math.isfinite(duration_s) and duration_s >= 0):
+        raise ValueError(f"support release duration must be a finite number of seconds >= 0, got {duration_s}")
+    return int(round(duration_s / control_dt_s))
+
+
+class SupportRelease:
+    """The object's support going once its release is due.
+
+    ``steps`` 0: switched off at once. ``steps`` N > 0: the support's welds soften over N control periods, their
+    time constant growing geometrically to SUPPORT_RELEASE_SOFTNESS times the scene's, and are switched off on the
+    next one (the scene's time constant restored). The support is a stiff weld that holds the object in all six
+    directions, so it can carry the fingers' unbalanced push; switched off in one step it lets that push land on the
+    fingers at once, where a real table's support fades as the arm lifts. Softened, the load passes to the hand over
+    N periods and the controllers see it coming.
+    """
+
+    def __init__(self, sim: HandSim, steps: int):
+        if isinstance(steps, bool) or int(steps) != steps or steps < 0:
+            raise ValueError(f"support release steps must be a whole number >= 0, got {steps!r}")
+        self.sim, self.steps = sim, int(steps)
+        self.done = 0   # control periods of the release done
+
+    @property
+    def finished(self) -> bool:
+        """The support is off."""
+        return self.done > self.steps
+
+    def step(self, due: bool) -> str | None:
+        """Apply the release for the control period about to run, ``due`` saying whether its time has come.
+
+        Returns "softening" on the first softened period, "released" on the period the support goes, else None."""
+        if not due or self.finished:
+            return None
+        first = self.done == 0
+        if self.done == self.steps:
+            self.sim.set_object_supported(False)
+            self.sim.set_support_softness(1.0)
+            event = "released"
+        else:
+            self.sim.set_support_softness(SUPPORT_RELEASE_SOFTNESS ** ((self.done + 1) / self.steps))
+            event = "softening" if first else None
+        self.done += 1
+        return event
+
+    def reset(self) -> None:
+        """Back to before the release (the simulation's reset restores the support itself)."""
+        self.done = 0
+
+
 @dataclass(frozen=True)
 class SimTick:
     """One control period of a ``ScriptedHandSim``.
@@ -127,18 +185,21 @@ class ScriptedHandSim:
 
     Before the first command the fingers hold the scene's initial joints. A diverged
     simulation is reset to the scene's initial state (the episode clock too) and counted
-    in ``failures``.
+    in ``failures``. ``support_release_s``: how long the support release takes (s, >= 0; None: the
+    scene's ``support_release_s``), see ``SupportRelease``.
     """
 
     def __init__(self, scene: SceneDescription, spec: HandSpec, control_rate_hz: float | None = None,
                  sensor_seed: int | None = None, release_support_after_s: float | None = None,
-                 apply_palm_lift: bool = True):
+                 apply_palm_lift: bool = True, support_release_s: float | None = None):
         if scene.hand != spec.name:
             raise ValueError(f"scene is for hand {scene.hand}, this simulation runs {spec.name}")
         self.scene = scene
         self.spec = spec
         self.sim: HandSim = scene.build_sim(spec, control_rate_hz=control_rate_hz, sensor_seed=sensor_seed)
         self.script = EpisodeScript(scene, release_support_after_s, apply_palm_lift)
+        duration_s = scene.support_release_s if support_release_s is None else float(support_release_s)
+        self.release = SupportRelease(self.sim, support_release_steps(duration_s, self.sim.config.control_dt_s))
         self.q_cmd = self.sim.q_cmd()
         self.failures = 0
 
@@ -169,9 +230,11 @@ class ScriptedHandSim:
         """Apply the script, advance one control period with the held command and measure."""
         action = self.script.step(self.sim.time_s, self.sim.object_supported)
         events = []
-        if action.release_support:
-            self.sim.set_object_supported(False)
-            events.append(f"object support released at {self.script.elapsed_s(self.sim.time_s):.3f} s "
+        release = self.release.step(action.release_support)
+        if release is not None:
+            what = "released" if release == "released" else \
+                f"softening over {self.release.steps} control periods before its release"
+            events.append(f"object support {what} at {self.script.elapsed_s(self.sim.time_s):.3f} s "
                           "after the first command")
         if action.palm_position_m is not None:
             self.sim.set_palm_pose(action.palm_position_m, action.palm_quat_wxyz)
@@ -181,6 +244,7 @@ class ScriptedHandSim:
             self.failures += 1
             self.sim.reset(self.scene.initial_q(self.spec))
             self.script.reset()
+            self.release.reset()
             self.q_cmd = self.sim.q_cmd()
             return SimTick(self.sim.time_s, None, None, tuple(events),
                            failure=f"{err}; reset the scene to its initial state")

@@ -38,6 +38,7 @@ class SceneDescription:
     object_in_base_m: tuple[float, float, float]
     initial_joint_positions_rad: dict  # joint name -> rad
     release_support_after_s: float | None = None
+    support_release_s: float = 0.0     # s the support takes to go once released (0: at once); see SupportRelease
     palm_lift_height_m: float = 0.0
     palm_lift_duration_s: float = 0.0
     sim_config: dict | None = None     # SimConfig.to_dict(); None: SimConfig()
@@ -98,6 +99,7 @@ class SceneDescription:
             "palm_position_m": list(self.palm_position_m), "object_in_base_m": list(self.object_in_base_m),
             "initial_joint_positions_rad": dict(self.initial_joint_positions_rad),
             "release_support_after_s": self.release_support_after_s,
+            "support_release_s": self.support_release_s,
             "palm_lift": {"height_m": self.palm_lift_height_m, "duration_s": self.palm_lift_duration_s,
                           "starts": "at the support release"},
             "sim_config": self.sim_config, "sensor_seed": self.sensor_seed,
@@ -120,10 +122,15 @@ class SceneDescription:
             return None if demo.get(key) is None else np.asarray(demo[key], dtype=float)
 
         release = data.get("release_support_after_s")
+        support_release_s = float(data.get("support_release_s", 0.0))
+        if not (np.isfinite(support_release_s) and support_release_s >= 0):
+            raise ValueError(f"scene file: support_release_s must be a finite number of seconds >= 0, "
+                             f"got {data.get('support_release_s')!r}")
         return cls(hand=data["hand"], object=dict(data["object"]), palm_position_m=tuple(data["palm_position_m"]),
                    object_in_base_m=tuple(data["object_in_base_m"]),
                    initial_joint_positions_rad=dict(data.get("initial_joint_positions_rad") or {}),
                    release_support_after_s=None if release is None else float(release),
+                   support_release_s=support_release_s,
                    palm_lift_height_m=float(lift.get("height_m", 0.0)),
                    palm_lift_duration_s=float(lift.get("duration_s", 0.0)),
                    sim_config=data.get("sim_config"), sensor_seed=int(data.get("sensor_seed", 0)),

@@ -72,15 +72,24 @@ def test_a_joint_offset_suite_is_refused_before_any_graph_runs(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_a_softened_support_release_is_refused_before_any_graph_runs(tmp_path):
-    from reforce_core.evaluation.learned import LearnedEvalConfig
-    from reforce_ros.learned_graph import evaluate_learned_via_ros
+def test_the_trial_scene_carries_the_softened_support_release_to_sim_driver_node(hand_spec):
+    """The graph's driver softens the support as the in-process loop does: the trial's scene file says over how
+    long (eval-learned's default, 10 control steps), and the driver's ScriptedHandSim takes that many periods."""
+    from reforce_core.act.runtime import ACTReferencePolicy
+    from reforce_core.evaluation.learned import DEFAULT_SUPPORT_RELEASE_STEPS, LearnedEvalConfig, trial_world
+    from reforce_core.evaluation.tasks import task_spec
+    from reforce_core.sim.episode_script import ScriptedHandSim
+    from reforce_ros.learned_graph import trial_scene
 
-    config = LearnedEvalConfig(task="tongs", trials=1, suite="nominal", compositions=("reforce",),
-                               support_release_steps=10)
-    with pytest.raises(ValueError, match="support_release_steps 0 only"):
-        evaluate_learned_via_ros(config, domain_id=DOMAIN, work_dir=tmp_path, echo=lambda *_: None)
-    assert not list(tmp_path.iterdir())
+    config = LearnedEvalConfig(task="tongs", trials=1, suite="nominal")
+    assert config.support_release_steps == DEFAULT_SUPPORT_RELEASE_STEPS == 10
+    task = task_spec("tongs")
+    policy = ACTReferencePolicy.from_checkpoint(config.act_checkpoint_path, task="tongs", spec=hand_spec)
+    world = trial_world(task, policy, 0, config.seed, config.suite, hand_spec)
+    scene = trial_scene(world, hand_spec, "tongs", config.support_release_steps)
+    assert scene.support_release_s == pytest.approx(10 * world.sim_config.control_dt_s)
+    assert ScriptedHandSim(scene, hand_spec).release.steps == 10
+    assert ScriptedHandSim(trial_scene(world, hand_spec, "tongs", 0), hand_spec).release.steps == 0
 
 
 def test_the_slow_approach_runs_in_act_node_as_in_process(tmp_path, tracker_checkpoint):

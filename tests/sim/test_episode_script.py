@@ -1,6 +1,8 @@
 """The episode script (support release, palm lift, wrist target) and the scripted simulation a driver steps."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -103,6 +105,52 @@ def test_scripted_sim_releases_the_support_on_time_and_lifts_the_palm(bag_scene,
     assert not hand.sim.object_supported
     np.testing.assert_allclose(hand.sim.palm_pose()[:3],
                                np.add(bag_scene.palm_position_m, (0, 0, bag_scene.palm_lift_height_m)), atol=1e-12)
+
+
+def test_scripted_sim_softens_the_support_over_the_scene_duration_then_releases_it(bag_scene, hand_spec):
+    from dataclasses import replace
+
+    from reforce_core.sim.episode_script import SUPPORT_RELEASE_SOFTNESS
+
+    softened = replace(bag_scene, support_release_s=0.03)
+    hand = ScriptedHandSim(softened, hand_spec, release_support_after_s=0.2)
+    assert hand.release.steps == int(round(0.03 / hand.control_dt_s))
+    base = hand.sim.model.eq_solref[hand.sim._support_ids, 0].copy()
+    hand.command(bag_scene.initial_q(hand_spec))
+    release_k = int(round(0.2 / hand.control_dt_s))
+    events, supported, scale = [], [], []
+    for k in range(release_k + hand.release.steps + 2):
+        tick = hand.step()
+        events += [(k, e) for e in tick.events]
+        supported.append(hand.sim.object_supported)
+        scale.append(hand.sim.model.eq_solref[hand.sim._support_ids[0], 0] / base[0])
+    steps = hand.release.steps
+    assert [k for k, _ in events] == [release_k, release_k + steps]
+    assert "softening over 3 control periods" in events[0][1] and "object support released" in events[1][1]
+    # Held and softening geometrically for `steps` periods, then off with the scene's time constant back.
+    assert all(supported[:release_k + steps]) and not any(supported[release_k + steps:])
+    np.testing.assert_allclose(scale[release_k:release_k + steps],
+                               SUPPORT_RELEASE_SOFTNESS ** (np.arange(1, steps + 1) / steps))
+    assert scale[-1] == pytest.approx(1.0)
+    # The driver's override wins over the scene's, and 0 is at once.
+    assert ScriptedHandSim(softened, hand_spec, support_release_s=0.0).release.steps == 0
+    with pytest.raises(ValueError, match="support release duration"):
+        ScriptedHandSim(softened, hand_spec, support_release_s=float("nan"))
+
+
+def test_a_scene_file_carries_its_support_release_duration(bag_scene, tmp_path):
+    from dataclasses import replace
+
+    path = replace(bag_scene, support_release_s=0.1).write(tmp_path / "scene.json")
+    assert load_scene(path).support_release_s == pytest.approx(0.1)
+    data = json.loads(path.read_text())
+    del data["support_release_s"]                       # a scene written before the field: at once
+    path.write_text(json.dumps(data))
+    assert load_scene(path).support_release_s == 0.0
+    data["support_release_s"] = -0.5
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="support_release_s must be a finite number of seconds >= 0"):
+        load_scene(path)
 
 
 def test_a_diverged_simulation_is_reset_and_counted(bag_scene, hand_spec):

@@ -143,25 +143,30 @@ def test_a_state_mujoco_resets_itself_is_reported_as_divergence(hand_spec, field
 
 
 def test_support_release_softens_the_welds_then_switches_them_off(hand_spec):
-    from reforce_core.evaluation.learned import SUPPORT_RELEASE_SOFTNESS, SupportRelease
+    from reforce_core.sim.episode_script import SUPPORT_RELEASE_SOFTNESS, SupportRelease
 
     sim = _sim(hand_spec)
     base = sim.model.eq_solref[sim._support_ids, 0].copy()
-    release = SupportRelease(sim, release_s=0.05, steps=3)
-    release.at(0.04)                       # before the release time: nothing changes
+    release = SupportRelease(sim, steps=3)
+    assert release.step(due=False) is None  # not due yet: nothing changes
     np.testing.assert_allclose(sim.model.eq_solref[sim._support_ids, 0], base)
-    seen = []
-    for t in (0.05, 0.06, 0.07):
-        release.at(t)
+    seen, events = [], []
+    for _ in range(3):
+        events.append(release.step(due=True))
         seen.append(sim.model.eq_solref[sim._support_ids, 0] / base)
         assert sim.object_supported
+    assert events == ["softening", None, None]
     np.testing.assert_allclose(np.array(seen)[:, 0], SUPPORT_RELEASE_SOFTNESS ** (np.arange(1, 4) / 3))
-    release.at(0.08)                       # then off, with the scene's time constant back
-    assert not sim.object_supported
+    assert release.step(due=True) == "released"   # then off, with the scene's time constant back
+    assert not sim.object_supported and release.finished
     np.testing.assert_allclose(sim.model.eq_solref[sim._support_ids, 0], base)
-    at_once = SupportRelease(_sim(hand_spec), release_s=0.05, steps=0)
-    at_once.at(0.05)
+    assert release.step(due=True) is None          # once
+    at_once = SupportRelease(_sim(hand_spec), steps=0)
+    assert at_once.step(due=True) == "released"
     assert not at_once.sim.object_supported
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="support release steps"):
+            SupportRelease(sim, steps=bad)
     sim.set_support_softness(10.0)
     sim.reset()                            # a reset restores the scene's support
     np.testing.assert_allclose(sim.model.eq_solref[sim._support_ids, 0], base)
