@@ -214,7 +214,7 @@ class HandSim:
     def set_support_softness(self, scale: float) -> None:
         """Soften the support's welds: their time constant (s) becomes ``scale`` (>= 1) times the scene's, so the
         load they carry passes to the hand over a few steps instead of at once when they are switched off
-        (``reforce_core.evaluation.learned``'s support release); 1 restores the scene's."""
+        (``reforce_core.sim.episode_script.SupportRelease``); 1 restores the scene's."""
         if not (np.isfinite(scale) and scale >= 1.0):
             raise ValueError(f"support softness scale must be a finite number >= 1, got {scale}")
         self.model.eq_solref[self._support_ids, 0] = self._support_time_constant_s * scale
