@@ -22,7 +22,8 @@ one that took longer than its period, is a missed deadline: counted, warned abou
 reported at shutdown. Invalid messages are dropped and counted (``InputGate``). Service ``~/restart``
 (std_srvs/Trigger) starts a new episode at the next joint state (history and phase clock reset).
 With ``phase_from_first_command`` the phase clock restarts at the first /xhand/joint_command (a lockstep
-sim_driver_node holds the scene until then).
+sim_driver_node holds the scene until then), counted from that command's stamp: the driver sample it answers,
+not its arrival, which DDS timing moves by a period or two.
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ from reforce_core.paths import models_dir
 from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
+from reforce_msgs_py.validation import stamp_to_ns
 from reforce_ros.common import (
     InputGate,
     TickStats,
@@ -87,7 +89,8 @@ class ACTNode(Node):
         self.phase_from_first_command = bool(declare(
             self, "phase_from_first_command", False, "restart the phase clock (and the history) at the first "
             "/xhand/joint_command instead of keeping it from the first joint state: a lockstep sim_driver_node "
-            "holds the scene until its first command, so the phase then counts from the hand's first step",
+            "holds the scene until its first command, so the phase then counts from the hand's first step (the "
+            "command's stamp, the sample it answers; its arrival time when unstamped)",
             read_only=True))
         defaults = ApproachLimitConfig()
         approach = ApproachLimitConfig(
@@ -159,7 +162,11 @@ class ACTNode(Node):
         if q is None:
             return
         if self.phase_from_first_command and self._started and not self._commanded:
-            self.runtime.reset(self._observed_q, start_s=now_s(self))
+            # The command's stamp is the driver sample it answers (a lockstep controller stamps it so): the
+            # hand's first step, whenever the message arrives; an unstamped command counts from its arrival.
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            start_s = stamp_ns * 1e-9 if stamp_ns > 0 else now_s(self)
+            self.runtime.reset(self._observed_q, start_s=start_s)
             self.get_logger().info("first command: phase clock restarted at the hand's first step")
         self._commanded = True
         if self.history_source == "commanded":

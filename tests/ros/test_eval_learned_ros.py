@@ -18,20 +18,17 @@ from reforce_ros.learned_graph import COMPARED
 
 DOMAIN = 216
 SEED = 3
-# DDS timing, with the driver in lockstep and act_node's phase clock restarted at the first command: the
-# policy's commanded history is the newest command on the wire at its query, so q* (and where the fingers
-# close) can move by a step. The closed-loop compositions absorb that (three graph runs, session 12:
-# admittance 0.0456-0.0461 N against 0.0463 N in process, ReForce 0.0497-0.0501 against 0.0513 N). The policy
-# replayed alone, open loop, crushes this cup only just: in process its peak is over the cup's 1.0 N
-# threshold, and in the graph a period's difference in when act_node's phase restarts decides it (three runs:
-# 0.092 N E_F with a 1.08 N peak, over-force as in process; twice 0.066 N with a 0.67 N peak, no over-force).
-# So its completion and severe missing contact are compared exactly, its over-force and success are not, and
-# its continuous figures are compared only for the closed-loop compositions.
-E_F_RELATIVE_TOLERANCE = 0.2
-CLOSED_LOOP = ("admittance", "reforce")
+# With the driver in lockstep, the controller event-driven and act_node's phase clock restarted at the stamp of
+# the first command (the driver sample it answers), the graph repeats the in-process rollout up to DDS timing
+# inside a period: the policy's commanded history is the newest command on the wire at its query. Session 29,
+# softened support release, five graph runs of ReForce: 0.0386-0.0387 N against 0.0396 N in process, and three
+# runs of every composition: policy alone 0.091 (1 over-force) against 0.0936 N (1), admittance 0.0458-0.0460
+# against 0.0461 N. Before the phase restart used the stamp it counted from the command's arrival, a period or two
+# later in some runs, and the figures split into modes: ReForce 0.0311-0.0398 N, the policy alone 0.065 N without
+# its over-force in half the runs. So every composition is now compared exactly on its counts and within 10 % on E_F.
+E_F_RELATIVE_TOLERANCE = 0.1
 TIME_AVG_FINGERS_TOLERANCE = 0.3
 EXACT = ("force_safe_success", "over_force", "severe_missing_contact", "completed")
-EXACT_OPEN_LOOP = ("severe_missing_contact", "completed")
 
 
 def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_checkpoint, capsys):
@@ -46,13 +43,12 @@ def test_eval_learned_through_the_graph_matches_in_process(tmp_path, tracker_che
     for name, row in results["compositions"].items():
         ros, local = row["ros"], row["in_process"]
         assert set(ros) == set(COMPARED)
-        for key in EXACT if name in CLOSED_LOOP else EXACT_OPEN_LOOP:
+        for key in EXACT:
             assert ros[key] == local[key], (name, key, ros, local)
         assert abs(ros["mean_active_fingers"] - local["mean_active_fingers"]) <= 1, (name, ros, local)
-        if name in CLOSED_LOOP:
-            assert ros["e_f_n"] == pytest.approx(local["e_f_n"], rel=E_F_RELATIVE_TOLERANCE), (name, ros, local)
-            assert abs(ros["mean_active_fingers_time_avg"] - local["mean_active_fingers_time_avg"]) \
-                <= TIME_AVG_FINGERS_TOLERANCE, (name, ros, local)
+        assert ros["e_f_n"] == pytest.approx(local["e_f_n"], rel=E_F_RELATIVE_TOLERANCE), (name, ros, local)
+        assert abs(ros["mean_active_fingers_time_avg"] - local["mean_active_fingers_time_avg"]) \
+            <= TIME_AVG_FINGERS_TOLERANCE, (name, ros, local)
     # Every ROS trial ran the whole nominal duration through the graph, with the policy queried at 10 Hz.
     for pair in results["pairs"]:
         assert pair["steps_ros"] == pair["steps_in_process"] > 200
