@@ -122,7 +122,10 @@ class SceneDescription:
             return None if demo.get(key) is None else np.asarray(demo[key], dtype=float)
 
         release = data.get("release_support_after_s")
-        support_release_s = float(data.get("support_release_s", 0.0))
+        try:
+            support_release_s = float(data.get("support_release_s", 0.0))
+        except (TypeError, ValueError):
+            support_release_s = float("nan")
         if not (np.isfinite(support_release_s) and support_release_s >= 0):
             raise ValueError(f"scene file: support_release_s must be a finite number of seconds >= 0, "
                              f"got {data.get('support_release_s')!r}")

@@ -147,10 +147,11 @@ def test_a_scene_file_carries_its_support_release_duration(bag_scene, tmp_path):
     del data["support_release_s"]                       # a scene written before the field: at once
     path.write_text(json.dumps(data))
     assert load_scene(path).support_release_s == 0.0
-    data["support_release_s"] = -0.5
-    path.write_text(json.dumps(data))
-    with pytest.raises(ValueError, match="support_release_s must be a finite number of seconds >= 0"):
-        load_scene(path)
+    for bad in (-0.5, "soon", None):
+        data["support_release_s"] = bad
+        path.write_text(json.dumps(data))
+        with pytest.raises(ValueError, match="support_release_s must be a finite number of seconds >= 0"):
+            load_scene(path)
 
 
 def test_a_diverged_simulation_is_reset_and_counted(bag_scene, hand_spec):
