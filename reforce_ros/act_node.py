@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
@@ -40,7 +41,7 @@ from reforce_core.act.ensembling import DEFAULT_RECENCY
 from reforce_core.act.runtime import DEFAULT_QUERY_RATE_HZ, HISTORY_SOURCES, ACTReferencePolicy, ACTRuntime
 from reforce_core.evaluation.tasks import TASK_NAMES, task_spec
 from reforce_core.paths import models_dir
-from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array
+from reforce_msgs_py.conversions import array_to_joint_state, force_array_to_msg, joint_state_to_array, ns_to_time
 from reforce_msgs_py.qos import sensor_qos
 from reforce_msgs_py.topics import DEFAULT_TOPICS
 from reforce_msgs_py.validation import stamp_to_ns
@@ -92,6 +93,16 @@ class ACTNode(Node):
             "holds the scene until its first command, so the phase then counts from the hand's first step (the "
             "command's stamp, the sample it answers; its arrival time when unstamped)",
             read_only=True))
+        self.tick_on_sample = bool(declare(
+            self, "tick_on_sample", False, "publish one reference per /xhand/joint_states sample, stamped with it, "
+            "instead of on the rate_hz timer; with the commanded history, once commands come, a sample first waits "
+            "for the command answering the sample before it, so every reference sees the history the in-process "
+            "loop sees whatever order DDS delivers them in (a lockstep graph on sim time)", read_only=True))
+        self.sample_wait_s = float(declare(
+            self, "sample_wait_s", 0.1, "with tick_on_sample: longest wall-clock wait for that command before the "
+            "sample is ticked with the newest command there is (s, > 0)", read_only=True))
+        if not (self.sample_wait_s > 0 and self.sample_wait_s < float("inf")):
+            raise ValueError(f"sample_wait_s must be a positive number of seconds, got {self.sample_wait_s}")
         defaults = ApproachLimitConfig()
         approach = ApproachLimitConfig(
             closing_rate_rad=float(declare(self, "approach_rate_rad", defaults.closing_rate_rad, "slow approach: "
@@ -136,11 +147,23 @@ class ACTNode(Node):
         self.published = 0
         self.holds = 0
         self.stats = TickStats(1.0 / rate_hz)
-        self.timer = self.create_timer(1.0 / rate_hz, self._tick)
+        self._period_ns = int(round(1e9 / rate_hz))
+        self._pending_sample: tuple[int, float] | None = None   # tick_on_sample: (stamp ns, monotonic s) waiting
+        self._last_sample_ns: int | None = None                 # tick_on_sample: stamp of the last sample ticked
+        self._command_ns: int | None = None                     # stamp of the newest command
+        self.sample_waits = 0
+        self.sample_wait_timeouts = 0
+        self.repeated_samples = 0
+        if self.tick_on_sample:
+            self.timer = self.create_timer(min(0.01, self.sample_wait_s), self._check_sample_wait,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.timer = self.create_timer(1.0 / rate_hz, self._tick)
         self.get_logger().info(
             f"ACT reference server for task {task} ({path}) at {rate_hz:g} Hz, queries at {query_rate:g} Hz, "
             f"history {self.history_source}, recency {recency:g}, "
             f"queries {'on a worker thread' if background else 'in the timer callback'}, "
+            f"{'one reference per joint-state sample' if self.tick_on_sample else 'references on the timer'}, "
             f"{approach.describe(self.spec.finger_names)}, nominal duration "
             f"{self.runtime.nominal_duration_s:.2f} s; waiting for joint states")
 
@@ -149,13 +172,23 @@ class ACTNode(Node):
         q = self.gates["observed"].parse(msg)
         if q is None:
             return
-        if not self._started:
-            self.runtime.reset(q, start_s=now_s(self))
+        if not self._started:   # with tick_on_sample the clock is the samples' stamps
+            self.runtime.reset(q, start_s=stamp_to_ns(msg.header.stamp) * 1e-9 if self.tick_on_sample else now_s(self))
             self._started = True
             self.get_logger().info("first joint state: episode started (phase clock running)")
         self._observed_q = q
         if self.history_source == "observed" or self._history_q is None:
             self._history_q = q
+        if self.tick_on_sample:
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            newest = max((ns for ns in (self._last_sample_ns, self._pending_sample and self._pending_sample[0])
+                          if ns is not None), default=None)
+            if newest is not None and stamp_ns <= newest:
+                self.repeated_samples += 1     # a sample already ticked (or waiting): one reference per instant
+                return
+            self._pending_sample = (stamp_ns, time.monotonic())
+            self.sample_waits += int(self._waiting_for_command())
+            self._tick_pending_sample()
 
     def _on_commanded(self, msg) -> None:
         q = self.gates["commanded"].parse(msg)
@@ -169,23 +202,55 @@ class ACTNode(Node):
             self.runtime.reset(self._observed_q, start_s=start_s)
             self.get_logger().info("first command: phase clock restarted at the hand's first step")
         self._commanded = True
+        self._command_ns = stamp_to_ns(msg.header.stamp)
         if self.history_source == "commanded":
             self._history_q = q
+        if self.tick_on_sample:
+            self._tick_pending_sample()
 
     def _on_restart(self, request, response):
         self._started = False
         self._commanded = False
         self._history_q = None
+        self._pending_sample = self._last_sample_ns = self._command_ns = None
         response.success, response.message = True, "the next joint state starts a new episode"
         self.get_logger().info(response.message)
         return response
 
-    def _tick(self) -> None:
+    def _waiting_for_command(self) -> bool:
+        """tick_on_sample: the pending sample's history needs the command answering the last sample ticked, and it
+        has not come (before the first command every sample is ticked at once)."""
+        if self.history_source != "commanded" or not self._commanded or self._last_sample_ns is None:
+            return False
+        return self._command_ns is None or self._command_ns < self._last_sample_ns
+
+    def _tick_pending_sample(self) -> None:
+        if self._pending_sample is None:
+            return
+        if self._waiting_for_command():
+            return
+        self._tick_sample()
+
+    def _check_sample_wait(self) -> None:
+        """Steady timer (tick_on_sample): a sample that waited sample_wait_s for its command is ticked with the
+        newest command there is (the controller stopped or lags)."""
+        if self._pending_sample is not None and time.monotonic() - self._pending_sample[1] >= self.sample_wait_s:
+            self.sample_wait_timeouts += 1
+            self._tick_sample()
+
+    def _tick_sample(self) -> None:
+        stamp_ns, _ = self._pending_sample
+        self._pending_sample = None
+        self._last_sample_ns = stamp_ns
+        self._tick(stamp_ns)
+
+    def _tick(self, at_ns: int | None = None) -> None:
+        """One reference: at the node clock's now (the rate_hz timer), or at a sample's stamp (ns, tick_on_sample)."""
         self.stats.tick(time.monotonic())
         if not self._started or self._history_q is None:
             return
         self.runtime.observe(self._history_q)
-        result = self.runtime.tick(now_s(self))
+        result = self.runtime.tick(now_s(self) if at_ns is None else at_ns * 1e-9)
         if result.holding:
             self.holds += 1
         missed = self.runtime.missed_deadlines
@@ -195,7 +260,7 @@ class ACTNode(Node):
             self._reported_missed, self._last_missed_warn = missed, time.monotonic()
         if result.q_ref is None:
             return
-        stamp = self.get_clock().now()
+        stamp = self.get_clock().now() if at_ns is None else ns_to_time(at_ns)
         self.joint_pub.publish(array_to_joint_state(result.q_ref, self.spec, stamp=stamp))
         self.force_pub.publish(force_array_to_msg(result.force_ref, self.spec))
         self.published += 1
@@ -204,6 +269,9 @@ class ACTNode(Node):
         log = report_logger(self)
         report = {"node": self.get_name(), "references": self.published, "holds": self.holds,
                   **self.runtime.stats(), "publish": self.stats.summary()}
+        if self.tick_on_sample:
+            report.update(sample_waits=self.sample_waits, sample_wait_timeouts=self.sample_wait_timeouts,
+                          repeated_samples=self.repeated_samples)
         log.info(f"inputs: {drop_summary(self.gates.values())}")
         log.info(f"act stats: {json.dumps(report)}")
         self.runtime.close()

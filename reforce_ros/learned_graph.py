@@ -179,8 +179,9 @@ def run_graph_trial(config: LearnedEvalConfig, trial: int, composition: str, rea
                                 value=[float(v) for v in config.approach_contact_closure_rad]
                                 or [0.0] * spec.n_fingers),
                       Parameter("history_source", value=config.history_source), *sim_time]
-        if lockstep:   # the driver holds the scene until its first command: count the phase from there
-            act_params.append(Parameter("phase_from_first_command", value=True))
+        if lockstep:   # the driver holds the scene until its first command: count the phase from there, and give
+            # each sample its reference with the command answering the sample before it in the history
+            act_params += [Parameter("phase_from_first_command", value=True), Parameter("tick_on_sample", value=True)]
         # In lockstep each chunk is in at the step it was asked for, as in the in-process evaluation; in real
         # time the query runs on act_node's worker thread (its default) and joins a tick or two later.
         act_params.append(Parameter("background_query", value=not lockstep))

@@ -8,6 +8,8 @@ shutdown.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from ros_helpers import NodeProcess, Probe, Recorder, wait_until
@@ -101,3 +103,74 @@ def test_act_node_refuses_bad_settings_naming_them(act_checkpoint, tmp_path, ove
         act.kill()
     assert code != 0
     assert message in act.output()
+
+
+DOMAIN_ACT_SAMPLES = 172
+
+
+def test_act_node_ticks_on_samples_and_waits_for_the_command_answering_the_last_one(act_checkpoint, tmp_path):
+    """``tick_on_sample``: one reference per joint-state sample, stamped with it. Once commands come, a sample
+    waits for the command answering the sample before it (the history the in-process loop sees), then goes on;
+    after ``sample_wait_s`` without one it is ticked with the newest command there is, and counted. A sample
+    already ticked is not ticked again."""
+    from sensor_msgs.msg import JointState
+
+    from reforce_msgs_py.conversions import array_to_joint_state, ns_to_time
+    from reforce_msgs_py.qos import command_publisher_qos, sensor_qos
+
+    spec = load_hand_spec()
+    probe = Probe(DOMAIN_ACT_SAMPLES)
+    recorder = Recorder(probe, spec)
+    pub_joints = probe.node.create_publisher(JointState, DEFAULT_TOPICS.xhand_joint_states, sensor_qos())
+    pub_cmd = probe.node.create_publisher(JointState, DEFAULT_TOPICS.xhand_joint_command, command_publisher_qos())
+    q = spec.clip(spec.lower + 0.3 * (spec.upper - spec.lower))
+    act = NodeProcess("act_node", DOMAIN_ACT_SAMPLES, tmp_path,
+                      {"checkpoint": str(act_checkpoint), "task": "paper_cup", "tick_on_sample": True,
+                       "phase_from_first_command": True, "background_query": False, "sample_wait_s": 2.0})
+    period_ns = 10_000_000
+
+    def stamps():
+        with probe.lock:
+            return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in recorder.raw["reference"]]
+
+    def sample(ns):
+        pub_joints.publish(array_to_joint_state(q, spec, stamp=ns_to_time(ns)))
+
+    try:
+        act.wait_for_log("one reference per joint-state sample")
+        recorder.wait_matched("reference")
+        # Until a reference comes back, DDS may still drop the first messages either way: warm up with samples
+        # 10 ms apart (no command yet, so each is ticked at once) until one has its reference.
+        ns = 1_000_000_000
+        deadline = time.monotonic() + 60
+        while not stamps() and time.monotonic() < deadline:
+            ns += period_ns
+            sample(ns)
+            time.sleep(0.2)
+        time.sleep(0.5)
+        warm = stamps()
+        assert warm and len(warm) == len(set(warm)), warm
+        last = warm[-1]
+        deadline = time.monotonic() + 60
+        while "first command: phase clock restarted" not in act.output() and time.monotonic() < deadline:
+            pub_cmd.publish(array_to_joint_state(q, spec, stamp=ns_to_time(last)))   # answers the last one
+            time.sleep(0.2)
+        a, b, c = ns + period_ns, ns + 2 * period_ns, ns + 3 * period_ns
+        sample(a)
+        wait_until(lambda: stamps()[-1] == a, 30, "sample a's reference (the last sample's command is in)")
+        sample(a)                                            # a repeat: not ticked again
+        sample(b)                                            # sample a not answered yet: b waits
+        time.sleep(0.5)
+        assert stamps()[len(warm):] == [a], "sample b must wait for the command answering sample a"
+        pub_cmd.publish(array_to_joint_state(q, spec, stamp=ns_to_time(a)))
+        wait_until(lambda: stamps()[-1] == b, 30, "sample b's reference once sample a's command came")
+        sample(c)                                            # no command for b: c is ticked when the wait ends
+        wait_until(lambda: stamps()[-1] == c, 30, "sample c's reference after the wait ran out")
+        assert stamps()[len(warm):] == [a, b, c]
+        assert act.interrupt() == 0
+    finally:
+        act.kill()
+        probe.close()
+    log = act.output()
+    assert '"sample_waits": 2' in log and '"sample_wait_timeouts": 1' in log, log[-2000:]
+    assert '"repeated_samples": 1' in log, log[-2000:]
