@@ -147,7 +147,6 @@ class ACTNode(Node):
         self.published = 0
         self.holds = 0
         self.stats = TickStats(1.0 / rate_hz)
-        self._period_ns = int(round(1e9 / rate_hz))
         self._pending_sample: tuple[int, float] | None = None   # tick_on_sample: (stamp ns, monotonic s) waiting
         self._last_sample_ns: int | None = None                 # tick_on_sample: stamp of the last sample ticked
         self._command_ns: int | None = None                     # stamp of the newest command
@@ -172,17 +171,17 @@ class ACTNode(Node):
         q = self.gates["observed"].parse(msg)
         if q is None:
             return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         if not self._started:   # with tick_on_sample the clock is the samples' stamps
-            self.runtime.reset(q, start_s=stamp_to_ns(msg.header.stamp) * 1e-9 if self.tick_on_sample else now_s(self))
+            self.runtime.reset(q, start_s=stamp_ns * 1e-9 if self.tick_on_sample else now_s(self))
             self._started = True
             self.get_logger().info("first joint state: episode started (phase clock running)")
         self._observed_q = q
         if self.history_source == "observed" or self._history_q is None:
             self._history_q = q
         if self.tick_on_sample:
-            stamp_ns = stamp_to_ns(msg.header.stamp)
-            newest = max((ns for ns in (self._last_sample_ns, self._pending_sample and self._pending_sample[0])
-                          if ns is not None), default=None)
+            # A pending sample is always newer than the last one ticked.
+            newest = self._pending_sample[0] if self._pending_sample is not None else self._last_sample_ns
             if newest is not None and stamp_ns <= newest:
                 self.repeated_samples += 1     # a sample already ticked (or waiting): one reference per instant
                 return
@@ -194,15 +193,14 @@ class ACTNode(Node):
         q = self.gates["commanded"].parse(msg)
         if q is None:
             return
+        self._command_ns = stamp_to_ns(msg.header.stamp)
         if self.phase_from_first_command and self._started and not self._commanded:
             # The command's stamp is the driver sample it answers (a lockstep controller stamps it so): the
             # hand's first step, whenever the message arrives; an unstamped command counts from its arrival.
-            stamp_ns = stamp_to_ns(msg.header.stamp)
-            start_s = stamp_ns * 1e-9 if stamp_ns > 0 else now_s(self)
+            start_s = self._command_ns * 1e-9 if self._command_ns > 0 else now_s(self)
             self.runtime.reset(self._observed_q, start_s=start_s)
             self.get_logger().info("first command: phase clock restarted at the hand's first step")
         self._commanded = True
-        self._command_ns = stamp_to_ns(msg.header.stamp)
         if self.history_source == "commanded":
             self._history_q = q
         if self.tick_on_sample:
@@ -225,11 +223,8 @@ class ACTNode(Node):
         return self._command_ns is None or self._command_ns < self._last_sample_ns
 
     def _tick_pending_sample(self) -> None:
-        if self._pending_sample is None:
-            return
-        if self._waiting_for_command():
-            return
-        self._tick_sample()
+        if self._pending_sample is not None and not self._waiting_for_command():
+            self._tick_sample()
 
     def _check_sample_wait(self) -> None:
         """Steady timer (tick_on_sample): a sample that waited sample_wait_s for its command is ticked with the
