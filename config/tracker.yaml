@@ -16,6 +16,7 @@ tracker:
     cap_backoff_from_observed: false  # back off from min(last command, observed joints)
     cap_backoff_max_lag_rad: 0.0      # rad: over the cap, no flexion command this far below its joint (0: no limit)
     cap_lookahead_steps: 0.0          # ticks: act on force + this many ticks of its rise (0: the force)
+    cap_lookahead_from_n: 0.0         # N: the look-ahead counts rises only of fingers already above this (0: all)
     cap_max_lead_rad: 0.0             # rad: largest flexion lead of the command over the observed joints (0: none)
     cap_lead_above_n: -1.0            # N: lead limit only for fingers whose force or F* is above this (<0: all)
     cap_contact_step_rad: 0.0         # rad per tick: largest closing step of a finger under the lead gate (0: none)

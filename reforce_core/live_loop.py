@@ -55,6 +55,12 @@ class LiveLoopConfig:
     * cap_lookahead_steps (ticks, >= 0): the cap acts on the predicted force
       ``F + cap_lookahead_steps * max(F - F_previous_tick, 0)`` (measured forces, N), so a finger
       whose force rises fast stops before it reaches the cap; 0: on the measured force alone.
+    * cap_lookahead_from_n (N, > 0, or None: every rise): the look-ahead counts the rise only of a
+      finger whose previous reading was above this, one already in contact. A rise from nothing is a
+      touch, not a ramp: predicted two ticks on, a re-touch at 1 N reads as 3 N, the back-off lifts the
+      pad off, the finger re-closes (the controller's deficit, the stall limit's allowance) and touches
+      again at 1 N, a period-2 cycle between the cap and the re-close (the tongs' thumb, seed 0 trial 81:
+      0 / 1 N on alternate ticks for ten ticks, docs/act.md, session 30).
     * cap_backoff_rad (rad per tick, >= 0) and cap_backoff_gain_rad_per_n (rad per N, >= 0): while a
       finger's predicted force is over its cap, its flexion joints back off by
       ``cap_backoff_rad + cap_backoff_gain_rad_per_n * (predicted - cap)`` per tick.
@@ -112,6 +118,7 @@ class LiveLoopConfig:
     cap_backoff_from_observed: bool = False
     cap_backoff_max_lag_rad: float | None = None
     cap_lookahead_steps: float = 0.0
+    cap_lookahead_from_n: float | None = None
     cap_backoff_gain_rad_per_n: float = 0.0
     cap_max_lead_rad: float | None = None
     cap_lead_above_n: float | None = None
@@ -133,6 +140,8 @@ class LiveLoopConfig:
         if not self.cap_backoff_rad >= 0:
             raise ValueError(f"cap_backoff_rad must be non-negative (rad per tick), got {self.cap_backoff_rad}")
         _require_number("cap_lookahead_steps", self.cap_lookahead_steps, "a non-negative number of ticks")
+        _require_number("cap_lookahead_from_n", self.cap_lookahead_from_n, "positive Newtons or None (every rise)",
+                        positive=True, optional=True)
         _require_number("cap_backoff_gain_rad_per_n", self.cap_backoff_gain_rad_per_n, "non-negative (rad per N)")
         _require_number("cap_backoff_max_lag_rad", self.cap_backoff_max_lag_rad, "positive (rad) or None for no limit",
                         positive=True, optional=True)
@@ -159,7 +168,9 @@ class LiveLoopConfig:
         """The force cap and its settings in words (for logs): "none" without a cap."""
         if self.force_cap_n is None:
             return "none"
-        parts = [f"hold band from {self.cap_hold_fraction:g} of it", f"look-ahead {self.cap_lookahead_steps:g} ticks",
+        lookahead = f"look-ahead {self.cap_lookahead_steps:g} ticks" + (
+            "" if self.cap_lookahead_from_n is None else f" (rises from above {self.cap_lookahead_from_n:g} N)")
+        parts = [f"hold band from {self.cap_hold_fraction:g} of it", lookahead,
                  f"back-off {self.cap_backoff_rad:g} rad + {self.cap_backoff_gain_rad_per_n:g} rad/N"
                  + (" from the observed joints" if self.cap_backoff_from_observed else "")]
         if self.cap_backoff_max_lag_rad is not None:
@@ -274,10 +285,14 @@ class LiveLoop:
 
     def predicted_force(self, force: np.ndarray) -> np.ndarray:
         """[F] N: the force the cap acts on, ``force + cap_lookahead_steps * max(rise, 0)`` with the rise
-        since the last stepping tick (zero on the first)."""
+        since the last stepping tick (zero on the first, and with cap_lookahead_from_n for a finger whose last
+        reading was not above it)."""
         if self._previous_force is None or self.config.cap_lookahead_steps == 0:
             return force.copy()
-        return force + self.config.cap_lookahead_steps * np.maximum(force - self._previous_force, 0.0)
+        rise = np.maximum(force - self._previous_force, 0.0)
+        if self.config.cap_lookahead_from_n is not None:       # only fingers already in contact
+            rise = np.where(self._previous_force > self.config.cap_lookahead_from_n, rise, 0.0)
+        return force + self.config.cap_lookahead_steps * rise
 
     def _step(self, now_s: float) -> TickResult:
         q_obs = self._values["joint_states"]

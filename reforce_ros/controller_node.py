@@ -98,6 +98,9 @@ class ControllerNode(Node):
                           "flexion command more than this below its observed joint (rad; 0: no limit)", read_only=True)
         lookahead = declare(self, "cap_lookahead_steps", 0.0, "the cap acts on the measured force plus this many "
                             "ticks of its rise since the last tick (ticks; 0: the measured force)", read_only=True)
+        lookahead_from = declare(self, "cap_lookahead_from_n", 0.0, "with cap_lookahead_steps: count the rise "
+                                 "only of a finger whose last reading was above this, one already in contact (N; 0: "
+                                 "every rise)", read_only=True)
         max_lead = declare(self, "cap_max_lead_rad", 0.0, "with a force cap: no flexion command may exceed its "
                            "observed joint by more than this (rad; 0: no limit)", read_only=True)
         lead_above = declare(self, "cap_lead_above_n", -1.0, "with cap_max_lead_rad: limit the lead only of fingers "
@@ -141,7 +144,8 @@ class ControllerNode(Node):
         cap_parameters = {"force_cap_n": caps, "cap_backoff_rad": backoff, "cap_backoff_gain_rad_per_n": backoff_gain,
                           "cap_hold_fraction": hold_fraction, "cap_backoff_from_observed": from_observed,
                           "cap_backoff_max_lag_rad": max_lag,
-                          "cap_lookahead_steps": lookahead, "cap_max_lead_rad": max_lead,
+                          "cap_lookahead_steps": lookahead, "cap_lookahead_from_n": lookahead_from,
+                          "cap_max_lead_rad": max_lead,
                           "cap_lead_above_n": lead_above, "cap_contact_step_rad": contact_step,
                           "cap_lead_hold_s": lead_hold, "cap_lead_whole_hand": lead_whole_hand,
                           "cap_anti_windup": anti_windup, "cap_stall_lead_rad": stall_lead,

@@ -13,6 +13,7 @@
     cap_backoff_from_observed: true   # back off from min(last command, observed joints)
     cap_backoff_max_lag_rad: 0.03     # rad: over the cap, no flexion command more than this below its joint
     cap_lookahead_steps: 2.0          # ticks: the cap acts on the force plus this many ticks of its rise
+    cap_lookahead_from_n: 0.0         # every rise counts
     cap_backoff_rad: 0.01             # rad per tick over the cap ...
     cap_backoff_gain_rad_per_n: 0.05  # ... plus this much per Newton over it
     cap_max_lead_rad: 0.03            # rad: largest lead of a flexion command over its joint, for a finger ...

@@ -407,6 +407,7 @@ LEARNED_CAP_FLAGS = {
     "cap_from_observed": "cap_backoff_from_observed", "cap_max_lag": "cap_backoff_max_lag_rad",
     "cap_backoff": "cap_backoff_rad",
     "cap_backoff_gain": "cap_backoff_gain_rad_per_n", "cap_lookahead": "cap_lookahead_steps",
+    "cap_lookahead_from": "cap_lookahead_from_n",
     "cap_max_lead": "cap_max_lead_rad", "cap_lead_above": "cap_lead_above_n",
     "cap_contact_step": "cap_contact_step_rad", "cap_lead_hold": "cap_lead_hold_s",
     "cap_lead_whole_hand": "cap_lead_whole_hand", "cap_anti_windup": "cap_anti_windup",
@@ -522,6 +523,9 @@ def register_learned(sub) -> None:
     p.add_argument("--cap-lookahead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: act on the force predicted this many ticks ahead from its rise since "
                         "the last tick (ticks, default 0: the measured force)")
+    p.add_argument("--cap-lookahead-from", type=float, default=argparse.SUPPRESS,
+                   help="with --cap-lookahead: count the rise only of a finger whose last reading was above this, "
+                        "one already in contact (N; default, or 0: every rise)")
     p.add_argument("--cap-max-lead", type=float, default=argparse.SUPPRESS,
                    help="with --force-cap: no flexion command may lead its observed joint by more than this (rad, "
                         "default no limit, 0: none); bounds the servo's push and the impact of a fast-closing finger")

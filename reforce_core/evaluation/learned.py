@@ -87,7 +87,7 @@ class LearnedEvalConfig:
     """One learned-reference evaluation. force_cap_n: None or a per-finger cap (N) for every
     composition; cap_hold_fraction (fraction of the cap), cap_backoff_rad (rad per tick),
     cap_backoff_gain_rad_per_n (rad per N), cap_backoff_from_observed, cap_backoff_max_lag_rad (rad or None),
-    cap_lookahead_steps (ticks),
+    cap_lookahead_steps (ticks), cap_lookahead_from_n (N or None),
     cap_max_lead_rad (rad or None), cap_lead_above_n (N or None), cap_contact_step_rad (rad per tick
     or None), cap_lead_hold_s (s) and
     cap_lead_whole_hand, cap_anti_windup, cap_stall_lead_rad (rad or None), cap_stall_speed_rad (rad per
@@ -117,6 +117,7 @@ class LearnedEvalConfig:
     cap_backoff_rad: float = LiveLoopConfig.cap_backoff_rad
     cap_backoff_gain_rad_per_n: float = LiveLoopConfig.cap_backoff_gain_rad_per_n
     cap_lookahead_steps: float = LiveLoopConfig.cap_lookahead_steps
+    cap_lookahead_from_n: float | None = LiveLoopConfig.cap_lookahead_from_n
     cap_max_lead_rad: float | None = LiveLoopConfig.cap_max_lead_rad
     cap_lead_above_n: float | None = LiveLoopConfig.cap_lead_above_n
     cap_contact_step_rad: float | None = LiveLoopConfig.cap_contact_step_rad

@@ -16,12 +16,14 @@ from reforce_core.force_cap_presets import (
 from reforce_core.live_loop import LiveLoopConfig
 
 # Each task's evaluated setting as eval-learned flags (docs/act.md: the cup's whole-hand gate since session 26, its
-# back-off lag limit since session 27; the tongs' ring and pinky closures since session 28).
+# back-off lag limit since session 27; the tongs' ring and pinky closures since session 28, its look-ahead from contact
+# since session 30).
 FLAGS = {
     "paper_cup": "--force-cap 0.8 --cap-hold-fraction 0.6 --cap-from-observed --cap-max-lag 0.03 --cap-lookahead 2 "
                  "--cap-backoff-gain 0.05 "
                  "--cap-max-lead 0.03 --cap-lead-above 0.05 --cap-contact-step 0.02 --cap-lead-whole-hand",
-    "tongs": "--force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed --cap-lookahead 2 --cap-backoff-gain 0.05 "
+    "tongs": "--force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed --cap-lookahead 2 --cap-lookahead-from 0.1 "
+             "--cap-backoff-gain 0.05 "
              "--approach-rate 0.01 --cap-anti-windup --cap-stall-lead 0.08 --cap-stall-ref-below 0.5 "
              "--approach-closure 0 0 0 2.2 2.2",
 }
@@ -68,9 +70,11 @@ def test_without_a_preset_or_flags_there_is_no_cap():
 def test_node_conventions_map_to_the_live_loop():
     settings = live_loop_cap_settings({"force_cap_n": [1.0, 3.0, 3.0, 3.0, 3.0], "cap_max_lead_rad": 0.0,
                                        "cap_lead_above_n": -1.0, "cap_contact_step_rad": 0.01,
-                                       "cap_stall_ref_below_n": 0.0, "cap_anti_windup": True}, 5)
+                                       "cap_stall_ref_below_n": 0.0, "cap_anti_windup": True,
+                                       "cap_lookahead_from_n": 0.0}, 5)
     assert settings == {"force_cap_n": (1.0, 3.0, 3.0, 3.0, 3.0), "cap_max_lead_rad": None, "cap_lead_above_n": None,
-                        "cap_contact_step_rad": 0.01, "cap_stall_ref_below_n": None, "cap_anti_windup": True}
+                        "cap_contact_step_rad": 0.01, "cap_stall_ref_below_n": None, "cap_anti_windup": True,
+                        "cap_lookahead_from_n": None}
     assert live_loop_cap_settings({"force_cap_n": []}, 5) == {"force_cap_n": None}
     with pytest.raises(ValueError, match="1 or 5 values"):
         live_loop_cap_settings({"force_cap_n": [1.0, 2.0]}, 5)

@@ -272,6 +272,42 @@ def test_look_ahead_stops_a_rising_force_before_the_cap_and_backs_off_by_the_exc
     np.testing.assert_allclose(run(0.0)[3].q_cmd[flex] - mid[flex], 0.4)
 
 
+def test_look_ahead_from_a_contact_level_ignores_a_touch_and_still_sees_a_ramp(hand_spec):
+    # A re-touch from nothing, 0 -> 1.1 N, under a 2.5 N cap with a 2-tick look-ahead predicts 3.3 N and backs the
+    # finger off (the tongs' period-2 cycle, session 30). With cap_lookahead_from_n = 0.1 N that first rise is a
+    # touch: 1.1 N is under the 1.5 N hold band, so the finger closes on. A rise from
+    # 1.1 N to 1.6 N, in contact, is a ramp: 1.6 + 2 x 0.5 = 2.6 N > 2.5 N backs off in both settings.
+    index, flex = _index_flexion(hand_spec)
+    mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
+    forces = (0.0, 1.1, 1.6)
+
+    def run(from_n):
+        loop = LiveLoop(JumpingController(hand_spec), hand_spec,
+                        LiveLoopConfig(force_cap_n=2.5, cap_hold_fraction=0.6, cap_lookahead_steps=2.0,
+                                       cap_lookahead_from_n=from_n, cap_backoff_rad=0.01,
+                                       cap_backoff_gain_rad_per_n=0.05, max_step_rad=0.1))
+        out = []
+        for k, value in enumerate(forces):
+            force = np.zeros(hand_spec.n_fingers)
+            force[index] = value
+            _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=mid)
+            out.append(loop.tick(0.01 * k))
+        return out, loop
+
+    every, _ = run(None)
+    assert [r.capped for r in every] == [(), ("index",), ("index",)]
+    np.testing.assert_allclose(every[1].q_cmd[flex] - mid[flex], 0.1 - (0.01 + 0.05 * 0.8))   # 3.3 N: backs off
+    touching, loop = run(0.1)
+    assert [r.capped for r in touching] == [(), (), ("index",)]
+    np.testing.assert_allclose(touching[1].q_cmd[flex] - mid[flex], 0.2)   # 1.1 N < 1.5 N band: closes on
+    np.testing.assert_allclose(touching[2].q_cmd[flex] - mid[flex], 0.2 - (0.01 + 0.05 * 0.1))  # 2.6 N: backs off
+    assert "rises from above 0.1 N" in loop.config.describe_cap()
+    # A reading at the level itself is not above it: no rise counts from there.
+    force = np.zeros(hand_spec.n_fingers)
+    force[index] = 0.1
+    np.testing.assert_allclose(loop.predicted_force(force)[index], 0.1)
+
+
 def test_lead_and_contact_step_limits_bind_fingers_in_contact_only_inside_the_joint_limits(hand_spec):
     index, flex = _index_flexion(hand_spec)
     middle = hand_spec.finger_names.index("middle")
@@ -343,7 +379,9 @@ def test_bad_cap_settings_are_refused():
                          (dict(cap_max_lead_rad=float("nan")), "cap_max_lead_rad"),
                          (dict(cap_lead_above_n=-0.1), "cap_lead_above_n"),
                          (dict(cap_contact_step_rad=0.0), "cap_contact_step_rad"),
-                         (dict(cap_lead_hold_s=-1.0), "cap_lead_hold_s")):
+                         (dict(cap_lead_hold_s=-1.0), "cap_lead_hold_s"),
+                         (dict(cap_lookahead_from_n=0.0), "cap_lookahead_from_n"),
+                         (dict(cap_lookahead_from_n=float("nan")), "cap_lookahead_from_n")):
         with pytest.raises(ValueError, match=name):
             LiveLoopConfig(force_cap_n=1.0, **kwargs)
 

@@ -36,6 +36,7 @@ def test_the_tongs_preset_reaches_the_tracker_and_act_node(tracker_checkpoint, t
         act.kill()
     assert f"force cap {expected_cap})" in tracker.stderr()
     assert "stall lead limit 0.08 rad" in expected_cap and "anti-windup" in expected_cap
+    assert "look-ahead 2 ticks (rises from above 0.1 N)" in expected_cap   # cap_lookahead_from_n reaches the node
     approach = ApproachLimitConfig(**{APPROACH_PARAMETERS[k]: v for k, v in preset.approach.items()})
     assert f"{approach.describe(spec.finger_names)}, nominal duration" in act.stderr()
     assert preset.approach["approach_rate_rad"] > 0
