@@ -6,7 +6,9 @@ contact or after), the phase, true vs measured force, the rise on that step, the
 command's lead; then a summary (``reforce_core.evaluation.over_force``), the first-contact force against
 the finger's closing speed over every contact, and per finger where its first contacts were: its closure
 (``HandSpec.finger_closure``, the sum of its flexion joints, rad) observed at the touch and commanded one step
-before, as percentiles (what act_node's ``approach_contact_closure_rad`` is chosen from). Use a tuning seed (not
+before, as percentiles (what act_node's ``approach_contact_closure_rad`` is chosen from); and the commands' chatter in
+contact (``metrics.command_chatter``: finger-ticks where a flexion command reversed a step of over 0.04 rad on the next
+tick while the finger touched, and the trials with any). Use a tuning seed (not
 the reported one), e.g.
     PYTHONPATH=. .venv/bin/python scripts/diagnose_force_cap.py --task tongs --trials 30 --seed 100 \
         --compositions reforce --force-cap 2.5 --cap-hold-fraction 0.6 --cap-from-observed [--json out.json]
@@ -24,7 +26,7 @@ from reforce_core.act.runtime import ACTReferencePolicy
 from reforce_core.controllers.registry import make_controller
 from reforce_core.evaluation.cli import learned_config_from_args, register_learned
 from reforce_core.evaluation.learned import COMPOSITIONS, score_trial, simulate_trial, trial_world
-from reforce_core.evaluation.metrics import CONTACT_THRESHOLD_N
+from reforce_core.evaluation.metrics import CONTACT_THRESHOLD_N, command_chatter
 from reforce_core.evaluation.over_force import over_force_events, summarize_events
 from reforce_core.evaluation.tasks import task_spec
 from reforce_core.hand import load_hand_spec
@@ -51,6 +53,7 @@ def main(argv: list[str]) -> int:
           f"force cap {config.live_loop_config.describe_cap()}")
     events_by_trial, contacts, outcomes = {}, [], []
     touch_closures = {name: {"observed": [], "commanded": []} for name in spec.finger_names}   # rad
+    chatter = {"finger_ticks": 0, "contact_finger_ticks": 0, "trials_with_chatter": 0}
     for trial in range(config.trials):
         world = trial_world(task, policy, trial, config.seed, config.suite, spec)
         rows, steps, failure, act_stats = simulate_trial(world, controller, policy, spec, config)
@@ -65,6 +68,10 @@ def main(argv: list[str]) -> int:
                   f"true {e.true_before_n:5.2f} -> {e.true_at_crossing_n:5.2f} N, measured {e.measured_before_n:5.2f} "
                   f"-> {e.measured_at_crossing_n:5.2f} N, speed {e.closing_speed_rad:+.3f} rad/step, "
                   f"lead {e.lead_rad:+.3f} rad, {e.steps_over} steps over, {e.cause}")
+        chattered, in_contact = command_chatter(rows["q_cmd"][:steps], rows["force"][:steps], spec)
+        chatter["finger_ticks"] += chattered
+        chatter["contact_finger_ticks"] += in_contact
+        chatter["trials_with_chatter"] += int(chattered > 0)
         force_true = rows["force_true"][:steps]
         for finger in range(spec.n_fingers):
             touching = force_true[:, finger] > CONTACT_THRESHOLD_N
@@ -89,6 +96,7 @@ def main(argv: list[str]) -> int:
                          "first_sample_force_mean_n": float(inside.mean()),
                          "first_sample_force_max_n": float(inside.max())})
     summary["first_contact_force_by_closing_speed"] = bins
+    summary["chatter_in_contact"] = chatter
     summary["first_contact_closure_rad"] = {
         name: {"contacts": len(c["observed"]),
                **{f"{kind}_p{p}": float(np.percentile(c[kind], p)) for kind in ("observed", "commanded")

@@ -2,12 +2,16 @@
 
 Runs one trial of eval-learned's worlds (its arguments, the cap flags or --cap-preset included) in this process and
 prints, for the control steps around the first step where FINGER's true force reaches the task threshold: true and
-measured force, F*, and every contact of that finger's links (``HandSim.finger_contacts``) with its other body, normal
+measured force, F*, the lead of its flexion commands over its joints (the last command minus the joints read,
+rad), and every contact of that finger's links (``HandSim.finger_contacts``) with its other body, normal
 force (N) and, on a link its flexion joints move, where it sits around the link: 0 deg on the pad, +-90 on the sides,
 180 on the back. It tells an object pressing on the pad from one pressing the side or back of the fingertip (which the
-fingertip sensor also reads), a finger touching another finger, or a link other than the pad. E.g.
+fingertip sensor also reads), a finger touching another finger, or a link other than the pad. With --step the
+window is around that step instead, crossing or not (to compare one trial under two settings). E.g.
     PYTHONPATH=. .venv/bin/python scripts/trace_finger_contacts.py --trial 10 --finger index -- \\
         --task paper_cup --seed 400 --compositions reforce --cap-preset paper_cup
+    PYTHONPATH=. .venv/bin/python scripts/trace_finger_contacts.py --trial 81 --finger thumb --step 206 --before 12 \\
+        -- --task tongs --compositions reforce --cap-preset tongs --cap-lookahead-from 0
 """
 from __future__ import annotations
 
@@ -53,6 +57,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--finger", required=True, help="finger name (thumb, index, middle, ring, pinky)")
     parser.add_argument("--before", type=int, default=5, help="control steps shown before the crossing (default 5)")
     parser.add_argument("--after", type=int, default=3, help="control steps shown after it (default 3)")
+    parser.add_argument("--step", type=int, default=None,
+                        help="show the steps around this control step instead of the first crossing")
     parser.add_argument("eval_learned", nargs=argparse.REMAINDER, help="-- then eval-learned's arguments")
     args = parser.parse_args(argv)
     sub = argparse.ArgumentParser(prog="eval-learned")
@@ -83,13 +89,19 @@ def main(argv: list[str]) -> int:
     over = np.flatnonzero(force_true >= task.force_threshold_n)
     if not over.size:
         print(f"the {args.finger}'s true force stays under the threshold (max {force_true.max():.3f} N)")
-        return 0
-    crossing = int(over[0])
-    for t in range(max(1, crossing - args.before), min(steps, crossing + args.after + 1)):
+        if args.step is None:
+            return 0
+    crossing = int(over[0]) if over.size else None
+    if args.step is not None and not 1 <= args.step < steps:
+        parser.error(f"--step must be in [1, {steps - 1}], the trial's control steps")
+    centre = args.step if args.step is not None else crossing
+    flexion = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+    for t in range(max(1, centre - args.before), min(steps, centre + args.after + 1)):
         contacts = ", ".join(describe(c) for c in TracingHandSim.trace[t - 1]) or "none"
+        lead = ", ".join(f"{v:+.3f}" for v in rows["q_cmd"][t - 1, flexion] - rows["q_obs"][t, flexion])
         mark = " <- crossing" if t == crossing else ""
         print(f"step {t:3d}: true {force_true[t]:6.3f} N, measured {rows['force'][t, finger]:6.3f} N, "
-              f"F* {rows['force_ref'][t, finger]:.3f} N{mark}; contacts: {contacts}")
+              f"F* {rows['force_ref'][t, finger]:.3f} N, lead {lead} rad{mark}; contacts: {contacts}")
     return 0
 
 

@@ -143,6 +143,30 @@ def is_severe_missing_contact(active: np.ndarray, min_missing: int = SEVERE_MISS
     return int(np.sum(~active)) >= min_missing
 
 
+CHATTER_REVERSAL_RAD = 0.04   # a command step this large, then one as large the other way, is a reversal
+
+
+def command_chatter(q_cmd: np.ndarray, force: np.ndarray, spec, reversal_rad: float = CHATTER_REVERSAL_RAD,
+                    contact_n: float = CONTACT_THRESHOLD_N) -> tuple[int, int]:
+    """Chatter of a rollout's commands in contact (not a paper metric): (finger-ticks where one of the finger's
+    flexion commands moved by more than ``reversal_rad`` (rad) and then by more than that the other way on the next
+    tick, while the finger touched (force above ``contact_n`` N on either tick), finger-ticks in contact).
+
+    q_cmd [T, J] (rad), force [T, F] (N), spec: the ``HandSpec`` (which joints flex which finger). A controller in
+    a period-2 cycle on a contact (open, lose it, close, touch again) scores one per tick of the cycle."""
+    q_cmd = np.asarray(q_cmd, dtype=float)
+    touching = np.asarray(force, dtype=float) > contact_n                        # [T, F]
+    if len(q_cmd) < 3:
+        return 0, int(touching.sum())
+    step = np.diff(q_cmd, axis=0)                                                # [T-1, J]: tick k -> k+1
+    big = np.abs(step) > reversal_rad
+    reversed_ = (step[1:] * step[:-1] < 0) & big[1:] & big[:-1]                   # [T-2, J]: at tick k+2
+    flexion_of = spec.flexion_mask[:, None] & (spec.joint_finger[:, None] == np.arange(spec.n_fingers))  # [J, F]
+    per_finger = (reversed_.astype(int) @ flexion_of.astype(int)) > 0            # [T-2, F]
+    in_contact = touching[2:] | touching[1:-1]
+    return int((per_finger & in_contact).sum()), int(touching.sum())
+
+
 def is_over_force(force_true: np.ndarray, threshold_n: float) -> bool:
     """The maximum fingertip force reached the object's threshold (N): not force-safe."""
     return float(np.max(force_true)) >= threshold_n

@@ -6,6 +6,7 @@ from reforce_core.evaluation.metrics import (
     EpisodeOutcome,
     EpisodeScoreAccumulator,
     active_fingers_time_avg,
+    command_chatter,
     contact_fingers,
     force_tracking_error,
     is_over_force,
@@ -215,3 +216,23 @@ def test_the_impact_flag_is_the_same_scored_whole_or_chunk_by_chunk(chunk):
         summary = summarize([whole], FINGERS)
         assert summary["over_force_at_first_touch"] == int(before == 0.0)
         assert summary["per_perturbation"]["nominal"]["over_force_at_first_touch"] == int(before == 0.0)
+
+
+def test_command_chatter_counts_reversals_of_a_flexion_command_in_contact_only(hand_spec):
+    # The index's first flexion joint swings +0.08 / -0.08 rad on alternate ticks from tick 1 on; its force is
+    # 1 N on ticks 0-5 and 0 after. Steps 0->1 .. 7->8 alternate in sign, so every tick from 2 on reverses the
+    # step before it: ticks 2..8. In contact (force on that tick or the one before): ticks 2..6.
+    index = hand_spec.finger_names.index("index")
+    joint = next(j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j])
+    q = np.zeros((9, hand_spec.n_joints))
+    q[1::2, joint] = 0.08
+    force = np.zeros((9, hand_spec.n_fingers))
+    force[:6, index] = 1.0
+    assert command_chatter(q, force, hand_spec) == (5, 6)
+    # Steps of 0.04 rad are not over the 0.04 rad reversal size; a non-flexion joint never counts.
+    assert command_chatter(q * 0.5, force, hand_spec) == (0, 6)
+    other = next(j for j in range(hand_spec.n_joints) if not hand_spec.flexion_mask[j])
+    swinging = np.zeros_like(q)
+    swinging[1::2, other] = 0.08
+    assert command_chatter(swinging, force, hand_spec) == (0, 6)
+    assert command_chatter(q[:2], force[:2], hand_spec) == (0, 2)
