@@ -239,6 +239,17 @@ def _index_flexion(hand_spec):
     return index, [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
 
 
+def _tick_index_forces(loop, spec, index, q, forces):
+    """One tick per value of ``forces`` (N) on finger ``index`` alone, 10 ms apart, joints and q* held at ``q``."""
+    out = []
+    for k, value in enumerate(forces):
+        force = np.zeros(spec.n_fingers)
+        force[index] = value
+        _feed(loop, spec, 0.01 * k, q=q, force=force, ref_q=q)
+        out.append(loop.tick(0.01 * k))
+    return out
+
+
 def test_look_ahead_stops_a_rising_force_before_the_cap_and_backs_off_by_the_excess(hand_spec):
     # The index force rises 0.2 N per tick (0.1, 0.3, 0.5, 0.7) under a 1 N cap; the controller always closes.
     # Look-ahead 2 ticks: predicted 0.1, 0.7, 0.9, 1.1 N. Hold band from 0.8 N, back-off 0.01 + 0.5 rad/N x excess.
@@ -251,13 +262,7 @@ def test_look_ahead_stops_a_rising_force_before_the_cap_and_backs_off_by_the_exc
         loop = LiveLoop(JumpingController(hand_spec), hand_spec,
                         LiveLoopConfig(force_cap_n=1.0, cap_hold_fraction=0.8, cap_lookahead_steps=lookahead,
                                        cap_backoff_rad=0.01, cap_backoff_gain_rad_per_n=0.5, max_step_rad=0.1))
-        out = []
-        for k, value in enumerate(forces):
-            force = np.zeros(hand_spec.n_fingers)
-            force[index] = value
-            _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=mid)
-            out.append(loop.tick(0.01 * k))
-        return out
+        return _tick_index_forces(loop, hand_spec, index, mid, forces)
 
     ahead = run(2.0)
     got = [r.q_cmd[flex] - mid[flex] for r in ahead]
@@ -286,13 +291,7 @@ def test_look_ahead_from_a_contact_level_ignores_a_touch_and_still_sees_a_ramp(h
                         LiveLoopConfig(force_cap_n=2.5, cap_hold_fraction=0.6, cap_lookahead_steps=2.0,
                                        cap_lookahead_from_n=from_n, cap_backoff_rad=0.01,
                                        cap_backoff_gain_rad_per_n=0.05, max_step_rad=0.1))
-        out = []
-        for k, value in enumerate(forces):
-            force = np.zeros(hand_spec.n_fingers)
-            force[index] = value
-            _feed(loop, hand_spec, 0.01 * k, q=mid, force=force, ref_q=mid)
-            out.append(loop.tick(0.01 * k))
-        return out, loop
+        return _tick_index_forces(loop, hand_spec, index, mid, forces), loop
 
     every, _ = run(None)
     assert [r.capped for r in every] == [(), ("index",), ("index",)]
