@@ -6,8 +6,8 @@ parameters file, ``config/force_cap/<task>.yaml``, whose ``/**`` section (every 
 
 * the controller nodes' (tracker_node, admittance_node) ``force_cap_n`` and ``cap_*`` parameters, with the nodes'
   conventions: 0 turns ``cap_backoff_max_lag_rad``, ``cap_lookahead_from_n``, ``cap_max_lead_rad``,
-  ``cap_contact_step_rad``, ``cap_stall_lead_rad`` and ``cap_stall_ref_below_n`` off, a negative ``cap_lead_above_n`` limits every finger
-  always;
+  ``cap_contact_step_rad``, ``cap_stall_lead_rad`` and ``cap_stall_ref_below_n`` off, a negative
+  ``cap_lead_above_n`` limits every finger always;
 * act_node's ``approach_rate_rad``, ``approach_force_n``, ``approach_preview_steps`` and
   ``approach_contact_closure_rad`` (one value per finger, 0 = off for that finger).
 
