@@ -77,7 +77,7 @@ def main(argv: list[str]) -> int:
             touching = force_true[:, finger] > CONTACT_THRESHOLD_N
             t0 = int(np.argmax(touching))
             if touching.any() and t0 >= 2:
-                joints = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+                joints = spec.finger_flexion_joints(finger)
                 speed = float(np.sum(rows["q_obs"][t0 - 1, joints] - rows["q_obs"][t0 - 2, joints]))
                 contacts.append((speed, float(force_true[t0, finger])))
                 name = spec.finger_names[finger]

@@ -95,7 +95,7 @@ def main(argv: list[str]) -> int:
     if args.step is not None and not 1 <= args.step < steps:
         parser.error(f"--step must be in [1, {steps - 1}], the trial's control steps")
     centre = args.step if args.step is not None else crossing
-    flexion = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+    flexion = spec.finger_flexion_joints(finger)
     for t in range(max(1, centre - args.before), min(steps, centre + args.after + 1)):
         contacts = ", ".join(describe(c) for c in TracingHandSim.trace[t - 1]) or "none"
         lead = ", ".join(f"{v:+.3f}" for v in rows["q_cmd"][t - 1, flexion] - rows["q_obs"][t, flexion])

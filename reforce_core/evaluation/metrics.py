@@ -161,8 +161,7 @@ def command_chatter(q_cmd: np.ndarray, force: np.ndarray, spec, reversal_rad: fl
     step = np.diff(q_cmd, axis=0)                                                # [T-1, J]: tick k -> k+1
     big = np.abs(step) > reversal_rad
     reversed_ = (step[1:] * step[:-1] < 0) & big[1:] & big[:-1]                   # [T-2, J]: at tick k+2
-    flexion_of = spec.flexion_mask[:, None] & (spec.joint_finger[:, None] == np.arange(spec.n_fingers))  # [J, F]
-    per_finger = (reversed_.astype(int) @ flexion_of.astype(int)) > 0            # [T-2, F]
+    per_finger = (reversed_ @ spec.flexion_of_finger) > 0                        # [T-2, F]
     in_contact = touching[2:] | touching[1:-1]
     return int((per_finger & in_contact).sum()), int(touching.sum())
 

@@ -100,7 +100,7 @@ class HandSpec:
         return np.array([role == "flexion" for role in self.joint_roles])
 
     @cached_property
-    def _flexion_of_finger(self) -> np.ndarray:
+    def flexion_of_finger(self) -> np.ndarray:
         """[n_joints, n_fingers]: 1 where a joint is one of that finger's flexion joints (computed once)."""
         flexion_of = np.zeros((self.n_joints, self.n_fingers))
         flexion_of[np.flatnonzero(self.flexion_mask), self.joint_finger[self.flexion_mask]] = 1.0
@@ -109,7 +109,11 @@ class HandSpec:
     def finger_closure(self, q: np.ndarray) -> np.ndarray:
         """[..., n_fingers] rad: each finger's closure, the sum of its flexion joints' angles in ``q``
         ([..., n_joints] rad); it grows as the finger closes."""
-        return np.asarray(q, dtype=np.float64) @ self._flexion_of_finger
+        return np.asarray(q, dtype=np.float64) @ self.flexion_of_finger
+
+    def finger_flexion_joints(self, finger: int) -> list[int]:
+        """The positions in ``joint_names`` of finger ``finger``'s flexion joints."""
+        return [j for j in self.finger_joint_indices[finger] if self.flexion_mask[j]]
 
     def joint_index(self, name: str) -> int:
         try:

@@ -42,7 +42,7 @@ def force_gain_report(reader, tracker, split: str = "val", episodes: int = 60, p
     base = tracker.predict_update(batch.q_obs, batch.force, batch.q_star, batch.force_star)
     rows = {}
     for finger, name in enumerate(spec.finger_names):
-        flexion = [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+        flexion = spec.finger_flexion_joints(finger)
         regulating = (gain[:, finger] > 0) & (batch.force_star[:, finger] >= min_force_n)
         if not flexion or not regulating.any():
             rows[name] = {"samples": int(regulating.sum())}

@@ -13,7 +13,7 @@ def spec():
 
 
 def _finger_flexion(spec, finger):
-    return [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+    return spec.finger_flexion_joints(finger)
 
 
 def test_config_refuses_bad_values():

@@ -41,7 +41,7 @@ def test_deficit_pushes_fingertip_along_the_normal_and_excess_backs_it_out(hand_
     normal = rule.normals(kinematics.fingertip_jacobians(q))[index]
     tip_motion = kinematics.fingertip_positions(q + dq)[index] - kinematics.fingertip_positions(q)[index]
     assert sign * float(tip_motion @ normal) > 1e-4               # moved ≥ 0.1 mm the expected way
-    flexion = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    flexion = hand_spec.finger_flexion_joints(index)
     assert np.all(sign * dq[flexion] > 0)                          # closing for a deficit, opening for an excess
     others = [j for j in range(hand_spec.n_joints) if hand_spec.joint_finger[j] != index]
     assert np.allclose(dq[others], 0.0)

@@ -63,7 +63,7 @@ def test_perturbations_change_the_scenario(eval_records, short_config, hand_spec
     offset = build_scenario(record, Perturbation("joint_offset", finger_offset_rad=(0.1, -0.1, 0.1, 0.1, 0.1)),
                             short_config.sim_config, hand_spec)
     diff = offset.q_ref - nominal.q_ref
-    flex_index = [j for j in hand_spec.finger_joint_indices[1] if hand_spec.flexion_mask[j]]
+    flex_index = hand_spec.finger_flexion_joints(1)
     clipped = np.isclose(offset.q_ref, hand_spec.lower) | np.isclose(offset.q_ref, hand_spec.upper)
     assert np.all((np.isclose(diff[:, flex_index], -0.1)) | clipped[:, flex_index])
     assert np.allclose(diff[:, ~hand_spec.flexion_mask], 0.0)

@@ -13,7 +13,7 @@ def test_events_say_which_finger_when_and_whether_a_reading_could_have_warned(ha
     rows["force_true"][:, index] = [0, 0, 0, 3.5, 2.0, 0.5, 0, 0]      # an impact: free, then 3.5 N
     rows["force_true"][:, middle] = [0, 0.2, 0.6, 0.9, 1.2, 1.1, 0.8, 0]   # a squeeze crossing 1 N at step 4
     rows["force"][1:] = rows["force_true"][:-1]                          # the sensor reads one step late
-    index_flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    index_flex = hand_spec.finger_flexion_joints(index)
     rows["q_obs"][:, index_flex] = 0.03 * np.arange(n)[:, None]          # closing 0.03 rad per step per joint
     rows["q_cmd"][:, index_flex] = rows["q_obs"][:, index_flex] + 0.1    # leading by 0.1 rad
     events = over_force_events(rows, 1.0, hand_spec, dt_s=0.01, squeeze_end_s=0.035, hold_end_s=0.06)
@@ -47,7 +47,7 @@ def test_a_finger_whose_command_leads_its_joints_in_contact_is_pressing(hand_spe
             "q_obs": np.zeros((n, hand_spec.n_joints)), "q_cmd": np.zeros((n, hand_spec.n_joints))}
     ring = hand_spec.finger_names.index("ring")
     rows["force_true"][:, ring] = [0.0, 0.3, 0.7, 1.4, 1.0]
-    ring_flex = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]]
+    ring_flex = hand_spec.finger_flexion_joints(ring)
     rows["q_cmd"][:, ring_flex[0]] = 0.02        # 0.02 rad ahead of the joints: the servo presses
     (event,) = over_force_events(rows, 1.0, hand_spec, dt_s=0.01, squeeze_end_s=1.0, hold_end_s=2.0)
     assert (event.finger, event.first_sample, event.cause) == ("ring", False, "pressing")

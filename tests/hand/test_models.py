@@ -103,3 +103,14 @@ def test_finger_closure_sums_each_fingers_flexion_joints_only(hand_spec):
     closure = spec.finger_closure(q)
     np.testing.assert_allclose(closure, [0.5, 0.4, 0.0, 0.9, 0.0])
     np.testing.assert_allclose(spec.finger_closure(np.stack([q, 2 * q])), [closure, 2 * closure])
+
+
+def test_finger_flexion_joints_name_each_fingers_flexion_joints_only(hand_spec):
+    """Hand-computed on the XHand: the thumb's opposition and the index's abduction are not flexion joints."""
+    spec = hand_spec
+    names = {finger: [spec.joint_names[j] for j in spec.finger_flexion_joints(spec.finger_names.index(finger))]
+             for finger in ("thumb", "index", "ring")}
+    assert names == {"thumb": ["right_hand_thumb_rota_joint1", "right_hand_thumb_rota_joint2"],
+                     "index": ["right_hand_index_joint1", "right_hand_index_joint2"],
+                     "ring": ["right_hand_ring_joint1", "right_hand_ring_joint2"]}
+    np.testing.assert_array_equal(spec.flexion_of_finger.sum(axis=0), [2, 2, 2, 2, 2])

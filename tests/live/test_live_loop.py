@@ -106,7 +106,7 @@ def test_bad_config_is_refused():
 def test_cap_hold_band_stops_a_pushing_controller_from_reclosing_under_the_cap(hand_spec):
     # A controller that always asks to close hard; the index finger reads 0.9 N, under its 1 N cap.
     index = hand_spec.finger_names.index("index")
-    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    flex = hand_spec.finger_flexion_joints(index)
     force = np.zeros(hand_spec.n_fingers)
     force[index] = 0.9
     mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
@@ -142,7 +142,7 @@ class FollowingController(Controller):
 
 def test_cap_backoff_from_observed_starts_below_a_lagging_finger(hand_spec):
     index = hand_spec.finger_names.index("index")
-    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    flex = hand_spec.finger_flexion_joints(index)
     force = np.zeros(hand_spec.n_fingers)
     force[index] = 2.0                                          # over its 1 N cap
     mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
@@ -165,7 +165,7 @@ def test_backoff_max_lag_keeps_a_held_finger_within_the_lag_of_its_joints(hand_s
     command sinks further behind them every tick; with cap_backoff_max_lag_rad it stops that far behind, while
     the other fingers and a finger the back-off has not reached yet are unchanged."""
     index = hand_spec.finger_names.index("index")
-    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    flex = hand_spec.finger_flexion_joints(index)
     other = [j for j in range(hand_spec.n_joints) if j not in flex]
     force = np.zeros(hand_spec.n_fingers)
     force[index] = 2.0                                          # over its 1 N cap on every tick
@@ -236,7 +236,7 @@ def test_revise_does_nothing_while_holding_and_needs_a_revisable_loop(hand_spec)
 
 def _index_flexion(hand_spec):
     index = hand_spec.finger_names.index("index")
-    return index, [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    return index, hand_spec.finger_flexion_joints(index)
 
 
 def _tick_index_forces(loop, spec, index, q, forces):
@@ -325,12 +325,12 @@ def test_lead_and_contact_step_limits_bind_fingers_in_contact_only_inside_the_jo
         q_cmd = loop.tick(0.01 * k).q_cmd
         assert np.all(q_cmd <= hand_spec.upper) and np.all(q_cmd >= hand_spec.lower)
         for finger in closing:
-            joint = [j for j in hand_spec.finger_joint_indices[finger] if hand_spec.flexion_mask[j]][0]
+            joint = hand_spec.finger_flexion_joints(finger)[0]
             closing[finger].append(q_cmd[joint] - mid[joint])
     # 0.01 rad per tick until the lead over the (still) observed joints reaches 0.03 rad.
     np.testing.assert_allclose(closing[index], [0.01, 0.02, 0.03, 0.03, 0.03])
     np.testing.assert_allclose(closing[middle], [0.01, 0.02, 0.03, 0.03, 0.03])
-    ring_joint = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]][0]
+    ring_joint = hand_spec.finger_flexion_joints(ring)[0]
     free = [min(0.088 * (k + 1), hand_spec.upper[ring_joint] - mid[ring_joint]) for k in range(5)]
     np.testing.assert_allclose(closing[ring], free)            # a free finger closes at the step bound
     # Near the upper limit the lead limit does not push a command past it.
@@ -343,7 +343,7 @@ def test_lead_and_contact_step_limits_bind_fingers_in_contact_only_inside_the_jo
 def test_lead_gate_holds_after_the_contact_breaks_and_can_take_the_whole_hand(hand_spec):
     index, flex = _index_flexion(hand_spec)
     ring = hand_spec.finger_names.index("ring")
-    ring_flex = [j for j in hand_spec.finger_joint_indices[ring] if hand_spec.flexion_mask[j]]
+    ring_flex = hand_spec.finger_flexion_joints(ring)
     mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
 
     def lead(whole_hand):
@@ -410,7 +410,7 @@ def test_anti_windup_continues_from_the_capped_command_when_the_cap_lets_go(hand
     #   the step bound lets it jump to mid - 0.01 + 0.05 = mid + 0.04; with it the controller went on from the
     #   sent mid - 0.01 and asks for mid + 0.01.
     index = hand_spec.finger_names.index("index")
-    flex = [j for j in hand_spec.finger_joint_indices[index] if hand_spec.flexion_mask[j]]
+    flex = hand_spec.finger_flexion_joints(index)
     mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
     controller = AccumulatingController(hand_spec)
     loop = LiveLoop(controller, hand_spec, LiveLoopConfig(force_cap_n=1.0, cap_backoff_rad=0.01, max_step_rad=0.05,
@@ -465,7 +465,7 @@ def test_stall_limit_bounds_the_lead_of_still_fingers_only(hand_spec):
     #           ring (F* 0.5 N): mid + 0.08 on index, middle and pinky, mid + 0.3 on thumb and ring;
     #   tick 2: the index moved 0.01 rad (not still): mid + 0.31 there; middle and pinky stay limited.
     names = hand_spec.finger_names
-    flex = {f: [j for j in hand_spec.finger_joint_indices[names.index(f)] if hand_spec.flexion_mask[j]]
+    flex = {f: hand_spec.finger_flexion_joints(names.index(f))
             for f in names}
     mid = hand_spec.lower + 0.5 * (hand_spec.upper - hand_spec.lower)
     config = LiveLoopConfig(force_cap_n=2.5, max_step_rad=1.0, cap_stall_lead_rad=0.08, cap_stall_speed_rad=0.005,

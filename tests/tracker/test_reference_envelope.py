@@ -13,7 +13,7 @@ CONFIG = ReferenceEnvelopeConfig(lead_rate_rad=0.004, lag_rate_rad=0.003, excess
 
 
 def _flexion_of(spec, finger):
-    return [j for j in spec.finger_joint_indices[finger] if spec.flexion_mask[j]]
+    return spec.finger_flexion_joints(finger)
 
 
 def test_lead_and_lag_grow_at_most_their_rate_and_excess_force_may_open(hand_spec):
